@@ -1,0 +1,66 @@
+"""The `iail` command: one sub-app per stage of the flow, each a thin layer over one library function."""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+from typing import Annotated
+
+import typer
+
+from cli import dataset, robots
+from cli.common import IailTyper, JsonFlag, console, print_json
+from iail_data.paths import iail_home
+
+app = IailTyper(help="Intention-Aligned Imitation Learning: heterogeneous robot teams imitate each other by intention.")
+app.add_typer(robots.app, name="robots")
+app.add_typer(dataset.app, name="dataset")
+
+_COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for name in _COMPONENTS:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _print_versions() -> None:
+    console.print(f"data home (IAIL_HOME): {iail_home()}")
+    for name, ver in _versions().items():
+        console.print(f"{name:22s} {ver}")
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        _print_versions()
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version_: Annotated[
+        bool, typer.Option("--version", callback=_version_callback, is_eager=True, help="Versions and data home.")
+    ] = False,
+) -> None:
+    """Run `iail COMMAND --help` for any command."""
+
+
+@app.command()
+def info(as_json: JsonFlag = False) -> None:
+    """Where the data home is and which versions of lerobot, torch, rerun-sdk and mlflow are in use."""
+    if as_json:
+        print_json({"iail_home": str(iail_home()), "versions": _versions()})
+    else:
+        _print_versions()
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+name: single_arm
+embodiment: fixed_arm
+world: team
+description: >
+  Fixed single arm beside the table I2. Picks the items on I2 and completes handovers into a transporter's basket.
+fps: 10
+horizon: 20
+state:
+  names: [ee_x, ee_y, ee_z, grip]
+action:
+  names: [dx, dy, dz, dgrip]
+context:
+  - name: items
+    size: 30
+    description: three item slots as perceived by its camera, each (x, y, z, appearance[6], present)
+  - name: handover_partner
+    size: 3
+    description: basket position of a waiting transporter in the base frame (x, y, present)

@@ -1,0 +1,26 @@
+"""The single place that imports lerobot's dataset classes, so every module gets them with the same quiet set-up."""
+
+from __future__ import annotations
+
+import logging
+import os
+
+# Trajectory datasets hold no video; lerobot still probes torchcodec's FFmpeg libraries on first read and logs a
+# multi-page traceback when they are absent. It falls back to pyav by itself, so the warning only hides real output.
+logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
+from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
+
+from lerobot.datasets.compute_stats import compute_episode_stats  # noqa: E402
+from lerobot.datasets.feature_utils import get_hf_features_from_features  # noqa: E402
+from lerobot.datasets.utils import update_chunk_file_indices  # noqa: E402
+
+__all__ = [
+    "LeRobotDataset",
+    "LeRobotDatasetMetadata",
+    "compute_episode_stats",
+    "get_hf_features_from_features",
+    "update_chunk_file_indices",
+]
