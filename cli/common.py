@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -32,12 +33,22 @@ class IailTyper(typer.Typer):
         kwargs.setdefault("rich_markup_mode", "rich")
         super().__init__(**kwargs)
 
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        try:
-            return super().__call__(*args, **kwargs)
-        except IailError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            sys.exit(exc.exit_code)
+    def command(self, *args: Any, **kwargs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+        register = super().command(*args, **kwargs)
+
+        def decorator(func: Callable[..., Any]) -> Callable[..., Any]:
+            @functools.wraps(func)  # typer reads the signature through __wrapped__
+            def guarded(*a: Any, **k: Any) -> Any:
+                try:
+                    return func(*a, **k)
+                except IailError as exc:
+                    typer.echo(f"error: {exc}", err=True)
+                    raise typer.Exit(exc.exit_code) from None
+
+            register(guarded)
+            return func
+
+        return decorator
 
 
 def to_jsonable(value: Any) -> Any:
