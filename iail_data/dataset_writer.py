@@ -205,8 +205,9 @@ class TrajectoryDatasetWriter:
         _check_json(episode.metadata, spec.name)
         return {
             **arrays,
-            # The same timestamps lerobot's add_frame computes: frame_index / fps, stored as float32.
-            "timestamp": (np.arange(n) / spec.fps).astype(np.float32),
+            # The same timestamps lerobot's add_frame computes: frame_index / fps in float64 for the episode stats,
+            # stored as float32 by the parquet schema.
+            "timestamp": np.arange(n) / spec.fps,
             "frame_index": np.arange(n, dtype=np.int64),
         }
 
