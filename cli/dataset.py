@@ -27,7 +27,11 @@ def info(path: DatasetPath, as_json: JsonFlag = False) -> None:
     console.print(f"robot type {result.robot_type or '-'}, {result.fps} fps, {result.episodes} episodes, "
                   f"{result.frames} frames, {result.tasks} tasks, {result.data_files} data file(s), "
                   f"{result.size_mb:.2f} MB")
-    table = Table("feature", "dtype", "shape", "names")
+    table = Table()
+    table.add_column("feature", no_wrap=True)
+    table.add_column("dtype", no_wrap=True)
+    table.add_column("shape", no_wrap=True)
+    table.add_column("names", overflow="fold")
     for ft in result.features:
         names = ", ".join(ft.names[:6]) + (" ..." if ft.names and len(ft.names) > 6 else "") if ft.names else "-"
         table.add_row(ft.name, ft.dtype, str(tuple(ft.shape)), names)
