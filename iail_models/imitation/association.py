@@ -1,0 +1,122 @@
+"""Choosing what to do: keep candidates above both thresholds (Eq. 8), take the best V (Eqs. 9-10) over one learner or
+over the union of a team's learners (Eq. 11), or stay inactive — with the reasons kept for every decision."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from iail_models.imitation.scoring import overall, v_aligned, v_valid
+from iail_models.imitation.thresholds import Thresholds
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    robot: str
+    index: int
+    v_valid: float
+    v_aligned: float
+    passed_valid: bool
+    passed_aligned: bool
+
+    @property
+    def v(self) -> float:
+        return self.v_valid + self.v_aligned
+
+    @property
+    def passed(self) -> bool:
+        return self.passed_valid and self.passed_aligned
+
+
+@dataclass
+class Decision:
+    """One step's outcome: the chosen (robot, candidate) or inactive, and why."""
+
+    robot: str | None
+    candidate: int | None
+    scores: CandidateScore | None
+    top: dict[str, list[CandidateScore]] = field(default_factory=dict)
+    passing: dict[str, int] = field(default_factory=dict)
+    reason: str = ""
+
+    @property
+    def inactive(self) -> bool:
+        return self.robot is None
+
+
+def associate(
+    embeddings: dict[str, torch.Tensor],
+    demonstration: torch.Tensor,
+    unknown: torch.Tensor,
+    thresholds: Thresholds,
+    top_k: int = 3,
+) -> Decision:
+    """Eqs. 8-11 for any number of learners; one learner is the agent-to-agent case.
+
+    `embeddings[robot]` are the (K_i, D) unit embeddings of that learner's candidates (f_psi_i of its generator's
+    samples); `demonstration` is the (D,) embedding of the demonstration (f_psi_j of tau_j, or f_xi of an
+    instruction); `unknown` is f_xi("unknown"). All candidates are scored in one pass.
+    """
+    robots = [r for r, e in embeddings.items() if e.shape[0] > 0]
+    if not robots:
+        return Decision(None, None, None, reason="no learner produced candidates")
+    stacked = torch.cat([embeddings[r] for r in robots], dim=0)
+    owner = np.concatenate([np.full(embeddings[r].shape[0], i) for i, r in enumerate(robots)])
+    offsets = np.concatenate([[0], np.cumsum([embeddings[r].shape[0] for r in robots])])
+    with torch.no_grad():
+        valid = v_valid(stacked, unknown)
+        aligned = v_aligned(stacked, demonstration)
+        total = overall(valid, aligned)
+    eps_valid = torch.tensor([thresholds.valid_for(r) for r in robots], dtype=valid.dtype)[owner]
+    eps_aligned = torch.tensor([thresholds.aligned_for(r) for r in robots], dtype=valid.dtype)[owner]
+    ok_valid = valid > eps_valid
+    ok_aligned = aligned > eps_aligned
+    passing = ok_valid & ok_aligned
+
+    valid_np, aligned_np = valid.numpy(), aligned.numpy()
+    ok_v, ok_a = ok_valid.numpy(), ok_aligned.numpy()
+
+    def score(flat: int) -> CandidateScore:
+        r = int(owner[flat])
+        return CandidateScore(robots[r], int(flat - offsets[r]), float(valid_np[flat]), float(aligned_np[flat]),
+                              bool(ok_v[flat]), bool(ok_a[flat]))
+
+    top: dict[str, list[CandidateScore]] = {}
+    passing_count: dict[str, int] = {}
+    total_np = total.numpy()
+    for r, name in enumerate(robots):
+        lo, hi = int(offsets[r]), int(offsets[r + 1])
+        # Show the passing candidates first, then the best of the rest, each by overall score.
+        order = np.lexsort((-total_np[lo:hi], ~passing.numpy()[lo:hi]))[:top_k]
+        top[name] = [score(lo + int(i)) for i in order]
+        passing_count[name] = int(passing[lo:hi].sum())
+
+    if not bool(passing.any()):
+        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a))
+    masked = torch.where(passing, total, torch.full_like(total, -torch.inf))
+    best = int(torch.argmax(masked))
+    chosen = score(best)
+    runner_up = _best_other_robot(masked, owner, best)
+    why = f"{chosen.robot} candidate {chosen.index} has the highest V = {chosen.v:.3f} among passing candidates"
+    if runner_up is not None:
+        other = score(runner_up)
+        why += f" (best of another robot: {other.robot} with V = {other.v:.3f})"
+    return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why)
+
+
+def _best_other_robot(masked: torch.Tensor, owner: np.ndarray, best: int) -> int | None:
+    other = masked.clone()
+    other[torch.from_numpy(owner == owner[best])] = -torch.inf
+    if not torch.isfinite(other).any():
+        return None
+    return int(torch.argmax(other))
+
+
+def _inactive_reason(ok_valid: np.ndarray, ok_aligned: np.ndarray) -> str:
+    if not ok_valid.any():
+        return "inactive: every candidate is too close to 'unknown' (V_valid below its threshold)"
+    if not ok_aligned.any():
+        return "inactive: no candidate is aligned with the demonstration (V_aligned below its threshold)"
+    return "inactive: no candidate is both valid and aligned (the valid ones are not aligned, and vice versa)"

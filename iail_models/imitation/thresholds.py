@@ -1,0 +1,103 @@
+"""The two decision thresholds of Eq. 8: the paper's one fixed pair for all robots, or per-robot pairs calibrated on
+held-out labelled data (the limitation the paper's Discussion names, fixed here)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+# The paper gives no values. A candidate must be closer to the demonstration than cos 0.5 and no closer to "unknown"
+# than cos 0.5: the midpoint of the cosine range on both scores, expressed in the paper's exp(cos) units.
+DEFAULT_ALIGNED = math.exp(0.5)
+DEFAULT_VALID = -math.exp(0.5)
+
+
+@dataclass
+class Thresholds:
+    """epsilon_valid and epsilon_aligned, in the units of V_valid (-exp cos) and V_aligned (exp cos)."""
+
+    valid: float = DEFAULT_VALID
+    aligned: float = DEFAULT_ALIGNED
+    per_robot: dict[str, dict[str, float]] = field(default_factory=dict)
+    source: str = "fixed"
+
+    def valid_for(self, robot: str) -> float:
+        return self.per_robot.get(robot, {}).get("valid", self.valid)
+
+    def aligned_for(self, robot: str) -> float:
+        return self.per_robot.get(robot, {}).get("aligned", self.aligned)
+
+    def fixed(self) -> Thresholds:
+        """The same default pair with every per-robot value dropped (the paper's setting)."""
+        return Thresholds(self.valid, self.aligned, {}, "fixed")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"valid": self.valid, "aligned": self.aligned, "per_robot": self.per_robot, "source": self.source}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> Thresholds:
+        if not data:
+            return cls()
+        return cls(
+            valid=float(data.get("valid", DEFAULT_VALID)),
+            aligned=float(data.get("aligned", DEFAULT_ALIGNED)),
+            per_robot={r: {k: float(v) for k, v in t.items()} for r, t in data.get("per_robot", {}).items()},
+            source=str(data.get("source", "fixed")),
+        )
+
+
+def best_split(positive: np.ndarray, negative: np.ndarray) -> float:
+    """The threshold t maximising balanced accuracy of `score > t` (positives above, negatives at or below).
+
+    Ties between equally good cuts are broken towards the middle of the widest gap, so that a threshold calibrated on
+    separable data sits between the classes rather than on the edge of one.
+    """
+    positive, negative = np.asarray(positive, np.float64), np.asarray(negative, np.float64)
+    if positive.size == 0 or negative.size == 0:
+        raise ValueError("calibration needs both positive and negative examples")
+    values = np.unique(np.concatenate([positive, negative]))
+    # Candidate cuts: between consecutive distinct values, plus below the smallest.
+    cuts = np.concatenate([[values[0] - 1e-6], (values[:-1] + values[1:]) / 2])
+    pos_sorted, neg_sorted = np.sort(positive), np.sort(negative)
+    tpr = 1.0 - np.searchsorted(pos_sorted, cuts, side="right") / positive.size
+    tnr = np.searchsorted(neg_sorted, cuts, side="right") / negative.size
+    balanced = (tpr + tnr) / 2
+    best = balanced.max()
+    good = np.flatnonzero(np.isclose(balanced, best))
+    # Among equally good cuts, take the middle one of the run of best cuts.
+    return float(cuts[good[len(good) // 2]])
+
+
+@dataclass(frozen=True)
+class RobotCalibrationData:
+    """What calibration needs for one learner, all as cosines of unit embeddings.
+
+    `valid_cos`: cos(candidate, "unknown") for trajectories that are valid (held-out expert data) and `invalid_cos` for
+    ones that are not (its "unknown" samples). `aligned_cos`: cos(trajectory of this robot, demonstration) for pairs that
+    share an intent (at the level imitation should accept: the same class of item), `misaligned_cos` for pairs that do
+    not.
+    """
+
+    valid_cos: np.ndarray
+    invalid_cos: np.ndarray
+    aligned_cos: np.ndarray
+    misaligned_cos: np.ndarray
+
+
+def calibrate(data: dict[str, RobotCalibrationData], base: Thresholds | None = None) -> Thresholds:
+    """Per-robot thresholds by balanced accuracy on each robot's own held-out data."""
+    base = base or Thresholds()
+    per_robot: dict[str, dict[str, float]] = {}
+    for robot, d in data.items():
+        entry: dict[str, float] = {}
+        if d.valid_cos.size and d.invalid_cos.size:
+            # V_valid = -exp(cos to unknown): valid trajectories have the higher V_valid.
+            entry["valid"] = best_split(-np.exp(d.valid_cos), -np.exp(d.invalid_cos))
+        if d.aligned_cos.size and d.misaligned_cos.size:
+            entry["aligned"] = best_split(np.exp(d.aligned_cos), np.exp(d.misaligned_cos))
+        if entry:
+            per_robot[robot] = entry
+    return Thresholds(base.valid, base.aligned, per_robot, "calibrated")

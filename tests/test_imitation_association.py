@@ -1,0 +1,83 @@
+"""Eqs. 6-11 on constructed unit embeddings whose right answer is known."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from iail_models.imitation.association import associate
+from iail_models.imitation.scoring import v_aligned, v_valid
+from iail_models.imitation.thresholds import RobotCalibrationData, Thresholds, best_split, calibrate
+
+
+def unit(*xs: float) -> torch.Tensor:
+    v = torch.tensor(xs, dtype=torch.float32)
+    return v / v.norm()
+
+
+UNKNOWN = unit(0, 0, 1)
+DEMO = unit(1, 0, 0)
+
+
+def test_scores_are_the_papers_formulas():
+    c = torch.stack([unit(1, 0, 0), unit(0, 1, 0), unit(0, 0, 1)])
+    np.testing.assert_allclose(v_valid(c, UNKNOWN).numpy(), [-1.0, -1.0, -math.e], rtol=1e-6)
+    np.testing.assert_allclose(v_aligned(c, DEMO).numpy(), [math.e, 1.0, 1.0], rtol=1e-6)
+
+
+def test_single_learner_picks_the_aligned_valid_candidate():
+    cands = torch.stack([unit(0, 1, 0), unit(0.9, 0.1, 0.1), unit(1, 0, 1)])  # other task, aligned, half unknown
+    d = associate({"pepper": cands}, DEMO, UNKNOWN, Thresholds())
+    assert d.robot == "pepper" and d.candidate == 1
+    assert d.passing == {"pepper": 1}
+    assert d.top["pepper"][0].index == 1 and d.top["pepper"][0].passed
+
+
+def test_team_allocation_takes_the_best_over_all_learners():
+    d = associate(
+        {"cuboat": torch.stack([unit(0.7, 0.7, 0)]), "diablo": torch.stack([unit(0.95, 0.05, 0), unit(0, 1, 0)])},
+        DEMO, UNKNOWN, Thresholds(),
+    )
+    assert d.robot == "diablo" and d.candidate == 0
+    assert "cuboat" in d.reason  # the runner-up robot is named in the explanation
+
+
+def test_inactive_when_nothing_passes_and_says_why():
+    only_unknownish = torch.stack([unit(0.6, 0, 0.8)])
+    d = associate({"spark": only_unknownish}, DEMO, UNKNOWN, Thresholds())
+    assert d.inactive and "unknown" in d.reason
+    misaligned = torch.stack([unit(0, 1, 0)])
+    d = associate({"spark": misaligned}, DEMO, UNKNOWN, Thresholds())
+    assert d.inactive and "aligned" in d.reason
+
+
+def test_per_robot_thresholds_change_the_winner():
+    cands = {"a": torch.stack([unit(1, 0.05, 0.2)]), "b": torch.stack([unit(1, 0.6, 0)])}
+    assert associate(cands, DEMO, UNKNOWN, Thresholds()).robot == "a"
+    strict_a = Thresholds(per_robot={"a": {"valid": -1.2}}, source="calibrated")
+    assert associate(cands, DEMO, UNKNOWN, strict_a).robot == "b"
+
+
+def test_best_split_separates_and_sits_between_classes():
+    t = best_split(np.array([2.0, 3.0, 4.0]), np.array([0.0, 1.0]))
+    assert 1.0 < t < 2.0
+    t = best_split(np.array([1.0, 2.0, 0.5]), np.array([0.0, 0.6]))
+    assert ((np.array([1.0, 2.0, 0.5]) > t).mean() + (np.array([0.0, 0.6]) <= t).mean()) / 2 >= 0.75
+
+
+def test_calibrate_gives_each_robot_its_own_pair():
+    rng = np.random.default_rng(0)
+    data = {
+        "tight": RobotCalibrationData(rng.uniform(-0.2, 0.1, 50), rng.uniform(0.5, 0.9, 50),
+                                      rng.uniform(0.8, 1.0, 50), rng.uniform(-0.5, 0.6, 50)),
+        "loose": RobotCalibrationData(rng.uniform(-0.2, 0.5, 50), rng.uniform(0.7, 0.9, 50),
+                                      rng.uniform(0.4, 0.7, 50), rng.uniform(-0.5, 0.3, 50)),
+    }
+    th = calibrate(data)
+    assert th.source == "calibrated"
+    assert th.aligned_for("tight") > th.aligned_for("loose")
+    assert math.log(th.aligned_for("tight")) > 0.6 and 0.3 < math.log(th.aligned_for("loose")) < 0.4
+    assert Thresholds.from_dict(th.to_dict()) == th
+    assert th.fixed().per_robot == {}
