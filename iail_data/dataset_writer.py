@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from iail_data.episode_data_files import EpisodeDataFiles
 from iail_data.episode_metadata import EPISODE_METADATA_FILE, read_episode_metadata
 from iail_data.errors import IailError
-from iail_data.episode_data_files import EpisodeDataFiles
 from iail_data.lerobot_io import LeRobotDatasetMetadata, compute_episode_stats
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpec
 

@@ -10,11 +10,10 @@ import os
 logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
-from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
-
 from lerobot.datasets.compute_stats import compute_episode_stats  # noqa: E402
+from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.feature_utils import get_hf_features_from_features  # noqa: E402
+from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.datasets.utils import update_chunk_file_indices  # noqa: E402
 
 __all__ = [

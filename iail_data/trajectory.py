@@ -157,7 +157,8 @@ def _open_meta(root: Path, repo_id: str | None) -> LeRobotDatasetMetadata:
 def _read_frames(root: Path, meta: LeRobotDatasetMetadata, columns: list[str]) -> dict[str, np.ndarray]:
     """Read the needed columns of every data file directly with pyarrow (the same values LeRobotDataset returns)."""
     episodes = meta.episodes
-    files = sorted({(int(c), int(f)) for c, f in zip(episodes["data/chunk_index"], episodes["data/file_index"], strict=True)})
+    locations = zip(episodes["data/chunk_index"], episodes["data/file_index"], strict=True)
+    files = sorted({(int(c), int(f)) for c, f in locations})
     parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
     for chunk, file in files:
         path = root / meta.data_path.format(chunk_index=chunk, file_index=file)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 
-from iail_data.dataset_inspect import dataset_info, validate_dataset
+from iail_data.dataset_inspect import validate_dataset
 from iail_data.dataset_writer import write_episodes
 from iail_data.lerobot_io import LeRobotDataset, LeRobotDatasetMetadata
 from iail_data.robot_spec import get_robot_spec

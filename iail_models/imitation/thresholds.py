@@ -76,9 +76,9 @@ class RobotCalibrationData:
     """What calibration needs for one learner, all as cosines of unit embeddings.
 
     `valid_cos`: cos(candidate, "unknown") for trajectories that are valid (held-out expert data) and `invalid_cos` for
-    ones that are not (its "unknown" samples). `aligned_cos`: cos(trajectory of this robot, demonstration) for pairs that
-    share an intent (at the level imitation should accept: the same class of item), `misaligned_cos` for pairs that do
-    not.
+    ones that are not (its "unknown" samples). `aligned_cos`: cos(trajectory of this robot, demonstration) for pairs
+    that share an intent (at the level imitation should accept: the same class of item), `misaligned_cos` for pairs
+    that do not.
     """
 
     valid_cos: np.ndarray

@@ -1,0 +1,133 @@
+"""One imitation step end to end: sample every learner's candidates from its generator at its current state (Fig. 6A),
+embed them and the demonstration (6B), associate (6C). Model loading stays outside: this takes built models."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from iail_data.errors import IailError
+from iail_models.imitation.association import Decision, associate
+from iail_models.imitation.thresholds import Thresholds
+
+
+class ImitationError(IailError):
+    """A learner or demonstrator the loaded models do not cover."""
+
+
+class _Sampler(Protocol):
+    """What a generator offers imitation: `sample(states (N, S), n, seed=...) -> (N, n, H, A)`."""
+
+    def sample(self, states: torch.Tensor, n: int, seed: int | None = None) -> torch.Tensor: ...
+
+
+class _Encoder(Protocol):
+    """What a motion encoder offers imitation: `encode(states (N, S), actions (N, H, A)) -> (N, D)` unit vectors."""
+
+    def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor: ...
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """What the learners imitate: a demonstrator's trajectory (robot, s, a) or a text instruction."""
+
+    robot: str | None = None
+    state: np.ndarray | None = None
+    actions: np.ndarray | None = None
+    instruction: str | None = None
+
+    def __post_init__(self) -> None:
+        has_traj = self.robot is not None and self.state is not None and self.actions is not None
+        if has_traj == (self.instruction is not None):
+            raise ImitationError("a demonstration is either a trajectory (robot, state, actions) or an instruction")
+
+    @property
+    def label(self) -> str:
+        return f"instruction {self.instruction!r}" if self.instruction is not None else f"demonstration by {self.robot}"
+
+
+@dataclass
+class StepResult:
+    decision: Decision
+    actions: np.ndarray | None  # the chosen candidate's (H, A) actions, in the learner's units
+    candidates: dict[str, np.ndarray] = field(default_factory=dict)  # every learner's (K, H, A) samples
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class Imitator:
+    """The association machinery for a set of robots: their generators, motion encoders and the text encoder."""
+
+    def __init__(
+        self,
+        generators: dict[str, _Sampler],
+        motion_encoders: dict[str, _Encoder],
+        encode_texts: Callable[[Sequence[str]], torch.Tensor],
+        unknown_text: str,
+        thresholds: Thresholds,
+    ):
+        self.generators = generators
+        self.motion_encoders = motion_encoders
+        self.encode_texts = encode_texts
+        self.thresholds = thresholds
+        with torch.no_grad():
+            self.unknown = encode_texts([unknown_text])[0].float()
+
+    def embed_demonstration(self, demo: Demonstration) -> torch.Tensor:
+        """f_psi_j(tau_j) for a trajectory, f_xi(text) for an instruction: both land in the same space."""
+        with torch.no_grad():
+            if demo.instruction is not None:
+                return self.encode_texts([demo.instruction])[0].float()
+            encoder = self._encoder(demo.robot)
+            state = torch.as_tensor(np.asarray(demo.state, np.float32))[None]
+            actions = torch.as_tensor(np.asarray(demo.actions, np.float32))[None]
+            return encoder.encode(state, actions)[0].float()
+
+    def step(
+        self,
+        demo: Demonstration | torch.Tensor,
+        learner_states: dict[str, np.ndarray],
+        candidates: int = 256,
+        seed: int = 0,
+        top_k: int = 3,
+        thresholds: Thresholds | None = None,
+    ) -> StepResult:
+        """Sample, embed, associate for every learner at once; `demo` may be pre-embedded (D,)."""
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        target = demo if isinstance(demo, torch.Tensor) else self.embed_demonstration(demo)
+        samples: dict[str, torch.Tensor] = {}
+        embeddings: dict[str, torch.Tensor] = {}
+        with torch.no_grad():
+            t_sample = t_encode = 0.0
+            for i, (robot, state) in enumerate(learner_states.items()):
+                s = torch.as_tensor(np.asarray(state, np.float32)).reshape(1, -1)
+                ta = time.perf_counter()
+                acts = self._generator(robot).sample(s, candidates, seed=seed * 1009 + i)[0]
+                tb = time.perf_counter()
+                embeddings[robot] = self._encoder(robot).encode(s.expand(candidates, -1), acts).float()
+                t_sample += tb - ta
+                t_encode += time.perf_counter() - tb
+                samples[robot] = acts
+        t1 = time.perf_counter()
+        decision = associate(embeddings, target, self.unknown, thresholds or self.thresholds, top_k=top_k)
+        t2 = time.perf_counter()
+        timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * (t2 - t1),
+                       total=1e3 * (t2 - t0))
+        chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
+        return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
+
+    def _generator(self, robot: str) -> _Sampler:
+        if robot not in self.generators:
+            raise ImitationError(f"no generator for learner {robot!r} (have: {', '.join(sorted(self.generators))})")
+        return self.generators[robot]
+
+    def _encoder(self, robot: str | None) -> _Encoder:
+        if robot not in self.motion_encoders:
+            have = ", ".join(sorted(self.motion_encoders))
+            raise ImitationError(f"the intention bundle has no motion encoder for {robot!r} (have: {have})")
+        return self.motion_encoders[robot]
