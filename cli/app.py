@@ -7,13 +7,14 @@ from typing import Annotated
 
 import typer
 
-from cli import dataset, hub, robots
+from cli import dataset, hub, ingest, robots
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.paths import iail_home
 
 app = IailTyper(help="Intention-Aligned Imitation Learning: heterogeneous robot teams imitate each other by intention.")
 app.add_typer(robots.app, name="robots")
 app.add_typer(dataset.app, name="dataset")
+app.add_typer(ingest.app, name="ingest")
 hub.register(app)  # the `push` and `pull` groups
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")
