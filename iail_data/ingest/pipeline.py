@@ -127,8 +127,8 @@ def mcap_streams(contract: IngestContract, contents: McapContents) -> dict[str, 
                     f"({times[i]} -> {times[i + 1]} ns)"
                 )
             offset = tm.log_times - times
-            offsets[topic] = float(np.median(offset))
             jumps = np.abs(np.diff(offset)) > max_gap
+            offsets[topic] = _steady_offset(offset, jumps)
         else:
             times = tm.log_times
             offsets[topic] = 0.0
@@ -143,6 +143,13 @@ def mcap_streams(contract: IngestContract, contents: McapContents) -> dict[str, 
                 f"different clock domains cannot share a grid"
             )
     return streams
+
+
+def _steady_offset(offset: np.ndarray, jumps: np.ndarray) -> float:
+    """Median log-minus-header offset over the longest stretch without a clock jump (the first on a tie)."""
+    bounds = np.concatenate([[0], np.flatnonzero(jumps) + 1, [offset.size]])
+    longest = int(np.argmax(np.diff(bounds)))
+    return float(np.median(offset[bounds[longest] : bounds[longest + 1]]))
 
 
 def _marker_events(contract: IngestContract, tm: TopicMessages) -> tuple[np.ndarray, np.ndarray]:
