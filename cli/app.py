@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli import dataset, hub, ingest, robots
+from cli import annotate, dataset, hub, ingest, robots
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.paths import iail_home
 
@@ -15,6 +15,7 @@ app = IailTyper(help="Intention-Aligned Imitation Learning: heterogeneous robot 
 app.add_typer(robots.app, name="robots")
 app.add_typer(dataset.app, name="dataset")
 app.add_typer(ingest.app, name="ingest")
+app.add_typer(annotate.app, name="annotate")
 hub.register(app)  # the `push` and `pull` groups
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")
