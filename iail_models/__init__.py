@@ -1,0 +1,1 @@
+"""IAIL models: per-robot generators and motion encoders, the shared annotation encoder, training and the registry."""

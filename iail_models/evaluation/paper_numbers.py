@@ -17,10 +17,20 @@ PICKING_ROBOTS = ("ur5_left", "ur5_center", "ur5_right")
 TEAM_DEMONSTRATORS = ("tello", "dual_arm", "spark")
 TEAM_LEARNERS = ("cuboat", "single_arm", "pepper", "diablo")
 PAPER_NAMES = {
-    "monitor_pepper": "Pepper", "monitor_drone": "Drone", "monitor_carter": "Carter", "monitor_biped": "Wheeled Biped",
-    "ur5_left": "UR5 left", "ur5_center": "UR5 center", "ur5_right": "UR5 right",
-    "tello": "Tello", "dual_arm": "Dual-Arm", "spark": "Spark",
-    "cuboat": "Cuboat", "single_arm": "Single-Arm", "pepper": "Pepper", "diablo": "Diablo",
+    "monitor_pepper": "Pepper",
+    "monitor_drone": "Drone",
+    "monitor_carter": "Carter",
+    "monitor_biped": "Wheeled Biped",
+    "ur5_left": "UR5 left",
+    "ur5_center": "UR5 center",
+    "ur5_right": "UR5 right",
+    "tello": "Tello",
+    "dual_arm": "Dual-Arm",
+    "spark": "Spark",
+    "cuboat": "Cuboat",
+    "single_arm": "Single-Arm",
+    "pepper": "Pepper",
+    "diablo": "Diablo",
 }
 
 RUNS_PER_PAIR = 500  # per pair and seed (Figs. 4C, 5C: N = 1500 over three seeds)
@@ -36,7 +46,7 @@ class Pair(NamedTuple):
 
     def label(self) -> str:
         names = (PAPER_NAMES.get(r, r) for r in (self.demonstrator, self.learner))
-        return " -> ".join(names)
+        return " → ".join(names)
 
 
 MONITOR_PAIRS = tuple(Pair(d, le) for d in MONITOR_ROBOTS for le in MONITOR_ROBOTS)  # 16 ordered pairs
@@ -44,14 +54,20 @@ PICKING_PAIRS = tuple(Pair(d, le) for d in PICKING_ROBOTS for le in PICKING_ROBO
 
 # "Pepper-Wheeled Biped, Pepper-Carter, Drone-Wheeled Biped, and Drone-Carter pairs, with each robot acting as both
 # learner and demonstrator, for a total of eight imitation cases" (table S3, against density).
-_MISMATCH = (("monitor_pepper", "monitor_biped"), ("monitor_pepper", "monitor_carter"),
-             ("monitor_drone", "monitor_biped"), ("monitor_drone", "monitor_carter"))
+_MISMATCH = (
+    ("monitor_pepper", "monitor_biped"),
+    ("monitor_pepper", "monitor_carter"),
+    ("monitor_drone", "monitor_biped"),
+    ("monitor_drone", "monitor_carter"),
+)
 DISTRIBUTION_MISMATCH_PAIRS = tuple(p for a, b in _MISMATCH for p in (Pair(a, b), Pair(b, a)))
 # "Pepper-Wheeled Biped, Pepper-Carter, Carter-Pepper, and Carter-Drone, where the former (as learner) lacked the
 # capability ... demonstrated by the latter (as demonstrator)" (table S4, against description).
 CAPABILITY_MISMATCH_PAIRS = (
-    Pair("monitor_biped", "monitor_pepper"), Pair("monitor_carter", "monitor_pepper"),
-    Pair("monitor_pepper", "monitor_carter"), Pair("monitor_drone", "monitor_carter"),
+    Pair("monitor_biped", "monitor_pepper"),
+    Pair("monitor_carter", "monitor_pepper"),
+    Pair("monitor_pepper", "monitor_carter"),
+    Pair("monitor_drone", "monitor_carter"),
 )
 
 
@@ -71,8 +87,16 @@ class PaperAverage:
 
 SIM_AVERAGES = (
     PaperAverage("monitoring", "density", DISTRIBUTION_MISMATCH_PAIRS, 1.40, (1.01, 1.79), 0.47, (0.86, 2.00)),
-    PaperAverage("monitoring", "description", CAPABILITY_MISMATCH_PAIRS, 0.94, (0.84, 1.04), 0.63, (0.85, 1.00),
-                 note="SD as printed; CI (0.84, 1.04) over 4 pairs and range 0.85-1.00 imply SD ~0.063"),
+    PaperAverage(
+        "monitoring",
+        "description",
+        CAPABILITY_MISMATCH_PAIRS,
+        0.94,
+        (0.84, 1.04),
+        0.63,
+        (0.85, 1.00),
+        note="SD as printed; CI (0.84, 1.04) over 4 pairs and range 0.85-1.00 imply SD ~0.063",
+    ),
     PaperAverage("picking", "density", PICKING_PAIRS, 1.11, (1.08, 1.14), 0.04, (1.02, 1.18)),
     PaperAverage("picking", "description", PICKING_PAIRS, 0.63, (0.55, 0.70), 0.10, (0.47, 0.74)),
 )

@@ -98,13 +98,19 @@ def compare_scores(
     va, vb = float(a.var(ddof=1)), float(b.var(ddof=1))
     delta = float(a.mean() - b.mean())
     common = dict(
-        n_iail=a.size, n_baseline=b.size, mean_iail=float(a.mean()), mean_baseline=float(b.mean()),
-        sd_iail=math.sqrt(va), sd_baseline=math.sqrt(vb), delta=delta,
+        n_iail=a.size,
+        n_baseline=b.size,
+        mean_iail=float(a.mean()),
+        mean_baseline=float(b.mean()),
+        sd_iail=math.sqrt(va),
+        sd_baseline=math.sqrt(vb),
+        delta=delta,
     )
     if va <= constant_tol and vb <= constant_tol:
         p = 1.0 if abs(delta) <= math.sqrt(constant_tol) else 0.0
-        return PairComparison(**common, ci_low=delta, ci_high=delta, t=None, df=None, p=p,
-                              cohens_d=None, d_ci_low=None, d_ci_high=None)
+        return PairComparison(
+            **common, ci_low=delta, ci_high=delta, t=None, df=None, p=p, cohens_d=None, d_ci_low=None, d_ci_high=None
+        )
     # scipy's Welch test gives t, df, P and the CI of the mean difference; we do not re-derive them.
     with warnings.catch_warnings():
         # One constant side (e.g. all 1500 runs scored 1) is a valid Welch test; scipy warns about its moments anyway.
@@ -112,8 +118,17 @@ def compare_scores(
         result = stats.ttest_ind(a, b, equal_var=False)
     ci = result.confidence_interval(confidence_level=confidence)
     d, d_low, d_high = cohens_d(a, b, confidence)
-    return PairComparison(**common, ci_low=float(ci.low), ci_high=float(ci.high), t=float(result.statistic),
-                          df=float(result.df), p=float(result.pvalue), cohens_d=d, d_ci_low=d_low, d_ci_high=d_high)
+    return PairComparison(
+        **common,
+        ci_low=float(ci.low),
+        ci_high=float(ci.high),
+        t=float(result.statistic),
+        df=float(result.df),
+        p=float(result.pvalue),
+        cohens_d=d,
+        d_ci_low=d_low,
+        d_ci_high=d_high,
+    )
 
 
 def average_difference(
@@ -125,8 +140,15 @@ def average_difference(
         raise IailError(f"average difference: need at least 2 pairs, got {values.size}")
     mean, sd = float(values.mean()), float(values.std(ddof=1))
     half = float(stats.t.ppf(0.5 + confidence / 2.0, values.size - 1)) * sd / math.sqrt(values.size)
-    return AverageDifference(n_pairs=int(values.size), mean=mean, ci_low=mean - half, ci_high=mean + half, sd=sd,
-                             minimum=float(values.min()), maximum=float(values.max()))
+    return AverageDifference(
+        n_pairs=int(values.size),
+        mean=mean,
+        ci_low=mean - half,
+        ci_high=mean + half,
+        sd=sd,
+        minimum=float(values.min()),
+        maximum=float(values.max()),
+    )
 
 
 def format_number(value: float | None, decimals: int = 3) -> str:

@@ -80,8 +80,14 @@ def associate(
 
     def score(flat: int) -> CandidateScore:
         r = int(owner[flat])
-        return CandidateScore(robots[r], int(flat - offsets[r]), float(valid_np[flat]), float(aligned_np[flat]),
-                              bool(ok_v[flat]), bool(ok_a[flat]))
+        return CandidateScore(
+            robots[r],
+            int(flat - offsets[r]),
+            float(valid_np[flat]),
+            float(aligned_np[flat]),
+            bool(ok_v[flat]),
+            bool(ok_a[flat]),
+        )
 
     top: dict[str, list[CandidateScore]] = {}
     passing_count: dict[str, int] = {}

@@ -116,8 +116,7 @@ class Imitator:
         t1 = time.perf_counter()
         decision = associate(embeddings, target, self.unknown, thresholds or self.thresholds, top_k=top_k)
         t2 = time.perf_counter()
-        timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * (t2 - t1),
-                       total=1e3 * (t2 - t0))
+        timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * (t2 - t1), total=1e3 * (t2 - t0))
         chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 

@@ -1,0 +1,168 @@
+"""The report's PNG figures: per-pair score bars (Fig. 4C/5C), best-adaptation ratios (4D/5D), the t-SNE map (S5).
+
+Figures are drawn on `matplotlib.figure.Figure` objects with the Agg canvas, never through pyplot's global state,
+so that drawing is safe inside a library call and leaves no open windows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from iail_models.evaluation.paper_numbers import PAPER_NAMES, Pair
+from iail_models.evaluation.scores import WorldScores, summarise_runs
+
+METHOD_COLOURS = {"iail": "#1f77b4", "density": "#ff7f0e", "description": "#2ca02c"}
+METHOD_NAMES = {"iail": "IAIL (ours)", "density": "Density-based", "description": "Description-based"}
+_MARKERS = "osD^v<>PX*hp"
+
+
+def _short(robot: str) -> str:
+    return PAPER_NAMES.get(robot, robot).replace("Wheeled Biped", "Biped").replace("UR5 ", "")
+
+
+def pair_tick(pair: Pair) -> str:
+    return f"{_short(pair.demonstrator)}\n→ {_short(pair.learner)}"
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _grouped_bars(ax, pairs: Sequence[Pair], methods: Sequence[str], values, errors, highlighted: set[Pair]) -> None:
+    x = np.arange(len(pairs))
+    width = 0.8 / max(1, len(methods))
+    for k, method in enumerate(methods):
+        ax.bar(
+            x + (k - (len(methods) - 1) / 2) * width,
+            values[method],
+            width,
+            yerr=errors[method],
+            capsize=2,
+            color=METHOD_COLOURS.get(method, "#7f7f7f"),
+            label=METHOD_NAMES.get(method, method),
+            error_kw={"elinewidth": 0.8, "alpha": 0.7},
+        )
+    ax.set_xticks(x)
+    ax.set_xticklabels([pair_tick(p) for p in pairs], fontsize=8)
+    for tick, pair in zip(ax.get_xticklabels(), pairs, strict=True):
+        if pair in highlighted:
+            tick.set_fontweight("bold")
+    ax.set_xlim(-0.6, len(pairs) - 0.4)
+    ax.grid(axis="y", alpha=0.3)
+
+
+def _legend(ax, n: int) -> None:
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=max(1, n), fontsize=8, frameon=False)
+    ax.set_xlabel("demonstrator → learner", fontsize=8)
+
+
+def score_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()) -> Path:
+    """Mean score +- SD per demonstrator -> learner pair for every method (Fig. 4C / 5C)."""
+    methods = scores.methods
+    summaries = {m: [summarise_runs(scores.get(m, p)) for p in scores.pairs] for m in methods}
+    fig = Figure(figsize=(max(7.0, 0.75 * len(scores.pairs) + 2), 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    _grouped_bars(
+        ax,
+        scores.pairs,
+        methods,
+        {m: [s.mean for s in summaries[m]] for m in methods},
+        {m: [s.sd for s in summaries[m]] for m in methods},
+        set(highlighted),
+    )
+    ax.axhline(0.0, color="black", linewidth=0.8)
+    ax.set_ylim(-1.6, 1.6)
+    ax.set_ylabel("mean score (± SD)")
+    n = summaries[methods[0]][0].n if methods else 0
+    fig.suptitle(f"{scores.world}: average task score per demonstrator → learner pair (N = {n} runs each; "
+                 "bold: highlighted pairs)", fontsize=10)
+    _legend(ax, len(methods))
+    return _save(fig, path)
+
+
+def best_ratio_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()) -> Path:
+    """Share of runs with the best achievable outcome per pair and method, +- SD over seeds (Fig. 4D / 5D)."""
+    methods = scores.methods
+    summaries = {m: [summarise_runs(scores.get(m, p)) for p in scores.pairs] for m in methods}
+    fig = Figure(figsize=(max(7.0, 0.75 * len(scores.pairs) + 2), 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    _grouped_bars(
+        ax,
+        scores.pairs,
+        methods,
+        {m: [s.best_ratio for s in summaries[m]] for m in methods},
+        {m: [s.best_ratio_sd for s in summaries[m]] for m in methods},
+        set(highlighted),
+    )
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel("best-adaptation ratio (± SD over seeds)")
+    fig.suptitle(f"{scores.world}: ratio of runs with the best achievable outcome per demonstrator → learner pair",
+                 fontsize=10)
+    _legend(ax, len(methods))
+    return _save(fig, path)
+
+
+def tsne_scatter(coords: np.ndarray, robots: Sequence[str], tasks: Sequence[str], path: Path, title: str = "") -> Path:
+    """The 2-D t-SNE map of held-out embeddings: colour = task, marker = robot (fig. S5)."""
+    task_names = sorted(set(tasks))
+    robot_names = sorted(set(robots))
+    cmap = _task_colours(len(task_names))
+    fig = Figure(figsize=(8.5, 6.0), layout="constrained")
+    ax = fig.add_subplot()
+    tasks_arr, robots_arr = np.asarray(tasks), np.asarray(robots)
+    for ti, task in enumerate(task_names):
+        for ri, robot in enumerate(robot_names):
+            mask = (tasks_arr == task) & (robots_arr == robot)
+            if mask.any():
+                ax.scatter(
+                    coords[mask, 0],
+                    coords[mask, 1],
+                    color=cmap[ti],
+                    marker=_MARKERS[ri % len(_MARKERS)],
+                    s=36,
+                    edgecolors="black",
+                    linewidths=0.3,
+                )
+    task_handles = [ax.scatter([], [], color=cmap[i], marker="o", s=36) for i in range(len(task_names))]
+    robot_handles = [
+        ax.scatter([], [], color="grey", marker=_MARKERS[i % len(_MARKERS)], s=36) for i in range(len(robot_names))
+    ]
+    first = ax.legend(
+        task_handles,
+        task_names,
+        title="task",
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize=7,
+        title_fontsize=8,
+        frameon=False,
+    )
+    ax.add_artist(first)
+    ax.legend(
+        robot_handles,
+        [_short(r) for r in robot_names],
+        title="robot",
+        loc="lower left",
+        bbox_to_anchor=(1.01, 0.0),
+        fontsize=7,
+        title_fontsize=8,
+        frameon=False,
+    )
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title or f"t-SNE of {len(coords)} held-out intention embeddings (cosine)")
+    return _save(fig, path)
+
+
+def _task_colours(n: int) -> list:
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab20" if n > 10 else "tab10"]
+    return [cmap(i % cmap.N) for i in range(n)]

@@ -1,0 +1,436 @@
+"""The evaluation report: `report.md` with every table beside the paper's number, the PNG figures, `results.json`.
+
+The report is built in a temporary directory next to the target and renamed into place, so a failed run leaves the
+previous report (or none), never half of one. It holds no timestamps: the same scores give the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from iail_data.errors import IailError
+from iail_models.evaluation import figures
+from iail_models.evaluation import paper_numbers as paper
+from iail_models.evaluation.latent_metrics import SeedStat, SeedSummary
+from iail_models.evaluation.paper_numbers import Pair
+from iail_models.evaluation.scores import BASELINES, WorldScores, summarise_runs
+from iail_models.evaluation.statistics import (
+    AverageDifference,
+    PairComparison,
+    average_difference,
+    compare_scores,
+    format_number,
+    format_p,
+)
+from iail_models.evaluation.team_metrics import TeamTables
+
+SUPPLEMENT_TABLES = {
+    ("monitoring", "density"): "S3",
+    ("monitoring", "description"): "S4",
+    ("picking", "density"): "S5",
+    ("picking", "description"): "S6",
+}
+
+
+def highlighted_pairs(world: str, baseline: str) -> tuple[Pair, ...]:
+    """The pairs the paper averages over for this world and baseline."""
+    return paper.paper_average(world, baseline).pairs
+
+
+def world_statistics(scores: WorldScores, baseline: str) -> dict[Pair, PairComparison]:
+    """Welch's test of IAIL against `baseline` on every pair of the world (tables S3-S6)."""
+    return {p: compare_scores(scores.get("iail", p).scores, scores.get(baseline, p).scores) for p in scores.pairs}
+
+
+def highlighted_average(scores: WorldScores, baseline: str) -> AverageDifference:
+    """The unweighted average Delta over the paper's highlighted pairs for this world and baseline."""
+    rows = world_statistics(scores, baseline)
+    return average_difference([rows[p] for p in highlighted_pairs(scores.world, baseline) if p in rows])
+
+
+@dataclass
+class TsneMap:
+    coords: np.ndarray
+    robots: list[str]
+    tasks: list[str]
+
+
+@dataclass
+class ReportInputs:
+    """Everything one report shows; any part may be missing (`iail eval monitoring` has only the monitoring part)."""
+
+    command: str
+    seeds: list[int]
+    models: dict[str, str] = field(default_factory=dict)  # role -> registry reference, "iail seed 0" -> "team@3"
+    monitoring: WorldScores | None = None
+    picking: WorldScores | None = None
+    team: TeamTables | None = None
+    latent: SeedSummary | None = None
+    tsne: TsneMap | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    directory: Path
+    report: Path
+    results: Path
+    figures: list[Path]
+
+
+def _pm(stat: SeedStat | None, decimals: int = 3) -> str:
+    if stat is None or stat.mean is None:
+        return "-"
+    return f"{stat.mean:.{decimals}f} ± {stat.sd:.{decimals}f}" if stat.n > 1 else f"{stat.mean:.{decimals}f}"
+
+
+def _paper_pm(value: tuple[float, float] | None) -> str:
+    return "-" if value is None else f"{value[0]:.3f} ± {value[1]:.3f}"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return out + [""]
+
+
+def _ci(low: float | None, high: float | None, decimals: int = 3) -> str:
+    return "-" if low is None or high is None else f"({low:.{decimals}f}, {high:.{decimals}f})"
+
+
+def _world_section(scores: WorldScores, figure_dir: Path, results: dict) -> tuple[list[str], list[Path]]:
+    world = scores.world
+    fig_no = {"monitoring": "4", "picking": "5"}.get(world, "")
+    highlight_all = (
+        {p for b in BASELINES for p in highlighted_pairs(world, b)} if world in ("monitoring", "picking") else set()
+    )
+    lines = [f"## {world.capitalize()} world", ""]
+    lines.append(
+        f"{len(scores.pairs)} ordered demonstrator → learner pairs, {scores.runs_per_pair} runs per pair and "
+        f"seed, seeds {scores.seeds}: N = {len(scores.seeds) * scores.runs_per_pair} scores per pair and "
+        "method (the paper: 500 runs × 3 seeds = 1500)."
+    )
+    lines.append("")
+    files = [
+        figures.score_bars(scores, figure_dir / f"{world}_scores.png", sorted(highlight_all)),
+        figures.best_ratio_bars(scores, figure_dir / f"{world}_best_adaptation.png", sorted(highlight_all)),
+    ]
+    lines += [
+        f"![Fig. {fig_no}C: scores](figures/{files[0].name})",
+        "",
+        f"![Fig. {fig_no}D: best adaptation](figures/{files[1].name})",
+        "",
+    ]
+    methods = scores.methods
+    header = (
+        ["pair"]
+        + [f"{figures.METHOD_NAMES.get(m, m)} mean ± SD" for m in methods]
+        + [f"{figures.METHOD_NAMES.get(m, m)} best" for m in methods]
+    )
+    rows, pair_results = [], []
+    for pair in scores.pairs:
+        sums = {m: summarise_runs(scores.get(m, pair)) for m in methods}
+        rows.append(
+            [pair.label()]
+            + [f"{sums[m].mean:.3f} ± {sums[m].sd:.3f}" for m in methods]
+            + [f"{sums[m].best_ratio:.3f}" for m in methods]
+        )
+        pair_results.append(
+            {"demonstrator": pair.demonstrator, "learner": pair.learner, **{m: asdict(sums[m]) for m in methods}}
+        )
+    lines += [f"### Scores per pair (Fig. {fig_no}C, {fig_no}D)", ""] + _table(header, rows)
+    world_results: dict = {
+        "pairs": pair_results,
+        "seeds": scores.seeds,
+        "runs_per_pair": scores.runs_per_pair,
+        "statistics": {},
+        "averages": {},
+    }
+    for baseline in (b for b in BASELINES if b in methods and "iail" in methods):
+        stats_rows = world_statistics(scores, baseline)
+        table = SUPPLEMENT_TABLES.get((world, baseline), "")
+        marked = set(highlighted_pairs(world, baseline)) if world in ("monitoring", "picking") else set()
+        lines += [
+            f"### IAIL against the {baseline}-based baseline (table {table})",
+            "",
+            "Welch's unequal-variance t-test per pair; Δ = IAIL − baseline; Cohen's d uses the average of the "
+            "two variances; **bold** pairs are the ones the paper averages over; '-' where both score sets "
+            "are constant.",
+            "",
+        ]
+        trs = []
+        for pair, c in stats_rows.items():
+            name = f"**{pair.label()}**" if pair in marked else pair.label()
+            trs.append(
+                [
+                    name,
+                    f"{c.delta:.3f}",
+                    _ci(c.ci_low, c.ci_high),
+                    format_number(c.t),
+                    format_number(c.df),
+                    format_p(c.p),
+                    format_number(c.cohens_d),
+                    _ci(c.d_ci_low, c.d_ci_high),
+                ]
+            )
+        lines += _table(["pair", "Δ", "95% CI", "t", "df", "P", "Cohen's d", "d 95% CI"], trs)
+        world_results["statistics"][baseline] = [
+            {"demonstrator": p.demonstrator, "learner": p.learner, **asdict(c)} for p, c in stats_rows.items()
+        ]
+        if marked and all(p in stats_rows for p in marked):
+            ours = highlighted_average(scores, baseline)
+            ref = paper.paper_average(world, baseline)
+            all_p = all(stats_rows[p].p < 0.001 for p in marked)
+            lines += _table(
+                ["average over highlighted pairs", "pairs", "Δ̄", "95% CI", "SD", "range", "all P < 0.001"],
+                [
+                    [
+                        "ours",
+                        str(ours.n_pairs),
+                        f"{ours.mean:.2f}",
+                        _ci(ours.ci_low, ours.ci_high, 2),
+                        f"{ours.sd:.2f}",
+                        f"{ours.minimum:.2f} to {ours.maximum:.2f}",
+                        "yes" if all_p else "no",
+                    ],
+                    [
+                        "paper",
+                        str(len(ref.pairs)),
+                        f"{ref.mean:.2f}",
+                        _ci(*ref.ci, decimals=2),
+                        f"{ref.sd:.2f}",
+                        f"{ref.value_range[0]:.2f} to {ref.value_range[1]:.2f}",
+                        "yes",
+                    ],
+                ],
+            )
+            if ref.note:
+                lines += [f"Paper: {ref.note}.", ""]
+            world_results["averages"][baseline] = {
+                "ours": asdict(ours),
+                "all_p_below_0.001": all_p,
+                "paper": {"mean": ref.mean, "ci": ref.ci, "sd": ref.sd},
+            }
+    results[world] = world_results
+    return lines, files
+
+
+def _team_section(team: TeamTables, results: dict) -> list[str]:
+    lines = [
+        "## Team world (Tables 1 and 2)",
+        "",
+        f"Seeds {team.seeds}. Every learner used in some scenario: {'yes' if team.every_learner_used else 'no'}; "
+        f"feasible assignments: {team.feasible_assignment_rate:.0%} (paper 100%).",
+        "",
+    ]
+    by_name = {r.name: r for r in paper.TABLE1}
+    rows = []
+    for r in team.table1:
+        ref = by_name.get(r.name)
+        rows.append(
+            [
+                r.name,
+                str(r.scenarios),
+                f"{r.mean:.2f} ± {r.sd:.2f}",
+                f"{r.rate:.0%}",
+                f"{ref.scenarios}" if ref else "-",
+                f"{ref.mean:.2f} ± {ref.sd:.2f}" if ref else "-",
+                f"{ref.rate:.0%}" if ref else "-",
+            ]
+        )
+    lines += ["### Table 1", ""] + _table(
+        ["", "scenarios", "mean achieved", "rate", "paper scenarios", "paper mean", "paper rate"], rows
+    )
+
+    def share(v: float | None) -> str:
+        return "–" if v is None else f"{v:.0%}"
+
+    rows = []
+    for robot, ours in team.table2.items():
+        ref = paper.TABLE2.get(robot, {})
+        deliver = f"{share(ours.get('delivery'))} + {share(ours.get('delivery_handover'))} handed over"
+        ref_deliver = f"{share(ref.get('delivery'))}" + (
+            f" + {share(ref.get('delivery_handover'))} handed over" if ref.get("delivery_handover") else ""
+        )
+        rows.append(
+            [
+                paper.PAPER_NAMES.get(robot, robot),
+                share(ours.get("monitoring")),
+                share(ours.get("picking")),
+                deliver,
+                share(ours.get("feasible")),
+                share(ref.get("monitoring")),
+                share(ref.get("picking")),
+                ref_deliver if ref else "-",
+                share(ref.get("feasible")),
+            ]
+        )
+    lines += ["### Table 2 (share of successful scenarios per phase; feasible-assignment rate)", ""] + _table(
+        [
+            "robot",
+            "monitor",
+            "pick",
+            "deliver (own pick + handed over)",
+            "feasible",
+            "paper monitor",
+            "paper pick",
+            "paper deliver",
+            "paper feasible",
+        ],
+        rows,
+    )
+    results["team"] = {
+        "table1": [asdict(r) for r in team.table1],
+        "table2": team.table2,
+        "every_learner_used": team.every_learner_used,
+        "feasible_assignment_rate": team.feasible_assignment_rate,
+        "seeds": team.seeds,
+    }
+    return lines
+
+
+def _latent_section(
+    latent: SeedSummary, tsne: TsneMap | None, figure_dir: Path, results: dict
+) -> tuple[list[str], list[Path]]:
+    lines = [
+        "## Latent intention space (Tables 3-5)",
+        "",
+        f"Mean ± SD over {latent.n_seeds} seed(s); cosine distances on held-out trajectories; definitions in "
+        "`iail_models/evaluation/latent_metrics.py`.",
+        "",
+    ]
+    lines += ["### Table 3", ""] + _table(
+        ["", "ours", "paper"],
+        [
+            ["Global interclass distance", _pm(latent.global_interclass), _paper_pm(paper.GLOBAL_INTERCLASS)],
+            ["Semantic separation ratio", _pm(latent.separation_ratio), f"{paper.SEPARATION_RATIO:.3f}"],
+            ["Embodiment alignment ratio", _pm(latent.alignment_ratio), f"{paper.ALIGNMENT_RATIO:.3f}"],
+        ],
+    )
+    rows = []
+    for task, (intra, align) in latent.tasks.items():
+        if task.startswith("picking"):
+            continue
+        ref = paper.TABLE4.get(task)
+        rows.append(
+            [task, _pm(intra), _pm(align), _paper_pm(ref[0] if ref else None), _paper_pm(ref[1] if ref else None)]
+        )
+    lines += ["### Table 4", ""] + _table(
+        ["task", "intraclass", "cross-embodiment error", "paper intraclass", "paper error"], rows
+    )
+    rows = []
+    for cls, stats4 in latent.picking.items():
+        ref = paper.TABLE5.get(cls)
+        rows.append([cls] + [_pm(s) for s in stats4] + [_paper_pm(r) for r in (ref or (None,) * 4)])
+    if rows:
+        lines += ["### Table 5 (picking: same item / same-class item)", ""] + _table(
+            [
+                "class",
+                "intra item",
+                "intra class",
+                "error item",
+                "error class",
+                "paper intra item",
+                "paper intra class",
+                "paper error item",
+                "paper error class",
+            ],
+            rows,
+        )
+    files = []
+    if tsne is not None:
+        files.append(figures.tsne_scatter(tsne.coords, tsne.robots, tsne.tasks, figure_dir / "latent_tsne.png"))
+        lines += [f"![fig. S5: t-SNE](figures/{files[0].name})", ""]
+    results["latent"] = {
+        "global_interclass": asdict(latent.global_interclass),
+        "separation_ratio": asdict(latent.separation_ratio),
+        "alignment_ratio": asdict(latent.alignment_ratio),
+        "tasks": {t: {"intraclass": asdict(a), "alignment_error": asdict(b)} for t, (a, b) in latent.tasks.items()},
+        "n_seeds": latent.n_seeds,
+    }
+    return lines, files
+
+
+def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, list[Path]]:
+    """Draw the figures into `directory/figures` and return the markdown text and the results dict."""
+    figure_dir = directory / "figures"
+    figure_dir.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# IAIL evaluation report",
+        "",
+        "Reproduce with:",
+        "",
+        "```",
+        inputs.command,
+        "```",
+        "",
+        f"Training seeds: {inputs.seeds}.",
+        "",
+    ]
+    if inputs.models:
+        lines += _table(["role", "model version"], [[k, v] for k, v in inputs.models.items()])
+    for note in inputs.notes:
+        lines += [f"- {note}"]
+    if inputs.notes:
+        lines.append("")
+    results: dict = {"command": inputs.command, "seeds": inputs.seeds, "models": inputs.models}
+    files: list[Path] = []
+    for scores in (inputs.monitoring, inputs.picking):
+        if scores is not None:
+            part, drawn = _world_section(scores, figure_dir, results)
+            lines += part
+            files += drawn
+    if inputs.team is not None:
+        lines += _team_section(inputs.team, results)
+    if inputs.latent is not None:
+        part, drawn = _latent_section(inputs.latent, inputs.tsne, figure_dir, results)
+        lines += part
+        files += drawn
+    if len(lines) <= 12:
+        raise IailError("report: nothing to report (no monitoring, picking, team or latent results)")
+    return "\n".join(lines).rstrip() + "\n", results, files
+
+
+def write_report(inputs: ReportInputs, out: Path) -> ReportFiles:
+    """Write report.md, results.json and figures/ into `out`, replacing what was there in one rename."""
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise IailError(f"{out}: exists and is not a directory")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        text, results, drawn = render_report(inputs, tmp)
+        (tmp / "report.md").write_text(text)
+        (tmp / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True, default=_jsonable) + "\n")
+        for scores in (inputs.monitoring, inputs.picking):
+            if scores is not None:
+                scores.save(tmp / f"{scores.world}_scores.json")
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            out.rename(old)
+        tmp.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return ReportFiles(out, out / "report.md", out / "results.json", [out / "figures" / p.name for p in drawn])
+
+
+def _jsonable(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,136 @@
+"""Team-to-team results (Tables 1 and 2) from the outcome of every scenario under every training seed.
+
+Definitions (Results, "Task success rate", "Adaptation accuracy", "Flexibility in robot role assignments"):
+
+- A scenario is feasible when some learner can deliver the demonstrated item or one of its class to the demonstrated
+  place; its situation is "same item" (the exact item is reachable), "same class" (only items of its class are), or
+  "infeasible".
+- Task success: the exact item or an item of its class was delivered to the demonstrated place; counted over the
+  feasible scenarios.
+- Best adaptation: the exact item delivered when it was available, a same-class item when only that was, the team
+  inactive when infeasible; counted over all scenarios and per situation.
+- Table 1's "mean achieved trials +- SD" is over seeds (SD ddof=1); the rate is the mean over the applicable count.
+- Table 2: among successful scenarios, the share in which each learner was assigned monitoring, picking, delivery of
+  an item it picked itself, and delivery of an item handed over by another robot; and, over every assignment a learner
+  received in any scenario, the share within its capabilities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from iail_data.errors import IailError
+
+SITUATIONS = ("same_item", "same_class", "infeasible")
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """One imitated step given to one learner, and whether it lay within that learner's capabilities."""
+
+    phase: str
+    robot: str
+    feasible: bool = True
+
+
+@dataclass(frozen=True)
+class ScenarioOutcome:
+    """What the learner team did in one scenario under one training seed."""
+
+    scenario: int
+    seed: int
+    situation: str  # same_item | same_class | infeasible
+    success: bool
+    best: bool
+    assignments: tuple[Assignment, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.situation not in SITUATIONS:
+            raise IailError(f"scenario {self.scenario}: situation {self.situation!r} is not one of {SITUATIONS}")
+
+
+@dataclass(frozen=True)
+class CountRow:
+    """Table 1's row: applicable scenarios per seed, mean +- SD achieved over seeds, and the rate."""
+
+    name: str
+    scenarios: int
+    mean: float
+    sd: float
+    rate: float
+
+
+@dataclass
+class TeamTables:
+    table1: list[CountRow]
+    table2: dict[str, dict[str, float | None]] = field(default_factory=dict)
+    seeds: list[int] = field(default_factory=list)
+    every_learner_used: bool = False
+    feasible_assignment_rate: float = 1.0
+
+
+def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
+    applicable = [sum(1 for o in outcomes if o.seed == s and which(o)) for s in seeds]
+    achieved = np.array([sum(1 for o in outcomes if o.seed == s and which(o) and hit(o)) for s in seeds], float)
+    n = applicable[0] if len(set(applicable)) == 1 else float(np.mean(applicable))
+    total = sum(applicable)
+    return CountRow(
+        name,
+        int(round(n)),
+        float(achieved.mean()),
+        float(achieved.std(ddof=1)) if len(seeds) > 1 else 0.0,
+        float(achieved.sum() / total) if total else 0.0,
+    )
+
+
+def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) -> TeamTables:
+    """Tables 1 and 2 over all scenarios and seeds (see the module docstring)."""
+    if not outcomes:
+        raise IailError("team results: no scenario outcomes")
+    seeds = sorted({o.seed for o in outcomes})
+    feasible = lambda o: o.situation != "infeasible"  # noqa: E731
+    table1 = [
+        _count_row("Task success", outcomes, seeds, feasible, lambda o: o.success),
+        _count_row("Best adaptation", outcomes, seeds, lambda o: True, lambda o: o.best),
+        _count_row("Same item available", outcomes, seeds, lambda o: o.situation == "same_item", lambda o: o.best),
+        _count_row(
+            "Same-class item available", outcomes, seeds, lambda o: o.situation == "same_class", lambda o: o.best
+        ),
+        _count_row("Completion infeasible", outcomes, seeds, lambda o: o.situation == "infeasible", lambda o: o.best),
+    ]
+    successful = [o for o in outcomes if o.success]
+    table2: dict[str, dict[str, float | None]] = {}
+    for robot in learners:
+        shares: dict[str, float | None] = {}
+        for column in ("monitoring", "picking", "delivery", "delivery_handover"):
+            count = sum(1 for o in successful if _did(o, robot, column))
+            shares[column] = count / len(successful) if successful and count else None
+        mine = [a for o in outcomes for a in o.assignments if a.robot == robot]
+        shares["feasible"] = sum(a.feasible for a in mine) / len(mine) if mine else None
+        table2[robot] = shares
+    used = {a.robot for o in outcomes for a in o.assignments}
+    every = [a for o in outcomes for a in o.assignments]
+    return TeamTables(
+        table1=table1,
+        table2=table2,
+        seeds=seeds,
+        every_learner_used=set(learners) <= used,
+        feasible_assignment_rate=sum(a.feasible for a in every) / len(every) if every else 1.0,
+    )
+
+
+def _did(outcome: ScenarioOutcome, robot: str, column: str) -> bool:
+    pickers = {a.robot for a in outcome.assignments if a.phase == "picking"}
+    for a in outcome.assignments:
+        if a.robot != robot:
+            continue
+        if column in ("monitoring", "picking") and a.phase == column:
+            return True
+        if a.phase == "delivery":
+            handed_over = robot not in pickers
+            if (column == "delivery" and not handed_over) or (column == "delivery_handover" and handed_over):
+                return True
+    return False

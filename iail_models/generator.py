@@ -1,0 +1,141 @@
+"""The per-robot motion generator p_theta(a | s, z): a state-conditioned VAE trained with the beta-KL ELBO of Eq. 1."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors.torch import save_file
+from torch import nn
+
+from iail_data.trajectory import Normalizer
+from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, ModelFileError, load_weights, read_model_config
+from iail_models.nets import mlp
+from iail_models.tensors import as_tensor, like_input, torch_generator
+
+GENERATOR_KIND = "iail-generator"
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Sizes come from the robot's dataset; the rest are the VAE's hyperparameters."""
+
+    robot: str
+    state_dim: int
+    horizon: int
+    action_dim: int
+    latent_dim: int = 8
+    width: int = 128
+    layers: int = 3
+    beta_kl: float = 0.05
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GeneratorConfig:
+        known = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+
+class Generator(nn.Module):
+    """q(z | s, a) and p(a | s, z) as MLPs over normalised inputs; the dataset's normaliser travels as buffers.
+
+    Public methods take and return the dataset's own units; normalisation happens inside.
+    """
+
+    def __init__(self, config: GeneratorConfig, normalizer: Normalizer | None = None):
+        super().__init__()
+        self.config = config
+        s, h, a, z = config.state_dim, config.horizon, config.action_dim, config.latent_dim
+        self.encoder = mlp(s + h * a, 2 * z, config.width, config.layers)
+        self.decoder = mlp(s + z, h * a, config.width, config.layers)
+        norm = normalizer or Normalizer(np.zeros(s), np.ones(s), np.zeros(a), np.ones(a))
+        self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(s))
+        self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
+        self.register_buffer("action_mean", as_tensor(norm.action_mean).reshape(a))
+        self.register_buffer("action_std", as_tensor(norm.action_std).reshape(a))
+
+    # -- the maths on normalised tensors ------------------------------------------------------------------------------
+    def normalize(self, states: torch.Tensor, actions: torch.Tensor | None = None):
+        s = (states - self.state_mean) / self.state_std
+        if actions is None:
+            return s
+        return s, (actions - self.action_mean) / self.action_std
+
+    def posterior(self, s_n: torch.Tensor, a_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-variance of q(z | s, a)."""
+        out = self.encoder(torch.cat([s_n, a_n.flatten(1)], dim=1))
+        mu, logvar = out.chunk(2, dim=1)
+        return mu, logvar.clamp(-10.0, 10.0)
+
+    def decode(self, s_n: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """The mean of p(a | s, z) in normalised units, shaped (N, H, A)."""
+        out = self.decoder(torch.cat([s_n, z], dim=1))
+        return out.reshape(-1, self.config.horizon, self.config.action_dim)
+
+    def elbo_terms(self, states: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Eq. 1 per batch: reconstruction (summed squared error, a unit-variance Gaussian's -log p up to a constant)
+        plus beta_KL * KL(q || N(0, I)), both averaged over the batch. `noise` is the reparameterisation's epsilon."""
+        s_n, a_n = self.normalize(states, actions)
+        mu, logvar = self.posterior(s_n, a_n)
+        z = mu + noise * torch.exp(0.5 * logvar)
+        recon = ((self.decode(s_n, z) - a_n) ** 2).flatten(1).sum(1).mean()
+        kl = (0.5 * (mu**2 + logvar.exp() - 1.0 - logvar)).sum(1).mean()
+        return {"loss": recon + self.config.beta_kl * kl, "recon": recon, "kl": kl}
+
+    def forward(self, states: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        return self.elbo_terms(states, actions, noise)["loss"]
+
+    # -- what other parts of the toolkit call -------------------------------------------------------------------------
+    @torch.no_grad()
+    def sample(
+        self,
+        states: torch.Tensor | np.ndarray,
+        n: int,
+        seed: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor | np.ndarray:
+        """n action sequences per state with z from the prior: (N, S) -> (N, n, H, A) in the dataset's units."""
+        s = as_tensor(states, self.state_mean.device)
+        if s.ndim != 2 or s.shape[1] != self.config.state_dim:
+            raise ModelFileError(
+                f"generator for {self.config.robot!r}: states must be (N, {self.config.state_dim}), "
+                f"got {tuple(s.shape)}"
+            )
+        gen = torch_generator(seed, generator)
+        count = s.shape[0]
+        z = torch.randn(count * n, self.config.latent_dim, generator=gen).to(s.device)
+        s_rep = self.normalize(s).repeat_interleave(n, dim=0)
+        a = self.decode(s_rep, z) * self.action_std + self.action_mean
+        return like_input(a.reshape(count, n, self.config.horizon, self.config.action_dim), states)
+
+    @torch.no_grad()
+    def reconstruct(self, states: torch.Tensor | np.ndarray, actions: torch.Tensor | np.ndarray):
+        """Decode the posterior mean of each (s, a): (N, S), (N, H, A) -> (N, H, A) in the dataset's units."""
+        s, a = as_tensor(states), as_tensor(actions)
+        s_n, a_n = self.normalize(s, a)
+        mu, _ = self.posterior(s_n, a_n)
+        return like_input(self.decode(s_n, mu) * self.action_std + self.action_mean, states)
+
+    # -- files ---------------------------------------------------------------------------------------------------
+    def save(self, directory: Path | str, extra: dict[str, Any] | None = None) -> Path:
+        """Write model.safetensors + config.json into `directory` (the caller makes it atomic)."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        tensors = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
+        save_file(tensors, str(directory / WEIGHTS_FILE))
+        config = {"kind": GENERATOR_KIND, "generator": asdict(self.config), **(extra or {})}
+        (directory / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
+        return directory
+
+    @classmethod
+    def load(cls, directory: Path | str) -> Generator:
+        """Read a folder written by `save`; JSON and safetensors only, so nothing in it can execute."""
+        directory = Path(directory)
+        config = read_model_config(directory, GENERATOR_KIND)
+        model = cls(GeneratorConfig.from_dict(config["generator"]))
+        load_weights(model, directory / WEIGHTS_FILE)
+        model.eval()
+        return model

@@ -1,0 +1,74 @@
+"""Contrastive losses aligning motion and annotation encodings: the paper's Eqs. 2-5 and an improved variant.
+
+Both take L2-normalised motion encodings m (N, D), the encodings of each row's annotation t (N, D), and the id of
+each row's text (N,) so that rows sharing one text ("unknown", "pick up a cup") can be recognised.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+LOSS_NAMES = ("paper", "improved")
+
+
+class PaperLoss(nn.Module):
+    """Eqs. 2-5: score exp(cos), one positive per row, every other row of the batch a negative, both directions summed.
+
+    -log(e(tau_i, l_i) / (e(tau_i, l_i) + sum_j e(tau_i, l_j))) is cross-entropy over the cosine-similarity matrix
+    with temperature 1; rows that share a text are (wrongly) each other's negatives, as in the paper.
+    """
+
+    def forward(self, motion: torch.Tensor, text: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+        logits = motion @ text.T
+        target = torch.arange(motion.shape[0], device=motion.device)
+        return F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)
+
+    @property
+    def scale(self) -> float:
+        return 1.0
+
+
+class ImprovedLoss(nn.Module):
+    """De-duplicated text columns, multi-positive targets and a learnable temperature (CLIP's logit scale).
+
+    Motion -> text: each row is classified among the batch's distinct texts, so a shared text is one column, never a
+    negative of itself. Text -> motion: each distinct text scores every row, and all rows carrying it are positives
+    (-log of the softmax mass on the positive set).
+    """
+
+    def __init__(self, init_temperature: float = 0.1, max_scale: float = 100.0):
+        super().__init__()
+        self.logit_scale = nn.Parameter(torch.tensor(math.log(1.0 / init_temperature)))
+        self.max_log_scale = math.log(max_scale)
+
+    @property
+    def scale(self) -> float:
+        return float(self.logit_scale.detach().clamp(max=self.max_log_scale).exp())
+
+    def forward(self, motion: torch.Tensor, text: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+        unique_ids, column = torch.unique(text_ids, sorted=True, return_inverse=True)
+        # One representative encoding per distinct text: the first row carrying it (all rows hold the same vector).
+        first = torch.full((unique_ids.shape[0],), motion.shape[0], dtype=torch.long, device=motion.device)
+        first = first.scatter_reduce(0, column, torch.arange(motion.shape[0], device=motion.device), reduce="amin")
+        columns = text[first]
+        scale = self.logit_scale.clamp(max=self.max_log_scale).exp()
+        logits = scale * motion @ columns.T  # (N, U)
+        motion_to_text = F.cross_entropy(logits, column)
+        positives = F.one_hot(column, unique_ids.shape[0]).T.bool()  # (U, N)
+        per_text = logits.T
+        text_to_motion = (
+            torch.logsumexp(per_text, dim=1) - torch.logsumexp(per_text.masked_fill(~positives, -torch.inf), dim=1)
+        ).mean()
+        return motion_to_text + text_to_motion
+
+
+def make_loss(name: str, init_temperature: float = 0.1) -> PaperLoss | ImprovedLoss:
+    if name == "paper":
+        return PaperLoss()
+    if name == "improved":
+        return ImprovedLoss(init_temperature)
+    raise ValueError(f"unknown loss {name!r} (choose from {', '.join(LOSS_NAMES)})")

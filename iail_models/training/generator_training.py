@@ -1,0 +1,146 @@
+"""Train one robot's generator p_theta(a | s, z) on its dataset (Eq. 1), with checkpoints, resume and DDP."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.nn.parallel import DistributedDataParallel
+
+from iail_data.trajectory import Trajectories
+from iail_models.generator import Generator, GeneratorConfig
+from iail_models.training.checkpoint import load_checkpoint, save_checkpoint
+from iail_models.training.distributed import DistContext
+from iail_models.training.schedule import batch_indices
+from iail_models.training.tracker import MemoryTracker, Tracker
+
+
+@dataclass
+class GeneratorTrainConfig:
+    steps: int = 3000
+    batch_size: int = 128
+    lr: float = 2e-3
+    seed: int = 0
+    latent_dim: int = 8
+    width: int = 128
+    layers: int = 3
+    beta_kl: float = 0.05
+    checkpoint_every: int = 500
+    log_every: int = 1
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GeneratorTrainConfig:
+        known = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+
+@dataclass
+class GeneratorRun:
+    model: Generator
+    config: GeneratorTrainConfig
+    steps_done: int
+    losses: list[float] = field(default_factory=list)  # the global loss of every step run in this call
+    final_metrics: dict[str, float] = field(default_factory=dict)
+
+
+def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generator:
+    torch.manual_seed(config.seed)  # the initial weights
+    gcfg = GeneratorConfig(
+        robot=traj.robot,
+        state_dim=traj.state_dim,
+        horizon=traj.horizon,
+        action_dim=traj.action_dim,
+        latent_dim=config.latent_dim,
+        width=config.width,
+        layers=config.layers,
+        beta_kl=config.beta_kl,
+    )
+    return Generator(gcfg, traj.normalizer)
+
+
+def train_generator(
+    traj: Trajectories,
+    config: GeneratorTrainConfig,
+    checkpoint_dir: Path | None = None,
+    resume: bool = False,
+    tracker: Tracker | None = None,
+    dist: DistContext | None = None,
+    on_step: Callable[[int, float], None] | None = None,
+    stop_after: int | None = None,
+) -> GeneratorRun:
+    """Run `config.steps` optimiser steps (or stop after `stop_after`, as an interrupted run would).
+
+    Every rank computes the same global batch and noise and takes its slice, so N processes follow 1 process.
+    """
+    dist = dist or DistContext()
+    tracker = tracker or MemoryTracker()
+    model = build_generator(traj, config)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    noise_rng = torch.Generator().manual_seed(config.seed + 1)
+    start = 0
+    if resume and checkpoint_dir is not None:
+        state = load_checkpoint(checkpoint_dir, asdict(config))
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        noise_rng.set_state(state["noise_rng"])
+        start = int(state["step"])
+    else:
+        tracker.log_params({f"train.{k}": v for k, v in asdict(config).items()} | {"robot": traj.robot})
+    net = DistributedDataParallel(model) if dist.enabled else model
+
+    states, actions = torch.as_tensor(traj.states), torch.as_tensor(traj.actions)
+    n = states.shape[0]
+    losses: list[float] = []
+    end = config.steps if stop_after is None else min(config.steps, stop_after)
+    model.train()
+    for step in range(start, end):
+        idx = batch_indices(step, n, config.batch_size, config.seed)
+        noise = torch.randn(idx.shape[0], config.latent_dim, generator=noise_rng)
+        local, local_noise = dist.shard(idx), dist.shard(noise)
+        loss = net(states[local], actions[local], local_noise)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        value = dist.mean(loss)
+        losses.append(value)
+        if dist.is_main and (step + 1) % config.log_every == 0:
+            tracker.log_metrics({"loss": value}, step + 1)
+        if on_step is not None:
+            on_step(step + 1, value)
+        if checkpoint_dir is not None and dist.is_main and (step + 1) % config.checkpoint_every == 0:
+            save_checkpoint(
+                checkpoint_dir,
+                step + 1,
+                {
+                    "model": model.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "noise_rng": noise_rng.get_state(),
+                    "config": asdict(config),
+                    "run_id": tracker.run_id or "",
+                },
+            )
+    model.eval()
+    final = generator_metrics(model, traj) if end == config.steps else {}
+    if final and dist.is_main:
+        tracker.log_metrics(final, end)
+    tracker.flush()
+    return GeneratorRun(model, config, end, losses, final)
+
+
+@torch.no_grad()
+def generator_metrics(model: Generator, traj: Trajectories) -> dict[str, float]:
+    """Held-in fit: ELBO terms at the posterior mean and the prior samples' distance to the nearest expert sequence."""
+    states, actions = torch.as_tensor(traj.states), torch.as_tensor(traj.actions)
+    terms = model.elbo_terms(states, actions, torch.zeros(states.shape[0], model.config.latent_dim))
+    samples = torch.as_tensor(model.sample(states[:256], 8, seed=0))  # (N, 8, H, A)
+    s_n = (samples - model.action_mean) / model.action_std
+    a_n = (actions - model.action_mean) / model.action_std
+    dist = torch.cdist(s_n.flatten(2).flatten(0, 1), a_n.flatten(1))  # (N*8, M)
+    return {
+        "final.recon": float(terms["recon"]),
+        "final.kl": float(terms["kl"]),
+        "final.sample_nearest_expert_rms": float((dist.min(1).values ** 2 / a_n[0].numel()).mean().sqrt()),
+    }

@@ -1,0 +1,201 @@
+"""Joint training of all motion encoders with the annotation encoder on the union of all robots' labelled data."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.nn.parallel import DistributedDataParallel
+
+from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.data import IntentionCorpus, RobotTrajectories
+from iail_models.intention_model import IntentionBatch, IntentionModel
+from iail_models.latent_metrics import latent_metrics
+from iail_models.losses import LOSS_NAMES, make_loss
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from iail_models.training.checkpoint import load_checkpoint, save_checkpoint
+from iail_models.training.distributed import DistContext
+from iail_models.training.schedule import batch_indices
+from iail_models.training.tracker import MemoryTracker, Tracker
+
+
+@dataclass
+class IntentionTrainConfig:
+    steps: int = 2000
+    batch_size: int = 256
+    lr: float = 1e-3
+    seed: int = 0
+    embed_dim: int = 64
+    width: int = 128
+    layers: int = 3
+    text_layers: int = 2
+    loss: str = "improved"
+    init_temperature: float = 0.1
+    finetune_backbone: bool = False
+    backbone_lr: float = 1e-5
+    holdout_fraction: float = 0.1
+    unknown_text: str = "unknown"
+    checkpoint_every: int = 500
+    log_every: int = 1
+
+    def __post_init__(self) -> None:
+        if self.loss not in LOSS_NAMES:
+            raise ValueError(f"loss must be one of {', '.join(LOSS_NAMES)}, got {self.loss!r}")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> IntentionTrainConfig:
+        known = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+
+@dataclass
+class IntentionRun:
+    model: IntentionModel
+    corpus: IntentionCorpus
+    config: IntentionTrainConfig
+    steps_done: int
+    losses: list[float] = field(default_factory=list)
+    final_metrics: dict[str, float] = field(default_factory=dict)
+
+
+class JointBatcher:
+    """The training rows of all robots as one index space (robots in sorted order) and the step's label draws."""
+
+    def __init__(self, rows: dict[str, RobotTrajectories]):
+        self.robots = sorted(rows)
+        self.rows = [rows[r] for r in self.robots]
+        sizes = torch.tensor([len(r) for r in self.rows])
+        self.offsets = torch.cat([torch.zeros(1, dtype=torch.long), sizes.cumsum(0)])
+        ids = [ids for r in self.rows for ids in r.label_ids]
+        self.label_count = torch.tensor([len(x) for x in ids])
+        self.label_start = torch.cat([torch.zeros(1, dtype=torch.long), self.label_count.cumsum(0)[:-1]])
+        self.label_flat = torch.tensor([i for x in ids for i in x], dtype=torch.long)
+
+    @property
+    def size(self) -> int:
+        return int(self.offsets[-1])
+
+    def draw(self, step: int, batch_size: int, seed: int, rng: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """The global batch's rows (sorted, so robots form contiguous groups) and one label id per row."""
+        rows = batch_indices(step, self.size, batch_size, seed).sort().values
+        pick = (torch.rand(rows.shape[0], generator=rng) * self.label_count[rows]).long()
+        return rows, self.label_flat[self.label_start[rows] + pick]
+
+    def batch(self, rows: torch.Tensor, text_ids: torch.Tensor, texts: list[str] | None) -> IntentionBatch:
+        robot_of = torch.searchsorted(self.offsets, rows, right=True) - 1
+        robots, states, actions = [], [], []
+        for k in torch.unique(robot_of).tolist():
+            local = rows[robot_of == k] - self.offsets[k]
+            robots.append(self.robots[k])
+            states.append(self.rows[k].states[local])
+            actions.append(self.rows[k].actions[local])
+        return IntentionBatch(robots, states, actions, text_ids, texts)
+
+
+def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig) -> IntentionModel:
+    torch.manual_seed(config.seed)
+    encoders = {}
+    for robot in corpus.robots:
+        rows = corpus.train[robot]
+        mcfg = MotionEncoderConfig(
+            robot=robot,
+            state_dim=int(rows.states.shape[1]),
+            horizon=int(rows.actions.shape[1]),
+            action_dim=int(rows.actions.shape[2]),
+            embed_dim=config.embed_dim,
+            width=config.width,
+            layers=config.layers,
+        )
+        encoders[robot] = MotionEncoder(mcfg, rows.normalizer)
+    acfg = AnnotationEncoderConfig(
+        embed_dim=config.embed_dim,
+        width=config.width,
+        layers=config.text_layers,
+        finetune_backbone=config.finetune_backbone,
+    )
+    annotation = AnnotationEncoder(acfg)
+    annotation.cache_texts(corpus.vocabulary)  # once per vocabulary; also what the bundle ships
+    vocab = None if config.finetune_backbone else annotation.cached_embeddings(corpus.vocabulary)
+    return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab)
+
+
+def _optimizer(model: IntentionModel, config: IntentionTrainConfig) -> torch.optim.Optimizer:
+    backbone = list(model.annotation.backbone.parameters()) if model.annotation.backbone is not None else []
+    backbone_ids = {id(p) for p in backbone}
+    rest = [p for p in model.parameters() if id(p) not in backbone_ids and p.requires_grad]
+    groups = [{"params": rest, "lr": config.lr}]
+    if backbone:
+        groups.append({"params": backbone, "lr": config.backbone_lr})
+    return torch.optim.Adam(groups)
+
+
+def train_intention(
+    corpus: IntentionCorpus,
+    config: IntentionTrainConfig,
+    checkpoint_dir: Path | None = None,
+    resume: bool = False,
+    tracker: Tracker | None = None,
+    dist: DistContext | None = None,
+    on_step: Callable[[int, float], None] | None = None,
+    stop_after: int | None = None,
+) -> IntentionRun:
+    """Symmetric contrastive training (the `paper` or `improved` loss) of every encoder at once."""
+    dist = dist or DistContext()
+    tracker = tracker or MemoryTracker()
+    model = build_intention_model(corpus, config)
+    optimizer = _optimizer(model, config)
+    label_rng = torch.Generator().manual_seed(config.seed + 2)
+    start = 0
+    if resume and checkpoint_dir is not None:
+        state = load_checkpoint(checkpoint_dir, asdict(config))
+        model.load_state_dict(state["model"], strict=False)
+        optimizer.load_state_dict(state["optimizer"])
+        label_rng.set_state(state["label_rng"])
+        start = int(state["step"])
+    else:
+        tracker.log_params(
+            {f"train.{k}": v for k, v in asdict(config).items()}
+            | {"robots": ",".join(corpus.robots), "vocabulary_size": len(corpus.vocabulary)}
+        )
+    net = DistributedDataParallel(model, find_unused_parameters=True) if dist.enabled else model
+    batcher = JointBatcher(corpus.train)
+    texts = corpus.vocabulary if config.finetune_backbone else None
+    losses: list[float] = []
+    end = config.steps if stop_after is None else min(config.steps, stop_after)
+    model.train()
+    for step in range(start, end):
+        rows, text_ids = batcher.draw(step, config.batch_size, config.seed, label_rng)
+        rows, text_ids = dist.shard(rows), dist.shard(text_ids)
+        loss = net(batcher.batch(rows, text_ids, texts), dist)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        value = float(loss.detach())  # every rank computed the loss of the whole global batch
+        losses.append(value)
+        if dist.is_main and (step + 1) % config.log_every == 0:
+            tracker.log_metrics({"loss": value, "logit_scale": model.loss_fn.scale}, step + 1)
+        if on_step is not None:
+            on_step(step + 1, value)
+        if checkpoint_dir is not None and dist.is_main and (step + 1) % config.checkpoint_every == 0:
+            save_checkpoint(
+                checkpoint_dir,
+                step + 1,
+                {
+                    "model": model.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "label_rng": label_rng.get_state(),
+                    "config": asdict(config),
+                    "run_id": tracker.run_id or "",
+                },
+            )
+    model.eval()
+    final: dict[str, float] = {}
+    if end == config.steps:
+        final = latent_metrics(model, corpus)
+        if dist.is_main:
+            tracker.log_metrics(final, end)
+    tracker.flush()
+    return IntentionRun(model, corpus, config, end, losses, final)
