@@ -21,7 +21,7 @@ def test_pairs_are_ours_and_highlights_as_the_paper_says():
     # "Carter as demonstrator and Drone as learner succeeded ... but failed in the reverse": drone -> carter is one.
     assert pn.Pair("monitor_drone", "monitor_carter") in pn.CAPABILITY_MISMATCH_PAIRS
     assert pn.Pair("monitor_carter", "monitor_drone") not in pn.CAPABILITY_MISMATCH_PAIRS
-    assert pn.Pair("monitor_drone", "monitor_carter").label() == "Drone -> Carter"
+    assert pn.Pair("monitor_drone", "monitor_carter").label() == "Drone → Carter"
 
 
 def test_table1_rates_follow_from_the_means():

@@ -81,8 +81,11 @@ def score_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()
     ax.set_ylim(-1.6, 1.6)
     ax.set_ylabel("mean score (± SD)")
     n = summaries[methods[0]][0].n if methods else 0
-    fig.suptitle(f"{scores.world}: average task score per demonstrator → learner pair (N = {n} runs each; "
-                 "bold: highlighted pairs)", fontsize=10)
+    fig.suptitle(
+        f"{scores.world}: average task score per demonstrator → learner pair (N = {n} runs each; "
+        "bold: highlighted pairs)",
+        fontsize=10,
+    )
     _legend(ax, len(methods))
     return _save(fig, path)
 
@@ -103,8 +106,9 @@ def best_ratio_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair]
     )
     ax.set_ylim(0.0, 1.05)
     ax.set_ylabel("best-adaptation ratio (± SD over seeds)")
-    fig.suptitle(f"{scores.world}: ratio of runs with the best achievable outcome per demonstrator → learner pair",
-                 fontsize=10)
+    fig.suptitle(
+        f"{scores.world}: ratio of runs with the best achievable outcome per demonstrator → learner pair", fontsize=10
+    )
     _legend(ax, len(methods))
     return _save(fig, path)
 
@@ -134,23 +138,14 @@ def tsne_scatter(coords: np.ndarray, robots: Sequence[str], tasks: Sequence[str]
     robot_handles = [
         ax.scatter([], [], color="grey", marker=_MARKERS[i % len(_MARKERS)], s=36) for i in range(len(robot_names))
     ]
-    first = ax.legend(
-        task_handles,
-        task_names,
-        title="task",
-        loc="upper left",
-        bbox_to_anchor=(1.01, 1.0),
-        fontsize=7,
-        title_fontsize=8,
-        frameon=False,
+    fig.legend(
+        task_handles, task_names, title="task", loc="outside right upper", fontsize=7, title_fontsize=8, frameon=False
     )
-    ax.add_artist(first)
-    ax.legend(
+    fig.legend(
         robot_handles,
         [_short(r) for r in robot_names],
         title="robot",
-        loc="lower left",
-        bbox_to_anchor=(1.01, 0.0),
+        loc="outside right lower",
         fontsize=7,
         title_fontsize=8,
         frameon=False,
