@@ -8,8 +8,12 @@ from pathlib import Path
 import pytest
 
 from tests.cli_runner import run_iail
-from tests.test_ingest_mcap import ArmRecording, arm_contract, write_arm_mcap, write_contract
-from tests.test_ingest_mcap import arm_env as arm_env_fixture  # noqa: F401 - registers the `arm_env` fixture
+from tests.test_ingest_mcap import ArmRecording, arm_contract, install_arm_spec, write_arm_mcap, write_contract
+
+
+@pytest.fixture
+def arm_env(tmp_path, monkeypatch):
+    return install_arm_spec(tmp_path, monkeypatch)
 
 
 def _fails_cleanly(result, out: Path, *needles: str) -> str:

@@ -211,14 +211,18 @@ def arm_contract(**changes) -> dict:
     return contract
 
 
-@pytest.fixture
-def arm_env(tmp_path, monkeypatch):
+def install_arm_spec(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """A descriptions folder holding the test robot's spec (so the shipped specs stay untouched)."""
     desc = tmp_path / "descriptions"
     (desc / "robots").mkdir(parents=True)
     (desc / "robots" / "test_arm.yaml").write_text(yaml.safe_dump(ARM_SPEC))
     monkeypatch.setenv("IAIL_DATASETS_DIR", str(desc))
     return tmp_path
+
+
+@pytest.fixture
+def arm_env(tmp_path, monkeypatch):
+    return install_arm_spec(tmp_path, monkeypatch)
 
 
 def write_contract(tmp_path: Path, contract: dict, name: str = "contract.yaml") -> Path:
