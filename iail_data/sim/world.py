@@ -1,0 +1,211 @@
+"""The World interface every simulated world implements: observe, execute + oracle, expert episodes, task states."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from iail_data.dataset_writer import Episode
+from iail_data.errors import IailError
+from iail_data.intent import INTENT_METADATA_KEY, INVALID, NO_OUTCOME, Intent
+from iail_data.robot_spec import RobotSpec
+from iail_data.sim.describe import describe_intent
+from iail_data.sim.embodiments import Embodiment, make_embodiment
+from iail_data.sim.items import ItemCatalogue
+from iail_data.sim.perception import CameraModel
+from iail_data.sim.state import WorldState
+from iail_data.sim.world_file import RobotEntry, WorldFile
+
+Policy = Callable[[int, np.ndarray], np.ndarray]  # (frame, true state) -> command
+
+
+class SimError(IailError):
+    """A call into the simulated world names a robot, intent or action shape it does not have."""
+
+
+@dataclass(frozen=True)
+class Execution:
+    """What executing one action sequence did: the achieved intent, per-frame states, and the world afterwards."""
+
+    robot: str
+    intent: Intent
+    states: np.ndarray  # (H+1, state_dim): the start state, then the state after each action
+    world_state: WorldState
+    reason: str = ""  # why the outcome is invalid or none ("collision with table_I1"), empty for tasks
+
+    @property
+    def achieved(self) -> bool:
+        return self.intent.is_task
+
+
+@dataclass(frozen=True)
+class BatchExecution:
+    """Many sequences from one start: intents per sequence and the executed states (B, H+1, state_dim)."""
+
+    robot: str
+    intents: list[Intent]
+    states: np.ndarray
+    reasons: list[str] = field(default_factory=list)
+
+
+def none_intent() -> Intent:
+    return Intent(phase=NO_OUTCOME)
+
+
+def invalid_intent() -> Intent:
+    return Intent(phase=INVALID)
+
+
+class World(ABC):
+    """One world file brought to life. Every method is a pure function of its arguments (rng included)."""
+
+    def __init__(self, file: WorldFile, specs: dict[str, RobotSpec], catalogue: ItemCatalogue, path: Path):
+        self.file = file
+        self.path = path
+        self.name = file.name
+        self.catalogue = catalogue
+        self._specs = specs
+        self.embodiments: dict[str, Embodiment] = {
+            r: make_embodiment(e.embodiment, e.params, f"{path}: robots.{r}.params") for r, e in file.robots.items()
+        }
+        self.cameras: dict[str, CameraModel] = {
+            r: CameraModel(appearance_seed=f"{file.name}/{r}", **e.camera) for r, e in file.robots.items()
+        }
+        self.sensor_noise = file.noise.sensor
+        self.actuator_noise = file.noise.actuator
+
+    # -- description ------------------------------------------------------------------------------------------------
+    @property
+    def robots(self) -> list[str]:
+        return list(self.file.robots)
+
+    def spec(self, robot: str) -> RobotSpec:
+        self._check_robot(robot)
+        return self._specs[robot]
+
+    def entry(self, robot: str) -> RobotEntry:
+        self._check_robot(robot)
+        return self.file.robots[robot]
+
+    def dt(self, robot: str) -> float:
+        return 1.0 / self.spec(robot).fps
+
+    def _check_robot(self, robot: str) -> None:
+        if robot not in self.file.robots:
+            raise SimError(f"world {self.name!r} has no robot {robot!r} (robots: {', '.join(self.file.robots)})")
+
+    def with_noise(self, sensor: float | None = None, actuator: float | None = None) -> World:
+        """A copy of this world with other sensor/actuator noise multipliers (0 turns noise off)."""
+        clone = object.__new__(type(self))
+        clone.__dict__.update(self.__dict__)
+        if sensor is not None:
+            clone.sensor_noise = sensor
+        if actuator is not None:
+            clone.actuator_noise = actuator
+        return clone
+
+    # -- the interface each world implements ----------------------------------------------------------------------
+    @abstractmethod
+    def initial_state(self, rng: np.random.Generator, scenario: object | None = None) -> WorldState:
+        """A start state: robots at home poses, items placed (from the scenario when one is given)."""
+
+    @abstractmethod
+    def perceive(self, robot: str, ws: WorldState, robot_state: np.ndarray, rng: np.random.Generator | None,
+                 noise: float) -> np.ndarray:
+        """The robot's context vector at one of its states (its own sensor model, noise scaled by `noise`)."""
+
+    @abstractmethod
+    def _simulate(self, robot: str, ws: WorldState, policy: Policy, rng: np.random.Generator | None,
+                  actuator_noise: float) -> tuple[np.ndarray, np.ndarray, Execution]:
+        """Run a policy for one horizon: (states (H+1, ds), commanded actions (H, da), execution with the oracle)."""
+
+    @abstractmethod
+    def sample_task(self, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent]:
+        """A world state and an intent from the robot's repertoire whose preconditions that state meets."""
+
+    @abstractmethod
+    def controller(self, robot: str, ws: WorldState, intent: Intent, rng: np.random.Generator) -> Policy:
+        """A scripted closed-loop expert for the intent, with its own random variation (path, pose, timing)."""
+
+    # -- shared behaviour -------------------------------------------------------------------------------------------
+    def observe(self, robot: str, ws: WorldState, rng: np.random.Generator | None) -> tuple[np.ndarray, np.ndarray]:
+        """(state, context) as the robot senses them now: the `s` a generator is conditioned on."""
+        state = ws.robot_state(robot)
+        noisy = self._noisy_state(robot, state, rng)
+        return noisy.astype(np.float32), self.perceive(robot, ws, state, rng, self.sensor_noise).astype(np.float32)
+
+    def _noisy_state(self, robot: str, state: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        if rng is None or self.sensor_noise == 0:
+            return state.copy()
+        return state + rng.normal(scale=0.003 * self.sensor_noise, size=state.shape)
+
+    def execute(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+                ) -> Execution:
+        """Execute an action sequence (H, action_dim) open loop from `ws`; the oracle says what it achieved."""
+        actions = self._check_actions(robot, actions)
+        _, _, execution = self._simulate(robot, ws, lambda t, s: actions[t], rng, self.actuator_noise)
+        return execution
+
+    def execute_batch(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+                      ) -> BatchExecution:
+        """Execute B sequences (B, H, action_dim) from the same start; worlds override this with vectorised code."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim != 3:
+            raise SimError(f"{robot}: execute_batch wants actions of shape (B, H, action_dim), got {actions.shape}")
+        runs = [self.execute(robot, ws, a, rng) for a in actions]
+        return BatchExecution(robot, [r.intent for r in runs], np.stack([r.states for r in runs]),
+                              [r.reason for r in runs])
+
+    def outcome(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+                ) -> Intent:
+        """Only the oracle's verdict of executing `actions` from `ws`."""
+        return self.execute(robot, ws, actions, rng).intent
+
+    def _check_actions(self, robot: str, actions: np.ndarray) -> np.ndarray:
+        spec = self.spec(robot)
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim != 2 or actions.shape[1] != spec.action_dim or actions.shape[0] < 1:
+            raise SimError(f"{robot}: actions have shape {actions.shape}, want (H, {spec.action_dim})")
+        if not np.isfinite(actions).all():
+            raise SimError(f"{robot}: actions contain non-finite values")
+        return actions
+
+    def actuator_noise_for(self, robot: str, rng: np.random.Generator | None, shape: tuple[int, ...],
+                           scale: float) -> np.ndarray | None:
+        if rng is None or scale == 0:
+            return None
+        limits = self.embodiments[robot].action_limits()
+        return rng.normal(size=shape) * limits * self.file.noise.actuator_std * scale
+
+    def expert_episode(self, robot: str, ws: WorldState, rng: np.random.Generator, intent: Intent | None = None,
+                       seed: int | None = None) -> tuple[Episode, Execution]:
+        """One scripted demonstration from `ws` (of `intent`, or one the robot's repertoire draws)."""
+        self._check_robot(robot)
+        if intent is None:
+            ws, intent = self.sample_task(robot, rng)
+        policy = self.controller(robot, ws, intent, rng)
+        states, actions, execution = self._simulate(robot, ws, policy, rng, self.actuator_noise)
+        h = actions.shape[0]
+        frames = np.stack([self._noisy_state(robot, states[t], rng) for t in range(h)])
+        context = np.stack([self.perceive(robot, ws, states[t], rng, self.sensor_noise) for t in range(h)])
+        metadata = {
+            INTENT_METADATA_KEY: intent.to_dict(),
+            "achieved": execution.intent.to_dict(),
+            "world": self.name,
+            "robot": robot,
+            "seed": seed,
+        }
+        spec = self.spec(robot)
+        episode = Episode(
+            state=frames.astype(np.float32), action=actions.astype(np.float32), task=describe_intent(intent),
+            context=context.astype(np.float32) if spec.context_dim > 0 else None, metadata=metadata,
+        )
+        return episode, execution
+
+    def run_policy(self, robot: str, ws: WorldState, policy: Policy, rng: np.random.Generator | None) -> Execution:
+        """Closed-loop execution of any policy (for evaluators that drive the world step by step)."""
+        return self._simulate(robot, ws, policy, rng, self.actuator_noise)[2]
