@@ -6,30 +6,19 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 import torch
+from torch import nn
 
 from iail_data.errors import IailError
 from iail_models.imitation.association import Decision, associate
+from iail_models.imitation.batched import BatchedGroup, build_groups
 from iail_models.imitation.thresholds import Thresholds
 
 
 class ImitationError(IailError):
     """A learner or demonstrator the loaded models do not cover."""
-
-
-class _Sampler(Protocol):
-    """What a generator offers imitation: `sample(states (N, S), n, seed=...) -> (N, n, H, A)`."""
-
-    def sample(self, states: torch.Tensor, n: int, seed: int | None = None) -> torch.Tensor: ...
-
-
-class _Encoder(Protocol):
-    """What a motion encoder offers imitation: `encode(states (N, S), actions (N, H, A)) -> (N, D)` unit vectors."""
-
-    def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor: ...
 
 
 @dataclass(frozen=True)
@@ -64,8 +53,8 @@ class Imitator:
 
     def __init__(
         self,
-        generators: dict[str, _Sampler],
-        motion_encoders: dict[str, _Encoder],
+        generators: dict[str, nn.Module],
+        motion_encoders: dict[str, nn.Module],
         encode_texts: Callable[[Sequence[str]], torch.Tensor],
         unknown_text: str,
         thresholds: Thresholds,
@@ -74,6 +63,7 @@ class Imitator:
         self.motion_encoders = motion_encoders
         self.encode_texts = encode_texts
         self.thresholds = thresholds
+        self._groups: dict[tuple[str, ...], list[BatchedGroup]] = {}
         with torch.no_grad():
             self.unknown = encode_texts([unknown_text])[0].float()
 
@@ -102,17 +92,21 @@ class Imitator:
         target = demo if isinstance(demo, torch.Tensor) else self.embed_demonstration(demo)
         samples: dict[str, torch.Tensor] = {}
         embeddings: dict[str, torch.Tensor] = {}
-        with torch.no_grad():
-            t_sample = t_encode = 0.0
-            for i, (robot, state) in enumerate(learner_states.items()):
-                s = torch.as_tensor(np.asarray(state, np.float32)).reshape(1, -1)
-                ta = time.perf_counter()
-                acts = self._generator(robot).sample(s, candidates, seed=seed * 1009 + i)[0]
-                tb = time.perf_counter()
-                embeddings[robot] = self._encoder(robot).encode(s.expand(candidates, -1), acts).float()
-                t_sample += tb - ta
-                t_encode += time.perf_counter() - tb
-                samples[robot] = acts
+        # One random stream per step: z ~ N(0, I) for every learner's candidates (the generators' prior).
+        rng = torch.Generator().manual_seed(seed)
+        t_sample = t_encode = 0.0
+        for group in self._groups_for(tuple(learner_states)):
+            states = torch.stack([torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1)
+                                  for r in group.robots])
+            z = torch.randn(len(group.robots), candidates, group.latent_dim, generator=rng)
+            ta = time.perf_counter()
+            actions = group.sample(states, z)
+            tb = time.perf_counter()
+            emb = group.encode(states, actions)
+            t_sample += tb - ta
+            t_encode += time.perf_counter() - tb
+            for i, robot in enumerate(group.robots):
+                samples[robot], embeddings[robot] = actions[i], emb[i]
         t1 = time.perf_counter()
         decision = associate(embeddings, target, self.unknown, thresholds or self.thresholds, top_k=top_k)
         t2 = time.perf_counter()
@@ -120,12 +114,20 @@ class Imitator:
         chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
-    def _generator(self, robot: str) -> _Sampler:
-        if robot not in self.generators:
-            raise ImitationError(f"no generator for learner {robot!r} (have: {', '.join(sorted(self.generators))})")
-        return self.generators[robot]
+    def _groups_for(self, learners: tuple[str, ...]) -> list[BatchedGroup]:
+        """Stacked networks for this set of learners, built once per distinct team."""
+        if learners not in self._groups:
+            for robot in learners:
+                if robot not in self.generators:
+                    have = ", ".join(sorted(self.generators))
+                    raise ImitationError(f"no generator for learner {robot!r} (have: {have})")
+                self._encoder(robot)
+            self._groups[learners] = build_groups(
+                {r: self.generators[r] for r in learners}, {r: self.motion_encoders[r] for r in learners}
+            )
+        return self._groups[learners]
 
-    def _encoder(self, robot: str | None) -> _Encoder:
+    def _encoder(self, robot: str | None) -> nn.Module:
         if robot not in self.motion_encoders:
             have = ", ".join(sorted(self.motion_encoders))
             raise ImitationError(f"the intention bundle has no motion encoder for {robot!r} (have: {have})")

@@ -112,8 +112,11 @@ def load_episode(root: Path | str, episode: int) -> EpisodeFrames:
     chunk, file = int(row["data/chunk_index"]), int(row["data/file_index"])
     path = root / meta.data_path.format(chunk_index=chunk, file_index=file)
     # pyarrow with a row filter reads one episode; LeRobotDataset would load and index every frame of the dataset.
-    table = pq.read_table(path, columns=[STATE_KEY, ACTION_KEY, "timestamp", "frame_index", "episode_index"],
-                          filters=[("episode_index", "=", episode)])
+    table = pq.read_table(
+        path,
+        columns=[STATE_KEY, ACTION_KEY, "timestamp", "frame_index", "episode_index"],
+        filters=[("episode_index", "=", episode)],
+    )
     order = np.argsort(table.column("frame_index").to_numpy(), kind="stable")
     tasks = list(row["tasks"] or [])
     labels = read_episode_labels(root).get(episode, [])
@@ -157,8 +160,10 @@ def episode_blueprint(frames: EpisodeFrames) -> rrb.Blueprint:
 def log_episode(rec: rr.RecordingStream, frames: EpisodeFrames) -> EpisodeViewSummary:
     """Log the episode into `rec`: every entity on the `frame` sequence and the `time` (seconds) timelines."""
     n = frames.length
-    index = [rr.TimeColumn(FRAME_TIMELINE, sequence=np.arange(n)),
-             rr.TimeColumn(TIME_TIMELINE, duration=frames.timestamps)]
+    index = [
+        rr.TimeColumn(FRAME_TIMELINE, sequence=np.arange(n)),
+        rr.TimeColumn(TIME_TIMELINE, duration=frames.timestamps),
+    ]
     entities: list[str] = []
     curves = (("state", frames.state_names, frames.state), ("action", frames.action_names, frames.action))
     for group, names, values in curves:
@@ -170,20 +175,31 @@ def log_episode(rec: rr.RecordingStream, frames: EpisodeFrames) -> EpisodeViewSu
     for group in frames.paths:
         xyz = _positions(frames.state, group)
         rec.log(f"world/{group.name}/path", rr.LineStrips3D([xyz], labels=[group.name]), static=True)
-        rec.send_columns(f"world/{group.name}/position", indexes=index,
-                         columns=rr.Points3D.columns(positions=xyz).partition(np.ones(n, dtype=np.int64)))
+        rec.send_columns(
+            f"world/{group.name}/position",
+            indexes=index,
+            columns=rr.Points3D.columns(positions=xyz).partition(np.ones(n, dtype=np.int64)),
+        )
         entities += [f"world/{group.name}/path", f"world/{group.name}/position"]
     texts = [_label_text(lb) for lb in frames.labels] or [f"[task] {frames.task}"]
     levels = [f"L{lb.level}" for lb in frames.labels] or ["TASK"]
     # Labels belong to the whole episode: all of them at its first frame, so they are on screen from the start.
-    label_index = [rr.TimeColumn(FRAME_TIMELINE, sequence=np.zeros(len(texts), dtype=np.int64)),
-                   rr.TimeColumn(TIME_TIMELINE, duration=np.full(len(texts), frames.timestamps[0]))]
+    label_index = [
+        rr.TimeColumn(FRAME_TIMELINE, sequence=np.zeros(len(texts), dtype=np.int64)),
+        rr.TimeColumn(TIME_TIMELINE, duration=np.full(len(texts), frames.timestamps[0])),
+    ]
     rec.send_columns("labels", indexes=label_index, columns=rr.TextLog.columns(text=texts, level=levels))
     rec.log("episode", rr.TextDocument(_episode_markdown(frames), media_type=rr.MediaType.MARKDOWN), static=True)
     entities += ["labels", "episode"]
     return EpisodeViewSummary(
-        path=None, dataset=frames.root, episode=frames.episode, robot=frames.robot, frames=n,
-        entities=entities, timelines=[FRAME_TIMELINE, TIME_TIMELINE], labels=texts,
+        path=None,
+        dataset=frames.root,
+        episode=frames.episode,
+        robot=frames.robot,
+        frames=n,
+        entities=entities,
+        timelines=[FRAME_TIMELINE, TIME_TIMELINE],
+        labels=texts,
         paths=[g.name for g in frames.paths],
     )
 
@@ -220,8 +236,9 @@ def spawn_episode_view(root: Path | str, episode: int) -> EpisodeViewSummary:
     return summary
 
 
-def serve_episode_view(root: Path | str, episode: int, grpc_port: int | None = None,
-                       web_port: int | None = None) -> tuple[rr.RecordingStream, str, EpisodeViewSummary]:
+def serve_episode_view(
+    root: Path | str, episode: int, grpc_port: int | None = None, web_port: int | None = None
+) -> tuple[rr.RecordingStream, str, EpisodeViewSummary]:
     """Serve the episode over gRPC with a web viewer; the caller keeps the returned stream alive while serving."""
     frames = load_episode(root, episode)
     rec = _recording(frames)

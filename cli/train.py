@@ -1,0 +1,132 @@
+"""`iail train`: the generators, then the intention space, each run logged and registered in the model registry.
+
+Data-parallel: `torchrun --standalone --nproc-per-node N -m cli.app train ...` (gloo on CPU, NCCL on GPUs).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
+from iail_models.losses import LOSS_NAMES
+from iail_models.training.config_file import load_train_config
+from iail_models.training.generator_training import GeneratorTrainConfig
+from iail_models.training.intention_training import IntentionTrainConfig
+from iail_models.training.runs import TrainingOutcome, run_generator_training, run_intention_training
+
+app = IailTyper(help="Train generators and the intention space; every run is logged and registered.")
+
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="YAML/JSON file of config fields; flags win.")]
+StepsOpt = Annotated[int | None, typer.Option("--steps", help="Optimiser steps.")]
+BatchOpt = Annotated[int | None, typer.Option("--batch-size", help="Global batch size (split over DDP ranks).")]
+LrOpt = Annotated[float | None, typer.Option("--lr", help="Learning rate.")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", help="Seed of initial weights, data order and noise.")]
+CkptOpt = Annotated[int | None, typer.Option("--checkpoint-every", help="Write a checkpoint every N steps.")]
+RunDirOpt = Annotated[
+    Path | None, typer.Option("--run-dir", help="Checkpoints and the saved model (default under IAIL_HOME/runs).")
+]  # noqa: E501
+ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from the newest checkpoint in the run dir.")]
+UriOpt = Annotated[
+    str | None, typer.Option("--registry-uri", help="MLflow URI (default $IAIL_REGISTRY_URI or SQLite).")
+]  # noqa: E501
+AliasOpt = Annotated[list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.")]
+NoRegOpt = Annotated[bool, typer.Option("--no-register", help="Train and save only; log nothing to the registry.")]
+
+
+def _is_main_rank() -> bool:
+    return int(os.environ.get("RANK", "0")) == 0
+
+
+def _report(outcome: TrainingOutcome, as_json: bool) -> None:
+    if not _is_main_rank():
+        return
+    if as_json:
+        print_json(
+            {
+                "kind": outcome.kind,
+                "steps_done": outcome.steps_done,
+                "final_loss": outcome.final_loss,
+                "metrics": outcome.metrics,
+                "model": outcome.model_ref,
+                "model_dir": outcome.model_dir,
+                "run_id": outcome.run_id,
+                "run_dir": outcome.run_dir,
+            }
+        )
+        return
+    console.print(f"{outcome.kind}: {outcome.steps_done} steps, final loss {outcome.final_loss:.4f}")
+    for key, value in sorted(outcome.metrics.items()):
+        console.print(f"  {key} = {value:.4g}")
+    if outcome.model_ref:
+        console.print(f"registered {outcome.model_ref}")
+    if outcome.model_dir:
+        console.print(f"saved {outcome.model_dir}")
+
+
+@app.command()
+def generator(
+    robot: Annotated[str, typer.Option("--robot", help="The robot whose dataset this is.")],
+    data: Annotated[Path, typer.Option("--data", help="The robot's LeRobot dataset.")],
+    config: ConfigOpt = None,
+    steps: StepsOpt = None,
+    batch_size: BatchOpt = None,
+    lr: LrOpt = None,
+    seed: SeedOpt = None,
+    beta_kl: Annotated[float | None, typer.Option("--beta-kl", help="Weight of the KL term (Eq. 1).")] = None,
+    latent_dim: Annotated[int | None, typer.Option("--latent-dim", help="Size of z.")] = None,
+    checkpoint_every: CkptOpt = None,
+    run_dir: RunDirOpt = None,
+    resume: ResumeOpt = False,
+    registry_uri: UriOpt = None,
+    alias: AliasOpt = None,
+    no_register: NoRegOpt = False,
+    as_json: JsonFlag = False,
+) -> None:
+    """Train one robot's state-conditioned VAE generator p(a | s, z) and register it as iail-generator-ROBOT."""
+    overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
+                     checkpoint_every=checkpoint_every)  # fmt: skip
+    cfg = load_train_config(GeneratorTrainConfig, config, overrides)
+    with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
+        outcome = run_generator_training(
+            robot, data, cfg, registry_uri, run_dir, resume, not no_register, alias or [],
+            on_step=lambda step, loss: bar.advance(1),
+        )  # fmt: skip
+    _report(outcome, as_json)
+
+
+@app.command()
+def intention(
+    data: Annotated[list[Path], typer.Option("--data", help="Labelled datasets, one per robot (repeat).")],
+    unknown: Annotated[list[Path] | None, typer.Option("--unknown", help="Companion 'unknown' datasets.")] = None,
+    config: ConfigOpt = None,
+    steps: StepsOpt = None,
+    batch_size: BatchOpt = None,
+    lr: LrOpt = None,
+    seed: SeedOpt = None,
+    loss: Annotated[str | None, typer.Option("--loss", help=f"One of: {', '.join(LOSS_NAMES)}.")] = None,
+    embed_dim: Annotated[int | None, typer.Option("--embed-dim", help="Size of the intention space.")] = None,
+    finetune_backbone: Annotated[
+        bool | None, typer.Option("--finetune-backbone/--frozen-backbone", help="Train the text backbone too.")
+    ] = None,
+    checkpoint_every: CkptOpt = None,
+    run_dir: RunDirOpt = None,
+    resume: ResumeOpt = False,
+    registry_uri: UriOpt = None,
+    alias: AliasOpt = None,
+    no_register: NoRegOpt = False,
+    as_json: JsonFlag = False,
+) -> None:
+    """Train all motion encoders with the annotation encoder and register the bundle as iail-intention."""
+    overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
+                     finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every)  # fmt: skip
+    cfg = load_train_config(IntentionTrainConfig, config, overrides)
+    with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
+        outcome = run_intention_training(
+            data, cfg, unknown or [], registry_uri, run_dir, resume, not no_register, alias or [],
+            on_step=lambda step, loss: bar.advance(1),
+        )  # fmt: skip
+    _report(outcome, as_json)
