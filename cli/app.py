@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli import annotate, dataset, hub, ingest, registry, robots, train
+from cli import annotate, dataset, hub, ingest, registry, robots, train, viz
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.paths import iail_home
 
@@ -17,6 +17,7 @@ app.add_typer(dataset.app, name="dataset")
 app.add_typer(ingest.app, name="ingest")
 app.add_typer(annotate.app, name="annotate")
 hub.register(app)  # the `push` and `pull` groups
+app.add_typer(viz.app, name="viz")
 app.add_typer(train.app, name="train")
 app.add_typer(registry.app, name="registry")
 

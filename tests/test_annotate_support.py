@@ -26,8 +26,10 @@ def spark_dataset(root: Path, intents: list[Intent | None], ends: list[tuple[flo
         t = np.linspace(0.0, 1.0, length)[:, None]
         xy = t * np.asarray(end)[None, :]
         state = np.concatenate([xy, rng.normal(size=(length, 1)) * 0.1, np.zeros((length, 1))], axis=1)
-        action = rng.normal(size=(length, 2))
+        action = rng.normal(size=(length, spec.action_dim))
         metadata = {"intent": intent.to_dict()} if intent is not None else {"source": "bag"}
-        episodes.append(Episode(state=state, action=action, task=f"recorded episode {i}", metadata=metadata))
+        context = np.zeros((length, spec.context_dim)) if spec.context_dim else None
+        episodes.append(Episode(state=state, action=action, task=f"recorded episode {i}", context=context,
+                                metadata=metadata))
     write_episodes(spec, episodes, root)
     return root

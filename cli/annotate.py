@@ -1,0 +1,173 @@
+"""`iail annotate`: language labels for trajectory datasets (auto, review sheets, interactive, show, stats, unknown)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from cli.common import IailTyper, JsonFlag, console, print_json
+from iail_data.annotation.auto import auto_annotate
+from iail_data.annotation.labeller import run_labeller
+from iail_data.annotation.report import annotation_stats
+from iail_data.annotation.rules import RuleSet, load_rules
+from iail_data.annotation.sheet import export_sheet, import_sheets
+from iail_data.annotation.store import read_episode_labels
+from iail_data.annotation.vocabulary import Vocabulary, load_vocabulary
+
+app = IailTyper(help="Language labels for trajectories: 3-5 levels, detailed -> concise; review; 'unknown' samples.")
+
+DatasetPath = Annotated[Path, typer.Argument(help="A LeRobot v3 dataset directory (one robot).")]
+RulesOption = Annotated[
+    Path | None, typer.Option("--rules", help="Rule file (YAML) for episodes without a structured intent.")
+]
+VocabOption = Annotated[
+    list[Path] | None, typer.Option("--vocab", help="Vocabulary file(s); default: every datasets/vocab/*.yaml.")
+]
+AnnotatorOption = Annotated[str, typer.Option("--annotator", help="Who is labelling (default: $USER).")]
+
+
+def _vocab(paths: list[Path] | None) -> Vocabulary:
+    return load_vocabulary(list(paths) if paths else None)
+
+
+def _rules(path: Path | None, vocab: Vocabulary) -> RuleSet | None:
+    return load_rules(path, vocab) if path is not None else None
+
+
+@app.command()
+def auto(
+    path: DatasetPath,
+    rules: RulesOption = None,
+    variants: Annotated[int, typer.Option(help="Synonym/phrasing variants per episode.", min=0)] = 2,
+    seed: Annotated[int, typer.Option(help="Seed of the variants.")] = 0,
+    vocab: VocabOption = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Label episodes from their simulated intents (and rules for the rest) as a new annotation set."""
+    v = _vocab(vocab)
+    result = auto_annotate(path, v, _rules(rules, v), variants=variants, seed=seed)
+    if as_json:
+        print_json(result)
+        return
+    sources = ", ".join(f"{n} from {s}" for s, n in sorted(result.by_source.items()))
+    console.print(f"{result.root}: annotation set {result.version}: {result.labelled}/{result.episodes} episodes "
+                  f"labelled ({sources}), {result.labels} labels")
+    if result.unlabelled:
+        console.print(f"{len(result.unlabelled)} episodes kept their previous labels: "
+                      f"{_id_list(result.unlabelled)}")
+
+
+@app.command("export")
+def export_(
+    path: DatasetPath,
+    sheet: Annotated[Path, typer.Argument(help="Sheet to write: .csv or .jsonl.")],
+    rules: RulesOption = None,
+    unlabelled: Annotated[bool, typer.Option("--unlabelled", help="Only episodes without labels yet.")] = False,
+    vocab: VocabOption = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Write an editable review sheet: summary, current labels and suggestions per episode; edit the labels column."""
+    v = _vocab(vocab)
+    result = export_sheet(path, sheet, v, _rules(rules, v), only_unlabelled=unlabelled)
+    if as_json:
+        print_json(result)
+        return
+    console.print(f"{result.path}: {result.rows} episodes, {result.with_suggestions} with suggestions; "
+                  f"edit the 'labels' column (labels separated by ' | ', most detailed first), then "
+                  f"`iail annotate import {result.path}`")
+
+
+@app.command("import")
+def import_(
+    sheets: Annotated[list[Path], typer.Argument(help="Edited sheet(s), one per dataset.")],
+    dataset: Annotated[
+        Path | None, typer.Option("--dataset", help="Dataset to import into (default: the one the sheet names).")
+    ] = None,
+    annotator: AnnotatorOption = "",
+    vocab: VocabOption = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Validate the whole sheet, then store every changed row as one new annotation set (all or nothing)."""
+    results = import_sheets(sheets, dataset, _vocab(vocab), annotator=annotator)
+    if as_json:
+        print_json(results)
+        return
+    for r in results:
+        if r.version:
+            console.print(f"{r.root}: annotation set {r.version}: {len(r.changed)} episodes changed, "
+                          f"{r.unchanged} unchanged")
+        else:
+            console.print(f"{r.root}: no changes ({r.unchanged} rows as exported); nothing written")
+
+
+@app.command()
+def label(
+    path: DatasetPath,
+    rules: RulesOption = None,
+    annotator: AnnotatorOption = "",
+    vocab: VocabOption = None,
+) -> None:
+    """Go through unlabelled episodes in the terminal: accept the suggestion, edit, skip, or quit (and resume later)."""
+    v = _vocab(vocab)
+    run_labeller(path, v, _rules(rules, v), annotator=annotator, say=typer.echo)
+
+
+@app.command()
+def show(
+    path: DatasetPath,
+    episode: Annotated[int | None, typer.Option("--episode", "-e", help="Only this episode.")] = None,
+    version: Annotated[str | None, typer.Option("--version", help="Annotation set (default: current).")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Labels per episode with their level, source and annotator."""
+    labels = read_episode_labels(path, version)
+    if episode is not None:
+        if episode not in labels:
+            raise typer.BadParameter(f"{path}: no episode {episode} (it has {len(labels)})", param_hint="--episode")
+        labels = {episode: labels[episode]}
+    if as_json:
+        print_json({str(i): [lb.to_dict() for lb in lbs] for i, lbs in labels.items()})
+        return
+    table = Table()
+    for col in ("episode", "level", "variant", "label", "source", "annotator"):
+        table.add_column(col, overflow="fold")
+    for i, lbs in labels.items():
+        for k, lb in enumerate(lbs):
+            table.add_row(str(i) if k == 0 else "", str(lb.level), str(lb.variant), lb.text, lb.source,
+                          lb.annotator or "-")
+    console.print(table)
+
+
+@app.command()
+def stats(
+    path: DatasetPath,
+    version: Annotated[str | None, typer.Option("--version", help="Annotation set (default: current).")] = None,
+    top: Annotated[int, typer.Option(help="How many of the most frequent labels to list.")] = 10,
+    as_json: JsonFlag = False,
+) -> None:
+    """Coverage, labels per level and source, labels per episode, the most frequent labels, unlabelled episodes."""
+    s = annotation_stats(path, version, top=top)
+    if as_json:
+        print_json({**s.__dict__, "coverage": s.coverage})
+        return
+    console.print(f"{s.root}: annotation set {s.version or 'none (dataset tasks only)'}"
+                  f" (versions: {', '.join(s.versions) or '-'})")
+    console.print(f"coverage: {s.labelled}/{s.episodes} episodes labelled ({100 * s.coverage:.0f}%), "
+                  f"{s.labels} labels")
+    console.print("per level: " + ", ".join(f"{lvl}: {n}" for lvl, n in s.per_level.items()))
+    console.print("per source: " + ", ".join(f"{src}: {n}" for src, n in s.per_source.items()))
+    per_episode = ", ".join(f"{k} levels: {n} episodes" for k, n in s.levels_per_episode.items())
+    console.print(f"levels per episode: {per_episode}")
+    console.print("labels per episode: " + ", ".join(f"{k}: {n}" for k, n in s.labels_per_episode.items()))
+    console.print("most frequent:")
+    for text, n in s.most_frequent:
+        console.print(f"  {n:6d}  {text}")
+    console.print(f"unlabelled: {_id_list(s.unlabelled) if s.unlabelled else 'none'}")
+
+
+def _id_list(ids: list[int], limit: int = 20) -> str:
+    shown = ", ".join(str(i) for i in ids[:limit])
+    return shown + (f" ... ({len(ids)} in all)" if len(ids) > limit else "")
