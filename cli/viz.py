@@ -1,0 +1,52 @@
+"""`iail viz`: Rerun recordings of what the toolkit holds, saved headless as .rrd or shown in a viewer."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import IailTyper, JsonFlag, console, print_json
+from iail_data.errors import IailError
+from iail_data.paths import home_subdir
+from iail_models.viz.episode import save_episode_view, serve_episode_view, spawn_episode_view
+
+app = IailTyper(help="Rerun views: --save FILE.rrd (the default, headless), --spawn a viewer, or --serve one.")
+
+
+@app.command()
+def episode(
+    dataset: Annotated[Path, typer.Argument(help="A LeRobot v3 dataset directory.")],
+    episode: Annotated[int, typer.Option("--episode", "-e", help="Episode index.")] = 0,
+    save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open a native Rerun viewer instead.")] = False,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve a web viewer until Ctrl-C instead.")] = False,
+    as_json: JsonFlag = False,
+) -> None:
+    """State and action curves, the robot's path and every label with its level, on `frame` and `time`."""
+    if sum([save is not None, spawn, serve]) > 1:
+        raise IailError("choose one of --save FILE, --spawn, --serve")
+    if spawn:
+        summary = spawn_episode_view(dataset, episode)
+    elif serve:
+        rec, url, summary = serve_episode_view(dataset, episode)
+        console.print(f"serving {summary.robot} episode {episode} at {url} (web viewer on http://localhost:9090); "
+                      "Ctrl-C to stop")
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            rec.disconnect()
+        return
+    else:
+        out = save or home_subdir("recordings") / f"{dataset.resolve().name}-episode-{episode}.rrd"
+        summary = save_episode_view(dataset, episode, out)
+    if as_json:
+        print_json(summary)
+        return
+    where = f"saved {summary.path}" if summary.path else "sent to the viewer"
+    console.print(f"{where}: {summary.robot} episode {summary.episode}, {summary.frames} frames, "
+                  f"{len(summary.entities)} entities, {len(summary.labels)} label(s), "
+                  f"path(s): {', '.join(summary.paths) or 'none'}")
