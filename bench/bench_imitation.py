@@ -1,0 +1,118 @@
+"""Cost of one association step (sampling, encoding, scoring, selection) against the machine's own matmul rate.
+
+Timing does not depend on what the weights have learned, so the networks are the real Generator and MotionEncoder
+classes at the real robots' sizes with their initial weights; model loading is excluded as the issue asks.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+import torch
+from torch import nn
+
+from iail_data.robot_spec import get_robot_spec
+from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.imitator import Demonstration, Imitator
+from iail_models.imitation.thresholds import Thresholds
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+
+TEAM = ["cuboat", "single_arm", "pepper", "diablo"]
+EMBED = 64
+
+
+def _models(robot: str, spec_of: str | None = None):
+    spec = get_robot_spec(spec_of or robot)
+    s = spec.state_dim + spec.context_dim
+    torch.manual_seed(0)
+    gen = Generator(GeneratorConfig(robot, s, spec.horizon, spec.action_dim)).eval()
+    enc = MotionEncoder(MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=EMBED)).eval()
+    return gen, enc, s
+
+
+def _text_encoder(texts):
+    rng = np.random.default_rng(len(texts))
+    v = torch.as_tensor(rng.normal(size=(len(texts), EMBED)), dtype=torch.float32)
+    return v / v.norm(dim=1, keepdim=True)
+
+
+def _imitator(robots: list[str], spec_of: dict[str, str] | None = None):
+    gens, encs, states = {}, {}, {}
+    for r in robots:
+        gen, enc, s = _models(r, (spec_of or {}).get(r))
+        gens[r], encs[r], states[r] = gen, enc, np.zeros(s, np.float32)
+    return Imitator(gens, encs, _text_encoder, "unknown", Thresholds()), states
+
+
+def _median_ms(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - t))
+    return statistics.median(times)
+
+
+def _matmul_gflops() -> float:
+    a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
+    a @ b
+    t = time.perf_counter()
+    reps = 5
+    for _ in range(reps):
+        a @ b
+    return reps * 2 * 2048**3 / (time.perf_counter() - t) / 1e9
+
+
+def _network_flops_per_candidate(imitator: Imitator, robot: str) -> float:
+    flops = 0
+    for module in (imitator.generators[robot].decoder, imitator.motion_encoders[robot].net):
+        flops += sum(2 * m.in_features * m.out_features for m in module.modules() if isinstance(m, nn.Linear))
+    return flops
+
+
+def main() -> None:
+    torch.set_num_threads(2)
+    demo_spec = get_robot_spec("tello")
+    demo = Demonstration(robot="cuboat", state=np.zeros(get_robot_spec("cuboat").state_dim, np.float32),
+                         actions=np.zeros((demo_spec.horizon, get_robot_spec("cuboat").action_dim), np.float32))
+    imitator, states = _imitator(TEAM)
+    target = imitator.embed_demonstration(demo)
+
+    result = imitator.step(target, states, candidates=256)
+    split = {k: [] for k in ("sampling", "encoding", "scoring", "total")}
+    for i in range(50):
+        r = imitator.step(target, states, candidates=256, seed=i)
+        for k in split:
+            split[k].append(r.timings_ms[k])
+    med = {k: statistics.median(v) for k, v in split.items()}
+    print(f"one step, 4 learners x 256 candidates: median {med['total']:.2f} ms (goal <= 5 ms)")
+    print(f"  sampling {med['sampling']:.2f} ms, encoding {med['encoding']:.2f} ms, scoring+selection "
+          f"{med['scoring']:.2f} ms; decision: {result.decision.robot or 'inactive'}")
+
+    print("growth with K (4 learners):")
+    for k in (16, 64, 256, 1024, 4096):
+        ms = _median_ms(lambda k=k: imitator.step(target, states, candidates=k), 10)
+        print(f"  K={k:5d}: {ms:8.2f} ms")
+
+    print("growth with robots (K=256; copies of the four learners' bodies):")
+    for n in (4, 16, 64, 256, 1000):
+        names = [f"robot{i}" for i in range(n)]
+        big, big_states = _imitator(names, {name: TEAM[i % 4] for i, name in enumerate(names)})
+        ms = _median_ms(lambda b=big, s=big_states: b.step(target, s, candidates=256), 3 if n >= 256 else 5)
+        goal = "  (goal <= 1000 ms)" if n == 1000 else ""
+        print(f"  {n:5d} robots: {ms:9.1f} ms{goal}")
+
+    peak = _matmul_gflops()
+    flops = sum(_network_flops_per_candidate(imitator, r) for r in TEAM)
+    for k in (256, 4096, 16384):
+        ms = _median_ms(lambda k=k: imitator.step(target, states, candidates=k), 5)
+        rate = flops * k / (ms / 1e3) / 1e9
+        print(f"  K={k:5d}: networks' {rate:6.1f} GFLOP/s = {100 * rate / peak:5.1f}% of the machine's "
+              f"{peak:.0f} GFLOP/s dense 2048x2048 float32 matmul (goal >= 30% at large batches)")
+
+
+if __name__ == "__main__":
+    main()
