@@ -45,6 +45,7 @@ def _episodes(n: int, seed: int) -> list[Episode]:
         Episode(
             state=rng.normal(size=(8 + i, spec.state_dim)),
             action=rng.normal(size=(8 + i, spec.action_dim)),
+            context=rng.normal(size=(8 + i, spec.context_dim)) if spec.context_dim else None,
             task=f"monitor point M{i + 1} from the pool edge",
             metadata={"intent": {"phase": "monitoring", "place": f"M{i + 1}"}},
         )
@@ -104,8 +105,9 @@ def test_push_then_pull_gives_back_the_same_frames_labels_and_metadata(hub, data
     assert [c.title for c in repo.commits.values()] == ["initial commit", "iail push: 3 episodes of diablo"]
 
     card = hub.files(REPO)["README.md"].decode()
-    assert "robot **diablo**, a wheeled biped" in card
-    assert "`x`, `y`, `theta`, `height`, `basket_load`" in card
+    spec = get_robot_spec("diablo")
+    assert f"robot **diablo**, a {spec.embodiment.replace('_', ' ')}" in card and spec.description.strip() in card
+    assert ", ".join(f"`{n}`" for n in spec.state.names) in card
     assert "**Annotation set:** v0001" in card and "| v0001 (current) |" in card
     assert "level 0: 3, level 1: 3, level 2: 3" in card
     assert "rule: 6, sim: 3" in card and "rules-v1, world" in card
@@ -199,7 +201,7 @@ def test_stopped_hub_is_a_network_failure_not_a_traceback(hub, dataset, isolated
 
 def test_a_failed_tag_is_reported_as_a_failed_push(hub, dataset):
     hub.fail_next("create_tag")
-    line = _one_error_line(_push(dataset, hub), "the files are pushed, the tag is not", "500")
+    line = _one_error_line(_push(dataset, hub), "(files pushed, tag not)", "500")
     assert "v3.0" in line and "v3.0" not in hub.repo(REPO).tags
     assert _push(dataset, hub).exit_code == 0  # pushing again completes it
     assert hub.repo(REPO).tags["v3.0"] == hub.repo(REPO).branches["main"]

@@ -1,9 +1,12 @@
-"""Publishing to a Hugging Face-compatible hub: datasets pushed with their card, and pulled into the local cache."""
+"""Publishing to a Hugging Face-compatible hub: datasets (with their card) and folders pushed, pulled back locally."""
 
 from iail_data.hub.connection import HubError, HubTarget, check_repo_id, resolve_endpoint, resolve_token
 from iail_data.hub.datasets import PullResult, PushResult, default_pull_dir, pull_dataset, push_dataset
+from iail_data.hub.folders import FolderPull, FolderPush, pull_folder, push_folder
 
 __all__ = [
+    "FolderPull",
+    "FolderPush",
     "HubError",
     "HubTarget",
     "PullResult",
@@ -11,7 +14,9 @@ __all__ = [
     "check_repo_id",
     "default_pull_dir",
     "pull_dataset",
+    "pull_folder",
     "push_dataset",
+    "push_folder",
     "resolve_endpoint",
     "resolve_token",
 ]

@@ -8,19 +8,15 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from huggingface_hub import CommitOperationAdd, CommitOperationDelete, hf_hub_download, snapshot_download
+from huggingface_hub import hf_hub_download
 from huggingface_hub.errors import EntryNotFoundError, RevisionNotFoundError
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from iail_data.dataset_inspect import DatasetOpenError, open_metadata, validate_dataset
 from iail_data.hub.card import dataset_card_text
 from iail_data.hub.connection import HubError, HubTarget, hub_session, hub_target
+from iail_data.hub.folders import commit_folder, download_revision
 from iail_data.paths import home_subdir
-
-CARD_FILE = "README.md"
-# What lerobot's push_to_hub leaves out (`images/`), plus huggingface_hub's local-dir bookkeeping and git metadata.
-_NOT_PUSHED = ("images/", ".cache/", ".git/")
-_NOT_PULLED = [".gitattributes"]
 
 
 @dataclass(frozen=True)
@@ -83,42 +79,25 @@ def push_dataset(
         raise HubError(f"{root}: not pushed, {len(report.problems)} problem(s), first: {report.problems[0]} "
                        f"(run `iail dataset validate {root}`)")
     card = dataset_card_text(root, target.repo_id, meta, license=license).encode()
-    local = _local_files(root)
+    pushed = commit_folder(target, root, repo_type="dataset", card=card, branch=branch, private=private,
+                           message=f"iail push: {meta.total_episodes} episodes of {meta.robot_type}")
     api = target.api()
-    with hub_session(target, f"push {root} to {target.repo_id}"):
-        repo_url = api.create_repo(target.repo_id, repo_type="dataset", private=private, exist_ok=True)
-        if branch:
-            api.create_branch(target.repo_id, branch=branch, repo_type="dataset", exist_ok=True)
-        remote = set(api.list_repo_files(target.repo_id, repo_type="dataset", revision=branch))
-        stale = sorted(remote - set(local) - {CARD_FILE, ".gitattributes"})
-        operations: list[CommitOperationAdd | CommitOperationDelete] = [
-            CommitOperationAdd(path_in_repo=rel, path_or_fileobj=str(path)) for rel, path in local.items()
-        ]
-        operations.append(CommitOperationAdd(path_in_repo=CARD_FILE, path_or_fileobj=card))
-        operations += [CommitOperationDelete(path_in_repo=rel) for rel in stale]
-        commit = api.create_commit(
-            target.repo_id,
-            operations=operations,
-            commit_message=f"iail push: {meta.total_episodes} episodes of {meta.robot_type}",
-            repo_type="dataset",
-            revision=branch,
-        )
     # The data is on the hub now; a failure below must still say so and not report the push as done.
-    tag_action = f"tag {target.repo_id}@{commit.oid[:12]} as {CODEBASE_VERSION} (the files are pushed, the tag is not)"
+    tag_action = f"tag {target.repo_id}@{pushed.commit[:12]} as {CODEBASE_VERSION} (files pushed, tag not)"
     with hub_session(target, tag_action):
         try:
             api.delete_tag(target.repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
         except RevisionNotFoundError:
             pass
-        api.create_tag(target.repo_id, tag=CODEBASE_VERSION, revision=commit.oid, repo_type="dataset")
+        api.create_tag(target.repo_id, tag=CODEBASE_VERSION, revision=pushed.commit, repo_type="dataset")
     return PushResult(
         repo_id=target.repo_id,
         endpoint=target.endpoint,
-        url=str(repo_url),
-        commit=commit.oid,
+        url=pushed.url,
+        commit=pushed.commit,
         tag=CODEBASE_VERSION,
-        files_sent=len(operations) - len(stale),
-        files_deleted=len(stale),
+        files_sent=pushed.files_sent,
+        files_deleted=pushed.files_deleted,
         episodes=meta.total_episodes,
         frames=meta.total_frames,
     )
@@ -146,21 +125,11 @@ def pull_dataset(
     scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".pull", dir=dest.parent))
     staging = scratch / dest.name
     try:
-        api = target.api()
         with hub_session(target, f"pull {target.repo_id}@{revision}"):
-            commit = api.dataset_info(target.repo_id, revision=revision).sha
+            commit = target.api().dataset_info(target.repo_id, revision=revision).sha
             assert commit is not None, "the hub answered repo info without a commit id"
             _check_remote_format(target, commit, revision, staging)
-            snapshot_download(
-                target.repo_id,
-                repo_type="dataset",
-                revision=commit,
-                local_dir=staging,
-                endpoint=target.endpoint,
-                token=target.token,
-                ignore_patterns=_NOT_PULLED,
-            )
-        shutil.rmtree(staging / ".cache", ignore_errors=True)  # huggingface_hub's download bookkeeping
+        download_revision(target, repo_type="dataset", revision=commit, staging=staging)
         try:
             meta = open_metadata(staging, repo_id=target.repo_id)
         except DatasetOpenError as exc:
@@ -192,15 +161,6 @@ def _check_remote_format(target: HubTarget, commit: str, revision: str, staging:
     if version != CODEBASE_VERSION:
         raise HubError(f"{where}: meta/info.json codebase_version is {version!r}; only LeRobot {CODEBASE_VERSION} "
                        "datasets can be pulled (nothing was pulled)")
-
-
-def _local_files(root: Path) -> dict[str, Path]:
-    out: dict[str, Path] = {}
-    for path in sorted(root.rglob("*")):
-        rel = path.relative_to(root).as_posix()
-        if path.is_file() and not any(rel.startswith(p) for p in _NOT_PUSHED) and rel != CARD_FILE:
-            out[rel] = path
-    return out
 
 
 def _swap_into_place(staging: Path, dest: Path) -> None:
