@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import operator
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from numbers import Real
 from typing import Any
@@ -44,6 +45,42 @@ Step = Attr | Index | Match
 class FieldPath:
     text: str
     steps: tuple[Step, ...]
+
+    def number_getter(self) -> Callable[[Any], float]:
+        """A fast `resolve_number` for decoded messages: attribute runs become one `operator.attrgetter` (C speed).
+
+        Dicts, `[name=...]` selectors, and every error go through `resolve_number`, so results and messages match.
+        """
+        getters: list[Callable[[Any], Any]] = []
+        run: list[str] = []
+        for step in self.steps:
+            if isinstance(step, Attr):
+                run.append(step.name)
+                continue
+            if run:
+                getters.append(operator.attrgetter(".".join(run)))
+                run = []
+            if isinstance(step, Match):
+                return self.resolve_number
+            getters.append(operator.itemgetter(step.index))
+        if run:
+            getters.append(operator.attrgetter(".".join(run)))
+        slow = self.resolve_number
+
+        def get(message: Any) -> float:
+            if type(message) is dict:
+                return slow(message)
+            try:
+                value = message
+                for g in getters:
+                    value = g(value)
+            except (AttributeError, IndexError, KeyError, TypeError):
+                return slow(message)
+            if type(value) is float or type(value) is int:
+                return float(value)
+            return slow(message)
+
+        return get
 
     def resolve(self, message: Any) -> Any:
         """The value at this path; raises FieldPathError naming the step that does not exist."""

@@ -241,16 +241,17 @@ def field_values(tm: TopicMessages, indices: np.ndarray, fields: Iterable[Scaled
     """(len(indices), n_fields) float64: each field resolved in the message at each index, scaled and checked."""
     fields = list(fields)
     unique, inverse = np.unique(indices, return_inverse=True)
-    out = np.empty((unique.size, len(fields)), dtype=np.float64)
-    for row, i in enumerate(unique.tolist()):
+    getters = [f.path.number_getter() for f in fields]
+    rows: list[list[float]] = []
+    for i in unique.tolist():
         msg = tm.decoded(i)
-        for col, f in enumerate(fields):
-            try:
-                out[row, col] = f.path.resolve_number(msg)
-            except FieldPathError as exc:
-                raise IngestError(
-                    f"{tm.path}: topic {tm.topic} ({tm.type_name}): {exc} at log time {tm.log_times[i]} ns"
-                ) from None
+        try:
+            rows.append([get(msg) for get in getters])
+        except FieldPathError as exc:
+            raise IngestError(
+                f"{tm.path}: topic {tm.topic} ({tm.type_name}): {exc} at log time {tm.log_times[i]} ns"
+            ) from None
+    out = np.array(rows, dtype=np.float64).reshape(unique.size, len(fields))
     out = out * np.array([f.scale for f in fields]) + np.array([f.offset for f in fields])
     bad = ~np.isfinite(out)
     if bad.any():
