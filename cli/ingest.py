@@ -44,6 +44,9 @@ def _print_report(report: IngestReport, as_json: bool) -> None:
             for t in src.topics:
                 table.add_row(t.topic, t.type_name, str(t.messages), f"{t.rate_hz:.2f}", t.time_base)
             console.print(table)
+        if src.other_topics:
+            others = ", ".join(f"{t} ({kind}, {n})" for t, (kind, n) in src.other_topics.items())
+            console.print(f"  not read: {others}")
         for i, ep in enumerate(src.episodes):
             console.print(f"  episode {i}: {ep.frames} frames from {ep.start_time_ns} ns, task {ep.task!r}")
     verb = "would write" if report.dry_run else "wrote"

@@ -98,7 +98,17 @@ def ingest_mcap(
                 sink.add(ep)
             if progress is not None:
                 progress(path.name)
+        _check_something_written(report)
     return report
+
+
+def _check_something_written(report: IngestReport) -> None:
+    """An ingest that would write a dataset without one episode is a mistake worth one line, not an empty dataset."""
+    if report.episodes == 0 and not report.dry_run:
+        raise IngestError(
+            f"no episodes to write for robot {report.robot!r}: {report.short_skipped} too short, "
+            f"dropped ticks {report.dropped_ticks}"
+        )
 
 
 def _wanted_topics(contract: IngestContract) -> dict[str, str | None]:
@@ -246,6 +256,7 @@ def mcap_episodes(
             )
             for t, s in contract.topics.items()
         ],
+        other_topics={t: list(v) for t, v in sorted(contents.channels.items()) if t not in contract.topics},
     )
     base_meta = {"source_kind": "mcap", "source_file": str(path), "topics": topics_meta}
     episodes = build_episodes(contract, spec, grid, segments, values, labels, base_meta, source, strict)
@@ -348,6 +359,7 @@ def _ingest_frames(
                     sink.add(ep)
                 if progress is not None:
                     progress(frames.name)
+        _check_something_written(report)
     return report
 
 

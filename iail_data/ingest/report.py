@@ -31,6 +31,7 @@ class SourceReport:
     source: str
     ticks: int
     topics: list[TopicReport] = field(default_factory=list)
+    other_topics: dict[str, list] = field(default_factory=dict)  # in the file, not read: topic -> [type, messages]
     episodes: list[EpisodeReport] = field(default_factory=list)
     dropped_ticks: dict[str, int] = field(default_factory=dict)
     short_skipped: int = 0
