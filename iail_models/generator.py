@@ -31,7 +31,7 @@ class GeneratorConfig:
     latent_dim: int = 8
     width: int = 128
     layers: int = 3
-    beta_kl: float = 0.05
+    beta_kl: float = 1.0
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorConfig:

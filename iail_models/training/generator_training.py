@@ -27,7 +27,7 @@ class GeneratorTrainConfig:
     latent_dim: int = 8
     width: int = 128
     layers: int = 3
-    beta_kl: float = 0.05
+    beta_kl: float = 1.0
     checkpoint_every: int = 500
     log_every: int = 1
 
