@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, err_console, print_json, progress_bar
 from iail_data.ingest.contract import load_contract
@@ -39,14 +38,12 @@ def _print_report(report: IngestReport, as_json: bool) -> None:
             f"{src.frames} frames, dropped ticks {src.dropped_ticks}, short episodes skipped "
             f"{src.short_skipped}"
         )
-        if src.topics:
-            table = Table("topic", "type", "messages", "rate (Hz)", "time base")
-            for t in src.topics:
-                table.add_row(t.topic, t.type_name, str(t.messages), f"{t.rate_hz:.2f}", t.time_base)
-            console.print(table)
+        for t in src.topics:
+            console.print(f"  topic {t.topic}  {t.type_name}  {t.messages} messages  {t.rate_hz:.2f} Hz  "
+                          f"{t.time_base} time", soft_wrap=True)
         if src.other_topics:
             others = ", ".join(f"{t} ({kind}, {n})" for t, (kind, n) in src.other_topics.items())
-            console.print(f"  not read: {others}")
+            console.print(f"  not read: {others}", soft_wrap=True)
         for i, ep in enumerate(src.episodes):
             console.print(f"  episode {i}: {ep.frames} frames from {ep.start_time_ns} ns, task {ep.task!r}")
     verb = "would write" if report.dry_run else "wrote"

@@ -28,6 +28,7 @@ from tests.cli_runner import run_iail
 T0 = 1_700_000_000 * 10**9
 MS = 1_000_000
 JOINTS = ["shoulder_joint", "elbow_joint", "wrist_joint"]
+JSON_STAMP_LEAD = 2 * MS  # the JSON channel's header stamps lie 2 ms before its log times
 
 TIME_DEF = "int32 sec\nuint32 nanosec\n"
 HEADER_DEF = "builtin_interfaces/Time stamp\nstring frame_id\n"
@@ -133,7 +134,9 @@ def write_arm_mcap(path: Path, rec: ArmRecording, seed: int = 0) -> Path:
         msg = {"linear": {"x": lx, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": az}}
         records.append((log, "/arm/cmd_vel", enc_tw(msg)))
     for log, width in rec.json_msgs():
-        records.append((log, "/arm/gripper", json.dumps({"gripper": {"width": width}}).encode()))
+        stamp = log - JSON_STAMP_LEAD
+        header = {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}}
+        records.append((log, "/arm/gripper", json.dumps({"header": header, "gripper": {"width": width}}).encode()))
     for log, value in rec.proto_msgs():
         records.append((log, "/arm/load", DoubleValue(value=value).SerializeToString()))
     for t, value in rec.markers:
@@ -231,7 +234,9 @@ def write_contract(tmp_path: Path, contract: dict, name: str = "contract.yaml") 
     return path
 
 
-def expected_frames(rec: ArmRecording, fps: int = 10, tolerance_ms=(50, 150, 100, 250), max_gap_ms: int = 300):
+def expected_frames(
+    rec: ArmRecording, fps: int = 10, tolerance_ms=(50, 150, 100, 250), max_gap_ms: int = 300, json_header=False
+):
     """The frames an ingest must produce, by plain loops over the message lists (no code shared with the ingest).
 
     Returns a list of episodes, each a list of (tick ns, state, action, context).
@@ -239,7 +244,7 @@ def expected_frames(rec: ArmRecording, fps: int = 10, tolerance_ms=(50, 150, 100
     streams = [
         ([s for s, _, _ in rec.joint_msgs()], [p for _, _, p in rec.joint_msgs()]),
         ([t for t, _ in rec.twist_msgs()], [v for _, v in rec.twist_msgs()]),
-        ([t for t, _ in rec.json_msgs()], [[v] for _, v in rec.json_msgs()]),
+        ([t - (JSON_STAMP_LEAD if json_header else 0) for t, _ in rec.json_msgs()], [[v] for _, v in rec.json_msgs()]),
         ([t for t, _ in rec.proto_msgs()], [[v] for _, v in rec.proto_msgs()]),
     ]
     start = min(times[0] for times, _ in streams)
@@ -404,3 +409,34 @@ def test_several_files_one_dataset(arm_env):
     meta = read_episode_metadata(out)
     assert [m["source_file"] for m in meta] == [str(f) for f in files]
     assert json.loads(result.stdout)["episodes"] == 2
+
+
+def test_json_header_time_base_and_dry_run_listing(arm_env):
+    rec = ArmRecording(seconds=3.0, extra_undecodable=True)
+    mcap = write_arm_mcap(arm_env / "arm.mcap", rec)
+    contract = arm_contract()
+    contract["topics"]["/arm/gripper"]["time_base"] = "header"
+    path = write_contract(arm_env, contract)
+    result = run_iail("ingest", "mcap", path, mcap, "--dry-run")
+    assert result.exit_code == 0, result.stderr
+    text = " ".join(result.stdout.split())
+    assert "topic /arm/joint_states sensor_msgs/msg/JointState 150 messages 50.00 Hz header time" in text
+    assert "topic /arm/cmd_vel geometry_msgs/msg/Twist 30 messages 10.00 Hz log time" in text
+    assert "not read: /arm/episode" in text and "/camera/blob (vendor/Blob, 1)" in text
+    assert "'warm_up': 1" in text
+    expected = expected_frames(rec, json_header=True)[0]
+    assert f"would write 1 episode(s), {len(expected)} frames" in text
+    assert not any(p.name == "out" for p in arm_env.iterdir())
+
+    out = arm_env / "json_header"
+    assert run_iail("ingest", "mcap", path, mcap, "--out", out).exit_code == 0
+    frames = read_frames(out)
+    np.testing.assert_array_equal(
+        np.stack(frames["observation.environment_state"]), np.array([f[3] for f in expected], dtype=np.float32)
+    )
+
+
+def test_help_of_every_ingest_command():
+    for command in ("mcap", "table", "lerobot"):
+        result = run_iail("ingest", command, "--help")
+        assert result.exit_code == 0 and "--dry-run" in result.stdout and "--out" in result.stdout

@@ -99,3 +99,10 @@ def test_flight_ingests_and_matches_the_decoded_messages(flight, decoded, tmp_pa
     assert meta["start_time_ns"] == frames[0][0] and meta["end_time_ns"] == frames[-1][0]
     assert meta["topics"]["/cub1/joy_serial_status"]["time_base"] == "log"
     assert meta["dropped_ticks"]["warm_up"] == sum(1 for n in range(k) if start + n * 10**9 // fps < rc_t[0])
+
+
+def test_shared_dir_can_be_pointed_elsewhere(monkeypatch, tmp_path):
+    monkeypatch.setenv("IAIL_SHARED_DIR", str(tmp_path))
+    assert shared_mcap_dir() == tmp_path / "data" / "mcap"
+    monkeypatch.delenv("IAIL_SHARED_DIR")
+    assert shared_mcap_dir() == Path(__file__).resolve().parents[2] / "shared" / "data" / "mcap"
