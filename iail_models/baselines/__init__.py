@@ -1,1 +1,1 @@
-"""The paper's two baselines, built from the same encoder/decoder architectures as IAIL: density- and description-based."""
+"""The paper's two baselines on IAIL's own encoder/decoder architectures: density-based and description-based."""

@@ -27,6 +27,7 @@ from safetensors.torch import save_file
 from torch import nn
 
 from iail_data.errors import IailError
+from iail_models.baselines.threads import single_thread
 from iail_models.generator import Generator
 from iail_models.imitation.imitator import Demonstration
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, load_weights, read_model_config
@@ -156,11 +157,12 @@ def train_density_baseline(
     rng = np.random.default_rng(config.seed)
     b = config.batch_size
     model.train()
-    for _ in range(config.steps):
-        i = torch.from_numpy(rng.integers(0, z_d.shape[0], size=min(b, z_d.shape[0])))
-        j = torch.from_numpy(rng.integers(0, z_l.shape[0], size=min(b, z_l.shape[0])))
-        loss = model.loss(z_d[i], z_l[j])["loss"]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+    with single_thread():
+        for _ in range(config.steps):
+            i = torch.from_numpy(rng.integers(0, z_d.shape[0], size=min(b, z_d.shape[0])))
+            j = torch.from_numpy(rng.integers(0, z_l.shape[0], size=min(b, z_l.shape[0])))
+            loss = model.loss(z_d[i], z_l[j])["loss"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
     return model.eval()

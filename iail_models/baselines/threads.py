@@ -1,0 +1,22 @@
+"""Baseline training runs on one intra-op thread: its MLPs are tiny, and on a shared CPU more threads only contend.
+
+Measured here (2 cores under load): 300 steps of the density translators took 7 s on one thread and 154 s on two.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import torch
+
+
+@contextmanager
+def single_thread() -> Iterator[None]:
+    """Run the block with torch's intra-op thread count at 1, restoring the caller's count afterwards."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
