@@ -73,3 +73,31 @@ def test_imitator_step_is_deterministic_and_explained():
     assert (best.robot, best.index) == (a.decision.robot, a.decision.candidate)
     c = imitator.step(demo, states, candidates=64, seed=4)
     assert not np.array_equal(c.candidates["cuboat"], a.candidates["cuboat"])
+
+
+def test_step_many_equals_one_decision_per_row():
+    """The protocols' batched path makes the same choice as Eqs. 8-10 applied to each run alone."""
+    from iail_models.imitation.association import associate
+
+    gen, enc, s = _robot("monitor_drone", seed=4)
+
+    def texts(batch):
+        return torch.nn.functional.normalize(torch.ones(len(batch), 32), dim=1)
+
+    imitator = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, texts, "unknown",
+                        Thresholds(valid=-2.4, aligned=1.2))
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(6, s)).astype(np.float32)
+    demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)
+    batch = imitator.step_many("monitor_drone", states, demos, candidates=32, seed=2)
+    with torch.no_grad():
+        actions = gen.sample(torch.as_tensor(states), 32, seed=2)
+    for i in range(6):
+        emb = enc.encode(torch.as_tensor(states[i : i + 1]).expand(32, -1), actions[i])
+        one = associate({"monitor_drone": emb}, demos[i], imitator.unknown, imitator.thresholds)
+        assert batch.decisions.chosen[i] == (-1 if one.inactive else one.candidate)
+        if not one.inactive:
+            np.testing.assert_allclose(batch.actions[i], actions[i, one.candidate].numpy(), rtol=1e-6)
+        else:
+            assert np.isnan(batch.actions[i]).all()
+    assert 0 < batch.inactive.sum() < 6  # the thresholds leave some runs inactive and some not

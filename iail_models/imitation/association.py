@@ -126,3 +126,35 @@ def _inactive_reason(ok_valid: np.ndarray, ok_aligned: np.ndarray) -> str:
     if not ok_aligned.any():
         return "inactive: no candidate is aligned with the demonstration (V_aligned below its threshold)"
     return "inactive: no candidate is both valid and aligned (the valid ones are not aligned, and vice versa)"
+
+
+@dataclass
+class BatchDecisions:
+    """Many independent single-learner decisions at once (one row per run), as the evaluation protocols need them."""
+
+    chosen: np.ndarray  # (N,) candidate index, -1 where the learner stays inactive
+    v_valid: np.ndarray  # (N, K)
+    v_aligned: np.ndarray  # (N, K)
+    passing: np.ndarray  # (N, K) bool
+
+    @property
+    def inactive(self) -> np.ndarray:
+        return self.chosen < 0
+
+
+def associate_rows(
+    embeddings: torch.Tensor,
+    demonstrations: torch.Tensor,
+    unknown: torch.Tensor,
+    eps_valid: float,
+    eps_aligned: float,
+) -> BatchDecisions:
+    """Eqs. 8-10 row by row without a Python loop: (N, K, D) candidates against (N, D) demonstrations."""
+    with torch.no_grad():
+        valid = v_valid(embeddings, unknown)  # (N, K)
+        aligned = torch.exp(torch.einsum("nkd,nd->nk", embeddings, demonstrations))
+        passing = (valid > eps_valid) & (aligned > eps_aligned)
+        total = torch.where(passing, overall(valid, aligned), torch.full_like(valid, -torch.inf))
+        best = torch.argmax(total, dim=1)
+        chosen = torch.where(passing.any(dim=1), best, torch.full_like(best, -1))
+    return BatchDecisions(chosen.numpy(), valid.numpy(), aligned.numpy(), passing.numpy())

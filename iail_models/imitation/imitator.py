@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from iail_data.errors import IailError
-from iail_models.imitation.association import Decision, associate
+from iail_models.imitation.association import BatchDecisions, Decision, associate, associate_rows
 from iail_models.imitation.batched import BatchedGroup, build_groups
 from iail_models.imitation.thresholds import Thresholds
 
@@ -46,6 +46,18 @@ class StepResult:
     actions: np.ndarray | None  # the chosen candidate's (H, A) actions, in the learner's units
     candidates: dict[str, np.ndarray] = field(default_factory=dict)  # every learner's (K, H, A) samples
     timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class BatchResult:
+    """`Imitator.step_many`: one learner, N independent runs (each its own state and demonstration)."""
+
+    decisions: BatchDecisions
+    actions: np.ndarray  # (N, H, A): the chosen candidate per run; rows of inactive runs are NaN
+
+    @property
+    def inactive(self) -> np.ndarray:
+        return self.decisions.inactive
 
 
 class Imitator:
@@ -113,6 +125,38 @@ class Imitator:
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * (t2 - t1), total=1e3 * (t2 - t0))
         chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
+
+    def step_many(
+        self,
+        learner: str,
+        states: np.ndarray,
+        demonstrations: torch.Tensor,
+        candidates: int = 256,
+        seed: int = 0,
+        thresholds: Thresholds | None = None,
+    ) -> BatchResult:
+        """N runs of agent-to-agent imitation for one learner in one batched pass (the protocols' 500 runs per pair).
+
+        `states` (N, S) are the learner's start states, `demonstrations` (N, D) the demonstrations' embeddings.
+        """
+        th = thresholds or self.thresholds
+        generator = self.generators[learner] if learner in self.generators else None
+        if generator is None:
+            raise ImitationError(f"no generator for learner {learner!r} (have: {', '.join(sorted(self.generators))})")
+        encoder = self._encoder(learner)
+        s = torch.as_tensor(np.asarray(states, np.float32))
+        n = s.shape[0]
+        with torch.no_grad():
+            actions = generator.sample(s, candidates, seed=seed)  # (N, K, H, A)
+            emb = encoder.encode(s.repeat_interleave(candidates, dim=0), actions.flatten(0, 1))
+            emb = emb.reshape(n, candidates, -1).float()
+        decisions = associate_rows(
+            emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner)
+        )
+        chosen = np.full((n, *actions.shape[2:]), np.nan, dtype=np.float32)
+        active = np.flatnonzero(decisions.chosen >= 0)
+        chosen[active] = actions.numpy()[active, decisions.chosen[active]]
+        return BatchResult(decisions, chosen)
 
     def _groups_for(self, learners: tuple[str, ...]) -> list[BatchedGroup]:
         """Stacked networks for this set of learners, built once per distinct team."""
