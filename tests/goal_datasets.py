@@ -84,3 +84,18 @@ def nearest_goal(start_xy: np.ndarray, actions: np.ndarray) -> list[str]:
     end = start_xy + actions[..., :2].sum(axis=-2)
     d = np.linalg.norm(end[..., None, :] - targets, axis=-1)
     return [names[i] for i in d.argmin(-1).reshape(-1)]
+
+
+def write_sampled_dataset(root: Path, robot: str, states: np.ndarray, actions: np.ndarray, task: str = "unknown"):
+    """Generated action sequences from given initial states as a companion dataset labelled `task`."""
+    spec = get_robot_spec(robot)
+    episodes = []
+    for s0, a in zip(states, actions, strict=True):
+        state = np.tile(s0[: spec.state_dim], (a.shape[0], 1))
+        state[:, :2] = s0[:2] + np.cumsum(np.vstack([np.zeros((1, 2)), a[:-1, :2]]), axis=0)
+        context = np.tile(s0[spec.state_dim :], (a.shape[0], 1)) if spec.context_dim else None
+        episodes.append(
+            Episode(state=state.astype(np.float32), action=a.astype(np.float32), task=task, context=context)
+        )
+    write_episodes(spec, episodes, root)
+    return root
