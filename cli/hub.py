@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from contextlib import nullcontext
 from pathlib import Path
 from typing import Annotated
@@ -9,7 +11,9 @@ from typing import Annotated
 import typer
 
 from cli.common import IailTyper, JsonFlag, console, err_console, print_json
-from iail_data.hub import pull_dataset, push_dataset
+from iail_data.hub import pull_dataset, pull_folder, push_dataset, push_folder
+from iail_models.registry.hub_folder import export_model, import_model
+from iail_models.registry.models import ModelRegistry
 
 push_app = IailTyper(help="Publish to a Hugging Face-compatible hub (token: HF_TOKEN or `hf auth login`).")
 pull_app = IailTyper(help="Fetch from a Hugging Face-compatible hub into the local cache.")
@@ -17,6 +21,11 @@ pull_app = IailTyper(help="Fetch from a Hugging Face-compatible hub into the loc
 Endpoint = Annotated[
     str | None,
     typer.Option("--endpoint", help="Hub URL for a self-hosted hub; default HF_ENDPOINT, else huggingface.co."),
+]
+
+
+RegistryUri = Annotated[
+    str | None, typer.Option("--registry-uri", help="MLflow URI (default $IAIL_REGISTRY_URI or the SQLite file).")
 ]
 
 
@@ -58,10 +67,63 @@ def pull_dataset_cmd(
     as_json: JsonFlag = False,
 ) -> None:
     """Download one revision of a LeRobot v3 dataset; every `iail` command can then use it by path."""
-    result = pull_dataset(repo_id, revision=revision, dest=output, endpoint=endpoint)
+    with err_console.status(f"pulling {repo_id}", spinner="dots") if not as_json else nullcontext():
+        result = pull_dataset(repo_id, revision=revision, dest=output, endpoint=endpoint)
     if as_json:
         print_json(result)
         return
     console.print(f"pulled {result.repo_id}@{result.revision} (commit {result.commit[:12]}): robot "
                   f"{result.robot_type or '-'}, {result.episodes} episodes, {result.frames} frames")
     console.print(f"into {result.root}")
+
+
+@push_app.command("model")
+def push_model_cmd(
+    ref: Annotated[str, typer.Argument(help="Registered model: NAME, NAME@ALIAS, NAME/VERSION or models:/...")],
+    repo_id: Annotated[str, typer.Option("--repo-id", help="Target model repo on the hub, ORG/NAME.")],
+    endpoint: Endpoint = None,
+    registry_uri: RegistryUri = None,
+    private: Annotated[bool | None, typer.Option("--private/--public", help="Visibility of a new repo.")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Export the version from the registry (safetensors, config, lineage, model card) and push it in one commit."""
+    scratch = Path(tempfile.mkdtemp(prefix="iail-push-model-"))
+    try:
+        folder = export_model(ModelRegistry(uri=registry_uri), ref, scratch / "model")
+        with err_console.status(f"pushing {ref} to {repo_id}", spinner="dots") if not as_json else nullcontext():
+            result = push_folder(folder, repo_id, repo_type="model", endpoint=endpoint, private=private,
+                                 message=f"iail push: {ref}")
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    if as_json:
+        print_json(result)
+        return
+    console.print(f"pushed {ref} to {result.url}: commit {result.commit}, {result.files_sent} file(s) sent, "
+                  f"{result.files_deleted} removed")
+
+
+@pull_app.command("model")
+def pull_model_cmd(
+    repo_id: Annotated[str, typer.Argument(help="Model repo on the hub, ORG/NAME.")],
+    revision: Annotated[str | None, typer.Option(help="Branch, tag or commit (default: main).")] = None,
+    name: Annotated[str | None, typer.Option("--name", help="Registered model name (default from the config).")] = None,
+    alias: Annotated[list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.")] = None,
+    endpoint: Endpoint = None,
+    registry_uri: RegistryUri = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Download a model repo into IAIL_HOME/hub/models/ORG/NAME/COMMIT and register it as a new version."""
+    with err_console.status(f"pulling {repo_id}", spinner="dots") if not as_json else nullcontext():
+        pulled = pull_folder(repo_id, repo_type="model", revision=revision, endpoint=endpoint)
+    try:
+        info = import_model(ModelRegistry(uri=registry_uri), pulled.root, name, alias or [])
+    except Exception:
+        if pulled.fresh:  # a download the registry refuses is not kept in the cache either
+            shutil.rmtree(pulled.root, ignore_errors=True)
+        raise
+    if as_json:
+        print_json({"repo_id": pulled.repo_id, "revision": pulled.revision, "commit": pulled.commit,
+                    "model": info.ref, "name": info.name, "version": info.version, "aliases": info.aliases})
+        return
+    console.print(f"pulled {pulled.repo_id}@{pulled.revision} (commit {pulled.commit[:12]}) and registered "
+                  f"{info.ref}" + (f" as {', '.join(info.aliases)}" if info.aliases else ""))

@@ -228,7 +228,7 @@ def test_pull_refuses_a_dataset_that_is_not_lerobot_v3(hub, tmp_path, isolated_h
 
 
 def test_pull_of_a_missing_repo_or_revision(hub, dataset):
-    _one_error_line(run_iail("pull", "dataset", "lab/nothing", "--endpoint", hub.endpoint), "no dataset repo")
+    _one_error_line(run_iail("pull", "dataset", "lab/nothing", "--endpoint", hub.endpoint), "no such repo")
     assert _push(dataset, hub).exit_code == 0
     out = run_iail("pull", "dataset", REPO, "--revision", "v9.9", "--endpoint", hub.endpoint)
     _one_error_line(out, "no such revision")

@@ -19,7 +19,12 @@ from huggingface_hub.errors import (
     RepositoryNotFoundError,
     RevisionNotFoundError,
 )
-from huggingface_hub.utils import validate_repo_id
+from huggingface_hub.utils import (
+    are_progress_bars_disabled,
+    disable_progress_bars,
+    enable_progress_bars,
+    validate_repo_id,
+)
 
 from iail_data.errors import IailError
 
@@ -88,6 +93,9 @@ def hub_session(target: HubTarget, action: str) -> Iterator[None]:
     """
     was_offline = constants.HF_HUB_OFFLINE
     constants.HF_HUB_OFFLINE = False
+    # huggingface_hub's own tqdm bars would interleave with our output (and the one-line errors); the CLI shows its own.
+    bars_were_off = are_progress_bars_disabled()
+    disable_progress_bars()
     try:
         yield
     except HubError:
@@ -99,6 +107,8 @@ def hub_session(target: HubTarget, action: str) -> Iterator[None]:
         raise HubError(message) from None
     finally:
         constants.HF_HUB_OFFLINE = was_offline
+        if not bars_were_off:
+            enable_progress_bars()
 
 
 def describe_hub_failure(exc: BaseException, target: HubTarget, action: str) -> str | None:
@@ -117,7 +127,7 @@ def describe_hub_failure(exc: BaseException, target: HubTarget, action: str) -> 
         if status == 401:
             text = f"cannot {action}: the hub at {target.endpoint} refused the token (401 Unauthorized)"
         else:
-            text = f"cannot {action}: no dataset repo {where} (or no access to it)"
+            text = f"cannot {action}: no such repo {where} (or no access to it)"
     elif isinstance(exc, EntryNotFoundError):
         text = f"cannot {action}: {where}: {_first(exc)}"
     elif isinstance(exc, HfHubHTTPError):

@@ -10,6 +10,7 @@ from pathlib import Path
 from huggingface_hub import CommitOperationAdd, CommitOperationDelete, snapshot_download
 
 from iail_data.hub.connection import HubError, HubTarget, hub_session, hub_target
+from iail_data.paths import home_subdir
 
 CARD_FILE = "README.md"
 # Never uploaded: lerobot's push_to_hub leaves out `images/`; `.cache/` is huggingface_hub's local-dir bookkeeping.
@@ -37,6 +38,7 @@ class FolderPull:
     commit: str
     root: Path
     files: int
+    fresh: bool  # False when the commit was already in the local cache and left as it was
 
 
 def commit_folder(
@@ -109,31 +111,45 @@ def push_folder(
                          branch=branch, private=private)
 
 
+def default_folder_cache(repo_id: str, repo_type: str, commit: str) -> Path:
+    """Where a pulled folder lives by default: `<IAIL_HOME>/hub/<type>s/ORG/NAME/<commit>` (a commit never changes)."""
+    org, name = repo_id.split("/")
+    return home_subdir("hub") / f"{repo_type}s" / org / name / commit
+
+
 def pull_folder(
     repo_id: str,
-    dest: Path | str,
+    dest: Path | str | None = None,
     *,
     repo_type: str = "model",
     revision: str | None = None,
     endpoint: str | None = None,
     token: str | None = None,
 ) -> FolderPull:
-    """Download one revision into `dest`, which must not exist yet (staged beside it, renamed in when complete)."""
+    """Download one revision into `dest` (default: the commit's folder in the local hub cache).
+
+    Staged beside the target and renamed in when complete. An explicit `dest` must not exist yet; the default
+    cache folder of a commit already pulled is kept as it is, since a commit's files never change.
+    """
     target = hub_target(repo_id, endpoint, token, token_required=False)
     revision = revision or "main"
-    dest = Path(dest)
-    if dest.exists():
+    if dest is not None and Path(dest).exists():
         raise HubError(f"{dest}: already exists, choose a new folder to pull into")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".pull", dir=dest.parent))
-    staging = scratch / dest.name
+    parent = Path(dest).parent if dest is not None else home_subdir("hub")
+    parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=".iail.", suffix=".pull", dir=parent))
+    staging = scratch / "folder"
     try:
         commit = download_revision(target, repo_type=repo_type, revision=revision, staging=staging)
         files = sum(1 for p in staging.rglob("*") if p.is_file())
-        staging.rename(dest)
+        final = Path(dest) if dest is not None else default_folder_cache(target.repo_id, repo_type, commit)
+        fresh = not final.exists()
+        if fresh:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            staging.rename(final)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    return FolderPull(target.repo_id, repo_type, target.endpoint, revision, commit, dest, files)
+    return FolderPull(target.repo_id, repo_type, target.endpoint, revision, commit, final, files, fresh)
 
 
 def _local_files(root: Path, skip_card: bool) -> dict[str, Path]:
