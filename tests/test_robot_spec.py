@@ -44,7 +44,7 @@ def test_lerobot_features_follow_the_spec():
     assert feats["action"]["names"] == list(spec.action.names)
     assert feats["observation.environment_state"]["shape"] == (spec.context_dim,)
     assert len(spec.context_names) == spec.context_dim
-    assert spec.context_slice(spec.context[1].name).stop == spec.context_dim
+    assert spec.context_slice(spec.context[-1].name).stop == spec.context_dim
 
 
 def _write(tmp_path: Path, name: str, body: dict) -> Path:
