@@ -35,7 +35,7 @@ def _ingest(env: Path, rec: ArmRecording, contract: dict, *extra: str):
 
 
 def test_truncated_mcap(arm_env):
-    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=2.0))
+    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=1.0))
     data = mcap.read_bytes()
     cut = arm_env / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
@@ -45,7 +45,7 @@ def test_truncated_mcap(arm_env):
 
 
 def test_corrupt_mcap(arm_env):
-    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=2.0))
+    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=1.0))
     data = bytearray(mcap.read_bytes())
     data[:8] = b"NOTMCAP!"
     bad = arm_env / "bad.mcap"
@@ -60,26 +60,26 @@ def test_missing_topic(arm_env):
     contract["topics"]["/arm/joints"] = contract["topics"].pop("/arm/joint_states")
     for feat in contract["state"]:
         feat["topic"] = "/arm/joints"
-    result, out, mcap = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, mcap = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, str(mcap), "topic /arm/joints", "not in the file")
 
 
 def test_field_path_not_in_message(arm_env):
     contract = arm_contract()
     contract["action"][0]["field"] = "linear.q"
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, "/arm/cmd_vel", "linear.q", "no 'q'", "log time")
 
 
 def test_joint_name_not_in_joint_state(arm_env):
-    rec = ArmRecording(seconds=2.0, joint_names=["shoulder_joint", "elbow_joint", "wrist"])
+    rec = ArmRecording(seconds=1.0, joint_names=["shoulder_joint", "elbow_joint", "wrist"])
     result, out, _ = _ingest(arm_env, rec, arm_contract())
     _fails_cleanly(result, out, "/arm/joint_states", "wrist_joint", "not in the message's name list", "log time")
 
 
 @pytest.mark.parametrize("value", ["nan", "inf"])
 def test_non_finite_value(arm_env, value):
-    rec = ArmRecording(seconds=2.0, nan_twist_at=5)
+    rec = ArmRecording(seconds=1.0, nan_twist_at=5)
     if value == "inf":
         rec_msgs = rec.twist_msgs
 
@@ -96,10 +96,10 @@ def test_non_finite_value(arm_env, value):
 
 
 def test_timestamps_going_backwards(arm_env):
-    rec = ArmRecording(seconds=2.0, backwards_stamp_at=50)
+    rec = ArmRecording(seconds=1.0, backwards_stamp_at=30)
     result, out, _ = _ingest(arm_env, rec, arm_contract())
-    log50 = rec.joint_msgs()[50][1]
-    _fails_cleanly(result, out, "/arm/joint_states", "goes backwards", f"log time {log50} ns")
+    log30 = rec.joint_msgs()[30][1]
+    _fails_cleanly(result, out, "/arm/joint_states", "goes backwards", f"log time {log30} ns")
 
 
 def test_short_episode_skipped_with_a_count_or_an_error_under_strict(arm_env):
@@ -121,26 +121,26 @@ def test_short_episode_skipped_with_a_count_or_an_error_under_strict(arm_env):
 def test_feature_sizes_that_do_not_match_the_spec(arm_env):
     contract = arm_contract()
     contract["state"] = contract["state"][:2]
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, "contract.yaml", "field 'state'", "2 values mapped", "has 3")
 
 
 def test_feature_names_that_do_not_match_the_spec(arm_env):
     contract = arm_contract()
     contract["action"][1]["name"] = "yaw"
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, "contract.yaml", "field 'action.1.name'", "'yaw'", "'wz'")
 
 
 def test_unknown_robot(arm_env):
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), arm_contract(robot="nosuch"))
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), arm_contract(robot="nosuch"))
     _fails_cleanly(result, out, "contract.yaml", "field 'robot'", "unknown robot 'nosuch'")
 
 
 def test_contract_field_errors_name_file_and_field(arm_env):
     contract = arm_contract()
     contract["topics"]["/arm/cmd_vel"]["time_base"] = "gps"
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, "contract.yaml", "topics./arm/cmd_vel.time_base")
 
 
@@ -149,19 +149,19 @@ def test_needed_channel_that_cannot_be_decoded(arm_env):
     contract["topics"]["/camera/blob"] = {"type": "vendor/Blob"}
     contract["context"][1] = {"name": "load", "topic": "/camera/blob", "field": "value"}
     del contract["topics"]["/arm/load"]
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0, extra_undecodable=True), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0, extra_undecodable=True), contract)
     _fails_cleanly(result, out, "topic /camera/blob", "cannot be decoded", "x-vendor-blob")
 
 
 def test_topic_of_another_type(arm_env):
     contract = arm_contract()
     contract["topics"]["/arm/cmd_vel"]["type"] = "geometry_msgs/msg/TwistStamped"
-    result, out, _ = _ingest(arm_env, ArmRecording(seconds=2.0), contract)
+    result, out, _ = _ingest(arm_env, ArmRecording(seconds=1.0), contract)
     _fails_cleanly(result, out, "topic /arm/cmd_vel", "geometry_msgs/msg/Twist", "TwistStamped")
 
 
 def test_clock_domains_are_not_mixed(arm_env):
-    rec = ArmRecording(seconds=2.0, header_offset_s=-3600.0)  # header stamps from a clock an hour behind
+    rec = ArmRecording(seconds=1.0, header_offset_s=-3600.0)  # header stamps from a clock an hour behind
     result, out, _ = _ingest(arm_env, rec, arm_contract())
     _fails_cleanly(result, out, "/arm/joint_states", "different clock domains")
 
@@ -170,15 +170,15 @@ def test_existing_output_is_left_alone(arm_env):
     out = arm_env / "out" / "ds"
     out.mkdir(parents=True)
     (out / "keep.txt").write_text("mine")
-    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=2.0))
+    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=1.0))
     result = run_iail("ingest", "mcap", write_contract(arm_env, arm_contract()), mcap, "--out", out)
     assert result.exit_code == 2 and "already exists" in result.stderr
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
 
 
 def test_bad_second_file_leaves_nothing(arm_env):
-    good = write_arm_mcap(arm_env / "good.mcap", ArmRecording(seconds=2.0))
-    bad = write_arm_mcap(arm_env / "bad.mcap", ArmRecording(seconds=2.0, nan_twist_at=3))
+    good = write_arm_mcap(arm_env / "good.mcap", ArmRecording(seconds=1.0))
+    bad = write_arm_mcap(arm_env / "bad.mcap", ArmRecording(seconds=1.0, nan_twist_at=3))
     out = arm_env / "out" / "ds"
     result = run_iail("ingest", "mcap", write_contract(arm_env, arm_contract()), good, bad, "--out", out)
     _fails_cleanly(result, out, str(bad), "nan")

@@ -12,6 +12,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from iail_data.dataset_inspect import validate_dataset
 from iail_data.episode_metadata import read_episode_metadata
 from iail_data.lerobot_io import LeRobotDataset
 from iail_data.paths import PROJECT_ROOT
@@ -81,6 +82,8 @@ def test_flight_ingests_and_matches_the_decoded_messages(flight, decoded, tmp_pa
     assert frames[0][0] >= max(pose_t[0], rc_t[0])  # warm-up ticks were dropped, not filled
     assert all(b[3] - a[3] == 1 for a, b in zip(frames, frames[1:], strict=False))  # one unbroken run: one episode
 
+    report = validate_dataset(out)
+    assert report.ok, report.problems
     ds = LeRobotDataset("local/cub1", root=out)
     assert ds.meta.robot_type == "cub1" and ds.fps == fps
     assert ds.num_episodes == 1

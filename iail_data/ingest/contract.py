@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from iail_data.ingest.errors import IngestError
 from iail_data.ingest.field_path import FieldPath, FieldPathSyntaxError, parse_field_path
-from iail_data.robot_spec import RobotSpec, RobotSpecError, get_robot_spec, load_robot_spec
+from iail_data.robot_spec import RobotSpec, RobotSpecError, get_robot_spec
 
 Source = Literal["mcap", "table", "lerobot"]
 
@@ -92,7 +92,8 @@ class IngestContract(_Strict):
         for group in ("state", "action", "context"):
             for i, feat in enumerate(getattr(self, group)):
                 try:
-                    parse_field_path(feat.field)
+                    if self.source != "table":  # a table's field is a column name, taken literally
+                        parse_field_path(feat.field)
                 except FieldPathSyntaxError as exc:
                     raise ValueError(f"{group}.{i}.field: {exc}") from None
                 if self.source == "mcap":
@@ -142,13 +143,6 @@ def load_contract(path: Path | str, robots_dir: Path | None = None) -> tuple[Ing
     except RobotSpecError as exc:
         raise IngestError(f"{path}: field 'robot': {exc}") from None
     check_contract_against_spec(contract, spec, path)
-    return contract, spec
-
-
-def load_contract_with_spec(path: Path | str, spec_path: Path | str) -> tuple[IngestContract, RobotSpec]:
-    """The same, with the robot spec read from an explicit file (a robot not shipped under datasets/robots/)."""
-    spec = load_robot_spec(spec_path)
-    contract, _ = load_contract(path, Path(spec_path).parent)
     return contract, spec
 
 

@@ -199,9 +199,9 @@ def header_stamps(tm: TopicMessages, stamp_field: str = "header.stamp") -> np.nd
     """
     if _cdr_header_first(tm, stamp_field) and tm.count and all(len(d) >= 12 for d in tm.data):
         heads = np.frombuffer(b"".join([d[:12] for d in tm.data]), dtype=np.uint8).reshape(-1, 12)
-        little = heads[:, 1] == 1
-        if little.all() or not little.any():
-            order = "<" if little.all() else ">"
+        kinds = set(map(bytes, np.unique(heads[:, :2], axis=0)))
+        if kinds in ({b"\x00\x01"}, {b"\x00\x00"}):  # plain CDR, little / big endian; anything else decodes
+            order = "<" if kinds == {b"\x00\x01"} else ">"
             sec = heads[:, 4:8].copy().view(f"{order}i4").reshape(-1).astype(np.int64)
             nsec = heads[:, 8:12].copy().view(f"{order}u4").reshape(-1).astype(np.int64)
             return sec * 1_000_000_000 + nsec
