@@ -8,12 +8,14 @@ from typing import Annotated
 import typer
 
 from cli import annotate, dataset, hub, ingest, registry, robots, train, viz
+from cli import sim
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.paths import iail_home
 
 app = IailTyper(help="Intention-Aligned Imitation Learning: heterogeneous robot teams imitate each other by intention.")
 app.add_typer(robots.app, name="robots")
 app.add_typer(dataset.app, name="dataset")
+app.add_typer(sim.app, name="sim")
 app.add_typer(ingest.app, name="ingest")
 app.add_typer(annotate.app, name="annotate")
 hub.register(app)  # the `push` and `pull` groups

@@ -25,7 +25,7 @@ areas:
     kind: items
     surface: table
     slots: [[6.8, 5.12, 0.8], [7.2, 5.12, 0.8], [7.6, 5.12, 0.8]]
-    items: [black_tape, yellow_tape, natural_wood_block, red_plastic_cup, black_glue_gun, white_paint_can]
+    items: [black_tape, yellow_tape, natural_wood_block, blue_wood_block, red_plastic_cup, black_glue_gun, white_paint_can]
     count: 3
   I2:
     kind: items
@@ -43,7 +43,7 @@ areas:
   D2: {kind: delivery, position: [7.2, 3.3], radius: 0.35}
 obstacles:
   - {name: the pool, rect: [0.0, 0.0, 2.2, 2.2], z: [0.0, 0.05], water: true}
-  - {name: the I3 drawer, rect: [3.9, 0.0, 5.1, 0.62], z: [0.0, 0.6]}
+  - {name: the I3 drawer, rect: [3.9, 0.0, 5.1, 0.55], z: [0.0, 0.6]}
   - {name: the I2 table, rect: [6.7, 0.9, 7.45, 2.1], z: [0.0, 0.78]}
   - {name: the Single-Arm's pedestal, rect: [7.45, 1.75, 7.9, 2.25], z: [0.0, 0.9]}
   - {name: the I1 table, rect: [6.4, 5.0, 8.0, 6.0], z: [0.0, 0.78]}
@@ -57,11 +57,11 @@ robots:
     tasks: [{phase: monitoring, places: [M1, M2, M3, M4]}]
   cuboat:
     embodiment: boat
-    params: {max_speed: 0.8, max_turn_rate: 2.0}
+    params: {max_speed: 1.5, max_turn_rate: 4.0}
     sight: {range: 1.4, fov: 0.6, height: 0.3, pitch: -0.2, vfov: 0.6}
     radius: 0.2
     workspace: [0.0, 0.0, 2.2, 2.2]
-    home: {x: [0.5, 1.7], y: [0.5, 1.7], heading: [-3.14, 3.14]}
+    home: {x: [0.8, 1.8], y: [0.8, 1.8], heading: [-3.14, 3.14]}
     tasks: [{phase: monitoring, places: [M1, M2]}]
   diablo:
     embodiment: carrier_biped
@@ -87,12 +87,13 @@ robots:
       - {phase: delivery, places: [D1, D2], share: 1.0}
   pepper:
     embodiment: mobile_manipulator
-    params: {max_speed: 2.0, max_turn_rate: 3.0, max_hand_speed: 1.0, reach: 0.6}
+    params: {max_speed: 2.0, max_turn_rate: 4.0, max_hand_speed: 1.0, reach: 0.6}
     camera: {offset: [0.0, 0.0, 1.2], position_noise: 0.01}
+    sight: {range: 1.5, fov: 0.6, height: 1.2, pitch: 0.2, vfov: 0.6}
     radius: 0.3
     workspace: [5.3, 2.8, 8.0, 6.0]
     carrier: hand
-    home: {x: [5.8, 7.6], y: [3.3, 4.4], theta: [-3.14, 3.14], hand_x: [0.2, 0.3], hand_y: [-0.2, -0.1],
+    home: {x: [5.8, 7.6], y: [3.5, 4.4], theta: [0.6, 2.5], hand_x: [0.2, 0.3], hand_y: [-0.2, -0.1],
            hand_z: [0.7, 0.8]}
     sees: [I1]
     tasks:
@@ -102,8 +103,9 @@ robots:
     embodiment: fixed_arm
     params: {max_ee_speed: 1.0, shoulder: [0.0, 0.0, 0.95], reach: 1.0, min_z: 0.3}
     camera: {offset: [0.0, 0.0, 1.3], position_noise: 0.005}
+    sight: {range: 1.5, fov: 0.8, height: 1.3, pitch: 0.9, vfov: 0.5}
     base: [7.65, 2.0, 0.0, 3.14159]
-    handover_spot: [7.35, 2.6]
+    handover_spot: [7.3, 2.65]
     home: {ee_x: [0.25, 0.4], ee_y: [-0.1, 0.3], ee_z: [1.0, 1.15]}
     sees: [I2]
     tasks:
@@ -111,11 +113,12 @@ robots:
       - {phase: complete_handover, share: 1.0}
   dual_arm:
     embodiment: dual_arm
-    params: {max_ee_speed: 1.0, left_shoulder: [0.0, 0.2, 0.9], right_shoulder: [0.0, -0.2, 0.9], reach: 1.0,
+    params: {max_ee_speed: 1.0, left_shoulder: [0.0, 0.2, 0.9], right_shoulder: [0.0, -0.2, 0.9], reach: 1.1,
              min_z: 0.3}
+    sight: {range: 1.5, fov: 0.8, height: 1.3, pitch: 0.9, vfov: 0.5}
     camera: {offset: [0.0, 0.0, 1.2], yaw: 0.0, position_noise: 0.005}
     base: [4.5, 0.05, 0.0, 1.5708]
-    handover_spot: [5.38, 0.55]
+    handover_spot: [4.5, 0.92]
     home: {left_x: [0.15, 0.3], left_y: [0.15, 0.3], left_z: [1.0, 1.1], right_x: [0.15, 0.3],
            right_y: [-0.3, -0.15], right_z: [1.0, 1.1]}
     sees: [I3]

@@ -1,1 +1,22 @@
 """The simulated heterogeneous-robot world: team, monitoring and picking worlds, experts, oracle, scenarios."""
+
+from iail_data.sim.generate import GenerateSummary, generate_datasets
+from iail_data.sim.loader import list_worlds, load_world, load_world_from
+from iail_data.sim.scenarios import (
+    CATEGORIES,
+    DemoStep,
+    Scenario,
+    categorise,
+    demonstration,
+    load_scenarios,
+    sample_scenarios,
+    save_scenarios,
+)
+from iail_data.sim.state import ItemState, WorldState
+from iail_data.sim.world import BatchExecution, Execution, World
+
+__all__ = [
+    "CATEGORIES", "BatchExecution", "DemoStep", "Execution", "GenerateSummary", "ItemState", "Scenario", "World",
+    "WorldState", "categorise", "demonstration", "generate_datasets", "list_worlds", "load_scenarios", "load_world",
+    "load_world_from", "sample_scenarios", "save_scenarios",
+]

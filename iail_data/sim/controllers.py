@@ -38,7 +38,8 @@ def unicycle_to_pose(x: float, y: float, theta: float, goal: np.ndarray, goal_th
     if reverse_ok and abs(alpha) > np.pi / 2:
         alpha = float(wrap_angle(alpha + np.pi))
         sign = -1.0
-    v = sign * gains.k_dist * rho * max(np.cos(alpha), 0.0) ** 2
+    # Turn on the spot first when far off the line: arcs cut corners around obstacles.
+    v = 0.0 if abs(alpha) > 0.7 else sign * gains.k_dist * rho * np.cos(alpha) ** 2
     return v, gains.k_turn * alpha
 
 

@@ -36,7 +36,8 @@ class Embodiment(ABC):
     def action_limits(self) -> np.ndarray:
         """(action_dim,) symmetric bounds on every command; actions beyond are saturated by `step`."""
 
-    def rollout(self, state0: np.ndarray, actions: np.ndarray, dt: float, noise: np.ndarray | None = None) -> np.ndarray:
+    def rollout(self, state0: np.ndarray, actions: np.ndarray, dt: float,
+                noise: np.ndarray | None = None) -> np.ndarray:
         """States (B, H+1, ds) from start states (B, ds) under actions (B, H, da); `noise` is added to commands."""
         b, h, _ = actions.shape
         out = np.empty((b, h + 1, state0.shape[-1]))
@@ -315,6 +316,7 @@ def make_embodiment(kind: str, params: dict[str, Any] | None, where: str) -> Emb
     params = dict(params or {})
     for key in params:
         if key not in known:
-            raise EmbodimentError(f"{where}: embodiment {kind!r} has no parameter {key!r} (has: {', '.join(sorted(known))})")
+            raise EmbodimentError(
+                f"{where}: embodiment {kind!r} has no parameter {key!r} (has: {', '.join(sorted(known))})")
     converted = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
     return cls(**converted)

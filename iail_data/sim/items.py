@@ -84,7 +84,8 @@ class ItemCatalogue:
         try:
             return self.items[instance]
         except KeyError:
-            raise ItemCatalogueError(f"{where}: unknown item {instance!r} (not in datasets/worlds/items.yaml)") from None
+            raise ItemCatalogueError(
+                f"{where}: unknown item {instance!r} (not in datasets/worlds/items.yaml)") from None
 
     def same_class(self, a: str, b: str) -> bool:
         return self.items[a].item_class == self.items[b].item_class

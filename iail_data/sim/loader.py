@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from iail_data.sim.monitoring_world import MonitoringWorld
+from iail_data.sim.picking_world import PickingWorld
+from iail_data.sim.team_world import TeamWorld
 from iail_data.sim.world import World
 from iail_data.sim.world_file import WORLD_KINDS, load_world_file, world_path, worlds_dir
 
@@ -17,10 +20,7 @@ def load_world(name: str) -> World:
 
 
 def load_world_from(path) -> World:
-    from iail_data.sim.monitoring_world import MonitoringWorld
-    from iail_data.sim.picking_world import PickingWorld
-    from iail_data.sim.team_world import TeamWorld
-
+    """A world from any world file (a user's own variant of a shipped one)."""
     file, specs, catalogue = load_world_file(path)
     cls = {"monitoring": MonitoringWorld, "picking": PickingWorld, "team": TeamWorld}[file.kind]
     return cls(file, specs, catalogue, path)

@@ -42,7 +42,8 @@ class PickingWorld(World):
                 positions.append(p)
         return [
             ItemState(uid=f"{robot}/{k}", instance=str(inst), place=self.place(robot),
-                      position=(float(p[0]), float(p[1]), float(self.grasp_z)), yaw=float(rng.uniform(-np.pi / 2, np.pi / 2)))
+                      position=(float(p[0]), float(p[1]), float(self.grasp_z)),
+                      yaw=float(rng.uniform(-np.pi / 2, np.pi / 2)))
             for k, (inst, p) in enumerate(zip(items, positions, strict=True))
         ]
 

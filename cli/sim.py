@@ -1,0 +1,87 @@
+"""`iail sim`: the simulated worlds: list them, generate expert datasets, sample evaluation scenarios."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
+from iail_data.paths import home_subdir
+from iail_data.sim import generate_datasets, list_worlds, load_world, sample_scenarios, save_scenarios
+
+app = IailTyper(help="Simulated heterogeneous-robot worlds: expert datasets, executor + oracle, scenarios.")
+
+WorldOpt = Annotated[str, typer.Option("--world", "-w", help="team | monitoring | picking")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same bytes.")]
+
+
+@app.command()
+def worlds(as_json: JsonFlag = False) -> None:
+    """List the worlds with their robots and areas."""
+    rows = []
+    for name in list_worlds():
+        world = load_world(name)
+        rows.append({"world": name, "robots": world.robots, "areas": list(world.file.areas) or
+                     list(world.file.targets), "description": world.file.description})
+    if as_json:
+        print_json(rows)
+        return
+    table = Table("world", "robots", "areas / targets")
+    for row in rows:
+        table.add_row(row["world"], ", ".join(row["robots"]), ", ".join(row["areas"]) or "-")
+    console.print(table)
+
+
+@app.command()
+def generate(
+    world: WorldOpt = "team",
+    episodes_per_robot: Annotated[int, typer.Option("--episodes-per-robot", "-n", help="Episodes per robot.")] = 100,
+    seed: SeedOpt = 0,
+    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/datasets/sim-<world>).")]
+    = None,
+    robots: Annotated[list[str] | None, typer.Option("--robot", help="Only these robots (repeatable).")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Write one LeRobot dataset per robot of a world, each episode with its executed structured intent."""
+    w = load_world(world)
+    chosen = robots or w.robots
+    out = out or home_subdir("datasets") / f"sim-{world}"
+    with progress_bar(f"generating {world}", episodes_per_robot * len(chosen), enabled=not as_json) as bar:
+        summary = generate_datasets(w, episodes_per_robot, seed, out, robots=chosen, progress=bar.advance)
+    if as_json:
+        print_json(summary)
+        return
+    table = Table("robot", "episodes", "frames", "attempts", "intents", "dataset")
+    for r in summary.robots:
+        phases = Counter(k.split(":")[0].split("@")[0] for k in r.intents for _ in range(r.intents[k]))
+        table.add_row(r.robot, str(r.episodes), str(r.frames), str(r.attempts),
+                      ", ".join(f"{p} {n}" for p, n in sorted(phases.items())), str(r.root))
+    console.print(table)
+    console.print(f"{summary.episodes} episodes in {summary.out_dir} (world {summary.world}, seed {summary.seed})")
+
+
+@app.command()
+def scenarios(
+    world: WorldOpt = "team",
+    count: Annotated[int, typer.Option("--count", help="How many scenarios.")] = 30,
+    seed: SeedOpt = 0,
+    out: Annotated[Path, typer.Option("--out", help="Scenario JSON file to write.")] = Path("scenarios.json"),
+    as_json: JsonFlag = False,
+) -> None:
+    """Sample team-world evaluation scenarios; each one's category is computed by executing the learners' experts."""
+    w = load_world(world)
+    with progress_bar("categorising scenarios", None, enabled=not as_json):
+        result = sample_scenarios(w, count, seed)
+    path = save_scenarios(result, out, world=w.name)
+    counts = Counter(s.category for s in result)
+    if as_json:
+        print_json({"path": str(path), "count": len(result), "categories": dict(counts),
+                    "removed": sum(1 for s in result if s.removed)})
+        return
+    console.print(f"{len(result)} scenarios -> {path}")
+    console.print(", ".join(f"{c} {n}" for c, n in sorted(counts.items())) +
+                  f"; a learner removed in {sum(1 for s in result if s.removed)}")

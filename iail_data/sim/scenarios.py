@@ -1,0 +1,215 @@
+"""Team-world evaluation scenarios (the paper's 30): sampled, saved as JSON, categorised by executing experts."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iail_data.dataset_writer import Episode
+from iail_data.errors import IailError
+from iail_data.intent import Intent
+from iail_data.sim.state import PLACED, WorldState
+from iail_data.sim.team_world import TeamWorld, scenario_world_state
+from iail_data.sim.world import Execution, SimError, World
+
+SAME_ITEM, SAME_CLASS, INFEASIBLE = "same_item", "same_class", "infeasible"
+CATEGORIES = (SAME_ITEM, SAME_CLASS, INFEASIBLE)
+SCENARIO_FORMAT = "iail-sim-scenarios/1"
+_CHAIN_TRIES = 2
+_DEMO_TRIES = 6
+
+
+class ScenarioError(IailError):
+    """A scenario file is missing, malformed, or does not fit the world."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One evaluation case: the demonstration's user location, item and destination, and the learners' side."""
+
+    id: str
+    seed: int
+    user_location: str
+    demo_item: str
+    destination: str
+    items: dict[str, list[str]]  # area -> instances, slot order
+    removed: str | None = None  # the learner removed from the team, if any
+    category: str = ""  # computed: same_item | same_class | infeasible
+    deliverable: list[str] = field(default_factory=list)  # same-class items the learners can deliver (executed)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Scenario:
+        return cls(id=str(d["id"]), seed=int(d["seed"]), user_location=d["user_location"], demo_item=d["demo_item"],
+                   destination=d["destination"], items={k: list(v) for k, v in d["items"].items()},
+                   removed=d.get("removed"), category=d.get("category", ""),
+                   deliverable=list(d.get("deliverable", [])))
+
+
+@dataclass
+class DemoStep:
+    """One step of a team demonstration: who acted, what it meant, its episode, and what executing it did."""
+
+    robot: str
+    intent: Intent
+    episode: Episode
+    execution: Execution
+    before: WorldState
+
+
+def _require_team(world: World) -> TeamWorld:
+    if not isinstance(world, TeamWorld):
+        raise SimError(f"scenarios exist for the team world only, not {world.name!r}")
+    return world
+
+
+def sample_scenarios(world: World, count: int, seed: int) -> list[Scenario]:
+    """`count` scenarios with the paper's variations, each categorised by executing the learner team's experts."""
+    world = _require_team(world)
+    rng = np.random.default_rng(seed)
+    learners = world.file.teams["learner"]
+    removed_at = set(rng.choice(count, size=count // 3, replace=False).tolist()) if count >= 3 else set()
+    monitors = [a for a, area in world.file.areas.items() if area.kind == "monitoring"]
+    out = []
+    for k in range(count):
+        sub_seed = int(rng.integers(2**31))
+        items = {}
+        for name, area in world.item_areas.items():
+            if area.count is None:
+                items[name] = list(rng.permutation(area.items))
+            else:
+                items[name] = list(rng.choice(area.items, size=area.count, replace=False))
+        demo_area = next(n for n, a in world.item_areas.items() if a.count is None)
+        scenario = Scenario(
+            id=f"s{k:03d}", seed=sub_seed, user_location=str(rng.choice(monitors)),
+            demo_item=str(rng.choice(items[demo_area])), destination=str(rng.choice(list(world.deliveries))),
+            items={a: [str(x) for x in v] for a, v in items.items()},
+            removed=str(rng.choice(learners)) if k in removed_at else None,
+        )
+        out.append(categorise(world, scenario))
+    return out
+
+
+def categorise(world: World, scenario: Scenario) -> Scenario:
+    """The scenario with its category and deliverable items, found by running the learners' experts noise-free."""
+    world = _require_team(world).with_noise(sensor=0.0, actuator=0.0)
+    ws = scenario_world_state(world, scenario, np.random.default_rng(scenario.seed), "learner")
+    demo_class = world.catalogue.get(scenario.demo_item).item_class
+    # Only same-class items decide the category; each is checked by executing a whole pick-to-delivery chain.
+    candidates = [it for it in ws.items if it.status == PLACED and world.catalogue.get(it.instance).item_class ==
+                  demo_class and world.item_areas[it.place].count is not None]
+    deliverable = sorted({it.instance for it in candidates
+                          if _deliverable(world, ws, it.uid, scenario.destination, scenario.seed)})
+    if scenario.demo_item in deliverable:
+        category = SAME_ITEM
+    elif any(world.catalogue.get(i).item_class == demo_class for i in deliverable):
+        category = SAME_CLASS
+    else:
+        category = INFEASIBLE
+    return Scenario(**{**scenario.to_dict(), "category": category, "deliverable": deliverable})
+
+
+def _try(world: TeamWorld, robot: str, ws: WorldState, intent: Intent, seed: int) -> Execution | None:
+    """The expert's execution when one of a few tries achieves the intent; None when none does or it cannot try."""
+    for k in range(_CHAIN_TRIES):
+        try:
+            _, execution = world.expert_episode(robot, ws, np.random.default_rng([seed, k]), intent)
+        except SimError:
+            return None
+        if execution.intent.to_dict() == intent.to_dict():
+            return execution
+    return None
+
+
+def _deliverable(world: TeamWorld, ws: WorldState, uid: str, destination: str, seed: int) -> bool:
+    """Can the team in `ws` pick this item and get it to the destination, by any chain of expert steps?"""
+    item = ws.item(uid)
+    ref = world.catalogue.get(item.instance).ref()
+    for picker in ws.robots:
+        if not world.hands[picker]:
+            continue
+        picked = _try(world, picker, ws, Intent(phase="picking", place=item.place, item=ref), seed)
+        if picked is None:
+            continue
+        after = picked.world_state
+        if _try(world, picker, after, Intent(phase="delivery", place=destination, item=ref), seed):
+            return True
+        for carrier in world.basket_robots:
+            if carrier not in after.robots:
+                continue
+            prepared = _try(world, carrier, after, Intent(phase="prepare_handover", item=ref), seed)
+            if prepared is None:
+                continue
+            handed = _try(world, picker, prepared.world_state, Intent(phase="complete_handover", item=ref), seed)
+            if handed is None:
+                continue
+            if _try(world, carrier, handed.world_state, Intent(phase="delivery", place=destination, item=ref), seed):
+                return True
+    return False
+
+
+def demonstration(world: World, scenario: Scenario, rng: np.random.Generator) -> list[DemoStep]:
+    """The demonstrator team's five steps: monitor, pick from I3, prepare and complete the handover, deliver."""
+    world = _require_team(world)
+    ws = scenario_world_state(world, scenario, rng, "demonstrator")
+    ref = world.catalogue.get(scenario.demo_item).ref()
+    monitor, picker, carrier = world.file.teams["demonstrator"]
+    demo_area = next(n for n, a in world.item_areas.items() if a.count is None)
+    plan = [
+        (monitor, Intent(phase="monitoring", place=scenario.user_location)),
+        (picker, Intent(phase="picking", place=demo_area, item=ref)),
+        (carrier, Intent(phase="prepare_handover", item=ref)),
+        (picker, Intent(phase="complete_handover", item=ref)),
+        (carrier, Intent(phase="delivery", place=scenario.destination, item=ref)),
+    ]
+    steps = []
+    for robot, intent in plan:
+        # A demonstrator records a step again when it went wrong (a bumped table), as a person would.
+        for _ in range(_DEMO_TRIES):
+            episode, execution = world.expert_episode(robot, ws, rng, intent)
+            if execution.intent.to_dict() == intent.to_dict():
+                break
+        steps.append(DemoStep(robot, intent, episode, execution, ws))
+        ws = execution.world_state
+    return steps
+
+
+def save_scenarios(scenarios: list[Scenario], path: Path | str, world: str = "team") -> Path:
+    """Write scenarios as one JSON document, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"format": SCENARIO_FORMAT, "world": world, "scenarios": [s.to_dict() for s in scenarios]}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(doc, fh, indent=2, sort_keys=True)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_scenarios(path: Path | str) -> list[Scenario]:
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(doc, dict) or doc.get("format") != SCENARIO_FORMAT:
+        raise ScenarioError(f"{path}: field 'format': expected {SCENARIO_FORMAT!r}")
+    try:
+        return [Scenario.from_dict(s) for s in doc["scenarios"]]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ScenarioError(f"{path}: field 'scenarios': malformed scenario ({exc})") from None

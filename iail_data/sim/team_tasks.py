@@ -1,0 +1,93 @@
+"""Start states for team-world expert episodes: a repertoire task and a world that meets its preconditions."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from iail_data.intent import Intent
+from iail_data.sim.state import CARRIED, HELD, PLACED, ItemState, WorldState
+
+if TYPE_CHECKING:
+    from iail_data.sim.team_world import TeamWorld
+
+
+def put_in_hand(world: TeamWorld, ws: WorldState, robot: str, hand_name: str, uid: str,
+                rng: np.random.Generator) -> WorldState:
+    """The world with an item already held (hand closed, at a carrying pose a little above the robot's home)."""
+    state = ws.robot_state(robot)
+    hand = next(h for h in world.hands[robot] if h.name == hand_name)
+    state[hand.grip] = 1.0
+    state[hand.holding] = 1.0
+    p = world.hand_world(robot, hand, state)
+    it = ws.item(uid)
+    ws = ws.with_robot(robot, state)
+    return ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(p), it.yaw, HELD, f"{robot}:{hand_name}"))
+
+
+def put_in_basket(world: TeamWorld, ws: WorldState, robot: str, uid: str) -> WorldState:
+    state = ws.robot_state(robot)
+    state[-1] = 1.0
+    it = ws.item(uid)
+    ws = ws.with_robot(robot, state)
+    return ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(world.basket_world(robot, state)), it.yaw,
+                                  CARRIED, robot))
+
+
+def _random_item(ws: WorldState, rng: np.random.Generator, places: list[str]) -> ItemState:
+    items = [it for it in ws.items if it.status == PLACED and it.place in places]
+    return items[int(rng.integers(len(items)))]
+
+
+def _arm_holding(world: TeamWorld, ws: WorldState, arm: str, rng: np.random.Generator) -> tuple[WorldState, ItemState]:
+    area = world.entry(arm).sees[0]
+    item = _random_item(ws, rng, [area])
+    hand = world.hands[arm][int(rng.integers(len(world.hands[arm])))]
+    return put_in_hand(world, ws, arm, hand.name, item.uid, rng), item
+
+
+def _park_at_spot(world: TeamWorld, ws: WorldState, robot: str, arm: str, rng: np.random.Generator) -> WorldState:
+    state = ws.robot_state(robot)
+    state[:2] = np.asarray(world.entry(arm).handover_spot) + rng.uniform(-0.05, 0.05, 2)
+    state[2] = rng.uniform(-np.pi, np.pi)
+    return ws.with_robot(robot, state)
+
+
+def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent]:
+    """A task line from the robot's repertoire (weighted by `share`) and a world state where it can be done."""
+    tasks = world.entry(robot).tasks
+    shares = np.array([t.share for t in tasks], dtype=float)
+    task = tasks[int(rng.choice(len(tasks), p=shares / shares.sum()))]
+    ws = world.initial_state(rng)
+    catalogue = world.catalogue
+    match task.phase:
+        case "monitoring":
+            return ws, Intent(phase="monitoring", place=str(rng.choice(task.places)))
+        case "picking":
+            item = _random_item(ws, rng, task.places)
+            return ws, Intent(phase="picking", place=item.place, item=catalogue.get(item.instance).ref())
+        case "prepare_handover":
+            arm = world.arms[int(rng.integers(len(world.arms)))]
+            ws, item = _arm_holding(world, ws, arm, rng)
+            return ws, Intent(phase="prepare_handover", item=catalogue.get(item.instance).ref())
+        case "complete_handover":
+            ws, item = _arm_holding(world, ws, robot, rng)
+            partner = world.basket_robots[int(rng.integers(len(world.basket_robots)))]
+            ws = _park_at_spot(world, ws, partner, robot, rng)
+            return ws, Intent(phase="complete_handover", item=catalogue.get(item.instance).ref())
+        case "delivery":
+            place = str(rng.choice(task.places))
+            entry = world.entry(robot)
+            if entry.carrier == "basket" and rng.random() < 0.5:
+                ws = _park_at_spot(world, ws, robot, world.arms[int(rng.integers(len(world.arms)))], rng)
+            if rng.random() < 0.2:
+                return ws, Intent(phase="delivery", place=place)
+            if entry.carrier == "basket":
+                item = _random_item(ws, rng, list(world.item_areas))
+                ws = put_in_basket(world, ws, robot, item.uid)
+            else:
+                item = _random_item(ws, rng, entry.sees)
+                ws = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
+            return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref())
+    raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")

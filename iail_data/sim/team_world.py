@@ -1,0 +1,452 @@
+"""The team world (Fig. 3): seven robots, areas M1-M4, I1-I3, D1-D2 and a pool; outcomes from executed motion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from iail_data.intent import Intent
+from iail_data.sim.geometry import Rect, rotation_2d, to_local_frame, wrap_angle
+from iail_data.sim.perception import held_item_block, item_slots_block
+from iail_data.sim.state import CARRIED, DELIVERED, HELD, PLACED, ItemState, WorldState
+from iail_data.sim.team_experts import team_controller
+from iail_data.sim.team_tasks import sample_team_task
+from iail_data.sim.world import Execution, Policy, SimError, World, invalid_intent, none_intent
+
+GRASP_RADIUS = 0.06  # gripper centre to item centre when the fingers close
+BASKET_RADIUS = 0.22  # horizontal distance from the basket centre for a release to land in it
+BASKET_DEPTH = (0.0, 0.35)  # how far above the basket rim a release still lands in it
+LIFT = 0.05
+DROPPED = "dropped"
+
+
+@dataclass(frozen=True)
+class Hand:
+    """A gripper of a robot: where its position, grip and holding flag sit in the state, and in which frame."""
+
+    name: str
+    pos: slice
+    grip: int
+    holding: int
+    frame: str  # "base" (fixed arm) or "body" (mobile manipulator)
+    shoulder: np.ndarray
+    reach: float
+
+
+class TeamWorld(World):
+    """Steps one robot at a time through a shared world state; the others stand where the state says they are."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        f = self.file
+        self.floor = Rect(*f.floor)
+        self.obstacles = [(o.name, Rect(*o.rect, z_low=o.z[0], z_high=o.z[1]), o.water) for o in f.obstacles]
+        self.monitor_points = {n: np.array(a.position) for n, a in f.areas.items() if a.kind == "monitoring"}
+        self.item_areas = {n: a for n, a in f.areas.items() if a.kind == "items"}
+        self.deliveries = {n: a for n, a in f.areas.items() if a.kind == "delivery"}
+        self.basket_robots = [r for r, e in f.robots.items() if e.carrier == "basket"]
+        self.arms = [r for r, e in f.robots.items() if e.handover_spot is not None]
+        self.hands = {r: self._hands_of(r) for r in self.robots}
+
+    def _hands_of(self, robot: str) -> list[Hand]:
+        emb = self.embodiments[robot]
+        match emb.kind:
+            case "mobile_manipulator":
+                return [Hand("hand", slice(3, 6), 6, 7, "body", np.asarray(emb.shoulder), emb.reach)]
+            case "fixed_arm":
+                return [Hand("hand", slice(0, 3), 3, 4, "base", np.asarray(emb.shoulder), emb.reach)]
+            case "dual_arm":
+                return [Hand("left", slice(0, 3), 3, 4, "base", np.asarray(emb.left_shoulder), emb.reach),
+                        Hand("right", slice(5, 8), 8, 9, "base", np.asarray(emb.right_shoulder), emb.reach)]
+        return []
+
+    # -- frames ----------------------------------------------------------------------------------------------------
+    def base_pose(self, robot: str) -> np.ndarray:
+        base = self.entry(robot).base
+        if base is None:
+            raise SimError(f"{robot}: has no fixed base in {self.path}")
+        return np.asarray(base, dtype=float)
+
+    def hand_world(self, robot: str, hand: Hand, state: np.ndarray) -> np.ndarray:
+        local = state[hand.pos]
+        if hand.frame == "base":
+            bx, by, bz, byaw = self.base_pose(robot)
+            xy = np.array([bx, by]) + rotation_2d(byaw) @ local[:2]
+            return np.array([xy[0], xy[1], bz + local[2]])
+        xy = state[:2] + rotation_2d(state[2]) @ local[:2]
+        return np.array([xy[0], xy[1], local[2]])
+
+    def world_to_hand_frame(self, robot: str, hand: Hand, point: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """A world point in the frame the hand is commanded in (base frame, or body frame for a mobile base)."""
+        if hand.frame == "base":
+            bx, by, bz, byaw = self.base_pose(robot)
+            xy = to_local_frame(point[:2], np.array([bx, by]), byaw)
+            return np.array([xy[0], xy[1], point[2] - bz])
+        xy = to_local_frame(point[:2], state[:2], state[2])
+        return np.array([xy[0], xy[1], point[2]])
+
+    def basket_world(self, robot: str, state: np.ndarray) -> np.ndarray:
+        return np.array([state[0], state[1], self.entry(robot).basket_height])
+
+    def camera_world(self, robot: str, states: np.ndarray) -> np.ndarray:
+        """Camera positions (..., 3) of the robot's sight camera at states (..., ds)."""
+        entry = self.entry(robot)
+        kind = self.embodiments[robot].kind
+        states = np.asarray(states, dtype=float)
+        shape = states.shape[:-1]
+        if entry.base is not None:
+            bx, by, bz, _ = self.base_pose(robot)
+            return np.broadcast_to(np.array([bx, by, bz + entry.sight.height]), (*shape, 3)).copy()
+        if kind == "drone":
+            z = states[..., 2] + entry.sight.height
+        elif kind in ("carrier_biped", "wheeled_biped"):
+            z = states[..., 3] + entry.sight.height
+        else:
+            z = np.full(shape, entry.sight.height)
+        return np.stack([states[..., 0], states[..., 1], z], -1)
+
+    def headings(self, robot: str, states: np.ndarray) -> np.ndarray:
+        states = np.asarray(states, dtype=float)
+        if self.entry(robot).base is not None:
+            return np.full(states.shape[:-1], self.base_pose(robot)[3])
+        return states[..., 3] if self.embodiments[robot].kind == "drone" else states[..., 2]
+
+    # -- geometry checks -------------------------------------------------------------------------------------------
+    def collision(self, robot: str, state: np.ndarray) -> str | None:
+        """Why this state is invalid (a collision, leaving the workspace), or None."""
+        entry = self.entry(robot)
+        kind = self.embodiments[robot].kind
+        if entry.base is not None or kind == "boat":
+            return None  # bolted down, or held in the water by the pool walls
+        xy = state[:2]
+        if kind == "drone":
+            if not self.floor.contains(xy):
+                return "flew out of the room"
+            if state[2] < 0.15:
+                return "hit the floor"
+            if state[2] > self.file.ceiling:
+                return "hit the ceiling"
+            for name, rect, water in self.obstacles:
+                if not water and rect.contains(xy, entry.radius) and state[2] < rect.z_high + 0.1:
+                    return f"collision with {name}"
+            return None
+        if entry.workspace is not None and not Rect(*entry.workspace).contains(xy):
+            return "left its workspace"
+        for name, rect, water in self.obstacles:
+            if rect.contains(xy, entry.radius):
+                return "drove into the pool" if water else f"collision with {name}"
+        return None
+
+    def free_space(self, robot: str, xy: np.ndarray, margin: float = 0.05) -> np.ndarray:
+        """Whether a mobile robot may stand at points xy (..., 2) (used by experts when planning paths)."""
+        xy = np.asarray(xy, dtype=float)
+        entry = self.entry(robot)
+        ok = np.ones(xy.shape[:-1], dtype=bool)
+        if entry.workspace is not None:
+            ok &= Rect(*entry.workspace).contains(xy, margin=-margin)
+        if self.embodiments[robot].kind == "drone":
+            return ok & self.floor.contains(xy, margin=-margin)
+        for _, rect, _ in self.obstacles:
+            ok &= ~rect.contains(xy, entry.radius + margin)
+        return ok
+
+    def constrain(self, robot: str, state: np.ndarray) -> np.ndarray:
+        """The boat's hull stops at the pool walls: it cannot leave the water."""
+        if self.embodiments[robot].kind == "boat":
+            pool = Rect(*self.entry(robot).workspace)
+            state = state.copy()
+            state[:2] = pool.clip(state[:2], self.entry(robot).radius)
+        return state
+
+    def sees(self, robot: str, states: np.ndarray) -> dict[str, np.ndarray]:
+        """Per monitoring point, whether it is in view at each of the states (..., ds): range, field of view."""
+        sight = self.entry(robot).sight
+        out: dict[str, np.ndarray] = {}
+        if sight is None:
+            return out
+        cams = self.camera_world(robot, states)
+        yaws = self.headings(robot, states)
+        for name, p in self.monitor_points.items():
+            d = p - cams
+            dist = np.linalg.norm(d, axis=-1)
+            bearing = np.abs(wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - yaws))
+            elevation = np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1]))
+            out[name] = (dist <= sight.range) & (bearing <= sight.fov) & (np.abs(elevation + sight.pitch) <= sight.vfov)
+        return out
+
+    def arm_holding_near(self, ws: WorldState, basket_xyz: np.ndarray) -> tuple[str, ItemState] | None:
+        """An arm in the world holding an item whose holding hand can reach this basket position."""
+        for arm in self.arms:
+            if arm not in ws.robots:
+                continue
+            state = ws.robot_state(arm)
+            for hand in self.hands[arm]:
+                if state[hand.holding] < 0.5:
+                    continue
+                local = self.world_to_hand_frame(arm, hand, basket_xyz + np.array([0, 0, 0.15]), state)
+                if np.linalg.norm(local - hand.shoulder) <= hand.reach - 0.02:
+                    item = ws.held_by(f"{arm}:{hand.name}")
+                    if item is not None:
+                        return arm, item
+        return None
+
+    def _delivery_area(self, xy: np.ndarray) -> str | None:
+        for name, area in self.deliveries.items():
+            if np.linalg.norm(xy - np.asarray(area.position[:2])) <= area.radius:
+                return name
+        return None
+
+    # -- the executor and oracle ---------------------------------------------------------------------------------
+    def _simulate(self, robot, ws, policy: Policy, rng, actuator_noise):
+        emb = self.embodiments[robot]
+        spec = self.spec(robot)
+        dt = self.dt(robot)
+        h = spec.horizon
+        states = np.empty((h + 1, spec.state_dim))
+        states[0] = ws.robot_state(robot)
+        actions = np.empty((h, spec.action_dim))
+        noise = self.actuator_noise_for(robot, rng, actions.shape, actuator_noise)
+        cur = ws
+        invalid: str | None = None
+        grasped: list[str] = []  # uids picked up during the episode
+        handed: list[str] = []  # uids released into a basket
+        for t in range(h):
+            actions[t] = policy(t, states[t])
+            applied = actions[t] if noise is None else actions[t] + noise[t]
+            s = self.constrain(robot, emb.step(states[t][None], applied[None], dt)[0])
+            cur, s, event = self._hand_events(robot, cur, states[t], s)
+            if event is not None:
+                kind, uid = event
+                if kind == "grasp":
+                    grasped.append(uid)
+                elif kind == "handover":
+                    handed.append(uid)
+                elif invalid is None:
+                    invalid = f"dropped the {cur.item(uid).instance} at frame {t + 1}"
+            reason = self.collision(robot, s)
+            if reason is not None and invalid is None:
+                invalid = f"{reason} at frame {t + 1}"
+            states[t + 1] = s
+        cur = self._carry_held_items(robot, cur.with_robot(robot, states[-1]), states[-1])
+        intent, cur, reason = self._judge(robot, ws, cur, states, grasped, handed, invalid)
+        return states, actions, Execution(robot, intent, states, cur, reason)
+
+    def _hand_events(self, robot: str, ws: WorldState, before: np.ndarray, after: np.ndarray):
+        """Grip closing next to a free item picks it up; opening over an empty basket hands it over; else drops."""
+        for hand in self.hands[robot]:
+            was, now = before[hand.grip] > 0.5, after[hand.grip] > 0.5
+            holder = f"{robot}:{hand.name}"
+            if not was and now and after[hand.holding] < 0.5:
+                p = self.hand_world(robot, hand, after)
+                free = [it for it in ws.items if it.status == PLACED]
+                if free:
+                    d = [np.linalg.norm(np.asarray(it.position) - p) for it in free]
+                    k = int(np.argmin(d))
+                    if d[k] <= GRASP_RADIUS:
+                        it = free[k]
+                        ws = ws.with_item(ItemState(it.uid, it.instance, it.place, it.position, it.yaw, HELD, holder))
+                        after = after.copy()
+                        after[hand.holding] = 1.0
+                        return ws, after, ("grasp", it.uid)
+            elif was and not now and after[hand.holding] > 0.5:
+                it = ws.held_by(holder)
+                after = after.copy()
+                after[hand.holding] = 0.0
+                if it is None:
+                    continue
+                p = self.hand_world(robot, hand, after)
+                for b in self.basket_robots:
+                    if b == robot or b not in ws.robots:
+                        continue
+                    bstate = ws.robot_state(b)
+                    basket = self.basket_world(b, bstate)
+                    dz = p[2] - basket[2]
+                    if (np.linalg.norm(p[:2] - basket[:2]) <= BASKET_RADIUS and BASKET_DEPTH[0] <= dz <= BASKET_DEPTH[1]
+                            and bstate[-1] < 0.5):
+                        bstate[-1] = 1.0
+                        ws = ws.with_robot(b, bstate).with_item(
+                            ItemState(it.uid, it.instance, it.place, tuple(basket), it.yaw, CARRIED, b))
+                        return ws, after, ("handover", it.uid)
+                ws = ws.with_item(ItemState(it.uid, it.instance, "floor", (p[0], p[1], 0.0), it.yaw, DROPPED, None))
+                return ws, after, ("drop", it.uid)
+        return ws, after, None
+
+    def _carry_held_items(self, robot: str, ws: WorldState, state: np.ndarray) -> WorldState:
+        for hand in self.hands[robot]:
+            it = ws.held_by(f"{robot}:{hand.name}")
+            if it is not None and it.status == HELD:
+                p = self.hand_world(robot, hand, state)
+                ws = ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(p), it.yaw, HELD, it.holder))
+        if self.entry(robot).carrier == "basket":
+            it = ws.held_by(robot)
+            if it is not None:
+                ws = ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(self.basket_world(robot, state)),
+                                            it.yaw, CARRIED, robot))
+        return ws
+
+    def _judge(self, robot, start: WorldState, ws: WorldState, states, grasped, handed, invalid):
+        entry = self.entry(robot)
+        final = states[-1]
+        if invalid is not None:
+            return invalid_intent(), ws, invalid
+        if handed:
+            item = self.catalogue.get(ws.item(handed[-1]).instance).ref()
+            return Intent(phase="complete_handover", item=item), ws, ""
+        if entry.carrier is not None and entry.base is None:
+            place = self._delivery_area(final[:2])
+            if place is not None and self._delivery_area(states[0][:2]) != place:
+                carried = ws.held_by(robot) if entry.carrier == "basket" else ws.held_by(f"{robot}:hand")
+                item = None
+                if carried is not None:
+                    item = self.catalogue.get(carried.instance).ref()
+                    ws = ws.with_item(ItemState(carried.uid, carried.instance, place, carried.position, carried.yaw,
+                                                DELIVERED, None))
+                    cleared = ws.robot_state(robot)
+                    cleared[-1] = 0.0  # basket_load or holding
+                    ws = ws.with_robot(robot, cleared)
+                return Intent(phase="delivery", place=place, item=item), ws, ""
+        for uid in reversed(grasped):
+            it = ws.item(uid)
+            if it.status == HELD and it.holder and it.holder.startswith(robot + ":"):
+                slot_z = start.item(uid).position[2]
+                if it.position[2] >= slot_z + LIFT:
+                    ref = self.catalogue.get(it.instance).ref()
+                    return Intent(phase="picking", place=it.place, item=ref), ws, ""
+                return none_intent(), ws, "grasped but not lifted"
+        if entry.carrier == "basket" and final[-1] < 0.5:
+            basket = self.basket_world(robot, final)
+            partner_end = self.arm_holding_near(ws, basket)
+            partner_start = self.arm_holding_near(start, self.basket_world(robot, states[0]))
+            if partner_end is not None and partner_start is None:
+                item = self.catalogue.get(partner_end[1].instance).ref()
+                return Intent(phase="prepare_handover", item=item), ws, ""
+        seen = self.sees(robot, states[-self.file.hold_frames:])
+        watched = [name for name, ok in seen.items() if ok.all()]
+        if watched:
+            cam = self.camera_world(robot, final)
+            name = min(watched, key=lambda n: np.linalg.norm(self.monitor_points[n] - cam))
+            return Intent(phase="monitoring", place=name), ws, ""
+        return none_intent(), ws, "nothing achieved"
+
+    # -- perception --------------------------------------------------------------------------------------------------
+    def perceive(self, robot, ws, robot_state, rng, noise):
+        spec = self.spec(robot)
+        blocks = []
+        for block in spec.context:
+            match block.name:
+                case "items":
+                    blocks.append(self._perceive_items(robot, ws, robot_state, rng, noise))
+                case "held_item" | "basket_item":
+                    holder = robot if self.entry(robot).carrier == "basket" else None
+                    it = ws.held_by(holder) if holder else next(
+                        (x for h in self.hands[robot] if (x := ws.held_by(f"{robot}:{h.name}")) is not None), None)
+                    look = None if it is None else self.catalogue.get(it.instance).appearance
+                    blocks.append(held_item_block(self.cameras[robot], look, rng, noise))
+                case "handover_partner":
+                    blocks.append(self._perceive_partner(robot, ws, rng, noise))
+                case "handover_partners":
+                    blocks.append(self._perceive_spots(robot, ws, robot_state, rng, noise))
+                case other:
+                    raise SimError(f"{robot}: the team world cannot perceive context block {other!r}")
+        return np.concatenate(blocks) if blocks else np.zeros(0)
+
+    def _local(self, robot: str, robot_state: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """World points (n, 3) in the robot's base frame (fixed base) or body frame (mobile)."""
+        if self.entry(robot).base is not None:
+            bx, by, bz, byaw = self.base_pose(robot)
+            xy = to_local_frame(points[:, :2], np.array([bx, by]), byaw)
+            return np.concatenate([xy, points[:, 2:3] - bz], axis=1)
+        xy = to_local_frame(points[:, :2], robot_state[:2], robot_state[2])
+        return np.concatenate([xy, points[:, 2:3]], axis=1)
+
+    def _perceive_items(self, robot, ws, robot_state, rng, noise):
+        slots = []
+        for area in self.entry(robot).sees:
+            n = len(self.item_areas[area].slots)
+            by_slot = {it.uid: it for it in ws.items if it.status == PLACED and it.place == area}
+            for k in range(n):
+                slots.append(by_slot.get(f"{area}/{k}"))
+        xyz = np.array([it.position if it else (0.0, 0.0, 0.0) for it in slots], dtype=float)
+        present = np.array([1.0 if it else 0.0 for it in slots])
+        looks = np.array([self.catalogue.get(it.instance).appearance if it else np.zeros(6) for it in slots])
+        return item_slots_block(self.cameras[robot], self._local(robot, robot_state, xyz), looks, present, rng, noise)
+
+    def _perceive_partner(self, robot, ws, rng, noise):
+        reach = max(h.reach for h in self.hands[robot])
+        bx, by, _, _ = self.base_pose(robot)
+        for b in self.basket_robots:
+            if b in ws.robots:
+                basket = self.basket_world(b, ws.robot_state(b))
+                if np.hypot(basket[0] - bx, basket[1] - by) <= reach + 0.3:
+                    local = self._local(robot, ws.robot_state(robot), basket[None])[0]
+                    jitter = rng.normal(scale=0.01 * noise, size=2) if rng is not None and noise > 0 else 0.0
+                    return np.array([*(local[:2] + jitter), 1.0])
+        return np.zeros(3)
+
+    def _perceive_spots(self, robot, ws, robot_state, rng, noise):
+        out = []
+        for arm in self.arms:
+            if arm not in ws.robots:
+                out.append(np.zeros(3))
+                continue
+            spot = np.asarray(self.entry(arm).handover_spot, dtype=float)
+            local = to_local_frame(spot, robot_state[:2], robot_state[2])
+            if rng is not None and noise > 0:
+                local = local + rng.normal(scale=0.02 * noise, size=2)
+            holding = any(ws.robot_state(arm)[h.holding] > 0.5 for h in self.hands[arm])
+            out.append(np.array([*local, 1.0 if holding else 0.0]))
+        return np.concatenate(out)
+
+    # -- start states ----------------------------------------------------------------------------------------------
+    def home_state(self, robot: str, rng: np.random.Generator) -> np.ndarray:
+        """A random start pose from the robot's home ranges that collides with nothing."""
+        emb = self.embodiments[robot]
+        entry = self.entry(robot)
+        for _ in range(200):
+            s = np.zeros(len(emb.state_names))
+            for key, (lo, hi) in entry.home.items():
+                s[emb.state_names.index(key)] = rng.uniform(lo, hi)
+            if self.collision(robot, s) is None:
+                return s
+        raise SimError(f"{self.path}: robots.{robot}.home has no collision-free pose")
+
+    def place_items(self, rng: np.random.Generator, chosen: dict[str, list[str]] | None = None) -> list[ItemState]:
+        """Items on every item area: a fixed set (shuffled over the slots) or `count` drawn from the area's list."""
+        items: list[ItemState] = []
+        for name, area in self.item_areas.items():
+            if chosen and name in chosen:
+                names = list(chosen[name])
+            elif area.count is None:
+                names = list(rng.permutation(area.items))
+            else:
+                names = list(rng.choice(area.items, size=area.count, replace=False))
+            for k, inst in enumerate(names):
+                x, y, z = area.slots[k]
+                jx, jy = rng.uniform(-area.jitter, area.jitter, 2)
+                items.append(ItemState(f"{name}/{k}", str(inst), name, (x + jx, y + jy, z), float(rng.uniform(-1, 1))))
+        return items
+
+    def initial_state(self, rng, scenario=None) -> WorldState:
+        """All robots at home with items drawn; with a scenario, the learner team and the scenario's items."""
+        if scenario is not None:
+            return scenario_world_state(self, scenario, rng, "learner")
+        return WorldState(robots={r: self.home_state(r, rng) for r in self.robots}, items=tuple(self.place_items(rng)))
+
+    def state_for(self, robots: list[str], rng: np.random.Generator, items: dict[str, list[str]] | None = None,
+                  info: dict | None = None) -> WorldState:
+        return WorldState(robots={r: self.home_state(r, rng) for r in robots},
+                          items=tuple(self.place_items(rng, items)), info=dict(info or {}))
+
+    # -- experts -----------------------------------------------------------------------------------------------------
+    def sample_task(self, robot, rng):
+        return sample_team_task(self, robot, rng)
+
+    def controller(self, robot, ws, intent, rng) -> Policy:
+        return team_controller(self, robot, ws, intent, rng)
+
+
+def scenario_world_state(world: TeamWorld, scenario, rng: np.random.Generator, team: str) -> WorldState:
+    """The world a scenario sets up for one team: its robots (minus a removed learner) and the scenario's items."""
+    members = [r for r in world.file.teams[team] if r != getattr(scenario, "removed", None)]
+    return world.state_for(members, rng, items=scenario.items, info={"scenario": scenario.id, "team": team})
