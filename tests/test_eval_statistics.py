@@ -60,6 +60,7 @@ def test_both_constant_gives_dash_convention():
     assert format_number(row.t) == "-" and format_p(row.p) == "<0.001" and format_p(0.0123) == "0.012"
 
 
+@pytest.mark.filterwarnings("ignore:Precision loss:RuntimeWarning")
 def test_one_constant_side_is_still_a_welch_test():
     a = np.ones(100)
     b = np.array([1.0, -1.0] * 50)

@@ -1,0 +1,204 @@
+"""The simulation protocols (Figs. 4-5): every ordered demonstrator -> learner pair, R runs per pair and seed, each
+method acting from the same start, the world's oracle scoring what the executed actions achieved.
+
+A run r of demonstrator d: the world draws a start state and one task from d's repertoire (`World.sample_task`, with
+d's training distribution), d's scripted expert performs it, and what it achieved is the demonstrated intent. Every
+learner then starts from that same world state: the method sees the demonstration (d's s and a) and the learner's
+own observation, and returns actions or stays inactive; the world executes them with its actuator noise. Because the
+demonstrations and start states depend only on `ProtocolConfig.world_seed`, IAIL and both baselines, under every
+training seed, face identical runs; all their actions for one run are executed in one `execute_batch` call.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from iail_data.errors import IailError
+from iail_data.intent import Intent
+from iail_data.sim.state import WorldState
+from iail_data.sim.world import World
+from iail_data.trajectory import resample_sequence
+from iail_models.baselines.density import DensityBaseline
+from iail_models.baselines.description import DescriptionBaseline
+from iail_models.evaluation.paper_numbers import Pair
+from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
+from iail_models.imitation.imitator import Imitator
+
+MAX_EXPERT_TRIES = 20
+
+
+def stable_seed(*parts: object) -> int:
+    """A seed from names and numbers that is the same in every process (Python's hash() is salted)."""
+    return zlib.crc32("/".join(map(str, parts)).encode()) & 0x7FFFFFFF
+
+
+@dataclass
+class SeedModels:
+    """One training seed's models: IAIL's imitator and the two baselines, per pair or learner."""
+
+    seed: int
+    imitator: Imitator | None = None
+    density: dict[Pair, DensityBaseline] = field(default_factory=dict)
+    description: dict[str, DescriptionBaseline] = field(default_factory=dict)  # learner -> baseline
+
+    def methods(self) -> list[str]:
+        have = {"iail": self.imitator is not None, "density": bool(self.density), "description": bool(self.description)}
+        return [m for m in METHODS if have[m]]
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    runs: int = 500
+    candidates: int = 256
+    world_seed: int = 0
+
+
+@dataclass
+class DemoSet:
+    """R demonstrations by one robot: start world states, demonstrated intents and the (s, a) tensors."""
+
+    robot: str
+    world_states: list[WorldState]
+    intents: list[Intent]
+    states: np.ndarray  # (R, S): first frame's state followed by its context
+    actions: np.ndarray  # (R, H, A)
+
+
+def trajectory_state(state: np.ndarray, context: np.ndarray | None) -> np.ndarray:
+    """The `s` of a trajectory tensor: proprioceptive state followed by the perceived context."""
+    parts = [np.asarray(state, np.float32).reshape(-1)]
+    if context is not None and np.size(context):
+        parts.append(np.asarray(context, np.float32).reshape(-1))
+    return np.concatenate(parts)
+
+
+def demonstrations(world: World, robot: str, runs: int, seed: int) -> DemoSet:
+    """`runs` expert demonstrations by `robot`, each from its own drawn start; a failed expert run is redrawn."""
+    horizon = world.spec(robot).horizon
+    states, actions, intents, starts = [], [], [], []
+    for r in range(runs):
+        rng = np.random.default_rng(stable_seed("demo", world.name, robot, seed, r))
+        for _ in range(MAX_EXPERT_TRIES):
+            ws, intent = world.sample_task(robot, rng)
+            episode, execution = world.expert_episode(robot, ws, rng, intent)
+            if execution.intent.is_task:
+                break
+        else:
+            raise IailError(f"{world.name}: the {robot} expert failed {MAX_EXPERT_TRIES} times in a row at run {r}")
+        context = episode.context[0] if episode.context is not None else None
+        states.append(trajectory_state(episode.state[0], context))
+        actions.append(resample_sequence(episode.action, horizon))
+        intents.append(execution.intent)
+        starts.append(ws)
+    return DemoSet(robot, starts, intents, np.stack(states), np.stack(actions))
+
+
+def achievable_intents(world: World, robot: str, ws: WorldState) -> list[Intent]:
+    """What `robot` could achieve from `ws`: its repertoire's monitored targets, or the items on its own table."""
+    kind = world.file.kind
+    if kind == "monitoring":
+        out = []
+        for task in world.entry(robot).tasks:
+            weights = task.weights or [1.0] * len(task.targets)
+            out += [Intent(phase=task.phase, target=t) for t, w in zip(task.targets, weights, strict=True) if w > 0]
+        return out
+    if kind == "picking":
+        place = world.place(robot)
+        return [Intent(phase="picking", item=world.catalogue.get(it.instance).ref()) for it in ws.items_at(place)]
+    raise IailError(f"world {world.name!r} of kind {kind!r} has no single-pair protocol (use monitoring or picking)")
+
+
+def learner_observations(world: World, robot: str, demos: DemoSet, seed: int) -> np.ndarray:
+    """(R, S) the learner's `s` at the start of every run (its own sensors, its own noise)."""
+    rows = []
+    for r, ws in enumerate(demos.world_states):
+        rng = np.random.default_rng(stable_seed("observe", world.name, robot, demos.robot, seed, r))
+        state, context = world.observe(robot, ws, rng)
+        rows.append(trajectory_state(state, context))
+    return np.stack(rows)
+
+
+def _iail_actions(models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
+                  config: ProtocolConfig) -> np.ndarray:
+    imitator = models.imitator
+    with torch.no_grad():
+        demo_emb = imitator.motion_encoders[pair.demonstrator].encode(torch.as_tensor(demos.states),
+                                                                      torch.as_tensor(demos.actions)).float()
+    seed = stable_seed("iail", pair.demonstrator, pair.learner, models.seed, config.world_seed)
+    return imitator.step_many(pair.learner, learner_states, demo_emb, config.candidates, seed=seed).actions
+
+
+def method_actions(method: str, models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
+                   config: ProtocolConfig) -> np.ndarray:
+    """(R, H, A) actions of one method under one seed for every run of a pair; NaN rows are inactive runs."""
+    if method == "iail":
+        return _iail_actions(models, pair, demos, learner_states, config)
+    if method == "density":
+        if pair not in models.density:
+            raise IailError(f"seed {models.seed}: no density baseline for {pair.label()}")
+        return models.density[pair].act_batch(demos.states, demos.actions, learner_states)
+    if method == "description":
+        if pair.learner not in models.description:
+            raise IailError(f"seed {models.seed}: no description baseline for learner {pair.learner}")
+        return models.description[pair.learner].act_batch(pair.demonstrator, demos.states, demos.actions,
+                                                          learner_states)
+    raise IailError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+
+
+def run_pair(world: World, pair: Pair, demos: DemoSet, models: Sequence[SeedModels], config: ProtocolConfig,
+             methods: Sequence[str]) -> dict[str, PairRuns]:
+    """Every method under every seed on every run of one pair, executed and scored."""
+    learner_states = learner_observations(world, pair.learner, demos, config.world_seed)
+    runs = demos.states.shape[0]
+    best = np.array([best_achievable(demos.intents[r], achievable_intents(world, pair.learner, demos.world_states[r]))
+                     for r in range(runs)])
+    keys = [(m, sm.seed) for sm in models for m in methods]
+    acts = {(m, sm.seed): method_actions(m, sm, pair, demos, learner_states, config) for sm in models for m in methods}
+    scores = {k: np.zeros(runs) for k in keys}
+    for r in range(runs):
+        active = [k for k in keys if np.isfinite(acts[k][r]).all()]
+        if not active:
+            continue
+        batch = np.stack([acts[k][r] for k in active])
+        rng = np.random.default_rng(stable_seed("execute", world.name, pair.demonstrator, pair.learner,
+                                                config.world_seed, r))
+        executed = world.execute_batch(pair.learner, demos.world_states[r], batch, rng)
+        for k, achieved in zip(active, executed.intents, strict=True):
+            scores[k][r] = score_outcome(demos.intents[r], achieved)
+    out = {}
+    for m in methods:
+        out[m] = PairRuns.concat([PairRuns(scores[(m, sm.seed)], best, np.full(runs, sm.seed)) for sm in models])
+    return out
+
+
+def run_world_protocol(
+    world: World,
+    pairs: Sequence[Pair],
+    models: Sequence[SeedModels],
+    config: ProtocolConfig = ProtocolConfig(),
+    methods: Sequence[str] | None = None,
+    on_pair: Callable[[Pair], None] | None = None,
+    versions: dict[str, str] | None = None,
+) -> WorldScores:
+    """The monitoring or picking protocol: all `pairs`, `config.runs` runs each, every method under every seed."""
+    if not models:
+        raise IailError("protocol: no trained models (one SeedModels per training seed)")
+    methods = list(methods or [m for m in METHODS if all(m in sm.methods() for sm in models)])
+    if not methods:
+        raise IailError("protocol: no method has models under every seed")
+    scores = WorldScores(world=world.file.kind, pairs=list(pairs), seeds=[sm.seed for sm in models],
+                         runs_per_pair=config.runs, models=dict(versions or {}))
+    demo_sets: dict[str, DemoSet] = {}
+    for pair in pairs:
+        if pair.demonstrator not in demo_sets:
+            demo_sets[pair.demonstrator] = demonstrations(world, pair.demonstrator, config.runs, config.world_seed)
+        for method, runs in run_pair(world, pair, demo_sets[pair.demonstrator], models, config, methods).items():
+            scores.runs[(method, pair)] = runs
+        if on_pair is not None:
+            on_pair(pair)
+    return scores
