@@ -440,3 +440,17 @@ def test_help_of_every_ingest_command():
     for command in ("mcap", "table", "lerobot"):
         result = run_iail("ingest", command, "--help")
         assert result.exit_code == 0 and "--dry-run" in result.stdout and "--out" in result.stdout
+
+
+def test_append_adds_episodes_to_an_existing_dataset(arm_env):
+    contract = write_contract(arm_env, arm_contract())
+    first = write_arm_mcap(arm_env / "a.mcap", ArmRecording(seconds=2.0), seed=1)
+    second = write_arm_mcap(arm_env / "b.mcap", ArmRecording(seconds=3.0), seed=2)
+    out = arm_env / "grow"
+    assert run_iail("ingest", "mcap", contract, first, "--out", out).exit_code == 0
+    result = run_iail("ingest", "mcap", contract, second, "--out", out, "--append", "--json")
+    assert result.exit_code == 0, result.stderr
+    written = json.loads(result.stdout)["written"]
+    lengths = [len(expected_frames(ArmRecording(seconds=s))[0]) for s in (2.0, 3.0)]
+    assert written["total_episodes"] == 2 and written["total_frames"] == sum(lengths)
+    assert [m["source_file"] for m in read_episode_metadata(out)] == [str(first), str(second)]
