@@ -80,6 +80,11 @@ def main() -> None:
     wr_w, wr_c = best[WRITER]
     print(f"whole ingest {frames / ing_w:,.0f} frames/s vs plain writer {frames / wr_w:,.0f} frames/s: "
           f"ratio {wr_w / ing_w:.2f} wall, {wr_c / ing_c:.2f} CPU (goal >= 0.8)")
+    # The ceiling any ingest built on mcap's reader has here: reading the file alone, before any decoding, at
+    # ~10.7 messages per 10 fps frame, against writing the frames.
+    read_c = best["read"][1]
+    print(f"ceiling with mcap's reader: writer / (writer + read alone) = {wr_c / (wr_c + read_c):.2f} CPU "
+          f"({messages / frames:.1f} messages read per frame written)")
 
 
 if __name__ == "__main__":
