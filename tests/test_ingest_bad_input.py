@@ -55,6 +55,17 @@ def test_corrupt_mcap(arm_env):
     _fails_cleanly(result, out, str(bad), "not a readable MCAP file")
 
 
+def test_damaged_chunk(arm_env):
+    mcap = write_arm_mcap(arm_env / "arm.mcap", ArmRecording(seconds=1.0))
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 3] ^= 0xFF  # inside the (compressed, CRC-checked) data chunk
+    bad = arm_env / "damaged.mcap"
+    bad.write_bytes(bytes(data))
+    out = arm_env / "out" / "ds"
+    result = run_iail("ingest", "mcap", write_contract(arm_env, arm_contract()), bad, "--out", out)
+    _fails_cleanly(result, out, str(bad), "not a readable MCAP file")
+
+
 def test_missing_topic(arm_env):
     contract = arm_contract()
     contract["topics"]["/arm/joints"] = contract["topics"].pop("/arm/joint_states")

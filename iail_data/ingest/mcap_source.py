@@ -87,7 +87,7 @@ def read_mcap(
     datas: dict[int, list[bytes]] = {}
     try:
         with path.open("rb") as fh:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)  # a flipped bit in a chunk is an error, not a value
             summary = reader.get_summary()
             if summary is None:
                 raise IngestError(f"{path}: no summary section (truncated or not finished by its writer)")
