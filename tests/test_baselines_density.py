@@ -81,3 +81,11 @@ def test_same_seed_same_bytes_and_files_round_trip(trained, tmp_path):
                                   model.act_batch(demo_data[0][:3], demo_data[1][:3], learner_data[0][:3]))
     with pytest.raises(IailError, match="translates demo -> learner"):
         DensityBaseline.load(tmp_path / "density", learner, demo)
+
+
+def test_reversed_swaps_roles(trained):
+    demo, learner, demo_data, learner_data, _, model = trained
+    back = model.reversed()
+    assert back.robots == ("learner", "demo") and back.forward_net is model.reverse_net
+    out = back.act_batch(learner_data[0][:4], learner_data[1][:4], demo_data[0][:4])
+    assert out.shape == (4, 5, 2)

@@ -83,6 +83,14 @@ class DensityBaseline(nn.Module):
     def robots(self) -> tuple[str, str]:
         return self.demonstrator.config.robot, self.learner.config.robot
 
+    def reversed(self) -> DensityBaseline:
+        """The same trained correspondence used the other way round (learner demonstrates, demonstrator learns)."""
+        other = DensityBaseline.__new__(DensityBaseline)
+        nn.Module.__init__(other)
+        other.config, other.demonstrator, other.learner = self.config, self.learner, self.demonstrator
+        other.forward_net, other.reverse_net = self.reverse_net, self.forward_net
+        return other.eval()
+
     def loss(self, z_d: torch.Tensor, z_l: torch.Tensor) -> dict[str, torch.Tensor]:
         fwd, rev = self.forward_net(z_d), self.reverse_net(z_l)
         cycle = ((self.reverse_net(fwd) - z_d) ** 2).sum(1).mean() + ((self.forward_net(rev) - z_l) ** 2).sum(1).mean()

@@ -25,8 +25,10 @@ from iail_data.sim.world import World
 from iail_data.trajectory import resample_sequence
 from iail_models.baselines.density import DensityBaseline
 from iail_models.baselines.description import DescriptionBaseline
+from iail_models.evaluation.latent_metrics import LatentSet, task_key
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
+from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome
 from iail_models.imitation.imitator import Imitator
 
 MAX_EXPERT_TRIES = 20
@@ -202,3 +204,97 @@ def run_world_protocol(
         if on_pair is not None:
             on_pair(pair)
     return scores
+
+
+# -- the team world (Tables 1 and 2) ------------------------------------------------------------------------------
+def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
+    """Table 1's verdicts and Table 2's assignments of one team rollout.
+
+    An assignment is the step's learner and the phase it achieved (the demonstrated phase when it achieved none);
+    it counts as within the learner's capabilities when its execution achieved a task (not none, not invalid).
+    """
+    verdict = rollout.outcome(catalogue)
+    assignments = []
+    for step in rollout.steps:
+        if step.decision.robot is None:
+            continue
+        achieved = step.achieved
+        feasible = achieved is not None and achieved.is_task
+        assignments.append(Assignment(achieved.phase if feasible else step.demo_intent.phase, step.decision.robot,
+                                      feasible))
+    return ScenarioOutcome(scenario=int(str(verdict["scenario"]).lstrip("s") or 0), seed=seed,
+                           situation=verdict["category"], success=verdict["success"],
+                           best=verdict["best_adaptation"], assignments=tuple(assignments))
+
+
+def run_team_protocol(
+    world: World,
+    imitators: dict[int, Imitator],
+    scenarios: int = 30,
+    world_seed: int = 0,
+    candidates: int = 256,
+    on_scenario: Callable[[int], None] | None = None,
+) -> list[ScenarioOutcome]:
+    """The same `scenarios` (drawn with `world_seed`) imitated under every training seed's imitator."""
+    from iail_data.sim.scenarios import demonstration, sample_scenarios
+    from iail_models.imitation.team import imitate_scenario
+
+    if not imitators:
+        raise IailError("team protocol: no imitators (one per training seed)")
+    drawn = sample_scenarios(world, scenarios, world_seed)
+    outcomes = []
+    for k, scenario in enumerate(drawn):
+        demo = demonstration(world, scenario, np.random.default_rng(stable_seed("team-demo", world_seed, scenario.id)))
+        for seed, imitator in imitators.items():
+            rollout = imitate_scenario(world, imitator, scenario, seed=stable_seed("team", seed, scenario.id),
+                                       candidates=candidates, demo_steps=demo)
+            outcomes.append(team_outcome(rollout, world.catalogue, seed))
+        if on_scenario is not None:
+            on_scenario(k)
+    return outcomes
+
+
+# -- the latent space (Tables 3-5) --------------------------------------------------------------------------------
+def held_out_latent_set(world: World, encode: Callable[[str, np.ndarray, np.ndarray], np.ndarray],
+                        robots: Sequence[str], per_task: int = 3, seed: int = 1000, max_draws: int = 120
+                        ) -> LatentSet:
+    """Fresh expert trajectories (never in any training set: drawn with their own seed), `per_task` per robot and
+    task, embedded with `encode(robot, states, actions)`. A robot draws from its own repertoire until every task it
+    has produced has `per_task` samples or `max_draws` draws are spent."""
+    embeddings, owners, intents = [], [], []
+    for robot in robots:
+        horizon = world.spec(robot).horizon
+        rng = np.random.default_rng(stable_seed("held-out", world.name, robot, seed))
+        kept: dict[str, list[tuple[np.ndarray, np.ndarray, Intent]]] = {}
+        for _ in range(max_draws):
+            ws, intent = world.sample_task(robot, rng)
+            episode, execution = world.expert_episode(robot, ws, rng, intent)
+            if not execution.intent.is_task:
+                continue
+            key = task_key(execution.intent, "item")
+            bucket = kept.setdefault(key, [])
+            if len(bucket) < per_task:
+                context = episode.context[0] if episode.context is not None else None
+                bucket.append((trajectory_state(episode.state[0], context),
+                               resample_sequence(episode.action, horizon), execution.intent))
+            if all(len(b) >= per_task for b in kept.values()) and len(kept) >= _repertoire_size(world, robot):
+                break
+        rows = [row for bucket in kept.values() for row in bucket]
+        if not rows:
+            continue
+        emb = encode(robot, np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]))
+        embeddings.append(np.asarray(emb, dtype=np.float64))
+        owners += [robot] * len(rows)
+        intents += [r[2] for r in rows]
+    if not embeddings:
+        raise IailError(f"{world.name}: no held-out trajectory succeeded for robots {', '.join(robots)}")
+    return LatentSet(np.concatenate(embeddings), tuple(owners), tuple(intents))
+
+
+def _repertoire_size(world: World, robot: str) -> int:
+    """How many distinct tasks the robot's repertoire lists (a lower bound for monitoring/picking kinds)."""
+    total = 0
+    for task in world.entry(robot).tasks:
+        weights = task.weights or [1.0] * max(1, len(task.targets))
+        total += max(1, sum(1 for w in weights if w > 0))
+    return total
