@@ -37,7 +37,7 @@ from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
 from lerobot.datasets.language import LANGUAGE_PERSISTENT, language_feature_info, language_persistent_arrow_type
 
 from iail_data.errors import IailError
-from iail_data.lerobot_io import LeRobotDatasetMetadata, get_hf_features_from_features
+from iail_data.lerobot_io import get_hf_features_from_features
 
 ANNOTATIONS_DIR = "meta/iail/annotations"
 INDEX_FILE = f"{ANNOTATIONS_DIR}/index.json"
@@ -150,19 +150,33 @@ def _read_version_file(path: Path) -> dict[int, list[Label]]:
     return out
 
 
-def _open_meta(root: Path) -> LeRobotDatasetMetadata:
-    if not (root / "meta" / "info.json").exists():
+def _read_info(root: Path) -> dict[str, Any]:
+    path = root / "meta" / "info.json"
+    if not path.exists():
         raise AnnotationError(f"{root}: not a LeRobot dataset (no meta/info.json)")
-    return LeRobotDatasetMetadata(f"local/{root.name}", root=root)
+    return json.loads(path.read_text())
+
+
+def _episode_tasks(root: Path) -> dict[int, list[str]]:
+    """episode_index -> its LeRobot tasks, read straight from meta/episodes with pyarrow.
+
+    lerobot's `LeRobotDatasetMetadata` loads the same table through `datasets`, which costs about a second per open
+    for 10,000 episodes; only two columns are needed here.
+    """
+    out: dict[int, list[str]] = {}
+    for path in sorted((root / "meta" / "episodes").rglob("*.parquet")):
+        table = pq.read_table(path, columns=["episode_index", "tasks"])
+        for i, tasks in zip(table.column("episode_index").to_pylist(), table.column("tasks").to_pylist(), strict=True):
+            out[int(i)] = [str(t) for t in (tasks or [])]
+    return out
 
 
 def _dataset_task_labels(root: Path) -> dict[int, list[Label]]:
-    meta = _open_meta(root)
-    eps = meta.episodes
+    _read_info(root)
     out: dict[int, list[Label]] = {}
-    for i, tasks in zip(eps["episode_index"], eps["tasks"], strict=True):
-        texts = [str(t) for t in (tasks or []) if str(t).strip()]
-        out[int(i)] = [Label(text=t, level=0, source="dataset") for t in texts[:1]]
+    for i, tasks in sorted(_episode_tasks(root).items()):
+        texts = [t for t in tasks if t.strip()]
+        out[i] = [Label(text=t, level=0, source="dataset") for t in texts[:1]]
     return out
 
 
@@ -181,12 +195,13 @@ def write_annotation_set(
     """
     root = Path(root)
     with dataset_lock(root):
-        meta = _open_meta(root)
-        n_episodes = meta.total_episodes
+        n_episodes = int(_read_info(root)["total_episodes"])
         bad = sorted(i for i in labels if not 0 <= int(i) < n_episodes)
         if bad:
             raise AnnotationError(f"{root}: episode {bad[0]} is not in the dataset (it has {n_episodes} episodes)")
-        current = read_episode_labels(root)
+        index = _read_index(root)
+        baseline = _dataset_task_labels(root) if index is None else None  # becomes v0000 on the first write
+        current = baseline if baseline is not None else read_episode_labels(root)
         merged: dict[int, list[Label]] = {}
         for i in range(n_episodes):
             chosen = labels.get(i)
@@ -205,12 +220,11 @@ def write_annotation_set(
                 raise AnnotationError(f"{root}: episode {i} label source {unknown_source[0]!r} is not one of {SOURCES}")
             merged[i] = chosen
 
-        index = _read_index(root) or {"current": None, "versions": []}
         stamp = created_at or now_iso()
-        versions: list[dict[str, Any]] = list(index["versions"])
+        versions: list[dict[str, Any]] = list((index or {"versions": []})["versions"])
         files: dict[str, bytes] = {}
         if not versions:
-            baseline = _dataset_task_labels(root)
+            assert baseline is not None
             files[f"{ANNOTATIONS_DIR}/{BASELINE_VERSION}.jsonl"] = _version_bytes(baseline)
             versions.append(_set_info(BASELINE_VERSION, "the dataset's own tasks", stamp, baseline, files))
         version = f"v{int(versions[-1]['version'][1:]) + 1:04d}"
@@ -219,7 +233,7 @@ def write_annotation_set(
         files[INDEX_FILE] = (json.dumps({"current": version, "versions": versions}, indent=2) + "\n").encode()
 
         with _staged_copy(root) as staging:
-            _rewrite_dataset(staging, meta, merged)
+            _rewrite_dataset(staging, n_episodes, merged)
             for rel, payload in files.items():
                 _replace_bytes(staging / rel, payload)
     return version
@@ -254,9 +268,8 @@ def _set_info(
 
 
 # -- the dataset rewrite --------------------------------------------------------------------------------------------
-def _rewrite_dataset(staging: Path, meta: LeRobotDatasetMetadata, labels: Mapping[int, list[Label]]) -> None:
+def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -> None:
     """Tasks and language column in the staged copy; every other value is carried over unchanged."""
-    n = meta.total_episodes
     task_texts = [labels[i][0].text for i in range(n)]
     task_order = list(dict.fromkeys(task_texts))
     task_index_of = {t: k for k, t in enumerate(task_order)}
@@ -284,7 +297,8 @@ def _rewrite_dataset(staging: Path, meta: LeRobotDatasetMetadata, labels: Mappin
                 columns.append(task_index)
             else:
                 columns.append(table.column(fld.name))
-        new = pa.Table.from_arrays(columns, schema=schema)
+        # One contiguous chunk per column: slicing it per episode is then free, which is most of the write's time.
+        new = pa.Table.from_arrays(columns, schema=schema).combine_chunks()
         _replace_with(path, lambda tmp, t=new: write_table_one_row_group_per_episode(t, tmp))
 
     tasks_table = pa.table(
