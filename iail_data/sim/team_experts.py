@@ -234,6 +234,12 @@ def _segments_policy(world: TeamWorld, robot: str, hand: Hand, plan, start: np.n
     return policy
 
 
+def _frames_needed(world: TeamWorld, robot: str, a: np.ndarray, b: np.ndarray) -> int:
+    """Frames an end effector needs from a to b at 90% of its top speed."""
+    speed = world.embodiments[robot].max_ee_speed * 0.9 * world.dt(robot)
+    return int(np.ceil(np.linalg.norm(np.asarray(b) - np.asarray(a)) / speed))
+
+
 def _arm_pick(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Policy:
     state = ws.robot_state(robot)
     item = _find_item(ws, intent.item.instance, intent.place)
@@ -250,7 +256,7 @@ def _arm_pick(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Policy:
     above = local + np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(0.08, 0.16)])
     grasp = local + np.array([0.0, 0.0, rng.uniform(-0.01, 0.01)])
     lift = local + np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(0.15, 0.25)])
-    t_above = int(rng.integers(6, 10))
+    t_above = min(max(int(rng.integers(6, 10)), _frames_needed(world, robot, state[hand.pos], above)), 12)
     t_grasp = t_above + int(rng.integers(3, 5))
     plan = [(t_above, above, False), (t_grasp, grasp, False), (t_grasp + 2, grasp, True),
             (world.spec(robot).horizon, lift, True)]
@@ -272,7 +278,7 @@ def _arm_handover(world: TeamWorld, robot: str, ws, rng) -> Policy:
     over = world.world_to_hand_frame(robot, hand, basket + np.array([*rng.uniform(-0.05, 0.05, 2),
                                                                      rng.uniform(0.12, 0.22)]), state)
     retreat = over + np.array([rng.uniform(-0.15, -0.05), 0.0, rng.uniform(0.08, 0.15)])
-    t_over = int(rng.integers(8, 12))
+    t_over = min(max(int(rng.integers(8, 12)), _frames_needed(world, robot, state[hand.pos], over) + 1), 15)
     plan = [(t_over, over, True), (t_over + 2, over, False), (world.spec(robot).horizon, retreat, False)]
     return _segments_policy(world, robot, hand, plan, state)
 

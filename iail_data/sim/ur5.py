@@ -14,7 +14,7 @@ TOOL_LENGTH = 0.15  # flange to the gripper's fingertip centre
 READY_POSE = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 
 
-def forward_kinematics(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics(q: np.ndarray, tool_length: float = TOOL_LENGTH) -> tuple[np.ndarray, np.ndarray]:
     """Tool-centre positions (..., 3) and rotations (..., 3, 3) in the base frame for joint angles (..., 6)."""
     q = np.asarray(q, dtype=float)
     shape = q.shape[:-1]
@@ -29,7 +29,7 @@ def forward_kinematics(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a[..., 3, 3] = 1.0
         t = t @ a
     rot = t[..., :3, :3]
-    pos = t[..., :3, 3] + rot[..., :, 2] * TOOL_LENGTH
+    pos = t[..., :3, 3] + rot[..., :, 2] * tool_length
     return pos, rot
 
 

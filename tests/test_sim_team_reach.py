@@ -1,0 +1,153 @@
+"""Team world reach: what each robot can achieve comes out of executing motion, and matches the paper's statement."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from iail_data.intent import Intent
+from iail_data.sim import load_world
+from iail_data.sim.world import SimError
+
+# The paper's "Team-to-team imitation setup": which phases (and places) each robot can achieve.
+PAPER_REACH = {
+    "tello": {"monitoring": {"M1", "M2", "M3", "M4"}},
+    "cuboat": {"monitoring": {"M1", "M2"}},
+    "diablo": {"monitoring": {"M1", "M2", "M3", "M4"}, "prepare_handover": {None}, "delivery": {"D1", "D2"}},
+    "spark": {"prepare_handover": {None}, "delivery": {"D1", "D2"}},
+    "pepper": {"picking": {"I1"}, "delivery": {"D1", "D2"}},
+    "single_arm": {"picking": {"I2"}, "complete_handover": {None}},
+    "dual_arm": {"picking": {"I3"}, "complete_handover": {None}},
+}
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("team")
+
+
+def _allowed(robot: str, intent: Intent) -> bool:
+    if not intent.is_task:
+        return True
+    places = PAPER_REACH[robot].get(intent.phase)
+    return places is not None and intent.place in places
+
+
+@pytest.mark.parametrize("robot", list(PAPER_REACH))
+def test_experts_achieve_what_they_set_out_to_and_only_the_papers_reach(world, robot):
+    rng = np.random.default_rng(11)
+    achieved = Counter()
+    agree = 0
+    n = 24
+    for _ in range(n):
+        ws, intent = world.sample_task(robot, rng)
+        episode, execution = world.expert_episode(robot, ws, rng, intent)
+        assert episode.state.shape == (20, world.spec(robot).state_dim)
+        assert episode.metadata["intent"] == intent.to_dict()
+        agree += execution.intent.to_dict() == intent.to_dict()
+        assert _allowed(robot, execution.intent), execution.intent
+        achieved[execution.intent.phase] += 1
+    assert agree / n >= 0.8, (robot, agree, achieved)
+    assert set(PAPER_REACH[robot]) <= set(achieved) | {"none", "invalid"}
+    assert {p for p in achieved if p not in ("none", "invalid")} == set(PAPER_REACH[robot])
+
+
+@pytest.mark.parametrize("robot", list(PAPER_REACH))
+def test_random_actions_never_exceed_the_papers_reach(world, robot):
+    rng = np.random.default_rng(5)
+    limits = world.embodiments[robot].action_limits()
+    seen = Counter()
+    for _ in range(80):
+        ws, _ = world.sample_task(robot, rng)
+        actions = rng.uniform(-1, 1, (20, len(limits))) * limits
+        execution = world.execute(robot, ws, actions, rng)
+        assert _allowed(robot, execution.intent), (robot, execution.intent)
+        seen[execution.intent.phase] += 1
+        if robot == "cuboat":  # the hull never leaves the water
+            assert (execution.states[:, :2] >= 0.0).all() and (execution.states[:, :2] <= 2.2).all()
+    assert seen["none"] + seen["invalid"] > 0
+
+
+def test_cuboat_cannot_monitor_m3_or_m4_even_when_its_expert_tries(world):
+    rng = np.random.default_rng(1)
+    for place in ("M3", "M4"):
+        for _ in range(8):
+            _, execution = world.expert_episode("cuboat", world.initial_state(rng), rng, Intent("monitoring", place))
+            assert execution.intent.phase != "monitoring"
+
+
+def test_single_arm_cannot_pick_from_i1_and_pepper_not_from_i2(world):
+    rng = np.random.default_rng(2)
+    cat = world.catalogue
+    for robot, area in (("single_arm", "I1"), ("pepper", "I2"), ("dual_arm", "I2")):
+        for _ in range(6):
+            ws = world.initial_state(rng)
+            item = ws.items_at(area)[0]
+            intent = Intent("picking", place=area, item=cat.get(item.instance).ref())
+            _, execution = world.expert_episode(robot, ws, rng, intent)
+            assert execution.intent.phase != "picking", (robot, execution.intent)
+
+
+def test_robots_without_hands_or_sight_cannot_even_try(world):
+    rng = np.random.default_rng(3)
+    ws = world.initial_state(rng)
+    item = ws.items_at("I3")[0]
+    pick = Intent("picking", place="I3", item=world.catalogue.get(item.instance).ref())
+    for robot in ("spark", "tello", "cuboat", "diablo"):
+        with pytest.raises(SimError, match="has no body for"):
+            world.expert_episode(robot, ws, rng, pick)
+    with pytest.raises(SimError):
+        world.expert_episode("spark", ws, rng, Intent("monitoring", "M4"))
+
+
+def test_world_state_follows_pick_handover_delivery(world):
+    rng = np.random.default_rng(4)
+    ws = world.initial_state(rng)
+    item = ws.items_at("I2")[0]
+    ref = world.catalogue.get(item.instance).ref()
+    quiet = world.with_noise(sensor=0.0, actuator=0.0)
+    _, picked = quiet.expert_episode("single_arm", ws, rng, Intent("picking", place="I2", item=ref))
+    assert picked.intent == Intent("picking", place="I2", item=ref)
+    assert picked.world_state.item(item.uid).status == "held"
+    assert picked.world_state.robot_state("single_arm")[4] == 1.0
+    # Nobody waits at the handover spot: opening the gripper drops the item, which is invalid.
+    _, dropped = quiet.expert_episode("single_arm", picked.world_state, rng, Intent("complete_handover", item=ref))
+    assert dropped.intent.phase == "invalid" and "dropped" in dropped.reason
+    _, prepared = quiet.expert_episode("diablo", picked.world_state, rng, Intent("prepare_handover", item=ref))
+    assert prepared.intent == Intent("prepare_handover", item=ref)
+    _, handed = quiet.expert_episode("single_arm", prepared.world_state, rng, Intent("complete_handover", item=ref))
+    assert handed.intent == Intent("complete_handover", item=ref)
+    assert handed.world_state.item(item.uid).holder == "diablo"
+    assert handed.world_state.robot_state("diablo")[4] == 1.0
+    _, delivered = quiet.expert_episode("diablo", handed.world_state, rng, Intent("delivery", place="D2", item=ref))
+    assert delivered.intent == Intent("delivery", place="D2", item=ref)
+    assert delivered.world_state.item(item.uid).status == "delivered"
+    assert delivered.world_state.item(item.uid).place == "D2"
+
+
+def test_recorded_expert_actions_replay_open_loop_to_the_same_outcome(world):
+    rng = np.random.default_rng(6)
+    quiet = world.with_noise(actuator=0.0)
+    same = total = 0
+    for robot in world.robots:
+        for _ in range(4):
+            ws, intent = quiet.sample_task(robot, rng)
+            episode, execution = quiet.expert_episode(robot, ws, rng, intent)
+            replay = quiet.execute(robot, ws, episode.action)
+            total += 1
+            same += replay.intent == execution.intent
+            np.testing.assert_allclose(replay.states[:-1], execution.states[:-1], atol=1e-5)
+    assert same == total
+
+
+def test_execute_is_a_pure_function_of_its_inputs(world):
+    ws = world.initial_state(np.random.default_rng(7))
+    actions = np.random.default_rng(8).uniform(-1, 1, (20, 4))
+    a = world.execute("tello", ws, actions, np.random.default_rng(9))
+    b = world.execute("tello", ws, actions, np.random.default_rng(9))
+    np.testing.assert_array_equal(a.states, b.states)
+    assert a.intent == b.intent
+    with pytest.raises(SimError, match=r"want \(H, 4\)"):
+        world.execute("tello", ws, np.zeros((20, 3)))
