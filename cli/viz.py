@@ -11,6 +11,8 @@ import typer
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.errors import IailError
 from iail_data.paths import home_subdir
+from iail_models.loading import load_bundle
+from iail_models.viz.embeddings import METHODS, embed_datasets, save_embedding_view, show_embedding_view
 from iail_models.viz.episode import save_episode_view, serve_episode_view, spawn_episode_view
 
 app = IailTyper(help="Rerun views: --save FILE.rrd (the default, headless), --spawn a viewer, or --serve one.")
@@ -50,3 +52,41 @@ def episode(
     console.print(f"{where}: {summary.robot} episode {summary.episode}, {summary.frames} frames, "
                   f"{len(summary.entities)} entities, {len(summary.labels)} label(s), "
                   f"path(s): {', '.join(summary.paths) or 'none'}")
+
+
+@app.command()
+def embeddings(
+    model: Annotated[str, typer.Option("--model", help="Intention bundle: registry ref or exported folder.")],
+    data: Annotated[list[Path], typer.Option("--data", help="Datasets to embed, one per robot (repeat).")],
+    method: Annotated[str, typer.Option(help=f"Projection to 3D: {', '.join(METHODS)}.")] = "pca",
+    seed: Annotated[int, typer.Option(help="Seed of the t-SNE projection.")] = 0,
+    save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open a native Rerun viewer instead.")] = False,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve a web viewer until Ctrl-C instead.")] = False,
+    registry_uri: Annotated[str | None, typer.Option("--registry-uri", help="MLflow URI of the registry.")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """The intention space: trajectories coloured by robot, label texts and "unknown" as anchors, latent metrics."""
+    if sum([save is not None, spawn, serve]) > 1:
+        raise IailError("choose one of --save FILE, --spawn, --serve")
+    if method not in METHODS:
+        raise IailError(f"--method {method!r} is not one of {', '.join(METHODS)}")
+    es = embed_datasets(load_bundle(model, data, registry_uri=registry_uri), list(data))
+    if spawn or serve:
+        rec, summary = show_embedding_view(es, method, seed, serve=serve)
+        if serve:
+            console.print("serving the web viewer on http://localhost:9090; Ctrl-C to stop")
+            try:
+                while True:
+                    time.sleep(1.0)
+            except KeyboardInterrupt:
+                rec.disconnect()
+            return
+    else:
+        summary = save_embedding_view(es, save or home_subdir("recordings") / "embeddings.rrd", method, seed)
+    if as_json:
+        print_json(summary)
+        return
+    where = f"saved {summary.path}" if summary.path else "sent to the viewer"
+    console.print(f"{where}: {summary.trajectories} trajectories of {', '.join(summary.robots)} "
+                  f"({summary.unknown_samples} unknown), {summary.anchors} label anchors, {summary.method}")
