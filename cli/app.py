@@ -9,6 +9,7 @@ import typer
 
 from cli import annotate, dataset, hub, ingest, registry, robots, train, viz
 from cli import sim
+from cli import eval as evaluation
 from cli.common import IailTyper, JsonFlag, console, print_json
 from cli.imitate import imitate
 from iail_data.paths import iail_home
@@ -23,6 +24,7 @@ hub.register(app)  # the `push` and `pull` groups
 app.add_typer(viz.app, name="viz")
 app.add_typer(train.app, name="train")
 app.add_typer(registry.app, name="registry")
+app.add_typer(evaluation.app, name="eval")
 app.command(name="imitate")(imitate)
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")

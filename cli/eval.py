@@ -1,0 +1,96 @@
+"""`iail eval`: the paper's evaluation protocols, both baselines and the latent metrics, reported beside the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
+from iail_data.errors import IailError
+from iail_models.evaluation.runner import EvalRequest, run_evaluation
+
+app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
+
+ModelOpt = Annotated[list[str], typer.Option("--model", help="Intention bundle (models:/NAME@ALIAS or a folder); "
+                                                            "repeat once per training seed.")]
+OutOpt = Annotated[Path, typer.Option("--out", help="Report folder (report.md, results.json, figures/).")]
+DataOpt = Annotated[list[Path] | None, typer.Option("--data", help="Each robot's labelled dataset, for the "
+                                                                   "baselines (repeat).")]
+GenOpt = Annotated[list[str] | None, typer.Option("--generator", help="ROBOT=REF: a generator other than the "
+                                                                      "registry's production one (repeat).")]
+SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Training seed of each --model, in order.")]
+MethodsOpt = Annotated[str, typer.Option("--methods", help="Comma-separated: iail,density,description.")]
+RunsOpt = Annotated[int, typer.Option("--runs", help="Runs per pair and seed (the paper: 500).")]
+ScenOpt = Annotated[int, typer.Option("--scenarios", help="Team-world scenarios (the paper: 30).")]
+CandOpt = Annotated[int, typer.Option("--candidates", help="Generator samples per decision.")]
+WorldSeedOpt = Annotated[int, typer.Option("--world-seed", help="Seeds demonstrations, start states, scenarios.")]
+StepsOpt = Annotated[int | None, typer.Option("--baseline-steps", help="Training steps of each baseline model.")]
+UriOpt = Annotated[str | None, typer.Option("--registry-uri", help="Model registry (default: IAIL_HOME's).")]
+AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
+
+
+def _generators(values: list[str] | None) -> dict[str, str]:
+    out = {}
+    for value in values or []:
+        robot, sep, ref = value.partition("=")
+        if not sep or not robot or not ref:
+            raise IailError(f"--generator {value!r}: use ROBOT=REF")
+        out[robot] = ref
+    return out
+
+
+def _run(what: str, model, out, data, generator, seed, methods, runs, scenarios, candidates, world_seed,
+         baseline_steps, registry_uri, attach, as_json) -> None:
+    request = EvalRequest(
+        what=what, models=list(model), out=out,
+        seeds=list(seed or []), data=list(data or []), generators=_generators(generator),
+        methods=[m.strip() for m in methods.split(",") if m.strip()], runs=runs, scenarios=scenarios,
+        candidates=candidates, world_seed=world_seed, baseline_steps=baseline_steps, registry_uri=registry_uri,
+        attach=attach,
+    )
+    files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
+    if as_json:
+        print_json(summary)
+        return
+    console.print(f"report: {files.report}")
+    for key, value in summary.items():
+        if key not in ("report", "figures", "attached_to"):
+            console.print(f"  {key} = {value}")
+    if summary.get("attached_to"):
+        console.print(f"results attached to {', '.join(summary['attached_to'])}")
+
+
+def _command(what: str, doc: str):
+    def command(
+        model: ModelOpt,
+        out: OutOpt,
+        data: DataOpt = None,
+        generator: GenOpt = None,
+        seed: SeedOpt = None,
+        methods: MethodsOpt = "iail,density,description",
+        runs: RunsOpt = 500,
+        scenarios: ScenOpt = 30,
+        candidates: CandOpt = 256,
+        world_seed: WorldSeedOpt = 0,
+        baseline_steps: StepsOpt = None,
+        registry_uri: UriOpt = None,
+        attach: AttachOpt = True,
+        as_json: JsonFlag = False,
+    ) -> None:
+        _run(what, model, out, data, generator, seed, methods, runs, scenarios, candidates, world_seed,
+             baseline_steps, registry_uri, attach, as_json)
+
+    command.__doc__ = doc
+    command.__name__ = what
+    return command
+
+
+app.command("monitoring")(_command("monitoring", "All 16 monitoring-world pairs: IAIL against both baselines "
+                                                 "(Fig. 4C-D, tables S3-S4)."))
+app.command("picking")(_command("picking", "All 9 picking-world pairs: IAIL against both baselines "
+                                           "(Fig. 5C-D, tables S5-S6)."))
+app.command("team")(_command("team", "The team world's scenarios under every seed (Tables 1 and 2)."))
+app.command("latent")(_command("latent", "Latent intention space on held-out trajectories (Tables 3-5, fig. S5)."))
+app.command("all")(_command("all", "Every evaluation the bundles' robots cover, in one report."))

@@ -1,0 +1,211 @@
+"""`iail eval` end to end: load each seed's models, run the requested protocols, write the report, tag the registry.
+
+`what` is monitoring | picking | team | latent | all. "all" runs every evaluation whose robots the given bundles
+cover: a bundle trained on the monitoring world's four robots gets the monitoring protocol, one on the team world's
+seven robots gets the team protocol and the latent metrics, and so on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iail_data.errors import IailError
+from iail_data.sim.loader import load_world
+from iail_models.evaluation import paper_numbers as paper
+from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
+from iail_models.evaluation.protocols import ProtocolConfig, held_out_latent_set, run_team_protocol, run_world_protocol
+from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
+from iail_models.evaluation.scores import METHODS
+from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
+from iail_models.evaluation.team_metrics import team_tables
+from iail_models.imitation.from_registry import build_imitator
+from iail_models.loading import load_bundle
+
+WHATS = ("monitoring", "picking", "team", "latent", "all")
+WORLD_PAIRS = {"monitoring": paper.MONITOR_PAIRS, "picking": paper.PICKING_PAIRS}
+
+Stage = Callable[[str, int], AbstractContextManager[Any]]  # (description, total) -> a bar with .advance()
+
+
+def _no_progress(description: str, total: int) -> AbstractContextManager[Any]:
+    class _Silent:
+        def advance(self, n: int = 1) -> None:
+            return None
+
+    return nullcontext(_Silent())
+
+
+@dataclass
+class EvalRequest:
+    what: str
+    models: list[str]  # one intention bundle per training seed
+    out: Path
+    command: str = ""  # how to reproduce the report; built from the fields below when empty
+    seeds: list[int] = field(default_factory=list)  # defaults to 0..len(models)-1
+    data: list[Path] = field(default_factory=list)
+    generators: dict[str, str] = field(default_factory=dict)
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    runs: int = paper.RUNS_PER_PAIR
+    scenarios: int = paper.TEAM_SCENARIOS
+    candidates: int = 256
+    world_seed: int = 0
+    baseline_steps: int | None = None
+    registry_uri: str | None = None
+    attach: bool = True
+
+    def reproduce_command(self) -> str:
+        """The exact `iail eval` command line that asks for this evaluation again."""
+        import shlex
+
+        args = ["iail", "eval", self.what]
+        for ref in self.models:
+            args += ["--model", str(ref)]
+        for seed in self.seeds:
+            args += ["--seed", str(seed)]
+        for root in self.data:
+            args += ["--data", str(root)]
+        for robot, ref in sorted(self.generators.items()):
+            args += ["--generator", f"{robot}={ref}"]
+        args += ["--methods", ",".join(self.methods), "--runs", str(self.runs), "--scenarios", str(self.scenarios),
+                 "--candidates", str(self.candidates), "--world-seed", str(self.world_seed)]
+        if self.baseline_steps is not None:
+            args += ["--baseline-steps", str(self.baseline_steps)]
+        if self.registry_uri:
+            args += ["--registry-uri", self.registry_uri]
+        return shlex.join(args + ["--out", str(self.out)])
+
+    def check(self) -> None:
+        if self.what not in WHATS:
+            raise IailError(f"evaluation {self.what!r}: use one of {', '.join(WHATS)}")
+        if not self.models:
+            raise IailError("no model: pass --model REF (one intention bundle per training seed)")
+        if self.seeds and len(self.seeds) != len(self.models):
+            raise IailError(f"{len(self.seeds)} --seed values for {len(self.models)} --model references")
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown or "iail" not in self.methods:
+            raise IailError(f"--methods {','.join(self.methods)}: must include iail, from {', '.join(METHODS)}")
+        if self.runs < 2 or self.scenarios < 1:
+            raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
+
+
+def _worlds_for(what: str, robots: set[str]) -> list[str]:
+    if what != "all":
+        return [what]
+    out = [w for w, pairs in WORLD_PAIRS.items() if {r for p in pairs for r in p} <= robots]
+    team = set(paper.TEAM_DEMONSTRATORS + paper.TEAM_LEARNERS)
+    if team <= robots:
+        out += ["team", "latent"]
+    if not out:
+        raise IailError(f"the bundle's robots ({', '.join(sorted(robots))}) cover none of the evaluation worlds")
+    return out
+
+
+def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[ReportFiles, dict[str, Any]]:
+    """Run what `request` asks for and write the report into `request.out`; returns the files and a summary."""
+    request.check()
+    seeds = request.seeds or list(range(len(request.models)))
+    first = load_bundle(request.models[0], registry_uri=request.registry_uri)
+    parts = _worlds_for(request.what, set(first.robots))
+    inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
+    settings = BaselineSettings()
+    if request.baseline_steps is not None:
+        settings = BaselineSettings(density=replace(settings.density, steps=request.baseline_steps),
+                                    description=replace(settings.description, steps=request.baseline_steps))
+    config = ProtocolConfig(runs=request.runs, candidates=request.candidates, world_seed=request.world_seed)
+    for kind in ("monitoring", "picking"):
+        if kind not in parts:
+            continue
+        world = load_world(kind)
+        pairs = WORLD_PAIRS[kind]
+        datasets = None
+        if any(m != "iail" for m in request.methods):
+            datasets = load_robot_datasets(request.data, world.robots) if request.data else None
+        per_seed = []
+        with stage(f"{kind}: models", len(seeds)) as bar:
+            for seed, ref in zip(seeds, request.models, strict=True):
+                models, versions = build_seed_models(seed, ref, world.robots, pairs, request.methods, datasets,
+                                                     request.generators, request.registry_uri, settings)
+                per_seed.append(models)
+                inputs.models.update(versions)
+                bar.advance(1)
+        with stage(f"{kind}: {len(pairs)} pairs x {request.runs} runs x {len(seeds)} seeds", len(pairs)) as bar:
+            scores = run_world_protocol(world, pairs, per_seed, config, request.methods,
+                                        on_pair=lambda _p: bar.advance(1), versions=inputs.models)
+        setattr(inputs, kind, scores)
+    if "team" in parts:
+        world = load_world("team")
+        learners = list(world.file.teams["learner"])
+        imitators = {}
+        for seed, ref in zip(seeds, request.models, strict=True):
+            imitators[seed], _ = build_imitator(ref, list(world.robots), request.generators, request.registry_uri)
+            inputs.models[f"seed {seed} intention bundle"] = str(ref)
+        with stage(f"team: {request.scenarios} scenarios x {len(seeds)} seeds", request.scenarios) as bar:
+            outcomes = run_team_protocol(world, imitators, request.scenarios, request.world_seed,
+                                         request.candidates, on_scenario=lambda _k: bar.advance(1))
+        inputs.team = team_tables(outcomes, learners)
+    if "latent" in parts:
+        world = load_world("team")
+        per_seed, tsne = [], None
+        with stage("latent: held-out embeddings", len(seeds)) as bar:
+            for seed, ref in zip(seeds, request.models, strict=True):
+                bundle = first if seed == seeds[0] else load_bundle(ref, registry_uri=request.registry_uri)
+                robots = [r for r in world.robots if r in bundle.motion_encoders]
+                latent = held_out_latent_set(world, bundle.encode_motion, robots, seed=request.world_seed + 1000)
+                per_seed.append(latent_metrics(latent))
+                if tsne is None:
+                    tsne = TsneMap(tsne_projection(latent.embeddings, seed=request.world_seed), list(latent.robots),
+                                   [task_key(i, "class") for i in latent.intents])
+                inputs.models.setdefault(f"seed {seed} intention bundle", str(ref))
+                bar.advance(1)
+        inputs.latent = summarise_seeds(per_seed)
+        inputs.tsne = tsne
+    files = write_report(inputs, request.out)
+    summary = summarise(inputs, files)
+    if request.attach:
+        summary["attached_to"] = attach_results(request.models, summary, request.registry_uri)
+    return files, summary
+
+
+def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
+    """The headline numbers (what `--json` prints and what the registry gets as tags)."""
+    out: dict[str, Any] = {"report": str(files.report), "figures": [str(p) for p in files.figures]}
+    for scores in (inputs.monitoring, inputs.picking):
+        if scores is None:
+            continue
+        for baseline in (m for m in scores.methods if m != "iail"):
+            avg = highlighted_average(scores, baseline)
+            out[f"{scores.world}.{baseline}.mean_delta"] = round(avg.mean, 4)
+            out[f"{scores.world}.{baseline}.paper_mean_delta"] = paper.paper_average(scores.world, baseline).mean
+    if inputs.team is not None:
+        rows = {r.name: r for r in inputs.team.table1}
+        out["team.task_success"] = round(rows["Task success"].rate, 4)
+        out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
+        out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
+    if inputs.latent is not None:
+        out["latent.separation_ratio"] = _round(inputs.latent.separation_ratio.mean)
+        out["latent.alignment_ratio"] = _round(inputs.latent.alignment_ratio.mean)
+    return out
+
+
+def _round(value: float | None) -> float | None:
+    return None if value is None or not np.isfinite(value) else round(float(value), 4)
+
+
+def attach_results(models: Sequence[str], summary: dict[str, Any], registry_uri: str | None) -> list[str]:
+    """Tag every registry model version evaluated with the headline numbers; folders are left alone."""
+    from iail_models.registry.models import ModelRegistry
+
+    tagged = []
+    tags = {f"iail.eval.{k}": str(v) for k, v in summary.items() if k not in ("figures",)}
+    for ref in models:
+        if not str(ref).startswith("models:/"):
+            continue
+        ModelRegistry(uri=registry_uri).set_tags(str(ref), tags)
+        tagged.append(str(ref))
+    return tagged

@@ -1,0 +1,72 @@
+"""`iail eval`: help, one-line errors, and a reduced IAIL-only monitoring run on saved model folders."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+
+from iail_data.sim.describe import describe_intent
+from iail_data.sim.loader import load_world
+from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.bundle import IntentionBundle
+from iail_models.evaluation.protocols import demonstrations
+from iail_models.generator import Generator, GeneratorConfig
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from tests.cli_runner import run_iail
+
+
+def _folders(tmp_path):
+    world = load_world("monitoring")
+    torch.manual_seed(0)
+    texts = sorted({describe_intent(i) for r in world.robots for i in demonstrations(world, r, 3, 5).intents})
+    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
+    annotation.load_cache(texts + ["unknown"], torch.randn(len(texts) + 1, 384))
+    encoders, gen_args = {}, []
+    for r in world.robots:
+        spec = world.spec(r)
+        s = spec.state_dim + spec.context_dim
+        encoders[r] = MotionEncoder(MotionEncoderConfig(robot=r, state_dim=s, horizon=spec.horizon,
+                                                        action_dim=spec.action_dim, embed_dim=16, width=32, layers=2))
+        gen = Generator(GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim,
+                                        width=32, layers=2))
+        gen.save(tmp_path / f"gen-{r}")
+        gen_args += ["--generator", f"{r}={tmp_path / f'gen-{r}'}"]
+    IntentionBundle(encoders, annotation, unknown_text="unknown", vocabulary=texts).save(tmp_path / "bundle")
+    return tmp_path / "bundle", gen_args
+
+
+def test_help_lists_every_protocol():
+    result = run_iail("eval", "--help")
+    assert result.exit_code == 0
+    for name in ("monitoring", "picking", "team", "latent", "all"):
+        assert name in result.stdout
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    for args, needle in (
+        (["--methods", "density"], "must include iail"),
+        (["--generator", "oops"], "use ROBOT=REF"),
+        (["--runs", "1"], "--runs must be >= 2"),
+    ):
+        result = run_iail("eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"),
+                          *args)
+        assert result.exit_code == 2, result.stdout
+        assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    result = run_iail("eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"))
+    assert result.exit_code == 2 and result.stderr.startswith("error: ")
+    assert not (tmp_path / "o").exists()
+
+
+def test_reduced_monitoring_run_writes_the_report(tmp_path):
+    bundle, gen_args = _folders(tmp_path)
+    out = tmp_path / "report"
+    result = run_iail("eval", "monitoring", "--model", str(bundle), *gen_args, "--methods", "iail", "--runs", "2",
+                      "--candidates", "8", "--out", str(out), "--no-attach", "--json")
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["report"] == str(out.resolve() / "report.md")
+    text = (out / "report.md").read_text()
+    assert "## Monitoring world" in text and "--methods iail" in text
+    scores = json.loads((out / "monitoring_scores.json").read_text())
+    assert len(scores["runs"]) == 16 and all(len(r["scores"]) == 2 for r in scores["runs"])
