@@ -58,7 +58,8 @@ def _report(outcome: TrainingOutcome, as_json: bool) -> None:
             }
         )
         return
-    console.print(f"{outcome.kind}: {outcome.steps_done} steps, final loss {outcome.final_loss:.4f}")
+    loss = "-" if outcome.final_loss is None else f"{outcome.final_loss:.4f}"
+    console.print(f"{outcome.kind}: {outcome.steps_done} steps, final loss {loss}")
     for key, value in sorted(outcome.metrics.items()):
         console.print(f"  {key} = {value:.4g}")
     if outcome.model_ref:

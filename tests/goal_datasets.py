@@ -86,11 +86,20 @@ def nearest_goal(start_xy: np.ndarray, actions: np.ndarray) -> list[str]:
     return [names[i] for i in d.argmin(-1).reshape(-1)]
 
 
-def write_sampled_dataset(root: Path, robot: str, states: np.ndarray, actions: np.ndarray, task: str = "unknown"):
-    """Generated action sequences from given initial states as a companion dataset labelled `task`."""
+def outcome_labels(states: np.ndarray, actions: np.ndarray, radius: float = 0.6) -> list[str]:
+    """Label sampled sequences by what executing them achieves: the goal they end within `radius` of, else unknown."""
+    names = list(GOALS)
+    targets = np.asarray([GOALS[g] for g in names])
+    end = states[:, :2] + actions[..., :2].sum(axis=-2)
+    d = np.linalg.norm(end[:, None, :] - targets, axis=-1)
+    return [goal_task(names[i]) if d[k, i] < radius else "unknown" for k, i in enumerate(d.argmin(1))]
+
+
+def write_sampled_dataset(root: Path, robot: str, states: np.ndarray, actions: np.ndarray, tasks: list[str]):
+    """Generated action sequences from given initial states as a companion dataset, one task per sequence."""
     spec = get_robot_spec(robot)
     episodes = []
-    for s0, a in zip(states, actions, strict=True):
+    for s0, a, task in zip(states, actions, tasks, strict=True):
         state = np.tile(s0[: spec.state_dim], (a.shape[0], 1))
         state[:, :2] = s0[:2] + np.cumsum(np.vstack([np.zeros((1, 2)), a[:-1, :2]]), axis=0)
         context = np.tile(s0[spec.state_dim :], (a.shape[0], 1)) if spec.context_dim else None

@@ -12,6 +12,7 @@ import torch
 from iail_data.errors import IailError
 
 CHECKPOINT_PREFIX = "step-"
+RESUMABLE_CHANGES = ("steps", "checkpoint_every", "log_every")  # may differ between a run and its resumption
 
 
 class CheckpointError(IailError):
@@ -39,6 +40,13 @@ def save_checkpoint(directory: Path, step: int, state: dict[str, Any], keep: int
     return target
 
 
+def clear_checkpoints(directory: Path) -> None:
+    """A fresh (not resumed) run starts without the checkpoints of an earlier run in the same folder."""
+    if directory.exists():
+        for old in directory.glob(f"{CHECKPOINT_PREFIX}*.pt"):
+            old.unlink()
+
+
 def latest_checkpoint(directory: Path) -> Path | None:
     found = sorted(directory.glob(f"{CHECKPOINT_PREFIX}*.pt")) if directory.exists() else []
     return found[-1] if found else None
@@ -53,6 +61,6 @@ def load_checkpoint(directory: Path, expected_config: dict[str, Any]) -> dict[st
     state = torch.load(path, map_location="cpu", weights_only=True)
     saved = state.get("config", {})
     for key, value in expected_config.items():
-        if key in saved and saved[key] != value and key not in ("checkpoint_every", "log_every"):
+        if key in saved and saved[key] != value and key not in RESUMABLE_CHANGES:
             raise CheckpointError(f"{path}: was trained with {key}={saved[key]!r}, this run asks for {value!r}")
     return state

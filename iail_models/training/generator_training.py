@@ -12,7 +12,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
 from iail_models.generator import Generator, GeneratorConfig
-from iail_models.training.checkpoint import load_checkpoint, save_checkpoint
+from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
 from iail_models.training.tracker import MemoryTracker, Tracker
@@ -88,6 +88,8 @@ def train_generator(
         noise_rng.set_state(state["noise_rng"])
         start = int(state["step"])
     else:
+        if checkpoint_dir is not None and dist.is_main:
+            clear_checkpoints(checkpoint_dir)
         tracker.log_params({f"train.{k}": v for k, v in asdict(config).items()} | {"robot": traj.robot})
     net = DistributedDataParallel(model) if dist.enabled else model
 

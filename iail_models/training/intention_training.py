@@ -16,7 +16,7 @@ from iail_models.intention_model import IntentionBatch, IntentionModel
 from iail_models.latent_metrics import latent_metrics
 from iail_models.losses import LOSS_NAMES, make_loss
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
-from iail_models.training.checkpoint import load_checkpoint, save_checkpoint
+from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
 from iail_models.training.tracker import MemoryTracker, Tracker
@@ -156,6 +156,8 @@ def train_intention(
         label_rng.set_state(state["label_rng"])
         start = int(state["step"])
     else:
+        if checkpoint_dir is not None and dist.is_main:
+            clear_checkpoints(checkpoint_dir)
         tracker.log_params(
             {f"train.{k}": v for k, v in asdict(config).items()}
             | {"robots": ",".join(corpus.robots), "vocabulary_size": len(corpus.vocabulary)}
