@@ -16,6 +16,7 @@ from iail_data.annotation.rules import RuleSet, load_rules
 from iail_data.annotation.sheet import export_sheet, import_sheets
 from iail_data.annotation.store import read_episode_labels
 from iail_data.annotation.vocabulary import Vocabulary, load_vocabulary
+from iail_data.dataset_inspect import dataset_info
 
 app = IailTyper(help="Language labels for trajectories: 3-5 levels, detailed -> concise; review; 'unknown' samples.")
 
@@ -171,3 +172,65 @@ def stats(
 def _id_list(ids: list[int], limit: int = 20) -> str:
     shown = ", ".join(str(i) for i in ids[:limit])
     return shown + (f" ... ({len(ids)} in all)" if len(ids) > limit else "")
+
+
+@app.command()
+def unknown(
+    path: DatasetPath,
+    model: Annotated[str, typer.Option("--model", help="The robot's generator: models:/NAME@ALIAS or a folder.")],
+    count: Annotated[int, typer.Option("--count", help="How many samples to draw.", min=1)] = 256,
+    mode: Annotated[
+        str | None, typer.Option(help="paper | executed | novelty (default: executed where a simulated world exists).")
+    ] = None,
+    robot: Annotated[str | None, typer.Option("--robot", help="Check dataset and generator are this robot's.")] = None,
+    world: Annotated[str | None, typer.Option("--world", help="World executing samples (default: spec's).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the state picks and of z.")] = 0,
+    quantile: Annotated[float, typer.Option(help="novelty: keep samples beyond this quantile of the data's own "
+                                                 "nearest-neighbour distances.", min=0.0, max=1.0)] = 0.95,
+    out: Annotated[Path | None, typer.Option("--out", help="Companion dataset (default: PATH-unknown).")] = None,
+    replace: Annotated[bool, typer.Option("--replace", help="Replace an existing companion dataset.")] = False,
+    as_json: JsonFlag = False,
+) -> None:
+    """Draw action sequences from the robot's generator (z from the prior) at dataset states; store them labelled."""
+    from iail_data.annotation.unknown import draw_unknown_samples
+    from iail_data.errors import IailError
+    from iail_models.loading import GeneratorSampler
+
+    info = dataset_info(path)
+    if robot is not None and info.robot_type != robot:
+        raise IailError(f"{path}: holds robot {info.robot_type!r}, not {robot!r}")
+    try:
+        sampler = GeneratorSampler.from_ref(model)
+    except Exception as exc:  # registry and file errors of every kind: the user needs the reference and the reason
+        raise IailError(f"{model}: cannot load the generator ({exc})") from None
+    if sampler.robot != info.robot_type:
+        raise IailError(f"{model}: is the generator of {sampler.robot!r}, the dataset holds {info.robot_type!r}")
+    executor = _executor(path, info.robot_type, world, mode)
+    result = draw_unknown_samples(path, sampler, count, seed=seed, mode=mode, executor=executor, out=out,
+                                  novelty_quantile=quantile, replace=replace)
+    if as_json:
+        print_json({**result.__dict__, "valid_rate": result.valid_rate})
+        return
+    console.print(f"{result.out}: {result.stored}/{result.drawn} samples stored ({result.mode}), "
+                  f"{result.unknown} labelled 'unknown', annotation set {result.version}")
+    if result.mode == "executed":
+        console.print(f"valid (achieved a task): {100 * result.valid_rate:.0f}%; achieved: "
+                      + (", ".join(f"{k} {n}" for k, n in result.achieved.items()) or "-"))
+    if result.novelty_threshold is not None:
+        console.print(f"novelty threshold {result.novelty_threshold:.3f} (quantile {quantile})")
+
+
+def _executor(path: Path, robot: str, world: str | None, mode: str | None):
+    """The simulated world's executor when the mode wants one (executed, or the default for simulated data)."""
+    from iail_data.annotation.sim_executor import WorldExecutor
+    from iail_data.episode_metadata import read_episode_metadata
+    from iail_data.robot_spec import get_robot_spec
+
+    if mode in ("paper", "novelty"):
+        return None
+    world = world or get_robot_spec(robot).world
+    records = read_episode_metadata(path)
+    simulated = bool(records) and all("episode_seed" in r for r in records)
+    if world is None or (mode is None and not simulated):
+        return None
+    return WorldExecutor(world, robot)

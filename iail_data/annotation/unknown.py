@@ -1,0 +1,229 @@
+"""'Unknown' samples: action sequences drawn from a robot's generator at states from its dataset, stored and labelled
+as a companion LeRobot dataset (`<root>-unknown`) with their provenance.
+
+Three labelling modes:
+- `paper`: every sample is "unknown", as the paper does for real robots that cannot be asked what a sample would do;
+- `executed` (the default when an executor is given, such as the simulated world's): each sample is executed and
+  labelled by what it achieved with the label generator's levels; only samples achieving nothing or something
+  invalid are "unknown";
+- `novelty`: for real data without an executor, only samples far from the robot's own trajectories are kept (and
+  labelled "unknown"); a sample is far when its distance to the nearest dataset trajectory exceeds the given quantile
+  of the dataset's own nearest-neighbour distances.
+
+The data side never imports the model code: it takes any object with `sample()` and `provenance()`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from iail_data.annotation.labels import UNKNOWN_LABEL, LabelGenerator
+from iail_data.annotation.store import AnnotationError, Label, now_iso, write_annotation_set
+from iail_data.annotation.vocabulary import Vocabulary, load_vocabulary
+from iail_data.dataset_writer import Episode, write_episodes
+from iail_data.intent import INTENT_METADATA_KEY, Intent
+from iail_data.robot_spec import get_robot_spec
+from iail_data.trajectory import Trajectories, load_trajectories
+
+MODES = ("paper", "executed", "novelty")
+UNKNOWN_METADATA_KEY = "unknown_sample"  # where a companion episode keeps its provenance
+
+
+class ActionSampler(Protocol):
+    """What the data side needs of a generator: actions for states, and where they came from."""
+
+    def sample(self, states: np.ndarray, n_per_state: int, seed: int) -> np.ndarray:
+        """(N, S) states in dataset units -> (N, n_per_state, H, A) action sequences, z from the prior."""
+        ...
+
+    def provenance(self) -> dict[str, Any]:
+        ...
+
+
+# executor(metadata of each sample's source episode, states (M, S), actions (M, H, A)) -> what each achieved
+Executor = Callable[[list[dict[str, Any]], np.ndarray, np.ndarray], list[Intent]]
+
+
+@dataclass
+class UnknownResult:
+    root: Path
+    out: Path
+    mode: str
+    drawn: int
+    stored: int
+    unknown: int
+    version: str
+    provenance: dict[str, Any]
+    achieved: dict[str, int] = field(default_factory=dict)  # intent key -> samples (executed mode)
+    novelty_threshold: float | None = None
+
+    @property
+    def valid_rate(self) -> float:
+        """Share of stored samples that achieved a task (executed mode); 0 for the other modes."""
+        return (self.stored - self.unknown) / self.stored if self.stored else 0.0
+
+
+def companion_root(root: Path | str) -> Path:
+    root = Path(root)
+    return root.with_name(f"{root.name}-unknown")
+
+
+def _features(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    return np.concatenate([states.reshape(len(states), -1), actions.reshape(len(actions), -1)], axis=1)
+
+
+def novelty_scores(traj: Trajectories, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of each sample (s, a) to its nearest dataset trajectory, and the dataset's own leave-one-out
+    nearest-neighbour distances, both in the dataset's z-scored feature space (scipy's KD-tree does the search)."""
+    data = _features(traj.states, traj.actions).astype(np.float64)
+    mean, std = data.mean(axis=0), data.std(axis=0)
+    std = np.where(std > 1e-6, std, 1.0)
+    z_data = (data - mean) / std
+    z_samples = (_features(states, actions).astype(np.float64) - mean) / std
+    tree = cKDTree(z_data)
+    sample_d, _ = tree.query(z_samples, k=1)
+    if len(z_data) > 1:
+        self_d, _ = tree.query(z_data, k=2)
+        own = self_d[:, 1]
+    else:
+        own = np.zeros(1)
+    return np.asarray(sample_d), np.asarray(own)
+
+
+def draw_unknown_samples(
+    root: Path | str,
+    sampler: ActionSampler,
+    count: int,
+    seed: int = 0,
+    mode: str | None = None,
+    executor: Executor | None = None,
+    out: Path | str | None = None,
+    novelty_quantile: float = 0.95,
+    variants: int = 2,
+    vocab: Vocabulary | None = None,
+    replace: bool = False,
+    created_at: str | None = None,
+) -> UnknownResult:
+    """Draw `count` samples at states picked (seeded) from the dataset and write the labelled companion dataset."""
+    root = Path(root)
+    mode = mode or ("executed" if executor is not None else "paper")
+    if mode not in MODES:
+        raise AnnotationError(f"unknown-sample mode {mode!r} is not one of {', '.join(MODES)}")
+    if mode == "executed" and executor is None:
+        raise AnnotationError(f"{root}: mode 'executed' needs an executor (a simulated world); use paper or novelty")
+    if count < 1:
+        raise AnnotationError(f"count must be at least 1, got {count}")
+    out = Path(out) if out is not None else companion_root(root)
+    if out.exists() and not replace:
+        raise AnnotationError(f"{out}: already exists (pass replace to draw a new set)")
+    traj = load_trajectories(root)
+    spec = get_robot_spec(traj.robot)
+    rng = np.random.default_rng(seed)
+    picks = np.sort(rng.choice(len(traj), size=count, replace=count > len(traj)))
+    states = traj.states[picks]
+    actions = np.asarray(sampler.sample(states, 1, seed))
+    want = (count, 1, traj.horizon, traj.action_dim)
+    if actions.shape != want:
+        raise AnnotationError(f"sampler returned actions of shape {actions.shape}, the dataset needs {want}")
+    actions = actions[:, 0].astype(np.float32)
+    if not np.isfinite(actions).all():
+        raise AnnotationError("sampler returned non-finite actions")
+    provenance = dict(sampler.provenance())
+    stamp = created_at or now_iso()
+    annotator = str(provenance.get("name") or provenance.get("path") or "generator")
+
+    keep = np.ones(count, dtype=bool)
+    threshold = None
+    scores = np.zeros(count)
+    intents: list[Intent | None] = [None] * count
+    if mode == "novelty":
+        scores, own = novelty_scores(traj, states, actions)
+        threshold = float(np.quantile(own, novelty_quantile))
+        keep = scores > threshold
+        if not keep.any():
+            raise AnnotationError(
+                f"{root}: none of the {count} samples lies farther from the data than its {novelty_quantile:.0%} "
+                f"nearest-neighbour distance ({threshold:.3f}); draw more or lower the quantile"
+            )
+    elif mode == "executed":
+        assert executor is not None
+        intents = list(executor([traj.metadata[int(p)] for p in picks], states, actions))
+        if len(intents) != count:
+            raise AnnotationError(f"executor returned {len(intents)} outcomes for {count} samples")
+
+    vocab = vocab or load_vocabulary()
+    generator = LabelGenerator(vocab, variants=variants, seed=seed)
+    episodes: list[Episode] = []
+    labels: dict[int, list[Label]] = {}
+    achieved: Counter[str] = Counter()
+    sd = spec.state_dim
+    for k in np.flatnonzero(keep):
+        intent = intents[k]
+        if intent is not None:
+            achieved[intent.key()] += 1
+            these = generator.labels(intent, salt=int(k), source="sim", annotator=annotator, created_at=stamp)
+        else:
+            these = [Label(UNKNOWN_LABEL, 0, "generated", annotator, stamp)]
+        source_episode = int(traj.episode_index[picks[k]])
+        metadata: dict[str, Any] = {
+            UNKNOWN_METADATA_KEY: {
+                "mode": mode,
+                "generator": provenance,
+                "seed": seed,
+                "sample": int(k),
+                "source_dataset": str(root.resolve()),
+                "source_episode": source_episode,
+                "state_frames": "initial state repeated",
+                **({"novelty": float(scores[k]), "novelty_threshold": threshold} if mode == "novelty" else {}),
+            }
+        }
+        if intent is not None:
+            metadata[INTENT_METADATA_KEY] = intent.to_dict()
+        h = actions.shape[1]
+        s = states[k]
+        labels[len(episodes)] = these
+        episodes.append(
+            Episode(
+                # A generated sample has no recorded trajectory: its one state is repeated on every frame, which is
+                # exactly what the trajectory tensor (first frame + actions) reads back.
+                state=np.repeat(s[None, :sd], h, axis=0),
+                action=actions[k],
+                task=these[0].text,
+                context=np.repeat(s[None, sd:], h, axis=0) if spec.context_dim else None,
+                metadata=metadata,
+            )
+        )
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".unknown", dir=out.parent))
+    try:
+        staged = scratch / out.name
+        write_episodes(spec, episodes, staged)
+        version = write_annotation_set(staged, labels, note=f"unknown samples, mode {mode}", created_at=stamp)
+        if out.exists():
+            out.rename(scratch / f"{out.name}.old")
+        staged.rename(out)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    unknown = sum(1 for lbs in labels.values() if lbs[0].text == UNKNOWN_LABEL)
+    return UnknownResult(
+        root=root,
+        out=out,
+        mode=mode,
+        drawn=count,
+        stored=len(episodes),
+        unknown=unknown,
+        version=version,
+        provenance=provenance,
+        achieved=dict(sorted(achieved.items())),
+        novelty_threshold=threshold,
+    )

@@ -1,0 +1,133 @@
+"""'Unknown' samples from a real generator (iail_models' VAE, untrained) and from the data's own actions, in the three
+labelling modes, through `iail annotate unknown` and the library."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from iail_data.annotation import read_episode_labels
+from iail_data.annotation.labels import UNKNOWN_LABEL, LabelGenerator
+from iail_data.annotation.sim_executor import WorldExecutor
+from iail_data.annotation.store import AnnotationError
+from iail_data.annotation.unknown import UNKNOWN_METADATA_KEY, companion_root, draw_unknown_samples
+from iail_data.annotation.vocabulary import load_vocabulary
+from iail_data.episode_metadata import read_episode_metadata
+from iail_data.intent import Intent
+from iail_data.lerobot_io import LeRobotDataset
+from iail_data.sim.generate import generate_datasets
+from iail_data.trajectory import load_trajectories
+from iail_models.generator import Generator, GeneratorConfig
+from tests.cli_runner import run_iail
+
+
+class ReplaySampler:
+    """The dataset's own expert actions as 'samples': a real sampler whose outcomes are known (each one is an expert
+    demonstration), so executed-mode labels can be checked against the recorded intents."""
+
+    def __init__(self, root):
+        self.traj = load_trajectories(root)
+
+    def sample(self, states, n_per_state, seed):
+        rows = [int(np.flatnonzero((self.traj.states == s).all(axis=1))[0]) for s in states]
+        return np.repeat(self.traj.actions[rows][:, None], n_per_state, axis=1)
+
+    def provenance(self):
+        return {"source": "replay of the expert dataset"}
+
+
+@pytest.fixture(scope="module")
+def drone(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    generate_datasets("monitoring", 8, 3, out, robots=["monitor_drone"])
+    return out / "monitor_drone"
+
+
+@pytest.fixture(scope="module")
+def generator_folder(drone, tmp_path_factory):
+    traj = load_trajectories(drone)
+    config = GeneratorConfig(robot=traj.robot, state_dim=traj.state_dim, horizon=traj.horizon,
+                             action_dim=traj.action_dim, latent_dim=4, width=32, layers=2)
+    folder = tmp_path_factory.mktemp("model") / "generator"
+    Generator(config, traj.normalizer).save(folder)
+    return folder
+
+
+def test_paper_mode_labels_every_sample_unknown_with_provenance(drone, generator_folder, tmp_path):
+    out = tmp_path / "drone-unknown"
+    result = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "10", "--mode", "paper",
+                      "--robot", "monitor_drone", "--seed", "5", "--out", out, "--json")
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["stored"] == 10 and summary["unknown"] == 10 and summary["mode"] == "paper"
+    labels = read_episode_labels(out)
+    assert all([lb.text for lb in lbs] == [UNKNOWN_LABEL] for lbs in labels.values())
+    meta = read_episode_metadata(out)[0][UNKNOWN_METADATA_KEY]
+    assert meta["generator"]["source"] == "folder" and meta["seed"] == 5 and meta["mode"] == "paper"
+    assert 0 <= meta["source_episode"] < 8
+    item = LeRobotDataset("local/drone-unknown", root=out)[0]
+    assert item["task"] == UNKNOWN_LABEL and item["language_persistent"][0]["content"] == UNKNOWN_LABEL
+    companion = load_trajectories(out)
+    source = load_trajectories(drone)
+    assert companion.actions.shape == (10, source.horizon, source.action_dim)
+    assert np.array_equal(companion.states[0], source.states[meta["source_episode"]])
+    again = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "10", "--mode", "paper",
+                     "--seed", "5", "--out", tmp_path / "again")
+    assert again.exit_code == 0
+    assert np.array_equal(load_trajectories(tmp_path / "again").actions, companion.actions)
+    refused = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "3", "--out", out)
+    assert refused.exit_code == 2 and "already exists (pass replace" in refused.stderr
+
+
+def test_executed_mode_is_the_default_in_simulation_and_labels_by_outcome(drone, generator_folder):
+    result = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "12", "--json")
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["mode"] == "executed"
+    out = companion_root(drone)
+    labels, metadata = read_episode_labels(out), read_episode_metadata(out)
+    generator = LabelGenerator(load_vocabulary(), variants=0)
+    unknown = 0
+    for record in metadata:
+        achieved = Intent.from_dict(record["intent"])
+        texts = [lb.text for lb in labels[record["episode_index"]] if lb.variant == 0]
+        if achieved.is_task:
+            assert texts == generator.levels(achieved)
+        else:
+            assert texts == [UNKNOWN_LABEL]
+            unknown += 1
+    assert summary["unknown"] == unknown and summary["stored"] == 12
+
+
+def test_expert_actions_executed_reproduce_their_intents(drone, tmp_path):
+    executor = WorldExecutor("monitoring", "monitor_drone")
+    result = draw_unknown_samples(drone, ReplaySampler(drone), 8, seed=1, executor=executor, out=tmp_path / "replay")
+    assert result.mode == "executed" and result.unknown == 0 and result.valid_rate == 1.0
+    source = {r["episode_index"]: r["intent"] for r in read_episode_metadata(drone)}
+    for record in read_episode_metadata(tmp_path / "replay"):
+        assert record["intent"] == source[record[UNKNOWN_METADATA_KEY]["source_episode"]]
+
+
+def test_novelty_mode_keeps_only_samples_far_from_the_data(drone, generator_folder, tmp_path):
+    from iail_models.loading import GeneratorSampler
+
+    with pytest.raises(AnnotationError, match="none of the 8 samples lies farther from the data"):
+        draw_unknown_samples(drone, ReplaySampler(drone), 8, mode="novelty", out=tmp_path / "near")
+    assert not (tmp_path / "near").exists()
+    sampler = GeneratorSampler.from_ref(generator_folder)
+    result = draw_unknown_samples(drone, sampler, 16, mode="novelty", out=tmp_path / "far")
+    assert 0 < result.stored <= 16 and result.unknown == result.stored
+    for record in read_episode_metadata(tmp_path / "far"):
+        info = record[UNKNOWN_METADATA_KEY]
+        assert info["novelty"] > info["novelty_threshold"] == result.novelty_threshold
+
+
+def test_bad_requests_are_one_line(drone, generator_folder, tmp_path):
+    result = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--robot", "spark", "--count", "2")
+    assert result.exit_code == 2 and "holds robot 'monitor_drone', not 'spark'" in result.stderr
+    result = run_iail("annotate", "unknown", drone, "--model", tmp_path / "nothing", "--count", "2")
+    assert result.exit_code == 2 and "cannot load the generator" in result.stderr
+    with pytest.raises(AnnotationError, match="mode 'executed' needs an executor"):
+        draw_unknown_samples(drone, ReplaySampler(drone), 2, mode="executed", out=tmp_path / "x")
