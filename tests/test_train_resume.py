@@ -1,0 +1,54 @@
+"""An interrupted run resumed from its checkpoint ends exactly where the uninterrupted run with the same seed ends."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from iail_data.trajectory import load_trajectories
+from iail_models.data import build_corpus, load_labelled_dataset
+from iail_models.training.checkpoint import CheckpointError
+from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
+from iail_models.training.intention_training import IntentionTrainConfig, train_intention
+from tests.goal_datasets import write_goal_dataset
+
+
+@pytest.fixture(scope="module")
+def roots(tmp_path_factory):
+    torch.set_num_threads(1)
+    tmp = tmp_path_factory.mktemp("resume")
+    boat = write_goal_dataset(tmp / "boat", "cuboat", 8, seed=0)
+    return boat, write_goal_dataset(tmp / "diablo", "diablo", 8, seed=1)
+
+
+def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_generator_resume_equals_uninterrupted(roots, tmp_path):
+    traj = load_trajectories(roots[0])
+    cfg = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=3)
+    full = train_generator(traj, cfg, checkpoint_dir=tmp_path / "full")
+    part = train_generator(traj, cfg, checkpoint_dir=tmp_path / "cut", stop_after=47)  # killed after step 47
+    assert part.steps_done == 47 and sorted(p.name for p in (tmp_path / "cut").iterdir())[-1] == "step-00000040.pt"
+    rest = train_generator(traj, cfg, checkpoint_dir=tmp_path / "cut", resume=True)  # continues from step 40
+    assert rest.steps_done == 60 and len(rest.losses) == 20
+    assert _same_weights(full.model, rest.model)
+    assert full.losses == part.losses[:40] + rest.losses
+    assert full.final_metrics == rest.final_metrics
+
+    other = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=4)
+    with pytest.raises(CheckpointError, match="seed=3"):
+        train_generator(traj, other, checkpoint_dir=tmp_path / "cut", resume=True)
+
+
+def test_intention_resume_equals_uninterrupted(roots, tmp_path):
+    corpus = build_corpus([load_labelled_dataset(r) for r in roots], holdout_fraction=0.25, seed=0)
+    cfg = IntentionTrainConfig(steps=40, batch_size=32, checkpoint_every=10, seed=5)
+    full = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "full")
+    train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", stop_after=25)
+    rest = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", resume=True)
+    assert _same_weights(full.model, rest.model)
+    assert full.losses[20:] == rest.losses
+    assert full.final_metrics == rest.final_metrics
