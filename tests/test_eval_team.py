@@ -1,0 +1,107 @@
+"""Tables 1 and 2 from scenario outcomes with hand-counted answers, and a reduced team protocol on the real world."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from iail_data.errors import IailError
+from iail_data.sim.loader import load_world
+from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.evaluation.latent_metrics import task_key
+from iail_models.evaluation.protocols import held_out_latent_set, run_team_protocol
+from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, team_tables
+from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.imitator import Imitator
+from iail_models.imitation.thresholds import Thresholds
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+
+LEARNERS = ("cuboat", "single_arm", "pepper", "diablo")
+
+
+def _own(seed, k, situation, success, best):
+    steps = (Assignment("monitoring", "cuboat"), Assignment("picking", "pepper"), Assignment("delivery", "pepper"))
+    return ScenarioOutcome(k, seed, situation, success, best, steps)
+
+
+def _handover(seed, k, situation, success, best, deliverer="diablo"):
+    steps = (Assignment("monitoring", "diablo"), Assignment("picking", "single_arm"),
+             Assignment("prepare_handover", deliverer), Assignment("complete_handover", "single_arm"),
+             Assignment("delivery", deliverer, feasible=deliverer != "cuboat"))
+    return ScenarioOutcome(k, seed, situation, success, best, steps)
+
+
+def _outcomes():
+    out = []
+    for seed, extra_failure in ((0, False), (1, True)):
+        out += [_own(seed, 0, "same_item", True, True), _handover(seed, 1, "same_class", True, True, "pepper"),
+                _handover(seed, 2, "same_class", not extra_failure, not extra_failure),
+                ScenarioOutcome(3, seed, "infeasible", False, True, ())]
+    return out
+
+
+def test_table1_by_hand():
+    tables = team_tables(_outcomes(), LEARNERS)
+    rows = {r.name: r for r in tables.table1}
+    # 3 feasible scenarios per seed: 3 and 2 successes -> mean 2.5, SD 0.707, rate 5/6.
+    assert rows["Task success"].scenarios == 3 and rows["Task success"].mean == pytest.approx(2.5)
+    assert rows["Task success"].sd == pytest.approx(np.std([3, 2], ddof=1))
+    assert rows["Task success"].rate == pytest.approx(5 / 6)
+    assert rows["Best adaptation"].scenarios == 4 and rows["Best adaptation"].rate == pytest.approx(7 / 8)
+    assert rows["Same-class item available"].mean == pytest.approx(1.5)
+    assert rows["Completion infeasible"].rate == 1.0 and rows["Same item available"].rate == 1.0
+    assert tables.seeds == [0, 1]
+
+
+def test_table2_by_hand():
+    tables = team_tables(_outcomes(), LEARNERS)
+    t2 = tables.table2
+    successful = 5
+    assert t2["cuboat"]["monitoring"] == pytest.approx(2 / successful)
+    assert t2["diablo"]["monitoring"] == pytest.approx(3 / successful)
+    assert t2["single_arm"]["picking"] == pytest.approx(3 / successful)
+    assert t2["pepper"]["delivery"] == pytest.approx(2 / successful)  # its own picks
+    assert t2["pepper"]["delivery_handover"] == pytest.approx(2 / successful)  # handed over by Single-Arm
+    assert t2["diablo"]["delivery_handover"] == pytest.approx(1 / successful) and t2["diablo"]["delivery"] is None
+    assert t2["cuboat"]["picking"] is None and t2["pepper"]["feasible"] == 1.0
+    assert tables.every_learner_used and tables.feasible_assignment_rate == 1.0
+
+
+def test_infeasible_assignments_are_counted():
+    outs = [_handover(0, 0, "same_class", False, False, "cuboat")]
+    tables = team_tables(outs, LEARNERS)
+    assert tables.table2["cuboat"]["feasible"] == pytest.approx(0.5)  # its handover step was fine, delivery not
+    assert tables.feasible_assignment_rate == pytest.approx(4 / 5)
+    with pytest.raises(IailError, match="situation"):
+        ScenarioOutcome(0, 0, "maybe", True, True)
+
+
+def test_reduced_team_protocol_and_latent_set():
+    world = load_world("team")
+    torch.manual_seed(0)
+    gens, encs = {}, {}
+    for r in world.robots:
+        spec = world.spec(r)
+        s = spec.state_dim + spec.context_dim
+        gens[r] = Generator(GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim,
+                                            width=32, layers=2)).eval()
+        encs[r] = MotionEncoder(MotionEncoderConfig(robot=r, state_dim=s, horizon=spec.horizon,
+                                                    action_dim=spec.action_dim, embed_dim=16, width=32,
+                                                    layers=2)).eval()
+    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
+    annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
+    imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-2.0, aligned=1.1))
+    outcomes = run_team_protocol(world, {0: imitator, 1: imitator}, scenarios=2, candidates=16)
+    assert len(outcomes) == 4 and {o.seed for o in outcomes} == {0, 1}
+    # The same imitator under two seeds sees the same scenarios and demonstrations.
+    assert [o.situation for o in outcomes[::2]] == [o.situation for o in outcomes[1::2]]
+    assert all(a.robot in LEARNERS for o in outcomes for a in o.assignments)
+    latent = held_out_latent_set(world, lambda r, s, a: encs[r].encode(s, a), ["pepper", "single_arm"], per_task=2,
+                                 max_draws=12)
+    assert latent.embeddings.shape[1] == 16 and set(latent.robots) <= {"pepper", "single_arm"}
+    counts = {}
+    for robot, intent in zip(latent.robots, latent.intents, strict=True):
+        key = (robot, task_key(intent, "item"))
+        counts[key] = counts.get(key, 0) + 1
+    assert all(intent.is_task for intent in latent.intents) and max(counts.values()) <= 2
