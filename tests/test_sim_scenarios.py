@@ -1,0 +1,97 @@
+"""Team scenarios: the paper's variations, categories computed by execution, file round trip, five-step demos."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from iail_data.sim import CATEGORIES, demonstration, load_scenarios, load_world, sample_scenarios, save_scenarios
+from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, ScenarioError, categorise
+from tests.cli_runner import run_iail
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("team")
+
+
+@pytest.fixture(scope="module")
+def scenarios(world):
+    return sample_scenarios(world, 30, seed=0)
+
+
+def test_variations_follow_the_paper(world, scenarios):
+    assert len(scenarios) == 30
+    assert sum(s.removed is not None for s in scenarios) == 10
+    assert {s.removed for s in scenarios if s.removed} <= set(world.file.teams["learner"])
+    i3 = set(world.file.areas["I3"].items)
+    for s in scenarios:
+        assert s.user_location in {"M1", "M2", "M3", "M4"} and s.destination in {"D1", "D2"}
+        assert s.demo_item in i3 and sorted(s.items["I3"]) == sorted(i3)
+        assert len(s.items["I1"]) == 3 and set(s.items["I1"]) <= set(world.file.areas["I1"].items)
+        assert len(s.items["I2"]) == 3 and set(s.items["I2"]) <= set(world.file.areas["I2"].items)
+    counts = Counter(s.category for s in scenarios)
+    assert set(counts) == set(CATEGORIES), counts
+    assert sample_scenarios(world, 30, seed=0) == scenarios
+
+
+def test_categories_agree_with_who_is_left_to_do_the_work(world, scenarios):
+    cat = world.catalogue
+    for s in scenarios:
+        learner_items = s.items["I1"] + s.items["I2"]
+        same_class = [i for i in learner_items if cat.same_class(i, s.demo_item)]
+        assert set(s.deliverable) <= set(same_class)
+        if s.category == SAME_ITEM:
+            assert s.demo_item in s.deliverable
+        elif s.category == SAME_CLASS:
+            assert s.demo_item not in s.deliverable and s.deliverable
+        else:
+            assert s.category == INFEASIBLE and not s.deliverable
+        # Items on I1 can only be fetched by Pepper, items on I2 only by Single-Arm with Diablo to carry them.
+        for item in s.deliverable:
+            if item in s.items["I1"] and item not in s.items["I2"]:
+                assert s.removed != "pepper"
+            if item in s.items["I2"] and item not in s.items["I1"]:
+                assert s.removed not in ("single_arm", "diablo")
+
+
+def test_removing_the_only_capable_robot_makes_it_infeasible(world, scenarios):
+    # The I1 and I2 lists share no instance, so the demonstrated item lies on one table only.
+    s = next(s for s in scenarios if s.category == SAME_ITEM and s.removed is None)
+    holder = "pepper" if s.demo_item in s.items["I1"] else "single_arm"
+    without = categorise(world, type(s)(**{**s.to_dict(), "removed": holder, "category": ""}))
+    assert s.demo_item not in without.deliverable
+
+
+def test_save_and_load_round_trip(tmp_path, scenarios):
+    path = save_scenarios(scenarios, tmp_path / "s.json")
+    assert load_scenarios(path) == scenarios
+    (tmp_path / "bad.json").write_text("{\"format\": \"other\"}")
+    with pytest.raises(ScenarioError, match="field 'format'"):
+        load_scenarios(tmp_path / "bad.json")
+
+
+def test_five_step_demonstration_changes_the_world_step_by_step(world, scenarios):
+    s = scenarios[0]
+    steps = demonstration(world, s, np.random.default_rng(1))
+    assert [st.robot for st in steps] == ["tello", "dual_arm", "spark", "dual_arm", "spark"]
+    assert [st.intent.phase for st in steps] == ["monitoring", "picking", "prepare_handover", "complete_handover",
+                                                 "delivery"]
+    for st in steps:
+        assert st.execution.intent == st.intent, (st.robot, st.execution.reason)
+        assert st.episode.metadata["intent"] == st.intent.to_dict()
+    final = steps[-1].execution.world_state
+    delivered = [it for it in final.items if it.status == "delivered"]
+    assert [(it.instance, it.place) for it in delivered] == [(s.demo_item, s.destination)]
+    assert steps[1].before.items_at("I3") != steps[2].before.items_at("I3")
+
+
+def test_cli_scenarios(tmp_path):
+    out = tmp_path / "scen.json"
+    result = run_iail("sim", "scenarios", "--world", "team", "--count", "6", "--seed", "2", "--out", str(out), "--json")
+    assert result.exit_code == 0, result.stderr
+    assert len(load_scenarios(out)) == 6
+    bad = run_iail("sim", "scenarios", "--world", "monitoring", "--count", "3", "--out", str(tmp_path / "m.json"))
+    assert bad.exit_code == 2 and "team world only" in bad.stderr
