@@ -18,6 +18,7 @@ import pytest
 from iail_data.annotation.store import Label, annotation_set_version, read_episode_labels, write_annotation_set
 from iail_data.dataset_writer import Episode, write_episodes
 from iail_data.episode_metadata import read_episode_metadata
+from iail_data.hub import pull_record
 from iail_data.lerobot_io import LeRobotDataset
 from iail_data.robot_spec import get_robot_spec
 from tests.cli_runner import run_iail
@@ -120,6 +121,8 @@ def test_push_then_pull_gives_back_the_same_frames_labels_and_metadata(hub, data
     root = isolated_home / "datasets" / "lab" / "diablo-demos"
     assert info["root"] == str(root) and info["commit"] == result["commit"] and info["episodes"] == 3
     assert not (root / ".cache").exists() and not (root / ".gitattributes").exists()
+    assert pull_record(root) == {"repo_id": REPO, "endpoint": hub.endpoint, "revision": "main",
+                                 "commit": result["commit"]}
 
     original_ds, original = _frames(dataset)
     pulled_ds, copy = _frames(root)
@@ -152,6 +155,13 @@ def test_pull_a_revision_and_a_repush_replaces_stale_files(hub, plain, tmp_path)
     assert json.loads(tagged.stdout)["episodes"] == 5
     assert LeRobotDataset(REPO, root=tmp_path / "old").num_episodes == 5
     assert not any(p.name.endswith(".pull") for p in tmp_path.iterdir())
+    # A directory that is not an earlier pull of this repo is never replaced.
+    before = sorted(p.relative_to(plain) for p in plain.rglob("*"))
+    refused = run_iail("pull", "dataset", REPO, "-o", plain, "--endpoint", hub.endpoint)
+    assert refused.exit_code == 2 and "is not an earlier pull of lab/diablo-demos" in refused.stderr
+    assert sorted(p.relative_to(plain) for p in plain.rglob("*")) == before
+    # Re-pushing a pulled dataset does not upload the pull record.
+    assert _push(tmp_path / "old", hub).exit_code == 0 and ".iail_hub.json" not in hub.files(REPO)
 
 
 def test_hf_endpoint_environment_variable_picks_the_hub(hub, dataset, monkeypatch):

@@ -15,7 +15,7 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 from iail_data.dataset_inspect import DatasetOpenError, open_metadata, validate_dataset
 from iail_data.hub.card import dataset_card_text
 from iail_data.hub.connection import HubError, HubTarget, hub_session, hub_target
-from iail_data.hub.folders import commit_folder, download_revision
+from iail_data.hub.folders import PULL_RECORD, commit_folder, download_revision
 from iail_data.paths import home_subdir
 
 
@@ -121,6 +121,7 @@ def pull_dataset(
     target = hub_target(repo_id, endpoint, token, token_required=False)
     revision = revision or "main"
     dest = Path(dest) if dest is not None else default_pull_dir(target.repo_id)
+    _check_replaceable(dest, target.repo_id)
     dest.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".pull", dir=dest.parent))
     staging = scratch / dest.name
@@ -136,6 +137,8 @@ def pull_dataset(
             raise HubError(f"{target.repo_id}@{revision}: pulled files are not a readable dataset "
                            f"({str(exc).replace(str(staging), 'dataset')})") from None
         files = sum(1 for p in staging.rglob("*") if p.is_file())
+        record = {"repo_id": target.repo_id, "endpoint": target.endpoint, "revision": revision, "commit": commit}
+        (staging / PULL_RECORD).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
         _swap_into_place(staging, dest)
         return PullResult(
             repo_id=target.repo_id, endpoint=target.endpoint, revision=revision, commit=commit, root=dest,
@@ -161,6 +164,24 @@ def _check_remote_format(target: HubTarget, commit: str, revision: str, staging:
     if version != CODEBASE_VERSION:
         raise HubError(f"{where}: meta/info.json codebase_version is {version!r}; only LeRobot {CODEBASE_VERSION} "
                        "datasets can be pulled (nothing was pulled)")
+
+
+def pull_record(root: Path | str) -> dict[str, str] | None:
+    """Where a pulled dataset came from (repo id, endpoint, revision asked for, commit), or None if not pulled."""
+    path = Path(root) / PULL_RECORD
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
+def _check_replaceable(dest: Path, repo_id: str) -> None:
+    """A pull replaces an earlier pull of the same repo, never a directory that is something else."""
+    if not dest.exists():
+        return
+    record = pull_record(dest)
+    if record is None or record.get("repo_id") != repo_id:
+        raise HubError(f"{dest}: already exists and is not an earlier pull of {repo_id}; choose another --output")
 
 
 def _swap_into_place(staging: Path, dest: Path) -> None:

@@ -14,7 +14,9 @@ from iail_data.paths import home_subdir
 
 CARD_FILE = "README.md"
 # Never uploaded: lerobot's push_to_hub leaves out `images/`; `.cache/` is huggingface_hub's local-dir bookkeeping.
-NOT_PUSHED = ("images/", ".cache/", ".git/")
+# `.iail_hub.json` is the record a pull leaves of where a folder came from.
+PULL_RECORD = ".iail_hub.json"
+NOT_PUSHED = ("images/", ".cache/", ".git/", PULL_RECORD)
 NOT_PULLED = [".gitattributes"]
 
 
