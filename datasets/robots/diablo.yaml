@@ -14,7 +14,7 @@ action:
 context:
   - name: handover_partners
     size: 6
-    description: the Dual-Arm's and the Single-Arm's handover spots in the body frame, each (x, y, holding an item)
+    description: the Single-Arm's and the Dual-Arm's handover spots in the body frame, each (x, y, arm holding an item)
   - name: basket_item
     size: 7
     description: appearance of the item in its basket (appearance[6], present)

@@ -1,0 +1,64 @@
+"""Simulated world speed: team-world dataset generation (goal: 7 robots x 300 episodes < 60 s) and oracle throughput."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from iail_data.sim import generate_datasets, load_world
+from iail_data.sim.generate import expert_dataset_episode
+
+EPISODES = int(os.environ.get("IAIL_BENCH_SIM_EPISODES", "300"))
+
+
+def _executions_per_minute(world_name: str, robot: str, batch: int = 512, repeats: int = 4) -> tuple[float, float]:
+    """(batched, one-by-one) executions per minute on one core for random action sequences."""
+    world = load_world(world_name)
+    rng = np.random.default_rng(0)
+    ws = world.initial_state(rng)
+    limits = world.embodiments[robot].action_limits()
+    actions = rng.uniform(-1, 1, (batch, world.spec(robot).horizon, len(limits))) * limits
+    start = time.perf_counter()
+    for _ in range(repeats):
+        world.execute_batch(robot, ws, actions, rng)
+    batched = batch * repeats / (time.perf_counter() - start) * 60
+    start = time.perf_counter()
+    for a in actions[:64]:
+        world.execute(robot, ws, a, rng)
+    single = 64 / (time.perf_counter() - start) * 60
+    return batched, single
+
+
+def main() -> None:
+    world = load_world("team")
+    n_robots = len(world.robots)
+    print(f"team world, {n_robots} robots x {EPISODES} episodes")
+    start = time.perf_counter()
+    for robot in world.robots:
+        for i in range(EPISODES):
+            expert_dataset_episode(world, robot, 0, i)
+    sim_s = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        generate_datasets(world, EPISODES, 0, Path(tmp) / "team")
+        total_s = time.perf_counter() - start
+    eps = n_robots * EPISODES
+    print(f"  experts + oracle only:        {sim_s:7.1f} s  {eps / sim_s:7.1f} episodes/s")
+    print(f"  generate_datasets (+writing): {total_s:7.1f} s  {eps / total_s:7.1f} episodes/s  "
+          f"(goal < 60 s at 300 each: {'met' if total_s * 300 / EPISODES < 60 else 'NOT met'})")
+    print(f"  dataset writing share:        {max(total_s - sim_s, 0) / total_s:7.0%} of generate time")
+    for world_name, robot in (("monitoring", "monitor_drone"), ("picking", "ur5_center"), ("team", "tello")):
+        batched, single = _executions_per_minute(world_name, robot)
+        print(f"  execute {world_name}/{robot}: {batched:10.0f}/min batched, {single:8.0f}/min one by one "
+              f"(goal 40,000/min; batched/single {batched / single:.1f}x)")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1:
+        EPISODES = int(sys.argv[1])
+    main()
