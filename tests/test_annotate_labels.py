@@ -23,6 +23,9 @@ def _team_intents(vocab) -> list[Intent]:
     intents += [Intent("monitoring", target=t) for t in vocab.targets]
     for phase, place in PLACE_OF.items():
         intents += [Intent(phase, place, vocab.item_ref(i)) for i in vocab.items]
+    for phase in ("picking", "prepare_handover", "complete_handover"):  # the picking world and handovers: no place
+        intents += [Intent(phase, None, vocab.item_ref(i)) for i in vocab.items]
+    intents += [Intent("delivery", "D1"), Intent("prepare_handover"), Intent("complete_handover")]
     return intents
 
 
@@ -124,7 +127,7 @@ def test_vocabulary_errors_name_the_file_and_field(tmp_path):
     catalogue = descriptions_dir() / "worlds" / "items.yaml"
     short = _write(tmp_path, f"catalogue: {catalogue}\nphases:\n  picking:\n    verbs: [pick]\n    templates:\n"
                    "      item: ['{verb} a {class}']\n")
-    with pytest.raises(VocabularyError, match=r"bad.yaml: field phases.picking.templates: .*needs 3 to 5"):
+    with pytest.raises(VocabularyError, match=r"bad.yaml: field phases.picking.templates: .*needs 3 to 6"):
         load_vocabulary([short])
     slot = _write(tmp_path, "phases:\n  picking:\n    verbs: [pick]\n    templates:\n"
                   "      item: ['{verb} a {size}', '{verb} b', '{verb} c']\n")

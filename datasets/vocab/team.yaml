@@ -5,8 +5,9 @@
 # Each phase lists its verbs (the first is canonical; the others are synonyms used for variants and understood by the
 # parser) and its label templates, detailed -> concise, per intent shape (item / target / place / bare). A template is
 # used when every {slot} it names has a value: verb, colour, material, shape, class (an item's), target_colour,
-# target_class, place (the id, "M1"), place_name ("the pool corner"). The concise level names only the class, so all
-# instances of a class share it.
+# target_class, place (the id, "M1"), place_name ("the pool corner"). The concise level names only the class (or
+# nothing), so all instances of a class share it. A set lists 3-6 templates; labels keep the first 5 that apply and
+# differ (a repeated word, "wood wood block", is said once), so an intent without a place still gets 3 or more.
 catalogue: ../worlds/items.yaml
 
 phases:
@@ -27,11 +28,13 @@ phases:
         - "{verb} a {material} {class}"
         - "{verb} a {colour} {class}"
         - "{verb} a {class}"
+        - "{verb} an item"
   prepare_handover:
     verbs: [prepare the handover of, get ready to receive, move closer to receive, approach to take over]
     templates:
       item:
         - "{verb} the {colour} {material} {class} at {place}"
+        - "{verb} the {colour} {material} {class}"
         - "{verb} a {colour} {class}"
         - "{verb} a {class}"
       place:
@@ -47,6 +50,7 @@ phases:
     templates:
       item:
         - "{verb} the {colour} {material} {class} at {place}"
+        - "{verb} the {colour} {material} {class}"
         - "{verb} a {colour} {class}"
         - "{verb} a {class}"
       place:

@@ -13,6 +13,8 @@ from iail_data.intent import Intent
 UNKNOWN_LABEL = "unknown"  # the text of every sample that achieved nothing or something invalid
 _SLOT_RE = re.compile(r"\{([a-z_]+)\}")
 _ARTICLE_RE = re.compile(r"\ba (?=[aeiou])")
+_REPEAT_RE = re.compile(r"\b(\w+) \1\b")  # "wood wood block": a material that is also the class's first word
+MAX_LEVELS = 5
 
 
 def _shape_of(intent: Intent) -> str:
@@ -31,7 +33,7 @@ def _fill(template: str, words: dict[str, str]) -> str | None:
     if any(not words.get(s) for s in slots):
         return None
     text = _SLOT_RE.sub(lambda m: words[m.group(1)], template)
-    return _ARTICLE_RE.sub("an ", " ".join(text.split()))
+    return _ARTICLE_RE.sub("an ", _REPEAT_RE.sub(r"\1", " ".join(text.split())))
 
 
 @dataclass
@@ -116,6 +118,8 @@ class LabelGenerator:
                 text = _fill(template, words)
                 if text is None or text in plan.texts:
                     continue
+                if len(plan.texts) == MAX_LEVELS:
+                    break
                 plan.texts.append(text)
                 plan.templates.append(template)
                 plan.options.append({s: synonyms.get(s, [words[s]]) for s in _SLOT_RE.findall(template)})

@@ -43,8 +43,8 @@ class PhaseEntry(_Strict):
     @classmethod
     def _templates_are_known(cls, value: dict[str, list[str]]) -> dict[str, list[str]]:
         for shape, templates in value.items():
-            if not 3 <= len(templates) <= 5:
-                raise ValueError(f"{shape}: needs 3 to 5 templates (detailed -> concise), has {len(templates)}")
+            if not 3 <= len(templates) <= 6:
+                raise ValueError(f"{shape}: needs 3 to 6 templates (detailed -> concise), has {len(templates)}")
             for template in templates:
                 for slot in _SLOT_RE.findall(template):
                     if slot not in SLOTS:
