@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from iail_data.annotation import read_episode_labels
@@ -12,6 +14,7 @@ from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import Intent
 from iail_data.lerobot_io import LeRobotDataset
 from iail_data.paths import descriptions_dir
+from tests.cli_runner import run_iail
 from tests.test_annotate_support import WHITE_CUP, YELLOW_TAPE, spark_dataset
 
 
@@ -88,3 +91,18 @@ def test_rule_areas_must_use_the_robots_state_names(tmp_path, vocab):
     root = spark_dataset(tmp_path / "spark", [None])
     with pytest.raises(RuleError, match=r"area 'D1' bounds 'left_x', which robot spark does not have"):
         auto_annotate(root, vocab, rules=load_rules(path, vocab))
+
+
+def test_sim_generate_then_auto_labels_every_episode_with_3_to_5_levels(tmp_path):
+    out = tmp_path / "team"
+    robots = ["--robot", "pepper", "--robot", "dual_arm", "--robot", "spark"]
+    generated = run_iail("sim", "generate", "--world", "team", "-n", "6", "--seed", "4", "--out", out, *robots)
+    assert generated.exit_code == 0, generated.stderr
+    for robot in ("pepper", "dual_arm", "spark"):
+        assert run_iail("annotate", "auto", out / robot).exit_code == 0
+        result = run_iail("annotate", "stats", out / robot, "--json")
+        stats = json.loads(result.stdout)
+        assert stats["coverage"] == 1.0 and stats["unlabelled"] == []
+        assert set(stats["levels_per_episode"]) <= {"3", "4", "5"}, (robot, stats["levels_per_episode"])
+        human = run_iail("annotate", "stats", out / robot)
+        assert "coverage: 6/6 episodes labelled (100%)" in human.stdout and "unlabelled: none" in human.stdout
