@@ -44,6 +44,7 @@ def generate(
     out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/datasets/sim-<world>).")]
     = None,
     robots: Annotated[list[str] | None, typer.Option("--robot", help="Only these robots (repeatable).")] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Robots generated in parallel processes.")] = 1,
     as_json: JsonFlag = False,
 ) -> None:
     """Write one LeRobot dataset per robot of a world, each episode with its executed structured intent."""
@@ -51,7 +52,8 @@ def generate(
     chosen = robots or w.robots
     out = out or home_subdir("datasets") / f"sim-{world}"
     with progress_bar(f"generating {world}", episodes_per_robot * len(chosen), enabled=not as_json) as bar:
-        summary = generate_datasets(w, episodes_per_robot, seed, out, robots=chosen, progress=bar.advance)
+        summary = generate_datasets(w, episodes_per_robot, seed, out, robots=chosen, progress=bar.advance,
+                                    workers=workers)
     if as_json:
         print_json(summary)
         return

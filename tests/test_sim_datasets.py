@@ -76,3 +76,10 @@ def test_cli_generate_and_bad_input_leaves_nothing(tmp_path):
     again = run_iail("sim", "generate", "--world", "picking", "-n", "1", "--out", str(out), "--robot", "ur5_right")
     assert again.exit_code == 2 and "already exists" in again.stderr
     assert np.isclose(LeRobotDataset("local/ur5_right", root=out / "ur5_right").num_episodes, 2)
+
+
+def test_parallel_workers_write_the_same_bytes(tmp_path):
+    one = generate_datasets("team", 2, seed=9, out_dir=tmp_path / "one", robots=["tello", "cuboat"])
+    two = generate_datasets("team", 2, seed=9, out_dir=tmp_path / "two", robots=["tello", "cuboat"], workers=2)
+    for a, b in zip(one.robots, two.robots, strict=True):
+        assert a.robot == b.robot and _files(a.root) == _files(b.root)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import zlib
 from collections import Counter
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,6 +63,25 @@ def expert_dataset_episode(world: World, robot: str, seed: int, index: int) -> t
     raise SimError(f"{world.name}/{robot}: the expert failed {MAX_ATTEMPTS} times in a row (world file inconsistent?)")
 
 
+def generate_robot_dataset(world: World, robot: str, episodes: int, seed: int, root: Path,
+                           progress: Callable[[int], None] | None = None) -> RobotSummary:
+    """One robot's expert dataset at `root`, written atomically."""
+    spec = world.spec(robot)
+    intents: Counter[str] = Counter()
+    attempts = 0
+    with TrajectoryDatasetWriter(spec, root) as writer:
+        for i in range(episodes):
+            episode, tries = expert_dataset_episode(world, robot, seed, i)
+            attempts += tries
+            intents[Intent.from_dict(episode.metadata[INTENT_METADATA_KEY]).key()] += 1
+            writer.add_episode(episode)
+            if progress is not None:
+                progress(1)
+        summary = writer.summary
+    return RobotSummary(robot, root, summary.episodes_written, summary.frames_written, attempts,
+                        dict(sorted(intents.items())))
+
+
 def generate_datasets(
     world: World | str,
     episodes_per_robot: int,
@@ -69,8 +89,12 @@ def generate_datasets(
     out_dir: Path | str,
     robots: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> GenerateSummary:
-    """Write out_dir/<robot> for every robot (or the given ones); each dataset appears atomically when complete."""
+    """Write out_dir/<robot> for every robot (or the given ones); each dataset appears atomically when complete.
+
+    With workers > 1 robots are generated in parallel processes; every robot's bytes are the same either way
+    (each robot draws from its own seed sequence)."""
     world = load_world(world) if isinstance(world, str) else world
     robots = robots or world.robots
     for r in robots:
@@ -78,20 +102,21 @@ def generate_datasets(
     if episodes_per_robot < 1:
         raise SimError(f"episodes per robot must be at least 1, got {episodes_per_robot}")
     out_dir = Path(out_dir)
-    summaries = []
-    for robot in robots:
-        spec = world.spec(robot)
-        intents: Counter[str] = Counter()
-        attempts = 0
-        with TrajectoryDatasetWriter(spec, out_dir / robot) as writer:
-            for i in range(episodes_per_robot):
-                episode, tries = expert_dataset_episode(world, robot, seed, i)
-                attempts += tries
-                intents[Intent.from_dict(episode.metadata[INTENT_METADATA_KEY]).key()] += 1
-                writer.add_episode(episode)
+    for r in robots:
+        if (out_dir / r).exists():
+            raise SimError(f"{out_dir / r}: already exists (choose another --out or remove it)")
+    if workers <= 1 or len(robots) == 1:
+        summaries = [generate_robot_dataset(world, r, episodes_per_robot, seed, out_dir / r, progress)
+                     for r in robots]
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(robots))) as pool:
+            futures = {r: pool.submit(generate_robot_dataset, world, r, episodes_per_robot, seed, out_dir / r)
+                       for r in robots}
+            done = {}
+            for future in as_completed(futures.values()):
+                summary = future.result()
+                done[summary.robot] = summary
                 if progress is not None:
-                    progress(1)
-            summary = writer.summary
-        summaries.append(RobotSummary(robot, out_dir / robot, summary.episodes_written, summary.frames_written,
-                                      attempts, dict(sorted(intents.items()))))
+                    progress(summary.episodes)
+        summaries = [done[r] for r in robots]
     return GenerateSummary(world.name, seed, out_dir, summaries)

@@ -151,12 +151,16 @@ class MonitoringWorld(World):
         return WorldState(robots={r: self._home_state(r, rng) for r in self.robots})
 
     def perceive(self, robot, ws, robot_state, rng, noise):
+        return self.perceive_frames(robot, ws, np.asarray(robot_state)[None], rng, noise)[0]
+
+    def perceive_frames(self, robot, ws, states, rng, noise):
+        """Both boxes in the robot's frame at every state (T, ds) -> (T, 6)."""
         kind = self.embodiments[robot].kind
-        yaw = robot_state[3] if kind == "drone" else robot_state[2]
-        base_z = robot_state[2] if kind == "drone" else 0.0
-        local = to_local_frame(self.target_xyz[:, :2], robot_state[:2], yaw)
-        local_xyz = np.concatenate([local, (self.target_xyz[:, 2] - base_z)[:, None]], axis=1)
-        return self.cameras[robot].positions(local_xyz, rng, noise).ravel()
+        yaw = states[:, 3] if kind == "drone" else states[:, 2]
+        base_z = states[:, 2] if kind == "drone" else np.zeros(len(states))
+        local = to_local_frame(self.target_xyz[None, :, :2], states[:, None, :2], yaw[:, None])  # (T, n, 2)
+        local_xyz = np.concatenate([local, (self.target_xyz[None, :, 2] - base_z[:, None])[..., None]], axis=-1)
+        return self.cameras[robot].positions(local_xyz, rng, noise).reshape(len(states), -1)
 
     # -- experts -----------------------------------------------------------------------------------------------------
     def sample_task(self, robot, rng):

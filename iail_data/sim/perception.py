@@ -72,11 +72,3 @@ def item_slots_block(
     look = camera.appearance(looks, rng, noise_scale)
     slots = np.concatenate([pos, look, np.ones((len(present), 1))], axis=1) * present[:, None]
     return slots.ravel()
-
-
-def held_item_block(camera: CameraModel, look: np.ndarray | None, rng: np.random.Generator | None,
-                    noise_scale: float) -> np.ndarray:
-    """(appearance[6], present) of what the robot holds or carries; zeros when empty."""
-    if look is None:
-        return np.zeros(HELD_ITEM)
-    return np.concatenate([camera.appearance(look, rng, noise_scale), [1.0]])

@@ -8,7 +8,7 @@ import numpy as np
 
 from iail_data.intent import Intent
 from iail_data.sim.geometry import Rect, rotation_2d, to_local_frame, wrap_angle
-from iail_data.sim.perception import held_item_block, item_slots_block
+from iail_data.sim.perception import HELD_ITEM
 from iail_data.sim.state import CARRIED, DELIVERED, HELD, PLACED, ItemState, WorldState
 from iail_data.sim.team_experts import team_controller
 from iail_data.sim.team_tasks import sample_team_task
@@ -331,36 +331,38 @@ class TeamWorld(World):
 
     # -- perception --------------------------------------------------------------------------------------------------
     def perceive(self, robot, ws, robot_state, rng, noise):
+        return self.perceive_frames(robot, ws, np.asarray(robot_state, dtype=float)[None], rng, noise)[0]
+
+    def perceive_frames(self, robot, ws, states, rng, noise):
+        """The context blocks the robot's spec lists, at every state (T, ds) -> (T, context_dim)."""
         spec = self.spec(robot)
+        t = len(states)
         blocks = []
         for block in spec.context:
             match block.name:
                 case "items":
-                    blocks.append(self._perceive_items(robot, ws, robot_state, rng, noise))
+                    blocks.append(self._perceive_items(robot, ws, states, rng, noise))
                 case "held_item" | "basket_item":
-                    holder = robot if self.entry(robot).carrier == "basket" else None
-                    it = ws.held_by(holder) if holder else next(
-                        (x for h in self.hands[robot] if (x := ws.held_by(f"{robot}:{h.name}")) is not None), None)
-                    look = None if it is None else self.catalogue.get(it.instance).appearance
-                    blocks.append(held_item_block(self.cameras[robot], look, rng, noise))
+                    blocks.append(self._perceive_held(robot, ws, t, rng, noise))
                 case "handover_partner":
-                    blocks.append(self._perceive_partner(robot, ws, rng, noise))
+                    blocks.append(self._perceive_partner(robot, ws, t, rng, noise))
                 case "handover_partners":
-                    blocks.append(self._perceive_spots(robot, ws, robot_state, rng, noise))
+                    blocks.append(self._perceive_spots(robot, ws, states, rng, noise))
                 case other:
                     raise SimError(f"{robot}: the team world cannot perceive context block {other!r}")
-        return np.concatenate(blocks) if blocks else np.zeros(0)
+        return np.concatenate(blocks, axis=1) if blocks else np.zeros((t, 0))
 
-    def _local(self, robot: str, robot_state: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """World points (n, 3) in the robot's base frame (fixed base) or body frame (mobile)."""
+    def _local(self, robot: str, states: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """World points (n, 3) in the robot's base frame (fixed base) or body frame (mobile): (T, n, 3)."""
         if self.entry(robot).base is not None:
             bx, by, bz, byaw = self.base_pose(robot)
             xy = to_local_frame(points[:, :2], np.array([bx, by]), byaw)
-            return np.concatenate([xy, points[:, 2:3] - bz], axis=1)
-        xy = to_local_frame(points[:, :2], robot_state[:2], robot_state[2])
-        return np.concatenate([xy, points[:, 2:3]], axis=1)
+            local = np.concatenate([xy, points[:, 2:3] - bz], axis=1)
+            return np.broadcast_to(local, (len(states), *local.shape))
+        xy = to_local_frame(points[None, :, :2], states[:, None, :2], states[:, None, 2])
+        return np.concatenate([xy, np.broadcast_to(points[None, :, 2:3], (*xy.shape[:2], 1))], axis=-1)
 
-    def _perceive_items(self, robot, ws, robot_state, rng, noise):
+    def _perceive_items(self, robot, ws, states, rng, noise):
         slots = []
         for area in self.entry(robot).sees:
             n = len(self.item_areas[area].slots)
@@ -370,33 +372,51 @@ class TeamWorld(World):
         xyz = np.array([it.position if it else (0.0, 0.0, 0.0) for it in slots], dtype=float)
         present = np.array([1.0 if it else 0.0 for it in slots])
         looks = np.array([self.catalogue.get(it.instance).appearance if it else np.zeros(6) for it in slots])
-        return item_slots_block(self.cameras[robot], self._local(robot, robot_state, xyz), looks, present, rng, noise)
+        camera = self.cameras[robot]
+        t = len(states)
+        pos = camera.positions(self._local(robot, states, xyz), rng, noise)
+        look = camera.appearance(np.broadcast_to(looks, (t, *looks.shape)), rng, noise)
+        block = np.concatenate([pos, look, np.ones((t, len(slots), 1))], axis=-1) * present[None, :, None]
+        return block.reshape(t, -1)
 
-    def _perceive_partner(self, robot, ws, rng, noise):
+    def _perceive_held(self, robot, ws, t, rng, noise):
+        if self.entry(robot).carrier == "basket":
+            it = ws.held_by(robot)
+        else:
+            it = next((x for h in self.hands[robot] if (x := ws.held_by(f"{robot}:{h.name}")) is not None), None)
+        if it is None:
+            return np.zeros((t, HELD_ITEM))
+        look = self.cameras[robot].appearance(np.broadcast_to(self.catalogue.get(it.instance).appearance, (t, 6)),
+                                              rng, noise)
+        return np.concatenate([look, np.ones((t, 1))], axis=1)
+
+    def _perceive_partner(self, robot, ws, t, rng, noise):
         reach = max(h.reach for h in self.hands[robot])
         bx, by, _, _ = self.base_pose(robot)
         for b in self.basket_robots:
             if b in ws.robots:
                 basket = self.basket_world(b, ws.robot_state(b))
                 if np.hypot(basket[0] - bx, basket[1] - by) <= reach + 0.3:
-                    local = self._local(robot, ws.robot_state(robot), basket[None])[0]
-                    jitter = rng.normal(scale=0.01 * noise, size=2) if rng is not None and noise > 0 else 0.0
-                    return np.array([*(local[:2] + jitter), 1.0])
-        return np.zeros(3)
+                    local = np.broadcast_to(self._local(robot, np.zeros((1, 3)), basket[None])[0, 0, :2], (t, 2))
+                    if rng is not None and noise > 0:
+                        local = local + rng.normal(scale=0.01 * noise, size=(t, 2))
+                    return np.concatenate([local, np.ones((t, 1))], axis=1)
+        return np.zeros((t, 3))
 
-    def _perceive_spots(self, robot, ws, robot_state, rng, noise):
+    def _perceive_spots(self, robot, ws, states, rng, noise):
         out = []
+        t = len(states)
         for arm in self.arms:
             if arm not in ws.robots:
-                out.append(np.zeros(3))
+                out.append(np.zeros((t, 3)))
                 continue
             spot = np.asarray(self.entry(arm).handover_spot, dtype=float)
-            local = to_local_frame(spot, robot_state[:2], robot_state[2])
+            local = to_local_frame(spot[None], states[:, :2], states[:, 2])
             if rng is not None and noise > 0:
-                local = local + rng.normal(scale=0.02 * noise, size=2)
+                local = local + rng.normal(scale=0.02 * noise, size=(t, 2))
             holding = any(ws.robot_state(arm)[h.holding] > 0.5 for h in self.hands[arm])
-            out.append(np.array([*local, 1.0 if holding else 0.0]))
-        return np.concatenate(out)
+            out.append(np.concatenate([local, np.full((t, 1), 1.0 if holding else 0.0)], axis=1))
+        return np.concatenate(out, axis=1)
 
     # -- start states ----------------------------------------------------------------------------------------------
     def home_state(self, robot: str, rng: np.random.Generator) -> np.ndarray:

@@ -131,6 +131,13 @@ class World(ABC):
     def controller(self, robot: str, ws: WorldState, intent: Intent, rng: np.random.Generator) -> Policy:
         """A scripted closed-loop expert for the intent, with its own random variation (path, pose, timing)."""
 
+    def perceive_frames(self, robot: str, ws: WorldState, states: np.ndarray, rng: np.random.Generator | None,
+                        noise: float) -> np.ndarray:
+        """Context vectors (T, context_dim) along an episode's states (T, ds); worlds may vectorise this."""
+        if self.spec(robot).context_dim == 0:
+            return np.zeros((len(states), 0))
+        return np.stack([self.perceive(robot, ws, s, rng, noise) for s in states])
+
     # -- shared behaviour -------------------------------------------------------------------------------------------
     def observe(self, robot: str, ws: WorldState, rng: np.random.Generator | None) -> tuple[np.ndarray, np.ndarray]:
         """(state, context) as the robot senses them now: the `s` a generator is conditioned on."""
@@ -190,8 +197,8 @@ class World(ABC):
         policy = self.controller(robot, ws, intent, rng)
         states, actions, execution = self._simulate(robot, ws, policy, rng, self.actuator_noise)
         h = actions.shape[0]
-        frames = np.stack([self._noisy_state(robot, states[t], rng) for t in range(h)])
-        context = np.stack([self.perceive(robot, ws, states[t], rng, self.sensor_noise) for t in range(h)])
+        frames = self._noisy_state(robot, states[:h], rng)
+        context = self.perceive_frames(robot, ws, states[:h], rng, self.sensor_noise)
         metadata = {
             INTENT_METADATA_KEY: intent.to_dict(),
             "achieved": execution.intent.to_dict(),
