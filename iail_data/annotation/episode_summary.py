@@ -100,8 +100,9 @@ def _read_states(root: Path, meta: LeRobotDatasetMetadata) -> tuple[np.ndarray, 
     pairs = sorted({(int(c), int(f)) for c, f in zip(eps["data/chunk_index"], eps["data/file_index"], strict=True)})
     ep_parts, state_parts = [], []
     for chunk, file in pairs:
-        table = pq.read_table(root / meta.data_path.format(chunk_index=chunk, file_index=file),
-                              columns=["episode_index", STATE_KEY])
+        # ParquetFile, not pq.read_table: a row group per episode makes the dataset API four times slower.
+        path = root / meta.data_path.format(chunk_index=chunk, file_index=file)
+        table = pq.ParquetFile(path).read(columns=["episode_index", STATE_KEY])
         ep_parts.append(table.column("episode_index").to_numpy())
         col = table.column(STATE_KEY).combine_chunks()
         if pa.types.is_fixed_size_list(col.type):

@@ -33,7 +33,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.datasets.compute_stats import aggregate_feature_stats
-from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
 from lerobot.datasets.language import LANGUAGE_PERSISTENT, language_feature_info, language_persistent_arrow_type
 
 from iail_data.errors import IailError
@@ -165,10 +164,16 @@ def _episode_tasks(root: Path) -> dict[int, list[str]]:
     """
     out: dict[int, list[str]] = {}
     for path in sorted((root / "meta" / "episodes").rglob("*.parquet")):
-        table = pq.read_table(path, columns=["episode_index", "tasks"])
+        table = _read_parquet(path, columns=["episode_index", "tasks"])
         for i, tasks in zip(table.column("episode_index").to_pylist(), table.column("tasks").to_pylist(), strict=True):
             out[int(i)] = [str(t) for t in (tasks or [])]
     return out
+
+
+def _read_parquet(path: Path, columns: list[str] | None = None) -> pa.Table:
+    """One parquet file, read through `ParquetFile`: `pq.read_table` goes through the dataset API, whose per-row-group
+    overhead made reading a data file with one row group per episode four times slower (measured)."""
+    return pq.ParquetFile(path).read(columns=columns)
 
 
 def _dataset_task_labels(root: Path) -> dict[int, list[Label]]:
@@ -285,7 +290,7 @@ def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -
 
     per_episode = _language_lists(labels, n)
     for path in sorted((staging / "data").rglob("*.parquet")):
-        table = pq.read_table(path)
+        table = _read_parquet(path)
         episodes = table.column("episode_index").to_numpy()
         task_index = pa.array(episode_task_index[episodes], type=pa.int64())
         language = per_episode.take(pa.array(episodes))
@@ -299,7 +304,7 @@ def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -
                 columns.append(table.column(fld.name))
         # One contiguous chunk per column: slicing it per episode is then free, which is most of the write's time.
         new = pa.Table.from_arrays(columns, schema=schema).combine_chunks()
-        _replace_with(path, lambda tmp, t=new: write_table_one_row_group_per_episode(t, tmp))
+        _replace_with(path, lambda tmp, t=new: _write_one_row_group_per_episode(t, tmp))
 
     tasks_table = pa.table(
         {"task_index": pa.array(range(len(task_order)), type=pa.int64()), "task": pa.array(task_order)}
@@ -308,6 +313,22 @@ def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -
     frame = tasks_table.to_pandas().set_index("task")
     _replace_with(staging / "meta" / "tasks.parquet", lambda tmp: frame.to_parquet(tmp))
     _rewrite_episode_tables(staging, task_texts, episode_task_index)
+
+
+def _write_one_row_group_per_episode(table: pa.Table, path: Path) -> None:
+    """lerobot's layout (`write_table_one_row_group_per_episode`: one row group per episode, snappy), except that the
+    nested language column is not dictionary-encoded: per-row-group dictionaries of its six leaf columns were a third
+    of the rewrite's time (1.85 s -> 1.17 s per 1,000 episodes, measured); the values read back are the same."""
+    episodes = table.column("episode_index").to_numpy()
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(episodes)) + 1))
+    stops = np.append(starts[1:], len(episodes))
+    plain = [name for name in table.column_names if name != LANGUAGE_PERSISTENT]
+    writer = pq.ParquetWriter(str(path), table.schema, compression="snappy", use_dictionary=plain)
+    try:
+        for start, stop in zip(starts, stops, strict=True):
+            writer.write_table(table.slice(start, stop - start))
+    finally:
+        writer.close()
 
 
 def _jsonable_feature(ft: dict[str, Any]) -> dict[str, Any]:
@@ -340,7 +361,7 @@ def _language_lists(labels: Mapping[int, list[Label]], n: int) -> pa.ListArray:
 
 def _rewrite_episode_tables(staging: Path, task_texts: list[str], episode_task_index: np.ndarray) -> None:
     for path in sorted((staging / "meta" / "episodes").rglob("*.parquet")):
-        table = pq.read_table(path)
+        table = _read_parquet(path)
         ep = table.column("episode_index").to_numpy()
         replaced: dict[str, pa.Array] = {
             "tasks": pa.array([[task_texts[i]] for i in ep], type=table.schema.field("tasks").type)
@@ -384,7 +405,7 @@ def _rewrite_task_index_stats(staging: Path, episode_task_index: np.ndarray) -> 
 def _episode_lengths(root: Path) -> list[int]:
     lengths: dict[int, int] = {}
     for path in sorted((root / "meta" / "episodes").rglob("*.parquet")):
-        table = pq.read_table(path, columns=["episode_index", "length"])
+        table = _read_parquet(path, columns=["episode_index", "length"])
         lengths.update(zip(table.column("episode_index").to_pylist(), table.column("length").to_pylist(), strict=True))
     return [lengths[i] for i in sorted(lengths)]
 
