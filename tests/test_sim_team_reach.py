@@ -151,3 +151,15 @@ def test_execute_is_a_pure_function_of_its_inputs(world):
     assert a.intent == b.intent
     with pytest.raises(SimError, match=r"want \(H, 4\)"):
         world.execute("tello", ws, np.zeros((20, 3)))
+
+
+def test_without_an_intent_the_expert_picks_one_its_repertoire_allows_here(world):
+    rng = np.random.default_rng(10)
+    ws = world.initial_state(rng)
+    options = world.intents_in("single_arm", ws)
+    assert {i.phase for i, _ in options} == {"picking"}  # it holds nothing, so no handover yet
+    episode, execution = world.expert_episode("single_arm", ws, rng)
+    assert execution.intent.to_dict() == episode.metadata["intent"]
+    assert execution.intent.place == "I2"
+    options = world.intents_in("diablo", execution.world_state)
+    assert any(i.phase == "prepare_handover" and i.item == execution.intent.item for i, _ in options)

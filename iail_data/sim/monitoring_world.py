@@ -163,11 +163,14 @@ class MonitoringWorld(World):
         return self.cameras[robot].positions(local_xyz, rng, noise).reshape(len(states), -1)
 
     # -- experts -----------------------------------------------------------------------------------------------------
-    def sample_task(self, robot, rng):
+    def intents_in(self, robot, ws):
         task = self.entry(robot).tasks[0]
-        weights = np.asarray(task.weights or [1.0] * len(task.targets), dtype=float)
-        target = task.targets[int(rng.choice(len(task.targets), p=weights / weights.sum()))]
-        return self.initial_state(rng), Intent(phase="monitoring", target=target)
+        weights = task.weights or [1.0] * len(task.targets)
+        return [(Intent(phase="monitoring", target=t), w) for t, w in zip(task.targets, weights, strict=True) if w > 0]
+
+    def sample_task(self, robot, rng):
+        ws = self.initial_state(rng)
+        return ws, self.choose_intent(robot, ws, rng)
 
     def _goal_candidates(self, robot: str, start: np.ndarray, rng: np.random.Generator, target_xy: np.ndarray):
         emb = self.embodiments[robot]

@@ -155,11 +155,13 @@ class PickingWorld(World):
                                           reasons[0])
 
     # -- experts ---------------------------------------------------------------------------------------------------
+    def intents_in(self, robot, ws):
+        return [(Intent(phase="picking", item=self.catalogue.get(it.instance).ref()), 1.0)
+                for it in ws.items_at(self.place(robot))]
+
     def sample_task(self, robot, rng):
         ws = self.initial_state(rng)
-        items = [it for it in ws.items if it.place == self.place(robot)]
-        target = items[int(rng.integers(len(items)))]
-        return ws, Intent(phase="picking", item=self.catalogue.get(target.instance).ref())
+        return ws, self.choose_intent(robot, ws, rng)
 
     def controller(self, robot, ws, intent, rng) -> Policy:
         items = [it for it in ws.items if it.place == self.place(robot) and it.status == PLACED]

@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from iail_data.dataset_writer import Episode
 from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.state import PLACED, WorldState
+from iail_data.sim.team_demo import DemoStep
 from iail_data.sim.team_world import TeamWorld, scenario_world_state
 from iail_data.sim.world import Execution, SimError, World
 
@@ -22,7 +22,6 @@ SAME_ITEM, SAME_CLASS, INFEASIBLE = "same_item", "same_class", "infeasible"
 CATEGORIES = (SAME_ITEM, SAME_CLASS, INFEASIBLE)
 SCENARIO_FORMAT = "iail-sim-scenarios/1"
 _CHAIN_TRIES = 2
-_DEMO_TRIES = 6
 
 
 class ScenarioError(IailError):
@@ -52,17 +51,6 @@ class Scenario:
                    destination=d["destination"], items={k: list(v) for k, v in d["items"].items()},
                    removed=d.get("removed"), category=d.get("category", ""),
                    deliverable=list(d.get("deliverable", [])))
-
-
-@dataclass
-class DemoStep:
-    """One step of a team demonstration: who acted, what it meant, its episode, and what executing it did."""
-
-    robot: str
-    intent: Intent
-    episode: Episode
-    execution: Execution
-    before: WorldState
 
 
 def _require_team(world: World) -> TeamWorld:
@@ -157,29 +145,8 @@ def _deliverable(world: TeamWorld, ws: WorldState, uid: str, destination: str, s
 
 
 def demonstration(world: World, scenario: Scenario, rng: np.random.Generator) -> list[DemoStep]:
-    """The demonstrator team's five steps: monitor, pick from I3, prepare and complete the handover, deliver."""
-    world = _require_team(world)
-    ws = scenario_world_state(world, scenario, rng, "demonstrator")
-    ref = world.catalogue.get(scenario.demo_item).ref()
-    monitor, picker, carrier = world.file.teams["demonstrator"]
-    demo_area = next(n for n, a in world.item_areas.items() if a.count is None)
-    plan = [
-        (monitor, Intent(phase="monitoring", place=scenario.user_location)),
-        (picker, Intent(phase="picking", place=demo_area, item=ref)),
-        (carrier, Intent(phase="prepare_handover", item=ref)),
-        (picker, Intent(phase="complete_handover", item=ref)),
-        (carrier, Intent(phase="delivery", place=scenario.destination, item=ref)),
-    ]
-    steps = []
-    for robot, intent in plan:
-        # A demonstrator records a step again when it went wrong (a bumped table), as a person would.
-        for _ in range(_DEMO_TRIES):
-            episode, execution = world.expert_episode(robot, ws, rng, intent)
-            if execution.intent.to_dict() == intent.to_dict():
-                break
-        steps.append(DemoStep(robot, intent, episode, execution, ws))
-        ws = execution.world_state
-    return steps
+    """The demonstrator team's five steps for a scenario (see `TeamWorld.demonstration`)."""
+    return _require_team(world).demonstration(scenario, rng)
 
 
 def save_scenarios(scenarios: list[Scenario], path: Path | str, world: str = "team") -> Path:

@@ -91,3 +91,34 @@ def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> 
                 ws = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
             return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref())
     raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")
+
+
+def team_intents_in(world: TeamWorld, robot: str, ws: WorldState) -> list[tuple[Intent, float]]:
+    """What the robot's repertoire allows from `ws`: each task line's share split over its concrete intents."""
+    cat = world.catalogue
+    entry = world.entry(robot)
+    state = ws.robot_state(robot)
+    out: list[tuple[Intent, float]] = []
+    for task in entry.tasks:
+        options: list[Intent] = []
+        match task.phase:
+            case "monitoring":
+                options = [Intent(phase="monitoring", place=p) for p in task.places]
+            case "picking":
+                if any(state[h.holding] < 0.5 for h in world.hands[robot]):
+                    options = [Intent(phase="picking", place=it.place, item=cat.get(it.instance).ref())
+                               for p in task.places for it in ws.items_at(p)]
+            case "prepare_handover":
+                if state[-1] < 0.5:
+                    held = [it for a in world.arms if a in ws.robots for h in world.hands[a]
+                            if (it := ws.held_by(f"{a}:{h.name}")) is not None]
+                    options = [Intent(phase="prepare_handover", item=cat.get(it.instance).ref()) for it in held]
+            case "complete_handover":
+                held = [it for h in world.hands[robot] if (it := ws.held_by(f"{robot}:{h.name}")) is not None]
+                options = [Intent(phase="complete_handover", item=cat.get(it.instance).ref()) for it in held]
+            case "delivery":
+                carried = ws.held_by(robot) if entry.carrier == "basket" else ws.held_by(f"{robot}:hand")
+                ref = cat.get(carried.instance).ref() if carried is not None else None
+                options = [Intent(phase="delivery", place=p, item=ref) for p in task.places]
+        out.extend((intent, task.share / len(options)) for intent in options)
+    return out

@@ -10,8 +10,9 @@ from iail_data.intent import Intent
 from iail_data.sim.geometry import Rect, rotation_2d, to_local_frame, wrap_angle
 from iail_data.sim.perception import HELD_ITEM
 from iail_data.sim.state import CARRIED, DELIVERED, HELD, PLACED, ItemState, WorldState
+from iail_data.sim.team_demo import DemoStep, team_demonstration
 from iail_data.sim.team_experts import team_controller
-from iail_data.sim.team_tasks import sample_team_task
+from iail_data.sim.team_tasks import sample_team_task, team_intents_in
 from iail_data.sim.world import Execution, Policy, SimError, World, invalid_intent, none_intent
 
 GRASP_RADIUS = 0.06  # gripper centre to item centre when the fingers close
@@ -462,11 +463,23 @@ class TeamWorld(World):
     def sample_task(self, robot, rng):
         return sample_team_task(self, robot, rng)
 
+    # -- scenarios -----------------------------------------------------------------------------------------------
+    def scenario_state(self, scenario, rng: np.random.Generator, team: str) -> WorldState:
+        """The world a scenario sets up for one team: its robots (minus a removed learner), the scenario's items."""
+        members = [r for r in self.file.teams[team] if r != getattr(scenario, "removed", None)]
+        return self.state_for(members, rng, items=scenario.items, info={"scenario": scenario.id, "team": team})
+
+    def demonstration(self, scenario, rng: np.random.Generator) -> list[DemoStep]:
+        """The demonstrator team's five steps (monitor, pick, prepare handover, complete handover, deliver)."""
+        return team_demonstration(self, scenario, rng)
+
+    def intents_in(self, robot, ws):
+        return team_intents_in(self, robot, ws)
+
     def controller(self, robot, ws, intent, rng) -> Policy:
         return team_controller(self, robot, ws, intent, rng)
 
 
 def scenario_world_state(world: TeamWorld, scenario, rng: np.random.Generator, team: str) -> WorldState:
-    """The world a scenario sets up for one team: its robots (minus a removed learner) and the scenario's items."""
-    members = [r for r in world.file.teams[team] if r != getattr(scenario, "removed", None)]
-    return world.state_for(members, rng, items=scenario.items, info={"scenario": scenario.id, "team": team})
+    """The world a scenario sets up for one team (see `TeamWorld.scenario_state`)."""
+    return world.scenario_state(scenario, rng, team)

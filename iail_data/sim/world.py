@@ -128,6 +128,17 @@ class World(ABC):
         """A world state and an intent from the robot's repertoire whose preconditions that state meets."""
 
     @abstractmethod
+    def intents_in(self, robot: str, ws: WorldState) -> list[tuple[Intent, float]]:
+        """The repertoire intents whose preconditions `ws` meets, each with its relative frequency."""
+
+    def choose_intent(self, robot: str, ws: WorldState, rng: np.random.Generator) -> Intent:
+        options = self.intents_in(robot, ws)
+        if not options:
+            raise SimError(f"{robot}: nothing in its repertoire can be done from this world state")
+        weights = np.array([w for _, w in options], dtype=float)
+        return options[int(rng.choice(len(options), p=weights / weights.sum()))][0]
+
+    @abstractmethod
     def controller(self, robot: str, ws: WorldState, intent: Intent, rng: np.random.Generator) -> Policy:
         """A scripted closed-loop expert for the intent, with its own random variation (path, pose, timing)."""
 
@@ -190,10 +201,15 @@ class World(ABC):
 
     def expert_episode(self, robot: str, ws: WorldState, rng: np.random.Generator, intent: Intent | None = None,
                        seed: int | None = None) -> tuple[Episode, Execution]:
-        """One scripted demonstration from `ws` (of `intent`, or one the robot's repertoire draws)."""
+        """One scripted demonstration from `ws` of `intent`; without an intent, one its repertoire allows in `ws`;
+        without a world state either, a repertoire task together with a start state that meets its preconditions."""
         self._check_robot(robot)
-        if intent is None:
+        if intent is None and ws is None:
             ws, intent = self.sample_task(robot, rng)
+        elif intent is None:
+            intent = self.choose_intent(robot, ws, rng)
+        elif ws is None:
+            ws = self.initial_state(rng)
         policy = self.controller(robot, ws, intent, rng)
         states, actions, execution = self._simulate(robot, ws, policy, rng, self.actuator_noise)
         h = actions.shape[0]
