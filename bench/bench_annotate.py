@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 
 from iail_data.annotation import read_episode_labels
 from iail_data.annotation.auto import auto_annotate, propose_labels
@@ -62,6 +63,24 @@ def _cached_dataset(n: int) -> Path:
     return cached
 
 
+def _layout_costs(root: Path) -> None:
+    """The data-file write alone, side by side: lerobot's one row group per episode (what the store writes) against
+    one row group per file, on the same annotated table."""
+    from iail_data.annotation.store import _write_one_row_group_per_episode
+
+    path = next((root / "data").rglob("*.parquet"))
+    table = pq.ParquetFile(path).read().combine_chunks()
+    target = root.parent / "layout.parquet"
+    start = time.perf_counter()
+    _write_one_row_group_per_episode(table, target)
+    per_episode = time.perf_counter() - start
+    start = time.perf_counter()
+    pq.write_table(table, target, row_group_size=table.num_rows)
+    single = time.perf_counter() - start
+    print(f"data file write ({table.num_rows} frames): one row group per episode {per_episode:.2f} s, one per file "
+          f"{single:.2f} s, ratio {per_episode / single:.0f}x")
+
+
 def main() -> None:
     scratch = Path(tempfile.mkdtemp(prefix="bench-annotate-"))
     try:
@@ -89,6 +108,7 @@ def main() -> None:
         print(f"write share: {(total_s - generate_s) / total_s:.0%} of the total; "
               f"ratio total / generation {total_s / generate_s:.1f}x")
         print(f"read the set back: {read_s:.2f} s ({EPISODES / read_s:,.0f} episodes/s)")
+        _layout_costs(root)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
