@@ -61,7 +61,15 @@ class EpisodeDataFiles:
 
     def _to_table(self, columns: dict[str, np.ndarray]) -> pa.Table:
         arrays = []
+        n = len(columns["index"])
         for field in self.schema:
+            if field.name not in columns and pa.types.is_list(field.type):
+                # A language column of an annotated dataset: new episodes arrive unlabelled (empty lists) until the
+                # annotation tool labels them.
+                # (Built from offsets because pyarrow cannot convert Python lists into its JSON extension type.)
+                empty = pa.nulls(0, type=field.type.value_type)
+                arrays.append(pa.ListArray.from_arrays(pa.array(np.zeros(n + 1, dtype=np.int32)), empty))
+                continue
             values = np.asarray(columns[field.name])
             if pa.types.is_fixed_size_list(field.type):
                 flat = pa.array(values.reshape(-1), type=field.type.value_type)

@@ -185,3 +185,21 @@ def test_append_with_another_robot_is_refused(tmp_path):
     with pytest.raises(DatasetWriteError, match="holds robot 'tello'"):
         write_episodes(spark, make_episodes(spark, 1), root, append=True)
     shutil.rmtree(root)
+
+
+def test_append_to_an_annotated_dataset_leaves_new_episodes_unlabelled(tmp_path):
+    from iail_data.annotation import read_episode_labels
+    from iail_data.annotation.store import Label, write_annotation_set
+
+    spec = get_robot_spec("tello")
+    root = tmp_path / "tello"
+    write_episodes(spec, make_episodes(spec, 2), root)
+    labels = {i: [Label(text=f"fly to M{i + 1}", level=0, source="human", annotator="t", created_at="now")]
+              for i in range(2)}
+    write_annotation_set(root, labels, note="first")
+    write_episodes(spec, make_episodes(spec, 1, seed=5), root, append=True)
+    ds = LeRobotDataset("local/tello", root=root)
+    assert ds.meta.total_episodes == 3
+    last = ds[len(ds) - 1]
+    assert int(last["episode_index"]) == 2
+    assert [lab.text for lab in read_episode_labels(root)[0]] == ["fly to M1"]
