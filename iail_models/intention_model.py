@@ -10,17 +10,17 @@ from torch import nn
 from iail_models.annotation_encoder import AnnotationEncoder
 from iail_models.losses import ImprovedLoss, PaperLoss
 from iail_models.motion_encoder import MotionEncoder
+from iail_models.stacked_encoders import StackedMotionEncoders
 from iail_models.training.distributed import DistContext, gather_rows
 
 
 @dataclass
 class IntentionBatch:
-    """One rank's rows: per robot (in sorted robot order) its states and actions, and every row's text id."""
+    """One rank's rows: normalised padded motion inputs grouped by robot, and every row's text id."""
 
-    robots: list[str]
-    states: list[torch.Tensor]
-    actions: list[torch.Tensor]
-    text_ids: torch.Tensor  # (rows,) in the same row order (robot groups concatenated)
+    inputs: torch.Tensor  # (rows, widest input) from StackedMotionEncoders.normalized_inputs
+    robot_of: torch.Tensor  # (rows,) robot index, non-decreasing
+    text_ids: torch.Tensor  # (rows,)
     texts: list[str] | None = None  # every text of the vocabulary, when the backbone is fine-tuned
 
 
@@ -33,16 +33,23 @@ class IntentionModel(nn.Module):
         vocabulary_embeddings: torch.Tensor | None = None,
     ):
         super().__init__()
-        self.motion = nn.ModuleDict(motion_encoders)
+        self.stack = StackedMotionEncoders(motion_encoders)
         self.annotation = annotation
         self.loss_fn = loss
         # Backbone embeddings of the whole vocabulary (V, 384): computed once when the backbone is frozen.
         self.register_buffer("vocabulary_embeddings", vocabulary_embeddings, persistent=False)
 
+    @property
+    def robots(self) -> list[str]:
+        return list(self.stack.robots)
+
+    @property
+    def motion(self) -> dict[str, MotionEncoder]:
+        """Each robot's encoder as an ordinary MotionEncoder (copies of the current stacked weights)."""
+        return {r: self.stack.encoder(r) for r in self.stack.robots}
+
     def encode_batch(self, batch: IntentionBatch) -> tuple[torch.Tensor, torch.Tensor]:
-        motion = torch.cat(
-            [self.motion[r](s, a) for r, s, a in zip(batch.robots, batch.states, batch.actions, strict=True)]
-        )
+        motion = self.stack(batch.inputs, batch.robot_of)
         unique, inverse = torch.unique(batch.text_ids, return_inverse=True)
         if batch.texts is not None:
             text_unique = self.annotation([batch.texts[int(i)] for i in unique])

@@ -7,6 +7,7 @@ import torch
 
 from iail_models.data import IntentionCorpus, RobotTrajectories
 from iail_models.intention_model import IntentionModel
+from iail_models.motion_encoder import MotionEncoder
 
 
 @torch.no_grad()
@@ -17,9 +18,9 @@ def vocabulary_encodings(model: IntentionModel, vocabulary: list[str]) -> torch.
 
 
 @torch.no_grad()
-def robot_metrics(model: IntentionModel, rows: RobotTrajectories, text: torch.Tensor, unknown_id: int) -> dict:
+def robot_metrics(encoder: MotionEncoder, rows: RobotTrajectories, text: torch.Tensor, unknown_id: int) -> dict:
     """Counts and sums over one robot's rows (held out when there are any)."""
-    motion = model.motion[rows.robot](rows.states, rows.actions)
+    motion = encoder(rows.states, rows.actions)
     sims = motion @ text.T  # cosine similarities (N, V)
     nearest = sims.argmax(1).tolist()
     correct = np.array([n in ids for n, ids in zip(nearest, rows.label_ids, strict=True)])
@@ -42,13 +43,14 @@ def latent_metrics(model: IntentionModel, corpus: IntentionCorpus) -> dict[str, 
     model.eval()
     text = vocabulary_encodings(model, corpus.vocabulary)
     unknown_id = corpus.text_id(corpus.unknown_text)
+    encoders = model.motion
     totals: dict[str, float] = {}
     out: dict[str, float] = {}
     for robot in corpus.robots:
         rows = corpus.holdout.get(robot)
         if rows is None or len(rows) == 0:
             rows = corpus.train[robot]
-        m = robot_metrics(model, rows, text, unknown_id)
+        m = robot_metrics(encoders[robot], rows, text, unknown_id)
         for key, value in m.items():
             totals[key] = totals.get(key, 0.0) + value
         if m["expert_n"]:

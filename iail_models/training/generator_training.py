@@ -78,7 +78,7 @@ def train_generator(
     dist = dist or DistContext()
     tracker = tracker or MemoryTracker()
     model = build_generator(traj, config)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)
     noise_rng = torch.Generator().manual_seed(config.seed + 1)
     start = 0
     if resume and checkpoint_dir is not None:

@@ -193,11 +193,11 @@ def run_intention_training(
 
 def bundle_from_run(model, vocabulary: list[str], config: IntentionTrainConfig) -> IntentionBundle:
     return IntentionBundle(
-        motion_encoders=dict(model.motion.items()),
+        motion_encoders=model.motion,
         annotation_encoder=model.annotation,
         unknown_text=config.unknown_text,
         thresholds=Thresholds(),
-        specs={r: spec_or_none(r) for r in model.motion},
+        specs={r: spec_or_none(r) for r in model.robots},
         loss=config.loss,
         logit_scale=model.loss_fn.scale,
         vocabulary=list(vocabulary),

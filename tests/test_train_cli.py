@@ -1,0 +1,65 @@
+"""`iail train` end to end: config files, resume from the CLI, the intention bundle with unknown samples by alias."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from iail_data.trajectory import load_trajectories
+from iail_models.bundle import BundleMismatchError
+from iail_models.loading import load_bundle, load_generator
+from tests.cli_runner import run_iail
+from tests.goal_datasets import outcome_labels, write_goal_dataset, write_sampled_dataset
+
+
+def test_generator_config_file_and_resume(tmp_path):
+    data = write_goal_dataset(tmp_path / "boat", "cuboat", 5, seed=0)
+    (tmp_path / "gen.yaml").write_text("steps: 20\nbatch_size: 16\ncheckpoint_every: 10\nseed: 4\n")
+    (tmp_path / "bad.yaml").write_text("steps: 20\nbogus: 1\n")
+    bad = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--config", tmp_path / "bad.yaml")
+    assert bad.exit_code == 2 and "unknown field 'bogus'" in bad.stderr and bad.stderr.count("\n") == 1
+    wrong = run_iail("train", "generator", "--robot", "diablo", "--data", data, "--no-register")
+    assert wrong.exit_code == 2 and "holds robot 'cuboat', not 'diablo'" in wrong.stderr
+
+    run_dir = tmp_path / "run"
+    first = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--config", tmp_path / "gen.yaml",
+                     "--run-dir", run_dir, "--no-register", "--json")  # fmt: skip
+    assert first.exit_code == 0, first.stderr
+    assert json.loads(first.stdout)["steps_done"] == 20
+    more = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--config", tmp_path / "gen.yaml",
+                    "--steps", "30", "--run-dir", run_dir, "--resume", "--no-register", "--json")  # fmt: skip
+    assert more.exit_code == 0, more.stderr
+    assert json.loads(more.stdout)["steps_done"] == 30
+    assert load_generator(run_dir / "model").config.robot == "cuboat"
+
+
+def test_intention_with_unknown_registers_a_bundle(tmp_path):
+    boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
+    diablo = write_goal_dataset(tmp_path / "diablo", "diablo", 6, seed=1)
+    gen = run_iail("train", "generator", "--robot", "cuboat", "--data", boat, "--steps", "20", "--batch-size", "12",
+                   "--alias", "production", "--json")  # fmt: skip
+    assert gen.exit_code == 0, gen.stderr
+    starts = load_trajectories(boat).states
+    samples = load_generator("models:/iail-generator-cuboat@production").sample(starts, 1, seed=0)[:, 0]
+    labels = outcome_labels(starts, samples)
+    unknown = write_sampled_dataset(tmp_path / "boat-unknown", "cuboat", starts, samples, labels)
+
+    result = run_iail("train", "intention", "--data", boat, "--data", diablo, "--unknown", unknown, "--steps", "20",
+                      "--batch-size", "16", "--loss", "paper", "--alias", "candidate", "--json")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["model"] == "models:/iail-intention/1"
+    bundle = load_bundle("models:/iail-intention@candidate", datasets=[boat, diablo])
+    assert bundle.robots == ["cuboat", "diablo"] and bundle.loss == "paper" and bundle.logit_scale == 1.0
+    assert bundle.extra["provenance"]["version"] == 1
+    emb = bundle.encode_motion("cuboat", starts[:3], samples[:3])
+    assert emb.shape == (3, 64) and np.allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
+    lineage = run_iail("registry", "lineage", "iail-intention@candidate", "--json")
+    roles = sorted(d["role"] for d in json.loads(lineage.stdout)["datasets"])
+    assert roles == ["expert", "expert", "unknown"]
+
+    pepper = write_goal_dataset(tmp_path / "pepper", "pepper", 1, seed=2)
+    with pytest.raises(BundleMismatchError, match="robot 'pepper' is not in the bundle"):
+        load_bundle("models:/iail-intention@candidate", datasets=[boat, pepper])
