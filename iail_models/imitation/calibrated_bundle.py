@@ -1,0 +1,76 @@
+"""Storing calibrated thresholds with a bundle: a new registry version of the same bundle whose lineage says which
+version it was calibrated from and on which held-out data."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from iail_data.paths import home_subdir
+from iail_models.bundle import IntentionBundle
+from iail_models.bundle import Thresholds as BundleThresholds
+from iail_models.imitation.calibration import calibrate_bundle
+from iail_models.imitation.thresholds import Thresholds
+from iail_models.loading import model_folder
+from iail_models.registry.lineage import LINEAGE_FILE, dataset_lineage
+from iail_models.registry.models import ModelRegistry, VersionInfo, stage_folder
+from iail_models.registry.refs import INTENTION_MODEL
+from iail_models.registry.tracking import MlflowTracker
+from iail_models.training.runs import INTENTION_EXPERIMENT
+
+
+@dataclass
+class CalibrationOutcome:
+    thresholds: Thresholds
+    version: VersionInfo | None
+    folder: Path | None
+
+
+def as_bundle_thresholds(th: Thresholds) -> BundleThresholds:
+    per_robot = {
+        r: {("epsilon_valid" if k == "valid" else "epsilon_aligned"): v for k, v in d.items()}
+        for r, d in th.per_robot.items()
+    }
+    return BundleThresholds(epsilon_valid=th.valid, epsilon_aligned=th.aligned, per_robot=per_robot, source=th.source)
+
+
+def register_calibrated_bundle(
+    ref: str | Path,
+    expert: Sequence[Path | str],
+    unknown: Sequence[Path | str] = (),
+    registry_uri: str | None = None,
+    aliases: Sequence[str] = ("production",),
+    seed: int = 0,
+) -> CalibrationOutcome:
+    """Calibrate `ref`'s thresholds on held-out data and register the result as the next `iail-intention` version."""
+    folder, provenance = model_folder(ref, registry_uri)
+    bundle = IntentionBundle.load(folder)
+    thresholds = calibrate_bundle(bundle, expert, unknown, seed=seed)
+    bundle.thresholds = as_bundle_thresholds(thresholds)
+    bundle.extra.pop("provenance", None)
+
+    registry = ModelRegistry(uri=registry_uri)
+    staging = stage_folder(home_subdir("runs"), "calibrated")
+    try:
+        out = staging / "model"
+        bundle.save(out)
+        lineage = json.loads((folder / LINEAGE_FILE).read_text()) if (folder / LINEAGE_FILE).exists() else {}
+        lineage["calibrated_from"] = provenance
+        lineage["calibration_datasets"] = [dataset_lineage(p, "calibration", None) for p in [*expert, *unknown]]
+        (out / LINEAGE_FILE).write_text(json.dumps(lineage, indent=2, sort_keys=True))
+        tracker = MlflowTracker(registry.registry, INTENTION_EXPERIMENT, run_name="calibration",
+                                tags={"iail.kind": "calibration"})
+        tracker.log_params({f"threshold.{r}.{k}": v for r, d in thresholds.per_robot.items() for k, v in d.items()})
+        tracker.finish()
+        parent = f"{provenance.get('name', 'folder')}/{provenance.get('version', provenance.get('path', ''))}"
+        info = registry.register(
+            INTENTION_MODEL, out, tracker.run_id, aliases=list(aliases),
+            tags={"iail.thresholds": "calibrated", "iail.calibrated_from": parent},
+            description=f"{parent} with per-robot thresholds calibrated on held-out data",
+        )  # fmt: skip
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return CalibrationOutcome(thresholds, info, None)
