@@ -47,8 +47,9 @@ def embed_dataset(bundle, root: Path | str, unknown: bool = False, limit: int | 
     keys: list[tuple | None] = []
     for i in idx:
         meta = traj.metadata[int(i)]
-        intent = meta.get("achieved") if unknown else meta.get(INTENT_METADATA_KEY)
-        if unknown and (intent is None or Intent.from_dict(intent).is_task is False):
+        # A companion "unknown" episode stores what executing it achieved (executed mode) or nothing (paper mode).
+        intent = meta.get(INTENT_METADATA_KEY)
+        if unknown and (intent is None or not Intent.from_dict(intent).is_task):
             keys.append(None)
         elif intent is None:
             raise ImitationError(f"{root}: episode {int(traj.episode_index[i])} has no stored intent to calibrate on")
