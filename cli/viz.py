@@ -90,3 +90,42 @@ def embeddings(
     where = f"saved {summary.path}" if summary.path else "sent to the viewer"
     console.print(f"{where}: {summary.trajectories} trajectories of {', '.join(summary.robots)} "
                   f"({summary.unknown_samples} unknown), {summary.anchors} label anchors, {summary.method}")
+
+
+@app.command()
+def rollout(
+    model: Annotated[str, typer.Option("--model", help="Intention bundle: models:/iail-intention@production, ...")],
+    scenario: Annotated[str, typer.Option("--scenario", help="FILE:N, a scenario file from `iail sim scenarios`.")],
+    world: Annotated[str, typer.Option("--world", help="The world (team).")] = "team",
+    generator: Annotated[list[str] | None, typer.Option("--generator", help="ROBOT=REF (repeat); default: each "
+                                                          "learner's production generator.")] = None,
+    candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
+    registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """The world map and every robot's motion for the demonstration, then for the imitation, on `step` and `time`
+    timelines, with each step's decision (chosen robot, top candidates, or why the team stayed inactive)."""
+    from iail_models.viz.rollout import save_rollout_view
+
+    if world != "team":
+        raise IailError(f"--world {world!r}: team rollouts exist for the team world only")
+    path, _, index = scenario.rpartition(":")
+    if not path or not index.isdigit():
+        raise IailError(f"--scenario {scenario!r}: expected FILE:N")
+    generators = {}
+    for item in generator or []:
+        robot, sep, ref = item.partition("=")
+        if not sep:
+            raise IailError(f"--generator {item!r}: expected ROBOT=REF")
+        generators[robot] = ref
+    out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
+    summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed)
+    if as_json:
+        print_json(summary)
+        return
+    console.print(f"saved {summary.path}: {summary.steps} steps (demonstration + imitation), "
+                  f"{len(summary.entities)} entities")
+    for text in summary.decisions:
+        console.print(f"  {text}")
