@@ -7,11 +7,11 @@ from typing import Annotated
 
 import typer
 
-from cli import annotate, dataset, hub, ingest, registry, robots, train, viz
-from cli import sim
+from cli import annotate, dataset, hub, ingest, registry, robots, sim, train, viz
 from cli import eval as evaluation
 from cli.common import IailTyper, JsonFlag, console, print_json
 from cli.imitate import imitate
+from cli.quickstart import quickstart
 from iail_data.paths import iail_home
 
 app = IailTyper(help="Intention-Aligned Imitation Learning: heterogeneous robot teams imitate each other by intention.")
@@ -26,6 +26,7 @@ app.add_typer(train.app, name="train")
 app.add_typer(registry.app, name="registry")
 app.add_typer(evaluation.app, name="eval")
 app.command(name="imitate")(imitate)
+app.command(name="quickstart")(quickstart)
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")
 

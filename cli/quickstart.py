@@ -1,0 +1,46 @@
+"""`iail quickstart`: the main job on the simulated team world, from data to report, in one command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import JsonFlag, console, print_json, progress_bar
+
+
+def quickstart(
+    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/quickstart).")] = None,
+    fast: Annotated[bool, typer.Option("--fast", help="Small sizes: a smoke test of every stage.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Redo every stage instead of reusing what exists.")] = False,
+    registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Generate the team world's datasets, annotate them, train the generators, draw "unknown" samples, train the
+    intention space, calibrate and register it as `production`, run the team-to-team evaluation with the latent
+    metrics, write the report and a Rerun recording of one team rollout. Re-running reuses what is there."""
+    from iail_models.quickstart import QuickstartSettings, run_quickstart
+
+    settings = QuickstartSettings.fast() if fast else QuickstartSettings()
+
+    def stage(description: str, total: int):
+        return progress_bar(description, total, enabled=not as_json)
+
+    result = run_quickstart(out, settings, force=force, registry_uri=registry_uri, stage=stage,
+                            log=lambda m: console.print(m))
+    if as_json:
+        print_json(result.to_dict())
+        return
+    st = result.stages
+    console.print(f"\n[bold]quickstart done[/bold] in {result.out}")
+    console.print(f"  datasets        {st['generate']['datasets']} (held out: {st['generate']['heldout']})")
+    console.print(f"  generators      {', '.join(st['generators']['refs'].values())}")
+    console.print(f"  unknown samples {len(st['unknown']['datasets'])} companion datasets")
+    console.print(f"  intention       {st['intention']['ref']} -> calibrated {st['calibrate']['ref']} (production)")
+    console.print(f"  report          {st['evaluate']['report']}")
+    summary = st["evaluate"].get("summary", {})
+    for key in ("team", "latent"):
+        if key in summary:
+            console.print(f"  {key:15s} {summary[key]}")
+    console.print(f"  recording       {st['rollout']['recording']}  (open with: rerun {st['rollout']['recording']})")

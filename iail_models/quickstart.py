@@ -1,0 +1,219 @@
+"""The main job, end to end on the simulated team world: data, labels, generators, "unknown" samples, the intention
+space, calibrated thresholds, the team-to-team evaluation with latent metrics, and a Rerun recording of one rollout.
+
+Each stage records what it produced in `quickstart.json` inside the output folder; a re-run reuses every stage whose
+output is still there (unless `force`), so an interrupted quickstart continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from iail_data.annotation.auto import auto_annotate
+from iail_data.annotation.sim_executor import WorldExecutor
+from iail_data.annotation.unknown import draw_unknown_samples
+from iail_data.paths import iail_home
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_data.sim.scenarios import sample_scenarios, save_scenarios
+from iail_models.evaluation.runner import EvalRequest, run_evaluation
+from iail_models.imitation.calibrated_bundle import register_calibrated_bundle
+from iail_models.loading import GeneratorSampler
+from iail_models.registry.refs import INTENTION_MODEL, generator_model_name
+from iail_models.training.generator_training import GeneratorTrainConfig
+from iail_models.training.intention_training import IntentionTrainConfig
+from iail_models.training.runs import run_generator_training, run_intention_training
+from iail_models.viz.rollout import save_rollout_view
+
+STATE_FILE = "quickstart.json"
+WORLD = "team"
+
+
+@dataclass(frozen=True)
+class QuickstartSettings:
+    """Sizes of every stage; `fast()` is the smoke-test variant."""
+
+    episodes_per_robot: int = 300
+    heldout_per_robot: int = 40
+    generator_steps: int = 3000
+    unknown_per_robot: int = 300
+    intention_steps: int = 2000
+    scenarios: int = 30
+    candidates: int = 256
+    seed: int = 0
+
+    @classmethod
+    def fast(cls) -> QuickstartSettings:
+        return cls(episodes_per_robot=60, heldout_per_robot=12, generator_steps=300, unknown_per_robot=40,
+                   intention_steps=300, scenarios=4, candidates=128)
+
+
+@dataclass
+class QuickstartResult:
+    out: Path
+    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"out": str(self.out), "stages": self.stages}
+
+
+Stage = Callable[[str, int], Any]  # (description, total) -> progress context with .advance()
+
+
+class _Silent:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def advance(self, n: int = 1) -> None:
+        return None
+
+
+def _no_progress(description: str, total: int) -> _Silent:
+    return _Silent()
+
+
+def default_out() -> Path:
+    return iail_home() / "quickstart"
+
+
+def _load_state(out: Path) -> dict[str, dict[str, Any]]:
+    path = out / STATE_FILE
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _save_state(out: Path, state: dict[str, dict[str, Any]]) -> None:
+    tmp = out / f".{STATE_FILE}.tmp"
+    tmp.write_text(json.dumps(state, indent=2, sort_keys=True))
+    os.replace(tmp, out / STATE_FILE)
+
+
+def run_quickstart(
+    out: Path | None = None,
+    settings: QuickstartSettings | None = None,
+    force: bool = False,
+    registry_uri: str | None = None,
+    stage: Stage = _no_progress,
+    log: Callable[[str], None] = lambda _m: None,
+) -> QuickstartResult:
+    settings = settings or QuickstartSettings()
+    out = Path(out or default_out())
+    if force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    state = {} if force else _load_state(out)
+    if state.get("settings") and state["settings"] != {"value": asdict(settings)}:
+        log("settings changed since the last run: starting over")
+        shutil.rmtree(out)
+        out.mkdir(parents=True)
+        state = {}
+    state["settings"] = {"value": asdict(settings)}
+    world = load_world(WORLD)
+    robots = list(world.robots)
+    data_dir, heldout_dir = out / "datasets", out / "heldout"
+
+    def done(name: str, **outputs: Any) -> None:
+        state[name] = {**outputs, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        _save_state(out, state)
+
+    def have(name: str, *paths: Path) -> bool:
+        return name in state and all(p.exists() for p in paths)
+
+    # 1. datasets (training + a held-out set drawn with another seed for calibration)
+    if not have("generate", *(data_dir / r for r in robots), *(heldout_dir / r for r in robots)):
+        for d in (data_dir, heldout_dir):
+            if d.exists():
+                shutil.rmtree(d)
+        total = len(robots) * (settings.episodes_per_robot + settings.heldout_per_robot)
+        with stage("generate team-world datasets", total) as bar:
+            generate_datasets(world, settings.episodes_per_robot, settings.seed, data_dir, progress=bar.advance)
+            generate_datasets(world, settings.heldout_per_robot, settings.seed + 7919, heldout_dir,
+                              progress=bar.advance)
+        done("generate", datasets=str(data_dir), heldout=str(heldout_dir))
+
+    # 2. labels
+    if not have("annotate"):
+        with stage("annotate (automatic, from the world's intents)", 2 * len(robots)) as bar:
+            versions = {}
+            for root in [*(data_dir / r for r in robots), *(heldout_dir / r for r in robots)]:
+                versions[str(root)] = auto_annotate(root, seed=settings.seed).version
+                bar.advance(1)
+        done("annotate", versions=versions)
+
+    # 3. generators, one per robot
+    if not have("generators"):
+        refs = {}
+        config = GeneratorTrainConfig(steps=settings.generator_steps, seed=settings.seed)
+        with stage("train generators", len(robots) * settings.generator_steps) as bar:
+            for robot in robots:
+                outcome = run_generator_training(
+                    robot, data_dir / robot, config, registry_uri=registry_uri, aliases=["production"],
+                    run_dir=out / "runs" / f"generator-{robot}", on_step=lambda _s, _l: bar.advance(1),
+                )
+                refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
+        done("generators", refs=refs)
+    generator_refs: dict[str, str] = state["generators"]["refs"]
+
+    # 4. "unknown" samples, labelled by what they do when executed in the world
+    unknown_dirs = [data_dir / f"{r}-unknown" for r in robots]
+    if not have("unknown", *unknown_dirs):
+        with stage("draw 'unknown' samples (executed labelling)", len(robots)) as bar:
+            for robot in robots:
+                sampler = GeneratorSampler.from_ref(generator_refs[robot], registry_uri)
+                draw_unknown_samples(data_dir / robot, sampler, settings.unknown_per_robot, seed=settings.seed,
+                                     mode="executed", executor=WorldExecutor(world, robot), replace=True)
+                bar.advance(1)
+        done("unknown", datasets=[str(d) for d in unknown_dirs])
+
+    # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples
+    if not have("intention"):
+        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed)
+        with stage("train the intention space", settings.intention_steps) as bar:
+            outcome = run_intention_training(
+                [data_dir / r for r in robots], config, unknown=unknown_dirs, registry_uri=registry_uri,
+                aliases=["candidate"], run_dir=out / "runs" / "intention", on_step=lambda _s, _l: bar.advance(1),
+            )
+        done("intention", ref=f"models:/{INTENTION_MODEL}/{outcome.version}", loss=outcome.final_loss)
+
+    # 6. per-robot thresholds calibrated on the held-out datasets; that version becomes `production`
+    if not have("calibrate"):
+        with stage("calibrate thresholds on held-out data", 1) as bar:
+            calibrated = register_calibrated_bundle(
+                state["intention"]["ref"], [heldout_dir / r for r in robots], unknown_dirs,
+                registry_uri=registry_uri, aliases=["production"], seed=settings.seed,
+            )
+            bar.advance(1)
+        done("calibrate", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
+             thresholds=calibrated.thresholds.to_dict())
+    bundle_ref = state["calibrate"]["ref"]
+
+    # 7. the team-to-team evaluation (Tables 1-2) and the latent metrics (Tables 3-5)
+    report_dir = out / "report"
+    if not have("evaluate", report_dir / "report.md"):
+        request = EvalRequest(what="all", models=[bundle_ref], out=report_dir, generators=generator_refs,
+                              scenarios=settings.scenarios, candidates=settings.candidates,
+                              registry_uri=registry_uri, world_seed=settings.seed)
+        _, summary = run_evaluation(request, stage)
+        done("evaluate", report=str(report_dir / "report.md"), summary=summary)
+
+    # 8. a Rerun recording of one team rollout
+    recording = out / "team-rollout.rrd"
+    if not have("rollout", recording):
+        scenario_file = out / "scenarios.json"
+        save_scenarios(sample_scenarios(world, max(1, settings.scenarios), settings.seed), scenario_file)
+        with stage("record one team rollout in Rerun", 1) as bar:
+            save_rollout_view(bundle_ref, scenario_file, 0, recording, generators=generator_refs,
+                              registry_uri=registry_uri, candidates=settings.candidates, seed=settings.seed)
+            bar.advance(1)
+        done("rollout", recording=str(recording), scenarios=str(scenario_file))
+
+    return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"})
