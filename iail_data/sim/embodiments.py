@@ -29,8 +29,13 @@ class Embodiment(ABC):
     action_names: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
+    def integrate(self, state: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
+        """Next states (B, ds) from states (B, ds) under commands (B, da) already within the limits."""
+
     def step(self, state: np.ndarray, action: np.ndarray, dt: float) -> np.ndarray:
-        """Next states (B, ds) from states (B, ds) under commands (B, da) held for dt seconds."""
+        """Next states (B, ds) under commands (B, da) held for dt seconds; commands beyond the limits saturate."""
+        limits = self.action_limits()
+        return self.integrate(state, np.clip(action, -limits, limits), dt)
 
     @abstractmethod
     def action_limits(self) -> np.ndarray:
@@ -43,8 +48,10 @@ class Embodiment(ABC):
         out = np.empty((b, h + 1, state0.shape[-1]))
         out[:, 0] = state0
         applied = actions if noise is None else actions + noise
+        limits = self.action_limits()
+        applied = np.clip(applied, -limits, limits)
         for t in range(h):
-            out[:, t + 1] = self.step(out[:, t], applied[:, t], dt)
+            out[:, t + 1] = self.integrate(out[:, t], applied[:, t], dt)
         return out
 
 
@@ -66,8 +73,7 @@ class Drone(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_speed, self.max_speed, self.max_climb, self.max_yaw_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0:3] += a[:, 0:3] * dt
         out[:, 3] = wrap_angle(state[:, 3] + a[:, 3] * dt)
@@ -87,8 +93,7 @@ class Boat(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([1.0, 1.0])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -1.0, 1.0)
+    def integrate(self, state, a, dt):
         v = self.max_speed * (a[:, 0] + a[:, 1]) / 2
         w = self.max_turn_rate * (a[:, 1] - a[:, 0]) / 2
         out = state.copy()
@@ -107,8 +112,7 @@ class WheeledBase(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_speed, self.max_turn_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0], out[:, 1], out[:, 2] = _unicycle(state[:, 0], state[:, 1], state[:, 2], a[:, 0], a[:, 1], dt)
         return out
@@ -138,8 +142,7 @@ class WheeledBiped(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_speed, self.max_turn_rate, self.max_height_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0], out[:, 1], out[:, 2] = _unicycle(state[:, 0], state[:, 1], state[:, 2], a[:, 0], a[:, 1], dt)
         out[:, 3] = np.clip(state[:, 3] + a[:, 2] * dt, self.min_height, self.max_height)
@@ -170,8 +173,7 @@ class HeadCameraBase(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_speed, self.max_turn_rate, self.max_pitch_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0], out[:, 1], out[:, 2] = _unicycle(state[:, 0], state[:, 1], state[:, 2], a[:, 0], a[:, 1], dt)
         out[:, 3] = np.clip(state[:, 3] + a[:, 2] * dt, self.min_pitch, self.max_pitch)
@@ -202,8 +204,7 @@ class MobileManipulator(Embodiment):
         h = self.max_hand_speed
         return np.array([self.max_speed, self.max_turn_rate, h, h, h, self.grip_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0], out[:, 1], out[:, 2] = _unicycle(state[:, 0], state[:, 1], state[:, 2], a[:, 0], a[:, 1], dt)
         hand = clip_to_sphere(state[:, 3:6] + a[:, 2:5] * dt, np.asarray(self.shoulder), self.reach)
@@ -229,8 +230,7 @@ class FixedArm(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_ee_speed] * 3 + [self.grip_rate])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         ee = clip_to_sphere(state[:, 0:3] + a[:, 0:3] * dt, np.asarray(self.shoulder), self.reach)
         ee[:, 2] = np.maximum(ee[:, 2], self.min_z)
@@ -261,8 +261,7 @@ class DualArm(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array(([self.max_ee_speed] * 3 + [self.grip_rate]) * 2)
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         for s0, a0, shoulder in ((0, 0, self.left_shoulder), (5, 4, self.right_shoulder)):
             ee = clip_to_sphere(state[:, s0:s0 + 3] + a[:, a0:a0 + 3] * dt, np.asarray(shoulder), self.reach)
@@ -291,8 +290,7 @@ class UR5Arm(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([self.max_joint_speed] * 6 + [1.0])
 
-    def step(self, state, action, dt):
-        a = np.clip(action, -self.action_limits(), self.action_limits())
+    def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0:6] = np.clip(state[:, 0:6] + a[:, 0:6] * dt, -self.joint_limit, self.joint_limit)
         target = np.clip(a[:, 6], 0.0, 1.0)

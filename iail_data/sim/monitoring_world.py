@@ -116,6 +116,13 @@ class MonitoringWorld(World):
         intents, reasons = self.judge(robot, states)
         return BatchExecution(robot, intents, states, reasons)
 
+    def execute(self, robot, ws, actions, rng=None) -> Execution:
+        """Open-loop execution through the vectorised rollout (the same numbers as a batch of one)."""
+        actions = self._check_actions(robot, actions)
+        batch = self.execute_batch(robot, ws, actions[None], rng)
+        states = batch.states[0]
+        return Execution(robot, batch.intents[0], states, ws.with_robot(robot, states[-1]), batch.reasons[0])
+
     def _simulate(self, robot, ws, policy: Policy, rng, actuator_noise):
         emb = self.embodiments[robot]
         h = self.spec(robot).horizon

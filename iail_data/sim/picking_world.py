@@ -139,6 +139,14 @@ class PickingWorld(World):
         intents, reasons, _ = self.judge(robot, ws, states)
         return BatchExecution(robot, intents, states, reasons)
 
+    def execute(self, robot, ws, actions, rng=None) -> Execution:
+        """Open-loop execution through the vectorised rollout (the same numbers as a batch of one)."""
+        actions = self._check_actions(robot, actions)
+        noise = self.actuator_noise_for(robot, rng, (1, *actions.shape), self.actuator_noise)
+        states = self.embodiments[robot].rollout(ws.robot_state(robot)[None], actions[None], self.dt(robot), noise)
+        intents, reasons, which = self.judge(robot, ws, states)
+        return Execution(robot, intents[0], states[0], self._after(robot, ws, states[0], which[0]), reasons[0])
+
     def _simulate(self, robot, ws, policy: Policy, rng, actuator_noise):
         emb = self.embodiments[robot]
         spec = self.spec(robot)
