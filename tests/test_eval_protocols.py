@@ -24,6 +24,7 @@ from iail_models.evaluation.protocols import (
     achievable_intents,
     demonstrations,
     run_world_protocol,
+    same_starts,
 )
 from iail_models.evaluation.report import ReportInputs, write_report
 from iail_models.evaluation.scores import WorldScores, best_achievable, score_outcome
@@ -114,6 +115,14 @@ def test_protocol_covers_every_pair_and_method(monitoring_scores):
     assert all((s.get(m, p).scores != 0).all() for m in ("density", "description") for p in s.pairs)
 
 
+def test_every_demonstrator_starts_run_r_from_the_same_state():
+    world = load_world("picking")
+    a, b = demonstrations(world, "ur5_left", 3, 0), demonstrations(world, "ur5_right", 3, 0)
+    assert same_starts(a, b) and not same_starts(a, demonstrations(world, "ur5_right", 3, 1))
+    assert all(i.item.instance in {it.instance for it in ws.items_at(world.place("ur5_left"))}
+               for i, ws in zip(a.intents, a.world_states, strict=True))
+
+
 def test_protocol_is_deterministic(monitoring_scores):
     world = load_world("monitoring")
     pair = pn.Pair("monitor_drone", "monitor_biped")
@@ -128,10 +137,12 @@ def test_report_statistics_equal_scipy(monitoring_scores, tmp_path):
                                       monitoring=monitoring_scores), tmp_path / "out")
     text = files.report.read_text()
     for needle in ("## Monitoring world", "table S3", "table S4", "average over highlighted pairs",
-                   "iail eval monitoring --runs 4", "figures/monitoring_scores.png"):
+                   "iail eval monitoring --runs 4", "figures/monitoring_scores.png", "## Goals (issue 6)",
+                   "monitoring: P < 0.001 against density on all highlighted pairs"):
         assert needle in text
     assert all(p.exists() and p.stat().st_size > 10_000 for p in files.figures)
     results = json.loads(files.results.read_text())
+    assert len(results["goals"]) == 6 and all(isinstance(g["met"], bool) for g in results["goals"])
     saved = WorldScores.load(tmp_path / "out" / "monitoring_scores.json")
     for baseline in ("density", "description"):
         for row in results["monitoring"]["statistics"][baseline]:

@@ -11,6 +11,7 @@ training seed, face identical runs; all their actions for one run are executed i
 
 from __future__ import annotations
 
+import time
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ from iail_models.evaluation.latent_metrics import LatentSet, task_key
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
 from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome
+from iail_models.imitation.association import associate_rows
 from iail_models.imitation.imitator import Imitator
 
 MAX_EXPERT_TRIES = 20
@@ -80,13 +82,15 @@ def trajectory_state(state: np.ndarray, context: np.ndarray | None) -> np.ndarra
 
 
 def demonstrations(world: World, robot: str, runs: int, seed: int) -> DemoSet:
-    """`runs` expert demonstrations by `robot`, each from its own drawn start; a failed expert run is redrawn."""
+    """`runs` expert demonstrations by `robot`. Run r's start state is drawn from a seed of (world, seed, r) alone,
+    so every demonstrator's run r starts from the same world state (and every learner of run r too); a failed
+    expert run is repeated from that state with fresh expert randomness."""
     horizon = world.spec(robot).horizon
     states, actions, intents, starts = [], [], [], []
     for r in range(runs):
+        ws, intent = world.sample_task(robot, np.random.default_rng(stable_seed("run", world.name, seed, r)))
         rng = np.random.default_rng(stable_seed("demo", world.name, robot, seed, r))
         for _ in range(MAX_EXPERT_TRIES):
-            ws, intent = world.sample_task(robot, rng)
             episode, execution = world.expert_episode(robot, ws, rng, intent)
             if execution.intent.is_task:
                 break
@@ -119,27 +123,54 @@ def learner_observations(world: World, robot: str, demos: DemoSet, seed: int) ->
     """(R, S) the learner's `s` at the start of every run (its own sensors, its own noise)."""
     rows = []
     for r, ws in enumerate(demos.world_states):
-        rng = np.random.default_rng(stable_seed("observe", world.name, robot, demos.robot, seed, r))
+        rng = np.random.default_rng(stable_seed("observe", world.name, robot, seed, r))
         state, context = world.observe(robot, ws, rng)
         rows.append(trajectory_state(state, context))
     return np.stack(rows)
 
 
+@dataclass
+class Candidates:
+    """A learner's generator samples at every run's start and their embeddings, shared by all demonstrators."""
+
+    actions: np.ndarray  # (R, K, H, A)
+    embeddings: torch.Tensor  # (R, K, D)
+
+
+def iail_candidates(imitator: Imitator, learner: str, learner_states: np.ndarray, candidates: int, seed: int
+                    ) -> Candidates:
+    """Sample K candidates per run from the learner's generator and embed them with its motion encoder (Fig. 2A-B)."""
+    generator, encoder = imitator.generators[learner], imitator.motion_encoders[learner]
+    s = torch.as_tensor(np.asarray(learner_states, np.float32))
+    with torch.no_grad():
+        acts = generator.sample(s, candidates, seed=seed)  # (R, K, H, A)
+        emb = encoder.encode(s.repeat_interleave(candidates, dim=0), acts.flatten(0, 1))
+    return Candidates(acts.numpy(), emb.reshape(s.shape[0], candidates, -1).float())
+
+
 def _iail_actions(models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
-                  config: ProtocolConfig) -> np.ndarray:
+                  config: ProtocolConfig, shared: Candidates | None = None) -> np.ndarray:
+    """Eqs. 8-10 for every run: the best valid, aligned candidate, or inactive (a NaN row)."""
     imitator = models.imitator
+    cands = shared or iail_candidates(imitator, pair.learner, learner_states, config.candidates,
+                                      stable_seed("iail", pair.learner, models.seed, config.world_seed))
     with torch.no_grad():
         demo_emb = imitator.motion_encoders[pair.demonstrator].encode(torch.as_tensor(demos.states),
                                                                       torch.as_tensor(demos.actions)).float()
-    seed = stable_seed("iail", pair.demonstrator, pair.learner, models.seed, config.world_seed)
-    return imitator.step_many(pair.learner, learner_states, demo_emb, config.candidates, seed=seed).actions
+    th = imitator.thresholds
+    decisions = associate_rows(cands.embeddings, demo_emb, imitator.unknown, th.valid_for(pair.learner),
+                               th.aligned_for(pair.learner))
+    chosen = np.full((demos.states.shape[0], *cands.actions.shape[2:]), np.nan, dtype=np.float32)
+    active = np.flatnonzero(decisions.chosen >= 0)
+    chosen[active] = cands.actions[active, decisions.chosen[active]]
+    return chosen
 
 
 def method_actions(method: str, models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
-                   config: ProtocolConfig) -> np.ndarray:
+                   config: ProtocolConfig, shared: Candidates | None = None) -> np.ndarray:
     """(R, H, A) actions of one method under one seed for every run of a pair; NaN rows are inactive runs."""
     if method == "iail":
-        return _iail_actions(models, pair, demos, learner_states, config)
+        return _iail_actions(models, pair, demos, learner_states, config, shared)
     if method == "density":
         if pair not in models.density:
             raise IailError(f"seed {models.seed}: no density baseline for {pair.label()}")
@@ -153,29 +184,59 @@ def method_actions(method: str, models: SeedModels, pair: Pair, demos: DemoSet, 
 
 
 def run_pair(world: World, pair: Pair, demos: DemoSet, models: Sequence[SeedModels], config: ProtocolConfig,
-             methods: Sequence[str]) -> dict[str, PairRuns]:
-    """Every method under every seed on every run of one pair, executed and scored."""
+             methods: Sequence[str], timings: dict[str, float] | None = None,
+             shared: dict[int, Candidates] | None = None) -> dict[str, PairRuns]:
+    """Every method under every seed on every run of one pair, executed and scored.
+
+    `timings`, when given, accumulates seconds per stage: `act:<method>`, and `execute:<method>` (each batched
+    execution's time shared among the methods by their number of executed rows).
+    """
+    clock = timings if timings is not None else {}
     learner_states = learner_observations(world, pair.learner, demos, config.world_seed)
     runs = demos.states.shape[0]
     best = np.array([best_achievable(demos.intents[r], achievable_intents(world, pair.learner, demos.world_states[r]))
                      for r in range(runs)])
     keys = [(m, sm.seed) for sm in models for m in methods]
-    acts = {(m, sm.seed): method_actions(m, sm, pair, demos, learner_states, config) for sm in models for m in methods}
+    acts = {}
+    for m in methods:
+        start = time.perf_counter()
+        for sm in models:
+            acts[(m, sm.seed)] = method_actions(m, sm, pair, demos, learner_states, config,
+                                                (shared or {}).get(sm.seed))
+        clock[f"act:{m}"] = clock.get(f"act:{m}", 0.0) + time.perf_counter() - start
     scores = {k: np.zeros(runs) for k in keys}
     for r in range(runs):
         active = [k for k in keys if np.isfinite(acts[k][r]).all()]
         if not active:
             continue
+        start = time.perf_counter()
         batch = np.stack([acts[k][r] for k in active])
         rng = np.random.default_rng(stable_seed("execute", world.name, pair.demonstrator, pair.learner,
                                                 config.world_seed, r))
         executed = world.execute_batch(pair.learner, demos.world_states[r], batch, rng)
         for k, achieved in zip(active, executed.intents, strict=True):
             scores[k][r] = score_outcome(demos.intents[r], achieved)
+        share = (time.perf_counter() - start) / len(active)
+        for m, _ in active:
+            clock[f"execute:{m}"] = clock.get(f"execute:{m}", 0.0) + share
     out = {}
     for m in methods:
         out[m] = PairRuns.concat([PairRuns(scores[(m, sm.seed)], best, np.full(runs, sm.seed)) for sm in models])
     return out
+
+
+def same_starts(a: DemoSet, b: DemoSet) -> bool:
+    """Whether two demonstration sets start every run from the same world state (so candidates can be shared)."""
+    if len(a.world_states) != len(b.world_states):
+        return False
+    for x, y in zip(a.world_states, b.world_states, strict=True):
+        if x is y:
+            continue
+        if x.items != y.items or set(x.robots) != set(y.robots):
+            return False
+        if any(not np.array_equal(x.robots[r], y.robots[r]) for r in x.robots):
+            return False
+    return True
 
 
 def run_world_protocol(
@@ -186,8 +247,13 @@ def run_world_protocol(
     methods: Sequence[str] | None = None,
     on_pair: Callable[[Pair], None] | None = None,
     versions: dict[str, str] | None = None,
+    timings: dict[str, float] | None = None,
 ) -> WorldScores:
-    """The monitoring or picking protocol: all `pairs`, `config.runs` runs each, every method under every seed."""
+    """The monitoring or picking protocol: all `pairs`, `config.runs` runs each, every method under every seed.
+
+    `timings` (optional) accumulates seconds: `demonstrations` (shared by all methods) and `run_pair`'s stages.
+    """
+    clock = timings if timings is not None else {}
     if not models:
         raise IailError("protocol: no trained models (one SeedModels per training seed)")
     methods = list(methods or [m for m in METHODS if all(m in sm.methods() for sm in models)])
@@ -196,10 +262,27 @@ def run_world_protocol(
     scores = WorldScores(world=world.file.kind, pairs=list(pairs), seeds=[sm.seed for sm in models],
                          runs_per_pair=config.runs, models=dict(versions or {}))
     demo_sets: dict[str, DemoSet] = {}
+    shared: dict[str, tuple[DemoSet, dict[int, Candidates]]] = {}
     for pair in pairs:
         if pair.demonstrator not in demo_sets:
+            start = time.perf_counter()
             demo_sets[pair.demonstrator] = demonstrations(world, pair.demonstrator, config.runs, config.world_seed)
-        for method, runs in run_pair(world, pair, demo_sets[pair.demonstrator], models, config, methods).items():
+            clock["demonstrations"] = clock.get("demonstrations", 0.0) + time.perf_counter() - start
+        demos = demo_sets[pair.demonstrator]
+        if "iail" in methods and pair.learner not in shared:
+            # Run r starts from the same state whoever demonstrates, so a learner's candidates serve every pair.
+            start = time.perf_counter()
+            states = learner_observations(world, pair.learner, demos, config.world_seed)
+            shared[pair.learner] = (demos, {
+                sm.seed: iail_candidates(sm.imitator, pair.learner, states, config.candidates,
+                                         stable_seed("iail", pair.learner, sm.seed, config.world_seed))
+                for sm in models
+            })
+            clock["act:iail"] = clock.get("act:iail", 0.0) + time.perf_counter() - start
+        cands = None
+        if pair.learner in shared and same_starts(shared[pair.learner][0], demos):
+            cands = shared[pair.learner][1]
+        for method, runs in run_pair(world, pair, demos, models, config, methods, clock, cands).items():
             scores.runs[(method, pair)] = runs
         if on_pair is not None:
             on_pair(pair)

@@ -252,26 +252,18 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
     def share(v: float | None) -> str:
         return "–" if v is None else f"{v:.0%}"
 
+    def deliver(own: float | None, handed: float | None) -> str:
+        parts = [f"{share(own)}" if own else "", f"{share(handed)} handed over" if handed else ""]
+        return " + ".join(p for p in parts if p) or "–"
+
     rows = []
     for robot, ours in team.table2.items():
         ref = paper.TABLE2.get(robot, {})
-        deliver = f"{share(ours.get('delivery'))} + {share(ours.get('delivery_handover'))} handed over"
-        ref_deliver = f"{share(ref.get('delivery'))}" + (
-            f" + {share(ref.get('delivery_handover'))} handed over" if ref.get("delivery_handover") else ""
-        )
-        rows.append(
-            [
-                paper.PAPER_NAMES.get(robot, robot),
-                share(ours.get("monitoring")),
-                share(ours.get("picking")),
-                deliver,
-                share(ours.get("feasible")),
-                share(ref.get("monitoring")),
-                share(ref.get("picking")),
-                ref_deliver if ref else "-",
-                share(ref.get("feasible")),
-            ]
-        )
+        rows.append([paper.PAPER_NAMES.get(robot, robot), share(ours.get("monitoring")), share(ours.get("picking")),
+                     deliver(ours.get("delivery"), ours.get("delivery_handover")), share(ours.get("feasible")),
+                     share(ref.get("monitoring")), share(ref.get("picking")),
+                     deliver(ref.get("delivery"), ref.get("delivery_handover")) if ref else "-",
+                     share(ref.get("feasible"))])
     lines += ["### Table 2 (share of successful scenarios per phase; feasible-assignment rate)", ""] + _table(
         [
             "robot",
@@ -358,6 +350,41 @@ def _latent_section(
     return lines, files
 
 
+def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
+    """The issue's goals (issue 6, "How it is checked") that these results can decide, each with pass/fail."""
+    checks: list[tuple[str, bool]] = []
+    for scores in (inputs.monitoring, inputs.picking):
+        if scores is None or "iail" not in scores.methods:
+            continue
+        for baseline in (b for b in BASELINES if b in scores.methods):
+            rows = world_statistics(scores, baseline)
+            higher = sum(r.delta > 0 for r in rows.values())
+            checks.append((f"{scores.world}: IAIL mean above {baseline} on {higher}/{len(rows)} pairs",
+                           higher == len(rows)))
+            marked = highlighted_pairs(scores.world, baseline)
+            checks.append((f"{scores.world}: P < 0.001 against {baseline} on all highlighted pairs",
+                           all(rows[p].p < 0.001 for p in marked)))
+            ours, ref = highlighted_average(scores, baseline), paper.paper_average(scores.world, baseline)
+            checks.append((f"{scores.world}: average Δ over {baseline} {ours.mean:.2f} reaches the paper's "
+                           f"{ref.mean:.2f}", ours.mean >= ref.mean))
+    if inputs.team is not None:
+        rows = {r.name: r for r in inputs.team.table1}
+        checks.append((f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%)",
+                       rows["Task success"].rate >= 0.95))
+        checks.append((f"team: best adaptation {rows['Best adaptation'].rate:.0%} >= 93% (paper 88%)",
+                       rows["Best adaptation"].rate >= 0.93))
+        checks.append((f"team: feasible assignments {inputs.team.feasible_assignment_rate:.0%} = 100%",
+                       inputs.team.feasible_assignment_rate >= 1.0))
+        checks.append(("team: every learner used in some scenario", inputs.team.every_learner_used))
+    if inputs.latent is not None:
+        sep, ali = inputs.latent.separation_ratio.mean, inputs.latent.alignment_ratio.mean
+        checks.append((f"latent: separation ratio {_pm(inputs.latent.separation_ratio)} >= {paper.SEPARATION_RATIO}",
+                       sep is not None and sep >= paper.SEPARATION_RATIO))
+        checks.append((f"latent: alignment ratio {_pm(inputs.latent.alignment_ratio)} >= {paper.ALIGNMENT_RATIO}",
+                       ali is not None and ali >= paper.ALIGNMENT_RATIO))
+    return checks
+
+
 def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, list[Path]]:
     """Draw the figures into `directory/figures` and return the markdown text and the results dict."""
     figure_dir = directory / "figures"
@@ -393,8 +420,12 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
         part, drawn = _latent_section(inputs.latent, inputs.tsne, figure_dir, results)
         lines += part
         files += drawn
-    if len(lines) <= 12:
+    if not files and inputs.team is None and inputs.latent is None:
         raise IailError("report: nothing to report (no monitoring, picking, team or latent results)")
+    checks = goal_checks(inputs)
+    if checks:
+        lines += ["## Goals (issue 6)", ""] + [f"- [{'x' if ok else ' '}] {text}" for text, ok in checks] + [""]
+        results["goals"] = [{"goal": text, "met": ok} for text, ok in checks]
     return "\n".join(lines).rstrip() + "\n", results, files
 
 
