@@ -143,7 +143,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         learners = list(world.file.teams["learner"])
         imitators = {}
         for seed, ref in zip(seeds, request.models, strict=True):
-            imitators[seed], _ = build_imitator(ref, list(world.robots), request.generators, request.registry_uri)
+            imitators[seed], _ = build_imitator(ref, learners, request.generators, request.registry_uri)
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
         with stage(f"team: {request.scenarios} scenarios x {len(seeds)} seeds", request.scenarios) as bar:
             outcomes = run_team_protocol(world, imitators, request.scenarios, request.world_seed,
