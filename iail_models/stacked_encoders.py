@@ -60,8 +60,10 @@ class StackedMotionEncoders(nn.Module):
         h = inputs.new_zeros(len(present) * n_max, self.in_max).index_copy(0, slot, inputs)
         h = h.reshape(len(present), n_max, self.in_max)
         last = len(self.weights) - 1
+        everyone = len(present) == len(self.robots)  # the usual case: no gather (and no scatter in backward)
         for layer, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = torch.baddbmm(b[present].unsqueeze(1), h, w[present])
+            w_used, b_used = (w, b) if everyone else (w[present], b[present])
+            h = torch.baddbmm(b_used.unsqueeze(1), h, w_used)
             if layer < last:
                 h = F.silu(h)
         return F.normalize(h.reshape(len(present) * n_max, -1)[slot], dim=-1)
