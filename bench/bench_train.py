@@ -3,6 +3,7 @@ both losses and 1 vs 2 torch threads side by side, and generator steps/s for the
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -46,16 +47,19 @@ def main() -> None:
         roots = _team_datasets(Path(tmp))
         corpus = build_corpus([load_labelled_dataset(r) for r in roots], holdout_fraction=0.1, seed=0)
         rows = sum(len(r) for r in corpus.train.values())
+        print(f"machine load average (1 min) {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         print(f"intention space: {len(corpus.robots)} robots, {rows} training rows, batch {BATCH}, cached text")
         for loss in ("improved", "paper"):
             rates = {t: _intention_rate(corpus, loss, t) for t in (1, 2)}
+            verdict = "met" if max(rates.values()) >= 150 else "NOT met"
             print(f"  loss={loss:8s} 1 thread {rates[1]:7.1f} steps/s   2 threads {rates[2]:7.1f} steps/s   "
-                  f"2/1 ratio {rates[2] / rates[1]:.2f}   goal >= 150: {'met' if max(rates.values()) >= 150 else 'NOT met'}")  # noqa: E501
+                  f"2/1 ratio {rates[2] / rates[1]:.2f}   goal >= 150: {verdict}")  # fmt: skip
         gen_rates = [_generator_rate(r, 1) for r in roots]
         default = GeneratorTrainConfig()
         total = sum(default.steps / r for r in gen_rates)
-        print(f"generators (batch {default.batch_size}, 1 thread): {min(gen_rates):.0f}-{max(gen_rates):.0f} steps/s; "
-              f"all {len(roots)} at the default {default.steps} steps: {total:.0f} s")
+        lo, hi = min(gen_rates), max(gen_rates)
+        print(f"generators (batch {default.batch_size}, 1 thread): {lo:.0f}-{hi:.0f} steps/s; "
+              f"all {len(roots)} at the default {default.steps} steps: {total:.0f} s")  # fmt: skip
         intention_default = IntentionTrainConfig()
         best = _intention_rate(corpus, "improved", 1)
         print(f"intention space at the default {intention_default.steps} steps: {intention_default.steps / best:.0f} s")
