@@ -16,7 +16,14 @@ import numpy as np
 from iail_data.episode_data_files import EpisodeDataFiles
 from iail_data.episode_metadata import EPISODE_METADATA_FILE, read_episode_metadata
 from iail_data.errors import IailError
-from iail_data.lerobot_io import LeRobotDatasetMetadata, compute_episode_stats
+from iail_data.lerobot_io import (
+    LeRobotDatasetMetadata,
+    aggregate_stats,
+    compute_episode_stats,
+    flatten_dict,
+    write_info,
+    write_stats,
+)
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpec
 
 
@@ -78,6 +85,7 @@ class TrajectoryDatasetWriter:
         self._metadata: list[dict[str, Any]] = []
         self._first_new_episode = 0
         self._frames_written = 0
+        self._episode_stats: list[dict] = []
 
     # -- life cycle -------------------------------------------------------------------------------------------------
     def __enter__(self) -> TrajectoryDatasetWriter:
@@ -142,7 +150,15 @@ class TrajectoryDatasetWriter:
     def _commit(self) -> None:
         assert self._meta is not None and self._data_files is not None and self._staging is not None
         self._data_files.close()
-        self._meta.finalize()
+        meta = self._meta
+        if self._episode_stats:
+            meta.info.total_tasks = len(meta.tasks)
+            meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
+            write_info(meta.info, self._staging)
+            previous = [meta.stats] if meta.stats else []
+            meta.stats = aggregate_stats(previous + self._episode_stats)
+            write_stats(meta.stats, self._staging)
+        meta.finalize()
         _write_metadata_file(self._staging, self._metadata)
         if self.append:
             # Swap in two renames; the old copy is removed only after the new one is in place.
@@ -173,7 +189,14 @@ class TrajectoryDatasetWriter:
         columns["task_index"] = np.full(n, meta.get_task_index(episode.task), dtype=np.int64)
         stats = compute_episode_stats(columns, meta.features)
         location = self._data_files.write_episode(columns)
-        meta.save_episode(index, n, [episode.task], stats, location)
+        # What lerobot's `meta.save_episode` does, except that info.json and stats.json are written once at the end
+        # instead of after every episode (rewriting both per episode was most of the remaining per-episode cost).
+        meta._save_episode_metadata(
+            {"episode_index": index, "tasks": [episode.task], "length": n, **location, **flatten_dict({"stats": stats})}
+        )
+        meta.info.total_episodes += 1
+        meta.info.total_frames += n
+        self._episode_stats.append(stats)
         self._metadata.append({"episode_index": index, **episode.metadata})
         self._frames_written += n
         return index
