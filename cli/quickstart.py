@@ -40,7 +40,7 @@ def quickstart(
     console.print(f"  intention       {st['intention']['ref']} -> calibrated {st['calibrate']['ref']} (production)")
     console.print(f"  report          {st['evaluate']['report']}")
     summary = st["evaluate"].get("summary", {})
-    for key in ("team", "latent"):
-        if key in summary:
-            console.print(f"  {key:15s} {summary[key]}")
+    for key, value in sorted(summary.items()):
+        if isinstance(value, int | float):
+            console.print(f"  {key:30s} {value}")
     console.print(f"  recording       {st['rollout']['recording']}  (open with: rerun {st['rollout']['recording']})")
