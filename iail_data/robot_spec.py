@@ -5,11 +5,11 @@ from __future__ import annotations
 from functools import cached_property
 from pathlib import Path
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from iail_data.errors import IailError
 from iail_data.paths import robots_dir
+from iail_data.yaml_model import load_yaml_model
 
 # LeRobot's conventional feature keys: proprioception, perceived environment, commands.
 STATE_KEY = "observation.state"
@@ -127,29 +127,10 @@ def _reject_duplicates(names: list[str], what: str) -> None:
         raise ValueError(f"duplicate {what}: {', '.join(dupes)}")
 
 
-def _first_error_line(path: Path, err: ValidationError) -> str:
-    first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    msg = first["msg"].removeprefix("Value error, ")
-    more = f" (+{err.error_count() - 1} more)" if err.error_count() > 1 else ""
-    return f"{path}: field '{loc}': {msg}{more}"
-
-
 def load_robot_spec(path: Path | str) -> RobotSpec:
     """Load and validate one spec file; any problem is one line naming the file and the field."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise RobotSpecError(f"{path}: no such robot spec file") from None
-    except yaml.YAMLError as exc:
-        raise RobotSpecError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(raw, dict):
-        raise RobotSpecError(f"{path}: expected a mapping of fields, got {type(raw).__name__}")
-    try:
-        spec = RobotSpec.model_validate(raw)
-    except ValidationError as exc:
-        raise RobotSpecError(_first_error_line(path, exc)) from None
+    spec = load_yaml_model(path, RobotSpec, RobotSpecError, "robot spec")
     if spec.name != path.stem:
         raise RobotSpecError(f"{path}: field 'name': {spec.name!r} must match the file name {path.stem!r}")
     return spec

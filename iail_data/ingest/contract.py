@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from iail_data.ingest.errors import IngestError
 from iail_data.ingest.field_path import FieldPath, FieldPathSyntaxError, parse_field_path
 from iail_data.robot_spec import RobotSpec, RobotSpecError, get_robot_spec
+from iail_data.yaml_model import load_yaml_model
 
 Source = Literal["mcap", "table", "lerobot"]
 
@@ -116,28 +116,10 @@ class IngestContract(_Strict):
         return int(round(tol * 1e9))
 
 
-def _first_error_line(path: Path, err: ValidationError) -> str:
-    first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    msg = first["msg"].removeprefix("Value error, ")
-    return f"{path}: field '{loc}': {msg}"
-
-
 def load_contract(path: Path | str, robots_dir: Path | None = None) -> tuple[IngestContract, RobotSpec]:
     """Read and validate a contract and the robot spec it targets; every problem names the file and the field."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise IngestError(f"{path}: no such contract file") from None
-    except yaml.YAMLError as exc:
-        raise IngestError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(raw, dict):
-        raise IngestError(f"{path}: expected a mapping of fields, got {type(raw).__name__}")
-    try:
-        contract = IngestContract.model_validate(raw)
-    except ValidationError as exc:
-        raise IngestError(_first_error_line(path, exc)) from None
+    contract = load_yaml_model(path, IngestContract, IngestError, "contract")
     try:
         spec = get_robot_spec(contract.robot, robots_dir)
     except RobotSpecError as exc:

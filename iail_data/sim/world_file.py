@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from iail_data.errors import IailError
 from iail_data.paths import descriptions_dir
 from iail_data.robot_spec import RobotSpec, RobotSpecError, get_robot_spec
 from iail_data.sim.embodiments import EMBODIMENTS
 from iail_data.sim.items import ItemCatalogue, ItemCatalogueError, load_item_catalogue
+from iail_data.yaml_model import load_yaml_model
 
 WORLD_KINDS = ("team", "monitoring", "picking")
 
@@ -134,20 +134,7 @@ def world_path(name: str) -> Path:
 def load_world_file(path: Path | str) -> tuple[WorldFile, dict[str, RobotSpec], ItemCatalogue]:
     """Parse and cross-check one world file; every problem is one line naming the file, the field and the value."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise WorldFileError(f"{path}: no such world file") from None
-    except yaml.YAMLError as exc:
-        raise WorldFileError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(raw, dict):
-        raise WorldFileError(f"{path}: expected a mapping of fields, got {type(raw).__name__}")
-    try:
-        world = WorldFile.model_validate(raw)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-        raise WorldFileError(f"{path}: field '{loc}': {first['msg']}") from None
+    world = load_yaml_model(path, WorldFile, WorldFileError, "world")
     try:
         catalogue = load_item_catalogue()
         specs = _check_references(path, world, catalogue)
