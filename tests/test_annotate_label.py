@@ -91,7 +91,7 @@ def test_accept_edit_quit_then_resume_where_it_stopped(dataset):
     labels = read_episode_labels(dataset)
     assert labels[0][0].text == "deliver the yellow plastic tape to the first drop-off at D1"
     assert {(lb.source, lb.annotator) for lb in labels[0]} == {("sim", "ana")}
-    assert [lb.text for lb in labels[1]] == ["monitor M2", "monitor the pool steps", "monitor the user"]
+    assert [lb.text for lb in labels[1]] == ["monitor M2", "monitor the pool steps at M2", "monitor the pool steps"]
     assert labels[1][0].source == "human" and labels[1][1].source == "generated"
     assert labels[2][0].source == "dataset"
     assert session_path(dataset).exists()

@@ -14,11 +14,12 @@ phases:
   monitoring:
     verbs: [monitor, watch, observe, keep an eye on, survey]
     templates:
+      # Where the user is IS the task: every level keeps the place (a place-less "monitor the user" made all four
+      # monitoring tasks share a label and pulled them together in the intention space).
       place:
         - "{verb} {place_name} at {place}"
-        - "{verb} {place}"
         - "{verb} {place_name}"
-        - "{verb} the user"
+        - "{verb} {place}"
   picking:
     verbs: [pick up, grab, grasp, fetch, retrieve]
     templates:

@@ -288,11 +288,13 @@ def _human_labels(
         levels = generator.levels(parsed)
     except VocabularyError:
         return out
-    for text in levels[1:]:
-        if len(out) >= MAX_LEVELS:
-            break
-        if text != texts[0]:
-            out.append(Label(text, len(out), "generated", annotator, stamp))
+    # The person's label stands for the most detailed level; the generator's own detailed level comes back only when
+    # the others alone would leave fewer than three levels (a concise human label such as "monitor M2").
+    rest = [t for t in levels[1:] if t != texts[0]]
+    if len(rest) + 1 < 3 and levels[0] != texts[0]:
+        rest.insert(0, levels[0])
+    for text in rest[: MAX_LEVELS - 1]:
+        out.append(Label(text, len(out), "generated", annotator, stamp))
     return out
 
 
