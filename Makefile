@@ -60,7 +60,7 @@ bench: setup
 	$(PY) bench/run.py
 
 eval: setup
-	$(VENV)/bin/iail eval all --model models:/iail-intention@production
+	$(VENV)/bin/iail eval all --model models:/iail-intention@production --out $${IAIL_HOME:-$$HOME/.cache/iail}/reports/eval
 
 lint: setup
 	$(VENV)/bin/ruff check iail_data iail_models cli tests bench
