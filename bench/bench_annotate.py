@@ -28,8 +28,13 @@ def _intents(n: int, seed: int) -> list[Intent]:
     vocab = load_vocabulary()
     rng = np.random.default_rng(seed)
     items = list(vocab.items)
-    place_of = {"monitoring": ["M1", "M2", "M3", "M4"], "picking": ["I1", "I2", "I3"],
-                "prepare_handover": ["I2", "I3"], "complete_handover": ["I2", "I3"], "delivery": ["D1", "D2"]}
+    place_of = {
+        "monitoring": ["M1", "M2", "M3", "M4"],
+        "picking": ["I1", "I2", "I3"],
+        "prepare_handover": ["I2", "I3"],
+        "complete_handover": ["I2", "I3"],
+        "delivery": ["D1", "D2"],
+    }
     out = []
     for _ in range(n):
         phase = PHASES[int(rng.integers(len(PHASES)))]
@@ -77,8 +82,10 @@ def _layout_costs(root: Path) -> None:
     start = time.perf_counter()
     pq.write_table(table, target, row_group_size=table.num_rows)
     single = time.perf_counter() - start
-    print(f"data file write ({table.num_rows} frames): one row group per episode {per_episode:.2f} s, one per file "
-          f"{single:.2f} s, ratio {per_episode / single:.0f}x")
+    print(
+        f"data file write ({table.num_rows} frames): one row group per episode {per_episode:.2f} s, one per file "
+        f"{single:.2f} s, ratio {per_episode / single:.0f}x"
+    )
 
 
 def main() -> None:
@@ -103,10 +110,14 @@ def main() -> None:
         per_episode = sorted({len({lb.level for lb in lbs}) for lbs in labels.values()})
         print(f"episodes: {EPISODES}, labels: {result.labels}, levels per episode: {per_episode}")
         print(f"label generation alone: {generate_s:.2f} s")
-        print(f"auto annotation (generate + write set + rewrite data/meta): {total_s:.2f} s "
-              f"(goal < {GOAL_S:.0f} s: {'met' if total_s < GOAL_S else 'MISSED'})")
-        print(f"write share: {(total_s - generate_s) / total_s:.0%} of the total; "
-              f"ratio total / generation {total_s / generate_s:.1f}x")
+        print(
+            f"auto annotation (generate + write set + rewrite data/meta): {total_s:.2f} s "
+            f"(goal < {GOAL_S:.0f} s: {'met' if total_s < GOAL_S else 'MISSED'})"
+        )
+        print(
+            f"write share: {(total_s - generate_s) / total_s:.0%} of the total; "
+            f"ratio total / generation {total_s / generate_s:.1f}x"
+        )
         print(f"read the set back: {read_s:.2f} s ({EPISODES / read_s:,.0f} episodes/s)")
         _layout_costs(root)
     finally:

@@ -29,8 +29,14 @@ def _episodes(spec) -> list[Episode]:
 
 
 def _plain_lerobot(spec, episodes: list[Episode], root: Path) -> None:
-    ds = LeRobotDataset.create(repo_id="bench/plain", fps=spec.fps, features=spec.lerobot_features(), root=root,
-                               robot_type=spec.name, use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="bench/plain",
+        fps=spec.fps,
+        features=spec.lerobot_features(),
+        root=root,
+        robot_type=spec.name,
+        use_videos=False,
+    )
     for ep in episodes:
         for f in range(ep.length):
             ds.add_frame({"observation.state": ep.state[f], "action": ep.action[f], "task": ep.task})

@@ -39,37 +39,63 @@ def _trajectories(robot: str, demos) -> Trajectories:
     a = demos.actions.reshape(-1, demos.actions.shape[-1])
     norm = Normalizer(demos.states.mean(0), demos.states.std(0) + 1e-3, a.mean(0), a.std(0) + 1e-3)
     n = demos.states.shape[0]
-    return Trajectories(robot=robot, root=Path("."), states=demos.states, actions=demos.actions,
-                        episode_index=np.arange(n), tasks=[describe_intent(i) for i in demos.intents],
-                        metadata=[{} for _ in range(n)], normalizer=norm,
-                        state_names=[f"s{i}" for i in range(demos.states.shape[1])],
-                        action_names=[f"a{i}" for i in range(demos.actions.shape[2])])
+    return Trajectories(
+        robot=robot,
+        root=Path("."),
+        states=demos.states,
+        actions=demos.actions,
+        episode_index=np.arange(n),
+        tasks=[describe_intent(i) for i in demos.intents],
+        metadata=[{} for _ in range(n)],
+        normalizer=norm,
+        state_names=[f"s{i}" for i in range(demos.states.shape[1])],
+        action_names=[f"a{i}" for i in range(demos.actions.shape[2])],
+    )
 
 
 def _models(world, pairs) -> tuple[list[SeedModels], float]:
     start = time.perf_counter()
     train = {r: demonstrations(world, r, TRAIN_RUNS, seed=7) for r in world.robots}
     trajs = {r: _trajectories(r, d) for r, d in train.items()}
-    gens = {r: train_generator(t, GeneratorTrainConfig(steps=TRAIN_STEPS, checkpoint_every=10**9)).model.eval()
-            for r, t in trajs.items()}
+    gens = {
+        r: train_generator(t, GeneratorTrainConfig(steps=TRAIN_STEPS, checkpoint_every=10**9)).model.eval()
+        for r, t in trajs.items()
+    }
     texts = sorted({t for tr in trajs.values() for t in tr.tasks})
     annotation = AnnotationEncoder(AnnotationEncoderConfig())
-    annotation.load_cache(texts + ["unknown"], torch.randn(len(texts) + 1, 384,
-                                                           generator=torch.Generator().manual_seed(0)))
-    encoders = {r: MotionEncoder(MotionEncoderConfig(robot=r, state_dim=t.state_dim, horizon=t.horizon,
-                                                     action_dim=t.action_dim), t.normalizer).eval()
-                for r, t in trajs.items()}
+    annotation.load_cache(
+        texts + ["unknown"], torch.randn(len(texts) + 1, 384, generator=torch.Generator().manual_seed(0))
+    )
+    encoders = {
+        r: MotionEncoder(
+            MotionEncoderConfig(robot=r, state_dim=t.state_dim, horizon=t.horizon, action_dim=t.action_dim),
+            t.normalizer,
+        ).eval()
+        for r, t in trajs.items()
+    }
     bundle = IntentionBundle(encoders, annotation.eval(), vocabulary=texts)
     imitator = Imitator(gens, encoders, bundle.encode_text, "unknown", Thresholds(valid=-10.0, aligned=0.0))
     density = {}
     for d, le in sorted({tuple(sorted(p)) for p in pairs}):
-        fit = train_density_baseline(gens[d], gens[le], (trajs[d].states, trajs[d].actions),
-                                     (trajs[le].states, trajs[le].actions), DensityConfig(steps=TRAIN_STEPS))
+        fit = train_density_baseline(
+            gens[d],
+            gens[le],
+            (trajs[d].states, trajs[d].actions),
+            (trajs[le].states, trajs[le].actions),
+            DensityConfig(steps=TRAIN_STEPS),
+        )
         density[pn.Pair(d, le)], density[pn.Pair(le, d)] = fit, fit if d == le else fit.reversed()
     description = {}
     for r, t in trajs.items():
-        policy = train_language_policy(r, t.states, t.actions, [[x] for x in t.tasks], bundle.encode_text,
-                                       t.normalizer, DescriptionConfig(steps=TRAIN_STEPS))
+        policy = train_language_policy(
+            r,
+            t.states,
+            t.actions,
+            [[x] for x in t.tasks],
+            bundle.encode_text,
+            t.normalizer,
+            DescriptionConfig(steps=TRAIN_STEPS),
+        )
         description[r] = DescriptionBaseline(bundle, texts, policy)
     models = [SeedModels(seed=s, imitator=imitator, density=density, description=description) for s in range(SEEDS)]
     return models, time.perf_counter() - start
@@ -90,19 +116,25 @@ def main() -> None:
         wall = time.perf_counter() - start
         total_wall += wall
         runs = len(pairs) * RUNS * SEEDS
-        print(f"{kind}: {len(pairs)} pairs x {RUNS} runs x {SEEDS} seeds = {runs} runs per method; "
-              f"model setup {setup:.1f} s (not counted); protocol wall {wall:.1f} s for all methods")
+        print(
+            f"{kind}: {len(pairs)} pairs x {RUNS} runs x {SEEDS} seeds = {runs} runs per method; "
+            f"model setup {setup:.1f} s (not counted); protocol wall {wall:.1f} s for all methods"
+        )
         print(f"  demonstrations (shared): {timings.get('demonstrations', 0):.1f} s")
         for m in METHODS:
             own = timings.get(f"act:{m}", 0.0) + timings.get(f"execute:{m}", 0.0)
             per_method[m] += own + timings.get("demonstrations", 0.0)
             mean = np.mean([scores.get(m, p).scores.mean() for p in pairs])
-            print(f"  {m:12s} inference {timings.get(f'act:{m}', 0):6.1f} s, execution share "
-                  f"{timings.get(f'execute:{m}', 0):6.1f} s, mean score {mean:+.3f}")
+            print(
+                f"  {m:12s} inference {timings.get(f'act:{m}', 0):6.1f} s, execution share "
+                f"{timings.get(f'execute:{m}', 0):6.1f} s, mean score {mean:+.3f}"
+            )
     print(f"all three methods in one pass: {total_wall:.1f} s for {3 * 25 * RUNS * SEEDS} runs")
     for m in METHODS:
-        print(f"{m:12s} {per_method[m]:6.1f} s for 37,500 runs (goal < {GOAL_S:.0f} s): ratio to goal "
-              f"{per_method[m] / GOAL_S:.2f}")
+        print(
+            f"{m:12s} {per_method[m]:6.1f} s for 37,500 runs (goal < {GOAL_S:.0f} s): ratio to goal "
+            f"{per_method[m] / GOAL_S:.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -76,8 +76,11 @@ def _network_flops_per_candidate(imitator: Imitator, robot: str) -> float:
 def main() -> None:
     torch.set_num_threads(2)
     demo_spec = get_robot_spec("tello")
-    demo = Demonstration(robot="cuboat", state=np.zeros(get_robot_spec("cuboat").state_dim, np.float32),
-                         actions=np.zeros((demo_spec.horizon, get_robot_spec("cuboat").action_dim), np.float32))
+    demo = Demonstration(
+        robot="cuboat",
+        state=np.zeros(get_robot_spec("cuboat").state_dim, np.float32),
+        actions=np.zeros((demo_spec.horizon, get_robot_spec("cuboat").action_dim), np.float32),
+    )
     imitator, states = _imitator(TEAM)
     target = imitator.embed_demonstration(demo)
 
@@ -89,8 +92,10 @@ def main() -> None:
             split[k].append(r.timings_ms[k])
     med = {k: statistics.median(v) for k, v in split.items()}
     print(f"one step, 4 learners x 256 candidates: median {med['total']:.2f} ms (goal <= 5 ms)")
-    print(f"  sampling {med['sampling']:.2f} ms, encoding {med['encoding']:.2f} ms, scoring+selection "
-          f"{med['scoring']:.2f} ms; decision: {result.decision.robot or 'inactive'}")
+    print(
+        f"  sampling {med['sampling']:.2f} ms, encoding {med['encoding']:.2f} ms, scoring+selection "
+        f"{med['scoring']:.2f} ms; decision: {result.decision.robot or 'inactive'}"
+    )
 
     print("growth with K (4 learners):")
     for k in (16, 64, 256, 1024, 4096):
@@ -110,8 +115,10 @@ def main() -> None:
     for k in (256, 4096, 16384):
         ms = _median_ms(lambda k=k: imitator.step(target, states, candidates=k), 5)
         rate = flops * k / (ms / 1e3) / 1e9
-        print(f"  K={k:5d}: networks' {rate:6.1f} GFLOP/s = {100 * rate / peak:5.1f}% of the machine's "
-              f"{peak:.0f} GFLOP/s dense 2048x2048 float32 matmul (goal >= 30% at large batches)")
+        print(
+            f"  K={k:5d}: networks' {rate:6.1f} GFLOP/s = {100 * rate / peak:5.1f}% of the machine's "
+            f"{peak:.0f} GFLOP/s dense 2048x2048 float32 matmul (goal >= 30% at large batches)"
+        )
 
 
 if __name__ == "__main__":

@@ -69,22 +69,30 @@ def main() -> None:
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
-    print(f"real flight file {flight.name}: {messages} messages -> {frames} frames at {spec.fps} fps "
-          f"(best of {REPEATS}, wall / CPU seconds)")
+    print(
+        f"real flight file {flight.name}: {messages} messages -> {frames} frames at {spec.fps} fps "
+        f"(best of {REPEATS}, wall / CPU seconds)"
+    )
     for name, (w, c) in best.items():
         print(f"  {name:62s} {w:7.3f} s wall {c:7.3f} s CPU")
     dec_w, dec_c = best[DECODE]
-    print(f"decode + align: {messages / dec_w:,.0f} messages/s wall, {messages / dec_c:,.0f} messages/s CPU "
-          f"(goal >= 30,000)")
+    print(
+        f"decode + align: {messages / dec_w:,.0f} messages/s wall, {messages / dec_c:,.0f} messages/s CPU "
+        f"(goal >= 30,000)"
+    )
     ing_w, ing_c = best[INGEST]
     wr_w, wr_c = best[WRITER]
-    print(f"whole ingest {frames / ing_w:,.0f} frames/s vs plain writer {frames / wr_w:,.0f} frames/s: "
-          f"ratio {wr_w / ing_w:.2f} wall, {wr_c / ing_c:.2f} CPU (goal >= 0.8)")
+    print(
+        f"whole ingest {frames / ing_w:,.0f} frames/s vs plain writer {frames / wr_w:,.0f} frames/s: "
+        f"ratio {wr_w / ing_w:.2f} wall, {wr_c / ing_c:.2f} CPU (goal >= 0.8)"
+    )
     # The ceiling any ingest built on mcap's reader has here: reading the file alone, before any decoding, at
     # ~10.7 messages per 10 fps frame, against writing the frames.
     read_c = best["read"][1]
-    print(f"ceiling with mcap's reader: writer / (writer + read alone) = {wr_c / (wr_c + read_c):.2f} CPU "
-          f"({messages / frames:.1f} messages read per frame written)")
+    print(
+        f"ceiling with mcap's reader: writer / (writer + read alone) = {wr_c / (wr_c + read_c):.2f} CPU "
+        f"({messages / frames:.1f} messages read per frame written)"
+    )
 
 
 if __name__ == "__main__":

@@ -52,15 +52,21 @@ def main() -> None:
         parallel_s = time.perf_counter() - start
     eps = n_robots * EPISODES
     print(f"  experts + oracle only:        {sim_s:7.1f} s  {eps / sim_s:7.1f} episodes/s")
-    print(f"  generate_datasets (+writing): {total_s:7.1f} s  {eps / total_s:7.1f} episodes/s  "
-          f"(goal < 60 s at 300 each: {'met' if total_s * 300 / EPISODES < 60 else 'NOT met'})")
-    print(f"  generate_datasets, 2 workers: {parallel_s:7.1f} s  {eps / parallel_s:7.1f} episodes/s  "
-          f"(1 worker / 2 workers {total_s / parallel_s:.2f}x)")
+    print(
+        f"  generate_datasets (+writing): {total_s:7.1f} s  {eps / total_s:7.1f} episodes/s  "
+        f"(goal < 60 s at 300 each: {'met' if total_s * 300 / EPISODES < 60 else 'NOT met'})"
+    )
+    print(
+        f"  generate_datasets, 2 workers: {parallel_s:7.1f} s  {eps / parallel_s:7.1f} episodes/s  "
+        f"(1 worker / 2 workers {total_s / parallel_s:.2f}x)"
+    )
     print(f"  dataset writing share:        {max(total_s - sim_s, 0) / total_s:7.0%} of generate time")
     for world_name, robot in (("monitoring", "monitor_drone"), ("picking", "ur5_center"), ("team", "tello")):
         batched, single = _executions_per_minute(world_name, robot)
-        print(f"  execute {world_name}/{robot}: {batched:10.0f}/min batched, {single:8.0f}/min one by one "
-              f"(goal 40,000/min; batched/single {batched / single:.1f}x)")
+        print(
+            f"  execute {world_name}/{robot}: {batched:10.0f}/min batched, {single:8.0f}/min one by one "
+            f"(goal 40,000/min; batched/single {batched / single:.1f}x)"
+        )
 
 
 if __name__ == "__main__":

@@ -30,8 +30,16 @@ def _embedding_set(n: int, points: np.ndarray, rng: np.random.Generator) -> Embe
     for i in np.flatnonzero(rng.random(n) < UNKNOWN_SHARE):
         tasks[i] = "unknown"
     robots = [ROBOTS[i % len(ROBOTS)] for i in range(n)]
-    return EmbeddingSet(points[:n], robots, tasks, list(ROBOTS), texts, _unit(rng.normal(size=(LABELS, EMBED))),
-                        "unknown", _unit(rng.normal(size=EMBED)))
+    return EmbeddingSet(
+        points[:n],
+        robots,
+        tasks,
+        list(ROBOTS),
+        texts,
+        _unit(rng.normal(size=(LABELS, EMBED))),
+        "unknown",
+        _unit(rng.normal(size=EMBED)),
+    )
 
 
 def main() -> None:
@@ -53,8 +61,10 @@ def main() -> None:
             summary = save_embedding_view(es, Path(tmp) / f"emb{n}.rrd")
             timings[n] = time.perf_counter() - t
             size = summary.path.stat().st_size / 1e6
-            print(f"{n:6d} trajectories ({summary.unknown_samples} unknown, {summary.anchors} label anchors): "
-                  f"recording {timings[n]:.2f} s, {size:.1f} MB")
+            print(
+                f"{n:6d} trajectories ({summary.unknown_samples} unknown, {summary.anchors} label anchors): "
+                f"recording {timings[n]:.2f} s, {size:.1f} MB"
+            )
     total = encode_s + timings[TRAJECTORIES]
     print(f"encode {TRAJECTORIES} trajectories      {encode_s:.2f} s")
     print(f"encode + PCA + write at {TRAJECTORIES}: {total:.2f} s (goal < 10 s: {'met' if total < 10 else 'MISSED'})")

@@ -54,11 +54,12 @@ def auto(
         print_json(result)
         return
     sources = ", ".join(f"{n} from {s}" for s, n in sorted(result.by_source.items()))
-    console.print(f"{result.root}: annotation set {result.version}: {result.labelled}/{result.episodes} episodes "
-                  f"labelled ({sources}), {result.labels} labels")
+    console.print(
+        f"{result.root}: annotation set {result.version}: {result.labelled}/{result.episodes} episodes "
+        f"labelled ({sources}), {result.labels} labels"
+    )
     if result.unlabelled:
-        console.print(f"{len(result.unlabelled)} episodes kept their previous labels: "
-                      f"{_id_list(result.unlabelled)}")
+        console.print(f"{len(result.unlabelled)} episodes kept their previous labels: {_id_list(result.unlabelled)}")
 
 
 @app.command("export")
@@ -76,9 +77,11 @@ def export_(
     if as_json:
         print_json(result)
         return
-    console.print(f"{result.path}: {result.rows} episodes, {result.with_suggestions} with suggestions; "
-                  f"edit the 'labels' column (labels separated by ' | ', most detailed first), then "
-                  f"`iail annotate import {result.path}`")
+    console.print(
+        f"{result.path}: {result.rows} episodes, {result.with_suggestions} with suggestions; "
+        f"edit the 'labels' column (labels separated by ' | ', most detailed first), then "
+        f"`iail annotate import {result.path}`"
+    )
 
 
 @app.command("import")
@@ -98,8 +101,9 @@ def import_(
         return
     for r in results:
         if r.version:
-            console.print(f"{r.root}: annotation set {r.version}: {len(r.changed)} episodes changed, "
-                          f"{r.unchanged} unchanged")
+            console.print(
+                f"{r.root}: annotation set {r.version}: {len(r.changed)} episodes changed, {r.unchanged} unchanged"
+            )
         else:
             console.print(f"{r.root}: no changes ({r.unchanged} rows as exported); nothing written")
 
@@ -137,8 +141,9 @@ def show(
         table.add_column(col, overflow="fold")
     for i, lbs in labels.items():
         for k, lb in enumerate(lbs):
-            table.add_row(str(i) if k == 0 else "", str(lb.level), str(lb.variant), lb.text, lb.source,
-                          lb.annotator or "-")
+            table.add_row(
+                str(i) if k == 0 else "", str(lb.level), str(lb.variant), lb.text, lb.source, lb.annotator or "-"
+            )
     console.print(table)
 
 
@@ -154,10 +159,11 @@ def stats(
     if as_json:
         print_json({**s.__dict__, "coverage": s.coverage})
         return
-    console.print(f"{s.root}: annotation set {s.version or 'none (dataset tasks only)'}"
-                  f" (versions: {', '.join(s.versions) or '-'})")
-    console.print(f"coverage: {s.labelled}/{s.episodes} episodes labelled ({100 * s.coverage:.0f}%), "
-                  f"{s.labels} labels")
+    console.print(
+        f"{s.root}: annotation set {s.version or 'none (dataset tasks only)'}"
+        f" (versions: {', '.join(s.versions) or '-'})"
+    )
+    console.print(f"coverage: {s.labelled}/{s.episodes} episodes labelled ({100 * s.coverage:.0f}%), {s.labels} labels")
     console.print("per level: " + ", ".join(f"{lvl}: {n}" for lvl, n in s.per_level.items()))
     console.print("per source: " + ", ".join(f"{src}: {n}" for src, n in s.per_source.items()))
     per_episode = ", ".join(f"{k} levels: {n} episodes" for k, n in s.levels_per_episode.items())
@@ -185,8 +191,14 @@ def unknown(
     robot: Annotated[str | None, typer.Option("--robot", help="Check dataset and generator are this robot's.")] = None,
     world: Annotated[str | None, typer.Option("--world", help="World executing samples (default: spec's).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the state picks and of z.")] = 0,
-    quantile: Annotated[float, typer.Option(help="novelty: keep samples beyond this quantile of the data's own "
-                                                 "nearest-neighbour distances.", min=0.0, max=1.0)] = 0.95,
+    quantile: Annotated[
+        float,
+        typer.Option(
+            help="novelty: keep samples beyond this quantile of the data's own nearest-neighbour distances.",
+            min=0.0,
+            max=1.0,
+        ),
+    ] = 0.95,
     out: Annotated[Path | None, typer.Option("--out", help="Companion dataset (default: PATH-unknown).")] = None,
     replace: Annotated[bool, typer.Option("--replace", help="Replace an existing companion dataset.")] = False,
     as_json: JsonFlag = False,
@@ -206,16 +218,29 @@ def unknown(
     if sampler.robot != info.robot_type:
         raise IailError(f"{model}: is the generator of {sampler.robot!r}, the dataset holds {info.robot_type!r}")
     executor = _executor(path, info.robot_type, world, mode)
-    result = draw_unknown_samples(path, sampler, count, seed=seed, mode=mode, executor=executor, out=out,
-                                  novelty_quantile=quantile, replace=replace)
+    result = draw_unknown_samples(
+        path,
+        sampler,
+        count,
+        seed=seed,
+        mode=mode,
+        executor=executor,
+        out=out,
+        novelty_quantile=quantile,
+        replace=replace,
+    )
     if as_json:
         print_json({**result.__dict__, "valid_rate": result.valid_rate})
         return
-    console.print(f"{result.out}: {result.stored}/{result.drawn} samples stored ({result.mode}), "
-                  f"{result.unknown} labelled 'unknown', annotation set {result.version}")
+    console.print(
+        f"{result.out}: {result.stored}/{result.drawn} samples stored ({result.mode}), "
+        f"{result.unknown} labelled 'unknown', annotation set {result.version}"
+    )
     if result.mode == "executed":
-        console.print(f"valid (achieved a task): {100 * result.valid_rate:.0f}%; achieved: "
-                      + (", ".join(f"{k} {n}" for k, n in result.achieved.items()) or "-"))
+        console.print(
+            f"valid (achieved a task): {100 * result.valid_rate:.0f}%; achieved: "
+            + (", ".join(f"{k} {n}" for k, n in result.achieved.items()) or "-")
+        )
     if result.novelty_threshold is not None:
         console.print(f"novelty threshold {result.novelty_threshold:.3f} (quantile {quantile})")
 

@@ -24,9 +24,11 @@ def info(path: DatasetPath, as_json: JsonFlag = False) -> None:
         print_json({**result.__dict__, "label_coverage": result.label_coverage})
         return
     console.print(f"[bold]{result.root}[/bold]  LeRobot {result.codebase_version}")
-    console.print(f"robot type {result.robot_type or '-'}, {result.fps} fps, {result.episodes} episodes, "
-                  f"{result.frames} frames, {result.tasks} tasks, {result.data_files} data file(s), "
-                  f"{result.size_mb:.2f} MB")
+    console.print(
+        f"robot type {result.robot_type or '-'}, {result.fps} fps, {result.episodes} episodes, "
+        f"{result.frames} frames, {result.tasks} tasks, {result.data_files} data file(s), "
+        f"{result.size_mb:.2f} MB"
+    )
     table = Table()
     table.add_column("feature", no_wrap=True)
     table.add_column("dtype", no_wrap=True)
@@ -36,11 +38,15 @@ def info(path: DatasetPath, as_json: JsonFlag = False) -> None:
         names = ", ".join(ft.names[:6]) + (" ..." if ft.names and len(ft.names) > 6 else "") if ft.names else "-"
         table.add_row(ft.name, ft.dtype, str(tuple(ft.shape)), names)
     console.print(table)
-    console.print(f"labels: {result.episodes_with_task}/{result.episodes} episodes have a task "
-                  f"({100 * result.label_coverage:.0f}%)")
+    console.print(
+        f"labels: {result.episodes_with_task}/{result.episodes} episodes have a task "
+        f"({100 * result.label_coverage:.0f}%)"
+    )
     if result.language_columns:
-        console.print(f"language columns: {', '.join(result.language_columns)}; "
-                      f"{result.episodes_with_language}/{result.episodes} episodes have language rows")
+        console.print(
+            f"language columns: {', '.join(result.language_columns)}; "
+            f"{result.episodes_with_language}/{result.episodes} episodes have language rows"
+        )
 
 
 @app.command()
@@ -48,8 +54,14 @@ def validate(path: DatasetPath, as_json: JsonFlag = False) -> None:
     """Check metadata, files, frame indices, timestamps, values and stats; list every problem found."""
     report = validate_dataset(path)
     if as_json:
-        print_json({"root": report.root, "ok": report.ok, "checked": report.checked,
-                    "problems": [str(p) for p in report.problems]})
+        print_json(
+            {
+                "root": report.root,
+                "ok": report.ok,
+                "checked": report.checked,
+                "problems": [str(p) for p in report.problems],
+            }
+        )
     elif report.ok:
         console.print(f"ok  {report.root}  (checked: {', '.join(report.checked)})")
     else:

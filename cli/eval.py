@@ -13,13 +13,18 @@ from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
 app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
 
-ModelOpt = Annotated[list[str], typer.Option("--model", help="Intention bundle (models:/NAME@ALIAS or a folder); "
-                                                            "repeat once per training seed.")]
+ModelOpt = Annotated[
+    list[str],
+    typer.Option("--model", help="Intention bundle (models:/NAME@ALIAS or a folder); repeat once per training seed."),
+]
 OutOpt = Annotated[Path, typer.Option("--out", help="Report folder (report.md, results.json, figures/).")]
-DataOpt = Annotated[list[Path] | None, typer.Option("--data", help="Each robot's labelled dataset, for the "
-                                                                   "baselines (repeat).")]
-GenOpt = Annotated[list[str] | None, typer.Option("--generator", help="ROBOT=REF: a generator other than the "
-                                                                      "registry's production one (repeat).")]
+DataOpt = Annotated[
+    list[Path] | None, typer.Option("--data", help="Each robot's labelled dataset, for the baselines (repeat).")
+]
+GenOpt = Annotated[
+    list[str] | None,
+    typer.Option("--generator", help="ROBOT=REF: a generator other than the registry's production one (repeat)."),
+]
 SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Training seed of each --model, in order.")]
 MethodsOpt = Annotated[str, typer.Option("--methods", help="Comma-separated: iail,density,description.")]
 RunsOpt = Annotated[int, typer.Option("--runs", help="Runs per pair and seed (the paper: 500).")]
@@ -41,13 +46,37 @@ def _generators(values: list[str] | None) -> dict[str, str]:
     return out
 
 
-def _run(what: str, model, out, data, generator, seed, methods, runs, scenarios, candidates, world_seed,
-         baseline_steps, registry_uri, attach, as_json) -> None:
+def _run(
+    what: str,
+    model,
+    out,
+    data,
+    generator,
+    seed,
+    methods,
+    runs,
+    scenarios,
+    candidates,
+    world_seed,
+    baseline_steps,
+    registry_uri,
+    attach,
+    as_json,
+) -> None:
     request = EvalRequest(
-        what=what, models=list(model), out=out,
-        seeds=list(seed or []), data=list(data or []), generators=_generators(generator),
-        methods=[m.strip() for m in methods.split(",") if m.strip()], runs=runs, scenarios=scenarios,
-        candidates=candidates, world_seed=world_seed, baseline_steps=baseline_steps, registry_uri=registry_uri,
+        what=what,
+        models=list(model),
+        out=out,
+        seeds=list(seed or []),
+        data=list(data or []),
+        generators=_generators(generator),
+        methods=[m.strip() for m in methods.split(",") if m.strip()],
+        runs=runs,
+        scenarios=scenarios,
+        candidates=candidates,
+        world_seed=world_seed,
+        baseline_steps=baseline_steps,
+        registry_uri=registry_uri,
         attach=attach,
     )
     files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
@@ -79,18 +108,35 @@ def _command(what: str, doc: str):
         attach: AttachOpt = True,
         as_json: JsonFlag = False,
     ) -> None:
-        _run(what, model, out, data, generator, seed, methods, runs, scenarios, candidates, world_seed,
-             baseline_steps, registry_uri, attach, as_json)
+        _run(
+            what,
+            model,
+            out,
+            data,
+            generator,
+            seed,
+            methods,
+            runs,
+            scenarios,
+            candidates,
+            world_seed,
+            baseline_steps,
+            registry_uri,
+            attach,
+            as_json,
+        )
 
     command.__doc__ = doc
     command.__name__ = what
     return command
 
 
-app.command("monitoring")(_command("monitoring", "All 16 monitoring-world pairs: IAIL against both baselines "
-                                                 "(Fig. 4C-D, tables S3-S4)."))
-app.command("picking")(_command("picking", "All 9 picking-world pairs: IAIL against both baselines "
-                                           "(Fig. 5C-D, tables S5-S6)."))
+app.command("monitoring")(
+    _command("monitoring", "All 16 monitoring-world pairs: IAIL against both baselines (Fig. 4C-D, tables S3-S4).")
+)
+app.command("picking")(
+    _command("picking", "All 9 picking-world pairs: IAIL against both baselines (Fig. 5C-D, tables S5-S6).")
+)
 app.command("team")(_command("team", "The team world's scenarios under every seed (Tables 1 and 2)."))
 app.command("latent")(_command("latent", "Latent intention space on held-out trajectories (Tables 3-5, fig. S5)."))
 app.command("all")(_command("all", "Every evaluation the bundles' robots cover, in one report."))

@@ -52,8 +52,9 @@ def push_dataset_cmd(
         print_json(result)
         return
     console.print(f"pushed {result.episodes} episodes ({result.frames} frames) to {result.url}")
-    console.print(f"commit {result.commit}, tag {result.tag}; {result.files_sent} file(s) sent, "
-                  f"{result.files_deleted} removed")
+    console.print(
+        f"commit {result.commit}, tag {result.tag}; {result.files_sent} file(s) sent, {result.files_deleted} removed"
+    )
 
 
 @pull_app.command("dataset")
@@ -72,8 +73,10 @@ def pull_dataset_cmd(
     if as_json:
         print_json(result)
         return
-    console.print(f"pulled {result.repo_id}@{result.revision} (commit {result.commit[:12]}): robot "
-                  f"{result.robot_type or '-'}, {result.episodes} episodes, {result.frames} frames")
+    console.print(
+        f"pulled {result.repo_id}@{result.revision} (commit {result.commit[:12]}): robot "
+        f"{result.robot_type or '-'}, {result.episodes} episodes, {result.frames} frames"
+    )
     console.print(f"into {result.root}")
 
 
@@ -91,15 +94,18 @@ def push_model_cmd(
     try:
         folder = export_model(ModelRegistry(uri=registry_uri), ref, scratch / "model")
         with err_console.status(f"pushing {ref} to {repo_id}", spinner="dots") if not as_json else nullcontext():
-            result = push_folder(folder, repo_id, repo_type="model", endpoint=endpoint, private=private,
-                                 message=f"iail push: {ref}")
+            result = push_folder(
+                folder, repo_id, repo_type="model", endpoint=endpoint, private=private, message=f"iail push: {ref}"
+            )
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     if as_json:
         print_json(result)
         return
-    console.print(f"pushed {ref} to {result.url}: commit {result.commit}, {result.files_sent} file(s) sent, "
-                  f"{result.files_deleted} removed")
+    console.print(
+        f"pushed {ref} to {result.url}: commit {result.commit}, {result.files_sent} file(s) sent, "
+        f"{result.files_deleted} removed"
+    )
 
 
 @pull_app.command("model")
@@ -122,8 +128,19 @@ def pull_model_cmd(
             shutil.rmtree(pulled.root, ignore_errors=True)
         raise
     if as_json:
-        print_json({"repo_id": pulled.repo_id, "revision": pulled.revision, "commit": pulled.commit,
-                    "model": info.ref, "name": info.name, "version": info.version, "aliases": info.aliases})
+        print_json(
+            {
+                "repo_id": pulled.repo_id,
+                "revision": pulled.revision,
+                "commit": pulled.commit,
+                "model": info.ref,
+                "name": info.name,
+                "version": info.version,
+                "aliases": info.aliases,
+            }
+        )
         return
-    console.print(f"pulled {pulled.repo_id}@{pulled.revision} (commit {pulled.commit[:12]}) and registered "
-                  f"{info.ref}" + (f" as {', '.join(info.aliases)}" if info.aliases else ""))
+    console.print(
+        f"pulled {pulled.repo_id}@{pulled.revision} (commit {pulled.commit[:12]}) and registered "
+        f"{info.ref}" + (f" as {', '.join(info.aliases)}" if info.aliases else "")
+    )

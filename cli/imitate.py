@@ -56,8 +56,17 @@ def _decision_rows(decision: Decision) -> list[dict]:
     for robot, scores in decision.top.items():
         for c in scores:
             chosen = robot == decision.robot and c.index == decision.candidate
-            rows.append({"robot": robot, "candidate": c.index, "v_valid": c.v_valid, "v_aligned": c.v_aligned,
-                         "v": c.v, "passed": c.passed, "chosen": chosen})
+            rows.append(
+                {
+                    "robot": robot,
+                    "candidate": c.index,
+                    "v_valid": c.v_valid,
+                    "v_aligned": c.v_aligned,
+                    "v": c.v,
+                    "passed": c.passed,
+                    "chosen": chosen,
+                }
+            )
     return rows
 
 
@@ -66,8 +75,15 @@ def _print_decision(title: str, decision: Decision, achieved: str | None) -> Non
     for col in ("robot", "cand.", "V_valid", "V_aligned", "V", "passes", ""):
         table.add_column(col)
     for row in _decision_rows(decision):
-        table.add_row(row["robot"], str(row["candidate"]), f"{row['v_valid']:.3f}", f"{row['v_aligned']:.3f}",
-                      f"{row['v']:.3f}", "yes" if row["passed"] else "no", "<- chosen" if row["chosen"] else "")
+        table.add_row(
+            row["robot"],
+            str(row["candidate"]),
+            f"{row['v_valid']:.3f}",
+            f"{row['v_aligned']:.3f}",
+            f"{row['v']:.3f}",
+            "yes" if row["passed"] else "no",
+            "<- chosen" if row["chosen"] else "",
+        )
     console.print(table)
     console.print(f"  {decision.reason}" + (f"; achieved: {achieved}" if achieved else ""))
 
@@ -90,8 +106,19 @@ def imitate(
     _run(model, learners, demo, instruction, world, scenario, candidates, thresholds, seed, registry_uri, as_json)
 
 
-def _run(model, learners, demo, instruction, world_name, scenario_ref, candidates, threshold_mode, seed,
-         registry_uri, as_json) -> None:
+def _run(
+    model,
+    learners,
+    demo,
+    instruction,
+    world_name,
+    scenario_ref,
+    candidates,
+    threshold_mode,
+    seed,
+    registry_uri,
+    as_json,
+) -> None:
     demos = _demonstrations(demo, instruction)
     sim = load_world(world_name) if world_name else None
     scen = None
@@ -114,18 +141,32 @@ def _run(model, learners, demo, instruction, world_name, scenario_ref, candidate
         rollout = imitate_scenario(sim, imitator, scen, seed=seed, candidates=candidates)
         verdict = rollout.outcome(sim.catalogue)
         if as_json:
-            print_json({"scenario": scen.to_dict(), "outcome": verdict,
-                        "steps": [{"demo_robot": s.demo_robot, "demo_intent": s.demo_intent.to_dict(),
-                                   "decision": _decision_rows(s.decision), "reason": s.decision.reason,
-                                   "achieved": None if s.achieved is None else s.achieved.to_dict()}
-                                  for s in rollout.steps]})
+            print_json(
+                {
+                    "scenario": scen.to_dict(),
+                    "outcome": verdict,
+                    "steps": [
+                        {
+                            "demo_robot": s.demo_robot,
+                            "demo_intent": s.demo_intent.to_dict(),
+                            "decision": _decision_rows(s.decision),
+                            "reason": s.decision.reason,
+                            "achieved": None if s.achieved is None else s.achieved.to_dict(),
+                        }
+                        for s in rollout.steps
+                    ],
+                }
+            )
             return
         for k, step in enumerate(rollout.steps):
             achieved = step.achieved.key() if step.achieved else None
-            _print_decision(f"step {k + 1}: {step.demo_robot} demonstrated {step.demo_intent.key()}", step.decision,
-                            achieved)
-        console.print(f"scenario {scen.id} ({scen.category}): success={verdict['success']}, "
-                      f"best adaptation={verdict['best_adaptation']}, delivered={verdict['delivered']}")
+            _print_decision(
+                f"step {k + 1}: {step.demo_robot} demonstrated {step.demo_intent.key()}", step.decision, achieved
+            )
+        console.print(
+            f"scenario {scen.id} ({scen.category}): success={verdict['success']}, "
+            f"best adaptation={verdict['best_adaptation']}, delivered={verdict['delivered']}"
+        )
         return
 
     if not demos:
@@ -145,8 +186,18 @@ def _run(model, learners, demo, instruction, world_name, scenario_ref, candidate
             achieved = execution.intent.key()
         results.append((d, step.decision, achieved))
     if as_json:
-        print_json([{"demonstration": d.label, "decision": _decision_rows(dec), "reason": dec.reason,
-                     "chosen_robot": dec.robot, "achieved": ach} for d, dec, ach in results])
+        print_json(
+            [
+                {
+                    "demonstration": d.label,
+                    "decision": _decision_rows(dec),
+                    "reason": dec.reason,
+                    "chosen_robot": dec.robot,
+                    "achieved": ach,
+                }
+                for d, dec, ach in results
+            ]
+        )
         return
     for k, (d, dec, ach) in enumerate(results):
         _print_decision(f"step {k + 1}: {d.label}", dec, ach)

@@ -39,8 +39,10 @@ def _print_report(report: IngestReport, as_json: bool) -> None:
             f"{src.short_skipped}"
         )
         for t in src.topics:
-            console.print(f"  topic {t.topic}  {t.type_name}  {t.messages} messages  {t.rate_hz:.2f} Hz  "
-                          f"{t.time_base} time", soft_wrap=True)
+            console.print(
+                f"  topic {t.topic}  {t.type_name}  {t.messages} messages  {t.rate_hz:.2f} Hz  {t.time_base} time",
+                soft_wrap=True,
+            )
         if src.other_topics:
             others = ", ".join(f"{t} ({kind}, {n})" for t, (kind, n) in src.other_topics.items())
             console.print(f"  not read: {others}", soft_wrap=True)

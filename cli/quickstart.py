@@ -27,8 +27,9 @@ def quickstart(
     def stage(description: str, total: int):
         return progress_bar(description, total, enabled=not as_json)
 
-    result = run_quickstart(out, settings, force=force, registry_uri=registry_uri, stage=stage,
-                            log=lambda m: console.print(m))
+    result = run_quickstart(
+        out, settings, force=force, registry_uri=registry_uri, stage=stage, log=lambda m: console.print(m)
+    )
     if as_json:
         print_json(result.to_dict())
         return

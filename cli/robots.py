@@ -37,8 +37,14 @@ def list_(as_json: JsonFlag = False) -> None:
     table = Table("name", "embodiment", "world", "fps", "horizon", "state", "context", "action")
     for s in specs:
         table.add_row(
-            s.name, s.embodiment, s.world or "-", str(s.fps), str(s.horizon),
-            str(s.state_dim), str(s.context_dim), str(s.action_dim),
+            s.name,
+            s.embodiment,
+            s.world or "-",
+            str(s.fps),
+            str(s.horizon),
+            str(s.state_dim),
+            str(s.context_dim),
+            str(s.action_dim),
         )
     console.print(table)
 
@@ -68,5 +74,6 @@ def validate(paths: Annotated[list[Path], typer.Argument(help="Spec files to che
     """Check robot spec files; the first problem is reported as one line naming the file and field."""
     for path in paths:
         spec = load_robot_spec(path)
-        console.print(f"ok  {path}  ({spec.name}: state {spec.state_dim}, context {spec.context_dim}, "
-                      f"action {spec.action_dim})")
+        console.print(
+            f"ok  {path}  ({spec.name}: state {spec.state_dim}, context {spec.context_dim}, action {spec.action_dim})"
+        )

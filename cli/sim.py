@@ -25,8 +25,14 @@ def worlds(as_json: JsonFlag = False) -> None:
     rows = []
     for name in list_worlds():
         world = load_world(name)
-        rows.append({"world": name, "robots": world.robots, "areas": list(world.file.areas) or
-                     list(world.file.targets), "description": world.file.description})
+        rows.append(
+            {
+                "world": name,
+                "robots": world.robots,
+                "areas": list(world.file.areas) or list(world.file.targets),
+                "description": world.file.description,
+            }
+        )
     if as_json:
         print_json(rows)
         return
@@ -41,8 +47,9 @@ def generate(
     world: WorldOpt = "team",
     episodes_per_robot: Annotated[int, typer.Option("--episodes-per-robot", "-n", help="Episodes per robot.")] = 100,
     seed: SeedOpt = 0,
-    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/datasets/sim-<world>).")]
-    = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/datasets/sim-<world>).")
+    ] = None,
     robots: Annotated[list[str] | None, typer.Option("--robot", help="Only these robots (repeatable).")] = None,
     workers: Annotated[int, typer.Option("--workers", help="Robots generated in parallel processes.")] = 1,
     as_json: JsonFlag = False,
@@ -52,16 +59,23 @@ def generate(
     chosen = robots or w.robots
     out = out or home_subdir("datasets") / f"sim-{world}"
     with progress_bar(f"generating {world}", episodes_per_robot * len(chosen), enabled=not as_json) as bar:
-        summary = generate_datasets(w, episodes_per_robot, seed, out, robots=chosen, progress=bar.advance,
-                                    workers=workers)
+        summary = generate_datasets(
+            w, episodes_per_robot, seed, out, robots=chosen, progress=bar.advance, workers=workers
+        )
     if as_json:
         print_json(summary)
         return
     table = Table("robot", "episodes", "frames", "attempts", "intents", "dataset")
     for r in summary.robots:
         phases = Counter(k.split(":")[0].split("@")[0] for k in r.intents for _ in range(r.intents[k]))
-        table.add_row(r.robot, str(r.episodes), str(r.frames), str(r.attempts),
-                      ", ".join(f"{p} {n}" for p, n in sorted(phases.items())), str(r.root))
+        table.add_row(
+            r.robot,
+            str(r.episodes),
+            str(r.frames),
+            str(r.attempts),
+            ", ".join(f"{p} {n}" for p, n in sorted(phases.items())),
+            str(r.root),
+        )
     console.print(table)
     console.print(f"{summary.episodes} episodes in {summary.out_dir} (world {summary.world}, seed {summary.seed})")
 
@@ -81,9 +95,17 @@ def scenarios(
     path = save_scenarios(result, out, world=w.name)
     counts = Counter(s.category for s in result)
     if as_json:
-        print_json({"path": str(path), "count": len(result), "categories": dict(counts),
-                    "removed": sum(1 for s in result if s.removed)})
+        print_json(
+            {
+                "path": str(path),
+                "count": len(result),
+                "categories": dict(counts),
+                "removed": sum(1 for s in result if s.removed),
+            }
+        )
         return
     console.print(f"{len(result)} scenarios -> {path}")
-    console.print(", ".join(f"{c} {n}" for c, n in sorted(counts.items())) +
-                  f"; a learner removed in {sum(1 for s in result if s.removed)}")
+    console.print(
+        ", ".join(f"{c} {n}" for c, n in sorted(counts.items()))
+        + f"; a learner removed in {sum(1 for s in result if s.removed)}"
+    )

@@ -34,8 +34,9 @@ def episode(
         summary = spawn_episode_view(dataset, episode)
     elif serve:
         rec, url, summary = serve_episode_view(dataset, episode)
-        console.print(f"serving {summary.robot} episode {episode} at {url} (web viewer on http://localhost:9090); "
-                      "Ctrl-C to stop")
+        console.print(
+            f"serving {summary.robot} episode {episode} at {url} (web viewer on http://localhost:9090); Ctrl-C to stop"
+        )
         try:
             while True:
                 time.sleep(1.0)
@@ -49,9 +50,11 @@ def episode(
         print_json(summary)
         return
     where = f"saved {summary.path}" if summary.path else "sent to the viewer"
-    console.print(f"{where}: {summary.robot} episode {summary.episode}, {summary.frames} frames, "
-                  f"{len(summary.entities)} entities, {len(summary.labels)} label(s), "
-                  f"path(s): {', '.join(summary.paths) or 'none'}")
+    console.print(
+        f"{where}: {summary.robot} episode {summary.episode}, {summary.frames} frames, "
+        f"{len(summary.entities)} entities, {len(summary.labels)} label(s), "
+        f"path(s): {', '.join(summary.paths) or 'none'}"
+    )
 
 
 @app.command()
@@ -88,8 +91,10 @@ def embeddings(
         print_json(summary)
         return
     where = f"saved {summary.path}" if summary.path else "sent to the viewer"
-    console.print(f"{where}: {summary.trajectories} trajectories of {', '.join(summary.robots)} "
-                  f"({summary.unknown_samples} unknown), {summary.anchors} label anchors, {summary.method}")
+    console.print(
+        f"{where}: {summary.trajectories} trajectories of {', '.join(summary.robots)} "
+        f"({summary.unknown_samples} unknown), {summary.anchors} label anchors, {summary.method}"
+    )
 
 
 @app.command()
@@ -97,8 +102,10 @@ def rollout(
     model: Annotated[str, typer.Option("--model", help="Intention bundle: models:/iail-intention@production, ...")],
     scenario: Annotated[str, typer.Option("--scenario", help="FILE:N, a scenario file from `iail sim scenarios`.")],
     world: Annotated[str, typer.Option("--world", help="The world (team).")] = "team",
-    generator: Annotated[list[str] | None, typer.Option("--generator", help="ROBOT=REF (repeat); default: each "
-                                                          "learner's production generator.")] = None,
+    generator: Annotated[
+        list[str] | None,
+        typer.Option("--generator", help="ROBOT=REF (repeat); default: each learner's production generator."),
+    ] = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
@@ -125,7 +132,8 @@ def rollout(
     if as_json:
         print_json(summary)
         return
-    console.print(f"saved {summary.path}: {summary.steps} steps (demonstration + imitation), "
-                  f"{len(summary.entities)} entities")
+    console.print(
+        f"saved {summary.path}: {summary.steps} steps (demonstration + imitation), {len(summary.entities)} entities"
+    )
     for text in summary.decisions:
         console.print(f"  {text}")

@@ -177,9 +177,7 @@ def _check_episode_table(meta: LeRobotDatasetMetadata, report: ValidationReport)
                 report.add(f"episode {int(i)}", f"task {missing[0]!r} is not in meta/tasks.parquet")
 
 
-def _check_data_files(
-    root: Path, meta: LeRobotDatasetMetadata, files: list[Path], report: ValidationReport
-) -> None:
+def _check_data_files(root: Path, meta: LeRobotDatasetMetadata, files: list[Path], report: ValidationReport) -> None:
     report.checked.append("data files")
     if not files:
         report.add("data/", "no data files")

@@ -51,8 +51,15 @@ class QuickstartSettings:
 
     @classmethod
     def fast(cls) -> QuickstartSettings:
-        return cls(episodes_per_robot=60, heldout_per_robot=12, generator_steps=300, unknown_per_robot=40,
-                   intention_steps=300, scenarios=4, candidates=128)
+        return cls(
+            episodes_per_robot=60,
+            heldout_per_robot=12,
+            generator_steps=300,
+            unknown_per_robot=40,
+            intention_steps=300,
+            scenarios=4,
+            candidates=128,
+        )
 
 
 @dataclass
@@ -136,8 +143,9 @@ def run_quickstart(
         total = len(robots) * (settings.episodes_per_robot + settings.heldout_per_robot)
         with stage("generate team-world datasets", total) as bar:
             generate_datasets(world, settings.episodes_per_robot, settings.seed, data_dir, progress=bar.advance)
-            generate_datasets(world, settings.heldout_per_robot, settings.seed + 7919, heldout_dir,
-                              progress=bar.advance)
+            generate_datasets(
+                world, settings.heldout_per_robot, settings.seed + 7919, heldout_dir, progress=bar.advance
+            )
         done("generate", datasets=str(data_dir), heldout=str(heldout_dir))
 
     # 2. labels
@@ -156,8 +164,13 @@ def run_quickstart(
         with stage("train generators", len(robots) * settings.generator_steps) as bar:
             for robot in robots:
                 outcome = run_generator_training(
-                    robot, data_dir / robot, config, registry_uri=registry_uri, aliases=["production"],
-                    run_dir=out / "runs" / f"generator-{robot}", on_step=lambda _s, _l: bar.advance(1),
+                    robot,
+                    data_dir / robot,
+                    config,
+                    registry_uri=registry_uri,
+                    aliases=["production"],
+                    run_dir=out / "runs" / f"generator-{robot}",
+                    on_step=lambda _s, _l: bar.advance(1),
                 )
                 refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
         done("generators", refs=refs)
@@ -169,8 +182,15 @@ def run_quickstart(
         with stage("draw 'unknown' samples (executed labelling)", len(robots)) as bar:
             for robot in robots:
                 sampler = GeneratorSampler.from_ref(generator_refs[robot], registry_uri)
-                draw_unknown_samples(data_dir / robot, sampler, settings.unknown_per_robot, seed=settings.seed,
-                                     mode="executed", executor=WorldExecutor(world, robot), replace=True)
+                draw_unknown_samples(
+                    data_dir / robot,
+                    sampler,
+                    settings.unknown_per_robot,
+                    seed=settings.seed,
+                    mode="executed",
+                    executor=WorldExecutor(world, robot),
+                    replace=True,
+                )
                 bar.advance(1)
         done("unknown", datasets=[str(d) for d in unknown_dirs])
 
@@ -179,8 +199,13 @@ def run_quickstart(
         config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed)
         with stage("train the intention space", settings.intention_steps) as bar:
             outcome = run_intention_training(
-                [data_dir / r for r in robots], config, unknown=unknown_dirs, registry_uri=registry_uri,
-                aliases=["candidate"], run_dir=out / "runs" / "intention", on_step=lambda _s, _l: bar.advance(1),
+                [data_dir / r for r in robots],
+                config,
+                unknown=unknown_dirs,
+                registry_uri=registry_uri,
+                aliases=["candidate"],
+                run_dir=out / "runs" / "intention",
+                on_step=lambda _s, _l: bar.advance(1),
             )
         done("intention", ref=f"models:/{INTENTION_MODEL}/{outcome.version}", loss=outcome.final_loss)
 
@@ -188,20 +213,34 @@ def run_quickstart(
     if not have("calibrate"):
         with stage("calibrate thresholds on held-out data", 1) as bar:
             calibrated = register_calibrated_bundle(
-                state["intention"]["ref"], [heldout_dir / r for r in robots], unknown_dirs,
-                registry_uri=registry_uri, aliases=["production"], seed=settings.seed,
+                state["intention"]["ref"],
+                [heldout_dir / r for r in robots],
+                unknown_dirs,
+                registry_uri=registry_uri,
+                aliases=["production"],
+                seed=settings.seed,
             )
             bar.advance(1)
-        done("calibrate", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
-             thresholds=calibrated.thresholds.to_dict())
+        done(
+            "calibrate",
+            ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
+            thresholds=calibrated.thresholds.to_dict(),
+        )
     bundle_ref = state["calibrate"]["ref"]
 
     # 7. the team-to-team evaluation (Tables 1-2) and the latent metrics (Tables 3-5)
     report_dir = out / "report"
     if not have("evaluate", report_dir / "report.md"):
-        request = EvalRequest(what="all", models=[bundle_ref], out=report_dir, generators=generator_refs,
-                              scenarios=settings.scenarios, candidates=settings.candidates,
-                              registry_uri=registry_uri, world_seed=settings.seed)
+        request = EvalRequest(
+            what="all",
+            models=[bundle_ref],
+            out=report_dir,
+            generators=generator_refs,
+            scenarios=settings.scenarios,
+            candidates=settings.candidates,
+            registry_uri=registry_uri,
+            world_seed=settings.seed,
+        )
         _, summary = run_evaluation(request, stage)
         done("evaluate", report=str(report_dir / "report.md"), summary=summary)
 
@@ -211,8 +250,16 @@ def run_quickstart(
         scenario_file = out / "scenarios.json"
         save_scenarios(sample_scenarios(world, max(1, settings.scenarios), settings.seed), scenario_file)
         with stage("record one team rollout in Rerun", 1) as bar:
-            save_rollout_view(bundle_ref, scenario_file, 0, recording, generators=generator_refs,
-                              registry_uri=registry_uri, candidates=settings.candidates, seed=settings.seed)
+            save_rollout_view(
+                bundle_ref,
+                scenario_file,
+                0,
+                recording,
+                generators=generator_refs,
+                registry_uri=registry_uri,
+                candidates=settings.candidates,
+                seed=settings.seed,
+            )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file))
 

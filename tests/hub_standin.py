@@ -183,8 +183,9 @@ class _Handler(BaseHTTPRequestHandler):
             return
         self._send_json({"error": f"no route for {method} {path}"}, status=404)
 
-    def _send_json(self, payload: Any, status: int = 200, error_code: str | None = None,
-                   headers: dict[str, str] | None = None) -> None:
+    def _send_json(
+        self, payload: Any, status: int = 200, error_code: str | None = None, headers: dict[str, str] | None = None
+    ) -> None:
         data = json.dumps(payload).encode()
         self.send_response(status)
         self.send_header("Content-Type", "application/json")
@@ -230,8 +231,9 @@ class _Handler(BaseHTTPRequestHandler):
             self._send_json({"error": "You already created this repo", "url": url}, status=409)
             return
         repo = Repo(repo_type, repo_id, body.get("visibility") == "private" or bool(body.get("private")), _now())
-        first = self.state.new_commit(repo, None, {".gitattributes": self.state.put_blob(GITATTRIBUTES)},
-                                      "initial commit")
+        first = self.state.new_commit(
+            repo, None, {".gitattributes": self.state.put_blob(GITATTRIBUTES)}, "initial commit"
+        )
         repo.branches["main"] = first.oid
         self.state.repos[(repo_type, repo_id)] = repo
         self._send_json({"url": url, "name": repo_id})
@@ -242,12 +244,23 @@ class _Handler(BaseHTTPRequestHandler):
     def _repo_info(self, type: str, repo_id: str, revision: str = "main") -> None:
         repo = self._repo(type, repo_id)
         commit = self.state.commit_at(repo, revision)
-        self._send_json({
-            "id": repo_id, "_id": hashlib.sha1(repo_id.encode()).hexdigest()[:24], "author": repo_id.split("/")[0],
-            "sha": commit.oid, "private": repo.private, "gated": False, "disabled": False,
-            "createdAt": repo.created_at, "lastModified": commit.date, "tags": [], "downloads": 0, "likes": 0,
-            "siblings": [{"rfilename": p} for p in sorted(commit.tree)],
-        })
+        self._send_json(
+            {
+                "id": repo_id,
+                "_id": hashlib.sha1(repo_id.encode()).hexdigest()[:24],
+                "author": repo_id.split("/")[0],
+                "sha": commit.oid,
+                "private": repo.private,
+                "gated": False,
+                "disabled": False,
+                "createdAt": repo.created_at,
+                "lastModified": commit.date,
+                "tags": [],
+                "downloads": 0,
+                "likes": 0,
+                "siblings": [{"rfilename": p} for p in sorted(commit.tree)],
+            }
+        )
 
     # -- commits ------------------------------------------------------------------------------------------------------
     def _preupload(self, type: str, repo_id: str, revision: str) -> None:
@@ -255,10 +268,14 @@ class _Handler(BaseHTTPRequestHandler):
         repo = self._repo(type, repo_id)
         tree = self.state.commit_at(repo, revision).tree
         files = self._json_body().get("files", [])
-        self._send_json({"files": [
-            {"path": f["path"], "uploadMode": "regular", "shouldIgnore": False, "oid": tree.get(f["path"])}
-            for f in files
-        ]})
+        self._send_json(
+            {
+                "files": [
+                    {"path": f["path"], "uploadMode": "regular", "shouldIgnore": False, "oid": tree.get(f["path"])}
+                    for f in files
+                ]
+            }
+        )
 
     def _commit(self, type: str, repo_id: str, revision: str) -> None:
         self._require_write()
@@ -292,8 +309,13 @@ class _Handler(BaseHTTPRequestHandler):
         commit = self.state.new_commit(repo, head.oid, tree, header.get("summary") or "commit")
         repo.branches[revision] = commit.oid
         prefix = "" if repo.repo_type == "model" else f"{repo.repo_type}s/"
-        self._send_json({"success": True, "commitOid": commit.oid,
-                         "commitUrl": f"{self._base()}/{prefix}{repo_id}/commit/{commit.oid}"})
+        self._send_json(
+            {
+                "success": True,
+                "commitOid": commit.oid,
+                "commitUrl": f"{self._base()}/{prefix}{repo_id}/commit/{commit.oid}",
+            }
+        )
 
     # -- refs ---------------------------------------------------------------------------------------------------------
     def _create_tag(self, type: str, repo_id: str, revision: str) -> None:
@@ -328,8 +350,14 @@ class _Handler(BaseHTTPRequestHandler):
         def refs(kind: str, table: dict[str, str]) -> list[dict[str, str]]:
             return [{"name": n, "ref": f"refs/{kind}/{n}", "targetCommit": oid} for n, oid in sorted(table.items())]
 
-        self._send_json({"branches": refs("heads", repo.branches), "tags": refs("tags", repo.tags),
-                         "converts": [], "pullRequests": []})
+        self._send_json(
+            {
+                "branches": refs("heads", repo.branches),
+                "tags": refs("tags", repo.tags),
+                "converts": [],
+                "pullRequests": [],
+            }
+        )
 
     # -- listing and download -----------------------------------------------------------------------------------------
     def _entry(self, path: str, oid: str) -> dict[str, Any]:
@@ -346,13 +374,19 @@ class _Handler(BaseHTTPRequestHandler):
         for p, oid in sorted(commit.tree.items()):
             if not p.startswith(prefix):
                 continue
-            rest = p[len(prefix):].split("/")
+            rest = p[len(prefix) :].split("/")
             for depth in range(1, len(rest)):
                 folder = prefix + "/".join(rest[:depth])
                 if folder not in folders and (recursive or depth == 1):
                     folders.add(folder)
-                    out.append({"type": "directory", "oid": hashlib.sha1(folder.encode()).hexdigest(), "size": 0,
-                                "path": folder})
+                    out.append(
+                        {
+                            "type": "directory",
+                            "oid": hashlib.sha1(folder.encode()).hexdigest(),
+                            "size": 0,
+                            "path": folder,
+                        }
+                    )
             if recursive or len(rest) == 1:
                 out.append(self._entry(p, oid))
         self._send_json(out)
@@ -466,8 +500,9 @@ class HubStandIn:
         commit = self.state.commit_at(repo, revision)
         return {p: self.state.blob(oid) for p, oid in commit.tree.items()}
 
-    def put_files(self, repo_id: str, files: dict[str, bytes], repo_type: str = "dataset",
-                  tag: str | None = None) -> str:
+    def put_files(
+        self, repo_id: str, files: dict[str, bytes], repo_type: str = "dataset", tag: str | None = None
+    ) -> str:
         """Seed a repo directly (a dataset someone else pushed), returning the new commit id."""
         with self.state.lock:
             key = (repo_type, repo_id)

@@ -45,14 +45,20 @@ def test_sim_intents_become_3_to_5_levels_plus_variants(tmp_path, vocab):
 
 
 def test_rules_label_ingested_episodes_by_where_they_end(tmp_path, vocab):
-    root = spark_dataset(tmp_path / "spark", [None, None, None, Intent("monitoring", "M1")],
-                         ends=[(3.0, 0.0), (3.0, 2.0), (9.0, 9.0), (0.0, 0.0)])
+    root = spark_dataset(
+        tmp_path / "spark",
+        [None, None, None, Intent("monitoring", "M1")],
+        ends=[(3.0, 0.0), (3.0, 2.0), (9.0, 9.0), (0.0, 0.0)],
+    )
     rules = load_rules(descriptions_dir() / "rules" / "spark_delivery.yaml", vocab)
     result = auto_annotate(root, vocab, rules=rules, variants=0)
     assert result.by_source == {"rule": 2, "sim": 1} and result.unlabelled == [2]
     labels = read_episode_labels(root)
     assert [lb.text for lb in labels[0]] == [
-        "deliver the item to the first drop-off at D1", "deliver an item to D1", "deliver to D1"]
+        "deliver the item to the first drop-off at D1",
+        "deliver an item to D1",
+        "deliver to D1",
+    ]
     assert labels[1][-1].text == "deliver to D2" and labels[1][0].source == "rule"
     assert labels[2][0].source == "dataset" and labels[2][0].text == "recorded episode 2"
     assert labels[3][0].text == "monitor the pool corner at M1"

@@ -76,14 +76,17 @@ def dataset(tmp_path):
 
 def test_accept_edit_quit_then_resume_where_it_stopped(dataset):
     args = ["annotate", "label", str(dataset), "--annotator", "ana"]
-    first = _run_in_pty(args, [
-        (PROMPT, "a"),  # episode 0: accept the suggestion from its intent
-        (PROMPT, "e"),  # episode 1: edit; the first try has a word the vocabulary lacks
-        (EDIT_PROMPT, "grab the frobnicator"),
-        (PROMPT, "e"),
-        (EDIT_PROMPT, "monitor M2"),
-        (PROMPT, "q"),  # episode 2: quit
-    ])
+    first = _run_in_pty(
+        args,
+        [
+            (PROMPT, "a"),  # episode 0: accept the suggestion from its intent
+            (PROMPT, "e"),  # episode 1: edit; the first try has a word the vocabulary lacks
+            (EDIT_PROMPT, "grab the frobnicator"),
+            (PROMPT, "e"),
+            (EDIT_PROMPT, "monitor M2"),
+            (PROMPT, "q"),  # episode 2: quit
+        ],
+    )
     assert "episode 0 (1/4) spark: 0.8 s, 8 frames; start x=0.00, y=0.00; end x=3.00, y=0.00" in first
     assert "suggestion 0: deliver the yellow plastic tape to the first drop-off at D1" in first
     assert "not understood: 'grab the frobnicator': unknown word frobnicator" in first

@@ -125,12 +125,18 @@ def _write(tmp_path, text: str):
 
 def test_vocabulary_errors_name_the_file_and_field(tmp_path):
     catalogue = descriptions_dir() / "worlds" / "items.yaml"
-    short = _write(tmp_path, f"catalogue: {catalogue}\nphases:\n  picking:\n    verbs: [pick]\n    templates:\n"
-                   "      item: ['{verb} a {class}']\n")
+    short = _write(
+        tmp_path,
+        f"catalogue: {catalogue}\nphases:\n  picking:\n    verbs: [pick]\n    templates:\n"
+        "      item: ['{verb} a {class}']\n",
+    )
     with pytest.raises(VocabularyError, match=r"bad.yaml: field phases.picking.templates: .*needs 3 to 6"):
         load_vocabulary([short])
-    slot = _write(tmp_path, "phases:\n  picking:\n    verbs: [pick]\n    templates:\n"
-                  "      item: ['{verb} a {size}', '{verb} b', '{verb} c']\n")
+    slot = _write(
+        tmp_path,
+        "phases:\n  picking:\n    verbs: [pick]\n    templates:\n"
+        "      item: ['{verb} a {size}', '{verb} b', '{verb} c']\n",
+    )
     with pytest.raises(VocabularyError, match=r"unknown slot \{size\}"):
         load_vocabulary([slot])
     phase = _write(tmp_path, "phases:\n  dancing:\n    verbs: [dance]\n")

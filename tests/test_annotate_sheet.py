@@ -84,8 +84,10 @@ def test_import_applies_edited_rows_and_expands_one_label_into_levels(annotated,
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda rows: rows[2].update(labels="grab the frobnicator"), "line 4 (episode 2): 'grab the frobnicator': "
-         "unknown word frobnicator; nothing was imported"),
+        (
+            lambda rows: rows[2].update(labels="grab the frobnicator"),
+            "line 4 (episode 2): 'grab the frobnicator': unknown word frobnicator; nothing was imported",
+        ),
         (lambda rows: rows[1].update(labels=" "), "line 3 (episode 1): empty label"),
         (lambda rows: rows[1].update(labels="deliver to D1 |  | deliver"), "line 3 (episode 1): empty label"),
         (lambda rows: rows[2].update(episode_index="17"), "line 4 (episode 17): no episode 17 in"),

@@ -14,8 +14,13 @@ YELLOW_TAPE = ItemRef("yellow_tape", "tape", {"colour": "yellow", "material": "p
 WHITE_CUP = ItemRef("white_paper_cup", "cup", {"colour": "white", "material": "paper", "shape": "tapered"})
 
 
-def spark_dataset(root: Path, intents: list[Intent | None], ends: list[tuple[float, float]] | None = None,
-                  length: int = 8, seed: int = 0) -> Path:
+def spark_dataset(
+    root: Path,
+    intents: list[Intent | None],
+    ends: list[tuple[float, float]] | None = None,
+    length: int = 8,
+    seed: int = 0,
+) -> Path:
     """A spark dataset whose episode i carries intents[i] in its metadata (None: no intent) and drives from the arm
     bay to ends[i] (default the origin)."""
     spec = get_robot_spec("spark")
@@ -29,7 +34,8 @@ def spark_dataset(root: Path, intents: list[Intent | None], ends: list[tuple[flo
         action = rng.normal(size=(length, spec.action_dim))
         metadata = {"intent": intent.to_dict()} if intent is not None else {"source": "bag"}
         context = np.zeros((length, spec.context_dim)) if spec.context_dim else None
-        episodes.append(Episode(state=state, action=action, task=f"recorded episode {i}", context=context,
-                                metadata=metadata))
+        episodes.append(
+            Episode(state=state, action=action, task=f"recorded episode {i}", context=context, metadata=metadata)
+        )
     write_episodes(spec, episodes, root)
     return root

@@ -48,8 +48,15 @@ def drone(tmp_path_factory):
 @pytest.fixture(scope="module")
 def generator_folder(drone, tmp_path_factory):
     traj = load_trajectories(drone)
-    config = GeneratorConfig(robot=traj.robot, state_dim=traj.state_dim, horizon=traj.horizon,
-                             action_dim=traj.action_dim, latent_dim=4, width=32, layers=2)
+    config = GeneratorConfig(
+        robot=traj.robot,
+        state_dim=traj.state_dim,
+        horizon=traj.horizon,
+        action_dim=traj.action_dim,
+        latent_dim=4,
+        width=32,
+        layers=2,
+    )
     folder = tmp_path_factory.mktemp("model") / "generator"
     Generator(config, traj.normalizer).save(folder)
     return folder
@@ -57,8 +64,24 @@ def generator_folder(drone, tmp_path_factory):
 
 def test_paper_mode_labels_every_sample_unknown_with_provenance(drone, generator_folder, tmp_path):
     out = tmp_path / "drone-unknown"
-    result = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "10", "--mode", "paper",
-                      "--robot", "monitor_drone", "--seed", "5", "--out", out, "--json")
+    result = run_iail(
+        "annotate",
+        "unknown",
+        drone,
+        "--model",
+        generator_folder,
+        "--count",
+        "10",
+        "--mode",
+        "paper",
+        "--robot",
+        "monitor_drone",
+        "--seed",
+        "5",
+        "--out",
+        out,
+        "--json",
+    )
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["stored"] == 10 and summary["unknown"] == 10 and summary["mode"] == "paper"
@@ -73,8 +96,21 @@ def test_paper_mode_labels_every_sample_unknown_with_provenance(drone, generator
     source = load_trajectories(drone)
     assert companion.actions.shape == (10, source.horizon, source.action_dim)
     assert np.array_equal(companion.states[0], source.states[meta["source_episode"]])
-    again = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "10", "--mode", "paper",
-                     "--seed", "5", "--out", tmp_path / "again")
+    again = run_iail(
+        "annotate",
+        "unknown",
+        drone,
+        "--model",
+        generator_folder,
+        "--count",
+        "10",
+        "--mode",
+        "paper",
+        "--seed",
+        "5",
+        "--out",
+        tmp_path / "again",
+    )
     assert again.exit_code == 0
     assert np.array_equal(load_trajectories(tmp_path / "again").actions, companion.actions)
     refused = run_iail("annotate", "unknown", drone, "--model", generator_folder, "--count", "3", "--out", out)

@@ -20,14 +20,19 @@ from iail_models.imitation.imitator import Demonstration
 
 def _generator(robot: str, state_dim: int, action_dim: int, latent: int, seed: int) -> Generator:
     torch.manual_seed(seed)
-    return Generator(GeneratorConfig(robot=robot, state_dim=state_dim, horizon=5, action_dim=action_dim,
-                                     latent_dim=latent, width=32, layers=2)).eval()
+    return Generator(
+        GeneratorConfig(
+            robot=robot, state_dim=state_dim, horizon=5, action_dim=action_dim, latent_dim=latent, width=32, layers=2
+        )
+    ).eval()
 
 
 def _data(state_dim: int, action_dim: int, n: int, seed: int, shift: float):
     rng = np.random.default_rng(seed)
-    return (rng.normal(size=(n, state_dim)).astype(np.float32),
-            (shift + rng.normal(size=(n, 5, action_dim))).astype(np.float32))
+    return (
+        rng.normal(size=(n, state_dim)).astype(np.float32),
+        (shift + rng.normal(size=(n, 5, action_dim))).astype(np.float32),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +82,10 @@ def test_same_seed_same_bytes_and_files_round_trip(trained, tmp_path):
         assert torch.equal(a, b)
     model.save(tmp_path / "density")
     loaded = DensityBaseline.load(tmp_path / "density", demo, learner)
-    np.testing.assert_array_equal(loaded.act_batch(demo_data[0][:3], demo_data[1][:3], learner_data[0][:3]),
-                                  model.act_batch(demo_data[0][:3], demo_data[1][:3], learner_data[0][:3]))
+    np.testing.assert_array_equal(
+        loaded.act_batch(demo_data[0][:3], demo_data[1][:3], learner_data[0][:3]),
+        model.act_batch(demo_data[0][:3], demo_data[1][:3], learner_data[0][:3]),
+    )
     with pytest.raises(IailError, match="translates demo -> learner"):
         DensityBaseline.load(tmp_path / "density", learner, demo)
 

@@ -27,8 +27,9 @@ def bundle() -> IntentionBundle:
     annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
     # Backbone embeddings given directly: the encoder uses its cache and never loads the sentence model.
     annotation.load_cache([BLUE, RED, UNKNOWN], torch.randn(3, 384, generator=torch.Generator().manual_seed(1)))
-    encoder = MotionEncoder(MotionEncoderConfig(robot="demo", state_dim=3, horizon=5, action_dim=2, embed_dim=16,
-                                                width=32, layers=2))
+    encoder = MotionEncoder(
+        MotionEncoderConfig(robot="demo", state_dim=3, horizon=5, action_dim=2, embed_dim=16, width=32, layers=2)
+    )
     return IntentionBundle({"demo": encoder.eval()}, annotation.eval(), unknown_text=UNKNOWN)
 
 
@@ -68,8 +69,12 @@ def test_description_is_the_nearest_annotation_never_unknown(bundle, policy):
     demo = Demonstration(robot="demo", state=s[0], actions=a[0])
     assert baseline.describe(demo) == [BLUE, RED][expected[0]]
     learner_state = _learner_data()[0][0]
-    np.testing.assert_allclose(baseline.act(demo, learner_state),
-                               baseline.act_batch("demo", s[:1], a[:1], learner_state[None])[0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        baseline.act(demo, learner_state),
+        baseline.act_batch("demo", s[:1], a[:1], learner_state[None])[0],
+        rtol=1e-5,
+        atol=1e-6,
+    )
 
 
 def test_policy_same_seed_same_bytes_and_round_trip(bundle, policy, tmp_path):

@@ -21,13 +21,19 @@ def _foreign_dataset(root):
         "observation.state": {"dtype": "float32", "shape": (3,), "names": ["a", "b", "c"]},
         "action": {"dtype": "float32", "shape": (2,), "names": ["u", "v"]},
     }
-    ds = LeRobotDataset.create(repo_id="someone/else", fps=30, features=features, root=root, robot_type="koch",
-                               use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="someone/else", fps=30, features=features, root=root, robot_type="koch", use_videos=False
+    )
     rng = np.random.default_rng(0)
     for e in range(3):
         for _ in range(12 + e):
-            ds.add_frame({"observation.state": rng.random(3, dtype=np.float32),
-                          "action": rng.random(2, dtype=np.float32), "task": f"wave {e}"})
+            ds.add_frame(
+                {
+                    "observation.state": rng.random(3, dtype=np.float32),
+                    "action": rng.random(2, dtype=np.float32),
+                    "task": f"wave {e}",
+                }
+            )
         ds.save_episode()
     ds.finalize()
     return root

@@ -22,13 +22,15 @@ def make_episodes(spec, count: int, seed: int = 0, length: int | None = None) ->
     for i in range(count):
         n = length or int(rng.integers(15, 30))
         ctx = rng.normal(size=(n, spec.context_dim)).astype(np.float32) if spec.context_dim else None
-        episodes.append(Episode(
-            state=rng.normal(size=(n, spec.state_dim)).astype(np.float32),
-            action=rng.normal(size=(n, spec.action_dim)).astype(np.float32),
-            context=ctx,
-            task=f"pick up item {i % 3}",
-            metadata={"intent": {"phase": "picking"}, "n": i},
-        ))
+        episodes.append(
+            Episode(
+                state=rng.normal(size=(n, spec.state_dim)).astype(np.float32),
+                action=rng.normal(size=(n, spec.action_dim)).astype(np.float32),
+                context=ctx,
+                task=f"pick up item {i % 3}",
+                metadata={"intent": {"phase": "picking"}, "n": i},
+            )
+        )
     return episodes
 
 
@@ -61,8 +63,14 @@ def test_lerobot_reads_back_every_value(tmp_path):
 
 
 def _lerobot_plain_loop(spec, episodes, root: Path) -> None:
-    ds = LeRobotDataset.create(repo_id="local/plain", fps=spec.fps, features=spec.lerobot_features(), root=root,
-                               robot_type=spec.name, use_videos=False)
+    ds = LeRobotDataset.create(
+        repo_id="local/plain",
+        fps=spec.fps,
+        features=spec.lerobot_features(),
+        root=root,
+        robot_type=spec.name,
+        use_videos=False,
+    )
     for ep in episodes:
         for f in range(ep.length):
             frame = {"observation.state": ep.state[f], "action": ep.action[f], "task": ep.task}
@@ -194,8 +202,9 @@ def test_append_to_an_annotated_dataset_leaves_new_episodes_unlabelled(tmp_path)
     spec = get_robot_spec("tello")
     root = tmp_path / "tello"
     write_episodes(spec, make_episodes(spec, 2), root)
-    labels = {i: [Label(text=f"fly to M{i + 1}", level=0, source="human", annotator="t", created_at="now")]
-              for i in range(2)}
+    labels = {
+        i: [Label(text=f"fly to M{i + 1}", level=0, source="human", annotator="t", created_at="now")] for i in range(2)
+    }
     write_annotation_set(root, labels, note="first")
     write_episodes(spec, make_episodes(spec, 1, seed=5), root, append=True)
     ds = LeRobotDataset("local/tello", root=root)

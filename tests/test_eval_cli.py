@@ -26,10 +26,14 @@ def _folders(tmp_path):
     for r in world.robots:
         spec = world.spec(r)
         s = spec.state_dim + spec.context_dim
-        encoders[r] = MotionEncoder(MotionEncoderConfig(robot=r, state_dim=s, horizon=spec.horizon,
-                                                        action_dim=spec.action_dim, embed_dim=16, width=32, layers=2))
-        gen = Generator(GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim,
-                                        width=32, layers=2))
+        encoders[r] = MotionEncoder(
+            MotionEncoderConfig(
+                robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, embed_dim=16, width=32, layers=2
+            )
+        )
+        gen = Generator(
+            GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, width=32, layers=2)
+        )
         gen.save(tmp_path / f"gen-{r}")
         gen_args += ["--generator", f"{r}={tmp_path / f'gen-{r}'}"]
     IntentionBundle(encoders, annotation, unknown_text="unknown", vocabulary=texts).save(tmp_path / "bundle")
@@ -49,8 +53,9 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
         (["--generator", "oops"], "use ROBOT=REF"),
         (["--runs", "1"], "--runs must be >= 2"),
     ):
-        result = run_iail("eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"),
-                          *args)
+        result = run_iail(
+            "eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"), *args
+        )
         assert result.exit_code == 2, result.stdout
         assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1
     result = run_iail("eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"))
@@ -61,8 +66,23 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
 def test_reduced_monitoring_run_writes_the_report(tmp_path):
     bundle, gen_args = _folders(tmp_path)
     out = tmp_path / "report"
-    result = run_iail("eval", "monitoring", "--model", str(bundle), *gen_args, "--methods", "iail", "--runs", "2",
-                      "--candidates", "8", "--out", str(out), "--no-attach", "--json")
+    result = run_iail(
+        "eval",
+        "monitoring",
+        "--model",
+        str(bundle),
+        *gen_args,
+        "--methods",
+        "iail",
+        "--runs",
+        "2",
+        "--candidates",
+        "8",
+        "--out",
+        str(out),
+        "--no-attach",
+        "--json",
+    )
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["report"] == str(out.resolve() / "report.md")

@@ -32,9 +32,16 @@ def _basis(i: int, dim: int = 8) -> np.ndarray:
 
 def _constructed() -> LatentSet:
     rows = [
-        ("p", M1, _basis(0)), ("p", M1, _basis(0)), ("q", M1, _basis(1)), ("q", M1, 3.0 * _basis(1)),
-        ("p", D1, _basis(2)), ("q", D1, _basis(2)),
-        ("p", WHITE, _basis(3)), ("q", WHITE, _basis(3)), ("p", RED, _basis(4)), ("q", RED, _basis(4)),
+        ("p", M1, _basis(0)),
+        ("p", M1, _basis(0)),
+        ("q", M1, _basis(1)),
+        ("q", M1, 3.0 * _basis(1)),
+        ("p", D1, _basis(2)),
+        ("q", D1, _basis(2)),
+        ("p", WHITE, _basis(3)),
+        ("q", WHITE, _basis(3)),
+        ("p", RED, _basis(4)),
+        ("q", RED, _basis(4)),
         ("p", NONE, _basis(0)),  # not a task: left out everywhere
     ]
     return LatentSet(np.stack([r[2] for r in rows]), tuple(r[0] for r in rows), tuple(r[1] for r in rows))
@@ -97,8 +104,10 @@ def test_matches_brute_force_loops():
         idx = [i for i, k in enumerate(keys) if k == row.task]
         assert row.intraclass == pytest.approx(np.mean([cd(i, j) for i, j in combinations(idx, 2)]))
         cents = {r: unit[[i for i in idx if latent.robots[i] == r]].mean(0) for r in ("a", "b", "c")}
-        errs = [1 - cents[x] @ cents[y] / np.linalg.norm(cents[x]) / np.linalg.norm(cents[y])
-                for x, y in combinations(sorted(cents), 2)]
+        errs = [
+            1 - cents[x] @ cents[y] / np.linalg.norm(cents[x]) / np.linalg.norm(cents[y])
+            for x, y in combinations(sorted(cents), 2)
+        ]
         assert row.alignment_error == pytest.approx(np.mean(errs))
     assert m.separation_ratio == pytest.approx(m.global_interclass / np.mean([r.intraclass for r in m.tasks]))
 

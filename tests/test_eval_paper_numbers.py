@@ -45,6 +45,10 @@ def test_average_cis_follow_from_sd(avg):
 
 def test_latent_tables_cover_the_tasks():
     assert set(pn.TABLE4) == {f"monitoring:M{i}" for i in range(1, 5)} | {
-        "prepare_handover", "complete_handover", "delivery:D1", "delivery:D2"}
+        "prepare_handover",
+        "complete_handover",
+        "delivery:D1",
+        "delivery:D2",
+    }
     assert set(pn.TABLE5) == {"wood_block", "cup", "glue_gun", "tape", "paint"}
     assert pn.paper_average("picking", "density").mean == 1.11

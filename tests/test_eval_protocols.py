@@ -68,25 +68,34 @@ def _models(world) -> SeedModels:
     gens, encoders = {}, {}
     for r in robots:
         s, a = train[r].states.shape[1], train[r].actions.shape[1:]
-        gens[r] = Generator(GeneratorConfig(robot=r, state_dim=s, horizon=a[0], action_dim=a[1], latent_dim=4,
-                                            width=32, layers=2)).eval()
-        encoders[r] = MotionEncoder(MotionEncoderConfig(robot=r, state_dim=s, horizon=a[0], action_dim=a[1],
-                                                        embed_dim=16, width=32, layers=2)).eval()
+        gens[r] = Generator(
+            GeneratorConfig(robot=r, state_dim=s, horizon=a[0], action_dim=a[1], latent_dim=4, width=32, layers=2)
+        ).eval()
+        encoders[r] = MotionEncoder(
+            MotionEncoderConfig(robot=r, state_dim=s, horizon=a[0], action_dim=a[1], embed_dim=16, width=32, layers=2)
+        ).eval()
     bundle = IntentionBundle(encoders, annotation.eval(), unknown_text="unknown")
     # Permissive thresholds so that untrained encoders still act in some runs and stay inactive in others.
     imitator = Imitator(gens, encoders, bundle.encode_text, "unknown", Thresholds(valid=-2.0, aligned=1.1))
     dcfg = DensityConfig(steps=20, batch_size=12, width=32, layers=2)
-    density = {p: train_density_baseline(gens[p.demonstrator], gens[p.learner],
-                                         (train[p.demonstrator].states, train[p.demonstrator].actions),
-                                         (train[p.learner].states, train[p.learner].actions), dcfg)
-               for p in pn.MONITOR_PAIRS}
+    density = {
+        p: train_density_baseline(
+            gens[p.demonstrator],
+            gens[p.learner],
+            (train[p.demonstrator].states, train[p.demonstrator].actions),
+            (train[p.learner].states, train[p.learner].actions),
+            dcfg,
+        )
+        for p in pn.MONITOR_PAIRS
+    }
     pcfg = DescriptionConfig(steps=20, batch_size=12, width=32, layers=2)
     description = {}
     for r in robots:
         d = train[r]
         normalizer = _normalizer(d)
-        policy = train_language_policy(r, d.states, d.actions, [[describe_intent(i)] for i in d.intents],
-                                       bundle.encode_text, normalizer, pcfg)
+        policy = train_language_policy(
+            r, d.states, d.actions, [[describe_intent(i)] for i in d.intents], bundle.encode_text, normalizer, pcfg
+        )
         description[r] = DescriptionBaseline(bundle, texts, policy)
     return SeedModels(seed=0, imitator=imitator, density=density, description=description)
 
@@ -99,8 +108,13 @@ def _normalizer(d) -> Normalizer:
 @pytest.fixture(scope="module")
 def monitoring_scores() -> WorldScores:
     world = load_world("monitoring")
-    return run_world_protocol(world, pn.MONITOR_PAIRS, [_models(world)], ProtocolConfig(runs=RUNS, candidates=16),
-                              versions={"iail seed 0": "test-bundle"})
+    return run_world_protocol(
+        world,
+        pn.MONITOR_PAIRS,
+        [_models(world)],
+        ProtocolConfig(runs=RUNS, candidates=16),
+        versions={"iail seed 0": "test-bundle"},
+    )
 
 
 def test_protocol_covers_every_pair_and_method(monitoring_scores):
@@ -119,8 +133,10 @@ def test_every_demonstrator_starts_run_r_from_the_same_state():
     world = load_world("picking")
     a, b = demonstrations(world, "ur5_left", 3, 0), demonstrations(world, "ur5_right", 3, 0)
     assert same_starts(a, b) and not same_starts(a, demonstrations(world, "ur5_right", 3, 1))
-    assert all(i.item.instance in {it.instance for it in ws.items_at(world.place("ur5_left"))}
-               for i, ws in zip(a.intents, a.world_states, strict=True))
+    assert all(
+        i.item.instance in {it.instance for it in ws.items_at(world.place("ur5_left"))}
+        for i, ws in zip(a.intents, a.world_states, strict=True)
+    )
 
 
 def test_protocol_is_deterministic(monitoring_scores):
@@ -133,12 +149,23 @@ def test_protocol_is_deterministic(monitoring_scores):
 
 @pytest.mark.filterwarnings("ignore:Precision loss:RuntimeWarning")
 def test_report_statistics_equal_scipy(monitoring_scores, tmp_path):
-    files = write_report(ReportInputs(command="iail eval monitoring --runs 4", seeds=[0], models={"iail": "x"},
-                                      monitoring=monitoring_scores), tmp_path / "out")
+    files = write_report(
+        ReportInputs(
+            command="iail eval monitoring --runs 4", seeds=[0], models={"iail": "x"}, monitoring=monitoring_scores
+        ),
+        tmp_path / "out",
+    )
     text = files.report.read_text()
-    for needle in ("## Monitoring world", "table S3", "table S4", "average over highlighted pairs",
-                   "iail eval monitoring --runs 4", "figures/monitoring_scores.png", "## Goals (issue 6)",
-                   "monitoring: P < 0.001 against density on all highlighted pairs"):
+    for needle in (
+        "## Monitoring world",
+        "table S3",
+        "table S4",
+        "average over highlighted pairs",
+        "iail eval monitoring --runs 4",
+        "figures/monitoring_scores.png",
+        "## Goals (issue 6)",
+        "monitoring: P < 0.001 against density on all highlighted pairs",
+    ):
         assert needle in text
     assert all(p.exists() and p.stat().st_size > 10_000 for p in files.figures)
     results = json.loads(files.results.read_text())

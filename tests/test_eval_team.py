@@ -26,18 +26,25 @@ def _own(seed, k, situation, success, best):
 
 
 def _handover(seed, k, situation, success, best, deliverer="diablo"):
-    steps = (Assignment("monitoring", "diablo"), Assignment("picking", "single_arm"),
-             Assignment("prepare_handover", deliverer), Assignment("complete_handover", "single_arm"),
-             Assignment("delivery", deliverer, feasible=deliverer != "cuboat"))
+    steps = (
+        Assignment("monitoring", "diablo"),
+        Assignment("picking", "single_arm"),
+        Assignment("prepare_handover", deliverer),
+        Assignment("complete_handover", "single_arm"),
+        Assignment("delivery", deliverer, feasible=deliverer != "cuboat"),
+    )
     return ScenarioOutcome(k, seed, situation, success, best, steps)
 
 
 def _outcomes():
     out = []
     for seed, extra_failure in ((0, False), (1, True)):
-        out += [_own(seed, 0, "same_item", True, True), _handover(seed, 1, "same_class", True, True, "pepper"),
-                _handover(seed, 2, "same_class", not extra_failure, not extra_failure),
-                ScenarioOutcome(3, seed, "infeasible", False, True, ())]
+        out += [
+            _own(seed, 0, "same_item", True, True),
+            _handover(seed, 1, "same_class", True, True, "pepper"),
+            _handover(seed, 2, "same_class", not extra_failure, not extra_failure),
+            ScenarioOutcome(3, seed, "infeasible", False, True, ()),
+        ]
     return out
 
 
@@ -84,11 +91,14 @@ def test_reduced_team_protocol_and_latent_set():
     for r in world.robots:
         spec = world.spec(r)
         s = spec.state_dim + spec.context_dim
-        gens[r] = Generator(GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim,
-                                            width=32, layers=2)).eval()
-        encs[r] = MotionEncoder(MotionEncoderConfig(robot=r, state_dim=s, horizon=spec.horizon,
-                                                    action_dim=spec.action_dim, embed_dim=16, width=32,
-                                                    layers=2)).eval()
+        gens[r] = Generator(
+            GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, width=32, layers=2)
+        ).eval()
+        encs[r] = MotionEncoder(
+            MotionEncoderConfig(
+                robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, embed_dim=16, width=32, layers=2
+            )
+        ).eval()
     annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
     annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
     imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-2.0, aligned=1.1))
@@ -97,8 +107,9 @@ def test_reduced_team_protocol_and_latent_set():
     # The same imitator under two seeds sees the same scenarios and demonstrations.
     assert [o.situation for o in outcomes[::2]] == [o.situation for o in outcomes[1::2]]
     assert all(a.robot in LEARNERS for o in outcomes for a in o.assignments)
-    latent = held_out_latent_set(world, lambda r, s, a: encs[r].encode(s, a), ["pepper", "single_arm"], per_task=2,
-                                 max_draws=12)
+    latent = held_out_latent_set(
+        world, lambda r, s, a: encs[r].encode(s, a), ["pepper", "single_arm"], per_task=2, max_draws=12
+    )
     assert latent.embeddings.shape[1] == 16 and set(latent.robots) <= {"pepper", "single_arm"}
     counts = {}
     for robot, intent in zip(latent.robots, latent.intents, strict=True):

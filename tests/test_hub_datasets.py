@@ -59,9 +59,11 @@ def annotated_source(tmp_path_factory):
     root = tmp_path_factory.mktemp("source") / "diablo"
     write_episodes(get_robot_spec("diablo"), _episodes(3, seed=0), root)
     labels = {
-        i: [Label(f"monitor point M{i + 1} from the pool edge", level=0, source="sim", annotator="world"),
+        i: [
+            Label(f"monitor point M{i + 1} from the pool edge", level=0, source="sim", annotator="world"),
             Label(f"monitor M{i + 1}", level=1, source="rule", annotator="rules-v1"),
-            Label("monitor", level=2, source="rule", annotator="rules-v1")]
+            Label("monitor", level=2, source="rule", annotator="rules-v1"),
+        ]
         for i in range(3)
     }
     write_annotation_set(root, labels, note="sim intents", created_at="2026-12-13T19:00:00Z")
@@ -121,8 +123,12 @@ def test_push_then_pull_gives_back_the_same_frames_labels_and_metadata(hub, data
     root = isolated_home / "datasets" / "lab" / "diablo-demos"
     assert info["root"] == str(root) and info["commit"] == result["commit"] and info["episodes"] == 3
     assert not (root / ".cache").exists() and not (root / ".gitattributes").exists()
-    assert pull_record(root) == {"repo_id": REPO, "endpoint": hub.endpoint, "revision": "main",
-                                 "commit": result["commit"]}
+    assert pull_record(root) == {
+        "repo_id": REPO,
+        "endpoint": hub.endpoint,
+        "revision": "main",
+        "commit": result["commit"],
+    }
 
     original_ds, original = _frames(dataset)
     pulled_ds, copy = _frames(root)
@@ -145,13 +151,15 @@ def test_pull_a_revision_and_a_repush_replaces_stale_files(hub, plain, tmp_path)
     assert "meta/iail/episodes.jsonl" not in hub.files(REPO)
     assert hub.repo(REPO).tags["v3.0"] == second["commit"]
 
-    old = run_iail("pull", "dataset", REPO, "--revision", first["commit"], "-o", tmp_path / "old",
-                   "--endpoint", hub.endpoint)
+    old = run_iail(
+        "pull", "dataset", REPO, "--revision", first["commit"], "-o", tmp_path / "old", "--endpoint", hub.endpoint
+    )
     assert old.exit_code == 0, old.stderr
     assert "3 episodes" in old.stdout
     assert LeRobotDataset(REPO, root=tmp_path / "old").num_episodes == 3
-    tagged = run_iail("pull", "dataset", REPO, "--revision", "v3.0", "-o", tmp_path / "old",
-                      "--endpoint", hub.endpoint, "--json")
+    tagged = run_iail(
+        "pull", "dataset", REPO, "--revision", "v3.0", "-o", tmp_path / "old", "--endpoint", hub.endpoint, "--json"
+    )
     assert json.loads(tagged.stdout)["episodes"] == 5
     assert LeRobotDataset(REPO, root=tmp_path / "old").num_episodes == 5
     assert not any(p.name.endswith(".pull") for p in tmp_path.iterdir())
@@ -234,7 +242,8 @@ def test_pull_refuses_a_dataset_that_is_not_lerobot_v3(hub, tmp_path, isolated_h
     hub.put_files("someone/not-lerobot", {"weights.bin": b"\0" * 10})
     _one_error_line(run_iail("pull", "dataset", "someone/not-lerobot", "--endpoint", hub.endpoint), "no meta/info.json")
     assert not (isolated_home / "datasets" / "someone").exists() or not any(
-        (isolated_home / "datasets" / "someone").iterdir())
+        (isolated_home / "datasets" / "someone").iterdir()
+    )
 
 
 def test_pull_of_a_missing_repo_or_revision(hub, dataset):

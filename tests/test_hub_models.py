@@ -82,7 +82,8 @@ def test_model_errors_are_one_line(hub, isolated_home):
     foreign = run_iail("pull", "model", "lab/not-a-model", "--endpoint", hub.endpoint)
     assert foreign.exit_code == 2 and "something-else" in foreign.stderr and foreign.stderr.count("\n") == 1
     assert not (isolated_home / "hub" / "models" / "lab" / "not-a-model").exists() or not any(
-        (isolated_home / "hub" / "models" / "lab" / "not-a-model").iterdir())
+        (isolated_home / "hub" / "models" / "lab" / "not-a-model").iterdir()
+    )
     endpoint = hub.endpoint
     hub.stop()
     down = run_iail("pull", "model", REPO, "--endpoint", endpoint)

@@ -38,7 +38,9 @@ def test_single_learner_picks_the_aligned_valid_candidate():
 def test_team_allocation_takes_the_best_over_all_learners():
     d = associate(
         {"cuboat": torch.stack([unit(0.7, 0.7, 0)]), "diablo": torch.stack([unit(0.95, 0.05, 0), unit(0, 1, 0)])},
-        DEMO, UNKNOWN, Thresholds(),
+        DEMO,
+        UNKNOWN,
+        Thresholds(),
     )
     assert d.robot == "diablo" and d.candidate == 0
     assert "cuboat" in d.reason  # the runner-up robot is named in the explanation
@@ -70,10 +72,12 @@ def test_best_split_separates_and_sits_between_classes():
 def test_calibrate_gives_each_robot_its_own_pair():
     rng = np.random.default_rng(0)
     data = {
-        "tight": RobotCalibrationData(rng.uniform(-0.2, 0.1, 50), rng.uniform(0.5, 0.9, 50),
-                                      rng.uniform(0.8, 1.0, 50), rng.uniform(-0.5, 0.6, 50)),
-        "loose": RobotCalibrationData(rng.uniform(-0.2, 0.5, 50), rng.uniform(0.7, 0.9, 50),
-                                      rng.uniform(0.4, 0.7, 50), rng.uniform(-0.5, 0.3, 50)),
+        "tight": RobotCalibrationData(
+            rng.uniform(-0.2, 0.1, 50), rng.uniform(0.5, 0.9, 50), rng.uniform(0.8, 1.0, 50), rng.uniform(-0.5, 0.6, 50)
+        ),
+        "loose": RobotCalibrationData(
+            rng.uniform(-0.2, 0.5, 50), rng.uniform(0.7, 0.9, 50), rng.uniform(0.4, 0.7, 50), rng.uniform(-0.5, 0.3, 50)
+        ),
     }
     th = calibrate(data)
     assert th.source == "calibrated"

@@ -44,8 +44,9 @@ def test_groups_match_each_models_own_forward():
             with torch.no_grad():
                 expected = g.decode(g.normalize(states[i : i + 1]).expand(7, -1), z[i]) * g.action_std + g.action_mean
             torch.testing.assert_close(actions[i], expected, rtol=1e-5, atol=1e-5)
-            torch.testing.assert_close(emb[i], encs[robot].encode(states[i : i + 1].expand(7, -1), expected),
-                                       rtol=1e-5, atol=1e-5)
+            torch.testing.assert_close(
+                emb[i], encs[robot].encode(states[i : i + 1].expand(7, -1), expected), rtol=1e-5, atol=1e-5
+            )
 
 
 def test_imitator_step_is_deterministic_and_explained():
@@ -61,8 +62,9 @@ def test_imitator_step_is_deterministic_and_explained():
 
     imitator = Imitator(gens, encs, texts, "unknown", Thresholds(valid=-10.0, aligned=0.0))
     spec = get_robot_spec("cuboat")
-    demo = Demonstration("cuboat", np.zeros(spec.state_dim, np.float32),
-                         np.ones((spec.horizon, spec.action_dim), np.float32))
+    demo = Demonstration(
+        "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
+    )
     a = imitator.step(demo, states, candidates=64, seed=3)
     b = imitator.step(demo, states, candidates=64, seed=3)
     assert a.decision.robot == b.decision.robot and a.decision.candidate == b.decision.candidate
@@ -84,8 +86,9 @@ def test_step_many_equals_one_decision_per_row():
     def texts(batch):
         return torch.nn.functional.normalize(torch.ones(len(batch), 32), dim=1)
 
-    imitator = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, texts, "unknown",
-                        Thresholds(valid=-2.4, aligned=1.2))
+    imitator = Imitator(
+        {"monitor_drone": gen}, {"monitor_drone": enc}, texts, "unknown", Thresholds(valid=-2.4, aligned=1.2)
+    )
     rng = np.random.default_rng(0)
     states = rng.normal(size=(6, s)).astype(np.float32)
     demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)

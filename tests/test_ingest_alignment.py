@@ -75,8 +75,10 @@ def test_windows_markers_and_labels():
 
 def test_field_paths():
     msg = SimpleNamespace(
-        name=["wrist", "elbow"], position=[0.5, -1.25],
-        pose=SimpleNamespace(position=SimpleNamespace(x=3.0)), data=[7, 8, 9],
+        name=["wrist", "elbow"],
+        position=[0.5, -1.25],
+        pose=SimpleNamespace(position=SimpleNamespace(x=3.0)),
+        data=[7, 8, 9],
     )
     for text, want in [("position[name=elbow]", -1.25), ("pose.position.x", 3.0), ("data[2]", 9.0), ("data[-1]", 9.0)]:
         path = parse_field_path(text)

@@ -152,14 +152,21 @@ def write_arm_mcap(path: Path, rec: ArmRecording, seed: int = 0) -> Path:
         writer = McapWriter(fh)
         writer.start(profile="ros2", library="iail-tests")
         ids = {
-            "/arm/joint_states": ("cdr", writer.register_schema("sensor_msgs/msg/JointState", "ros2msg",
-                                                                 JOINT_STATE_DEF.encode())),
+            "/arm/joint_states": (
+                "cdr",
+                writer.register_schema("sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_DEF.encode()),
+            ),
             "/arm/cmd_vel": ("cdr", writer.register_schema("geometry_msgs/msg/Twist", "ros2msg", TWIST_DEF.encode())),
             "/arm/gripper": ("json", writer.register_schema("arm.Gripper", "jsonschema", b'{"type": "object"}')),
             "/arm/load": ("protobuf", register_protobuf_schema(writer, DoubleValue)),
-            "/arm/episode": ("cdr", writer.register_schema(
-                "std_msgs/msg/Bool" if rec.marker_kind == "bool" else "std_msgs/msg/String", "ros2msg",
-                (BOOL_DEF if rec.marker_kind == "bool" else STRING_DEF).encode())),
+            "/arm/episode": (
+                "cdr",
+                writer.register_schema(
+                    "std_msgs/msg/Bool" if rec.marker_kind == "bool" else "std_msgs/msg/String",
+                    "ros2msg",
+                    (BOOL_DEF if rec.marker_kind == "bool" else STRING_DEF).encode(),
+                ),
+            ),
             "/arm/label": ("cdr", writer.register_schema("std_msgs/msg/String", "ros2msg", STRING_DEF.encode())),
             "/camera/blob": ("x-vendor-blob", writer.register_schema("vendor/Blob", "x-vendor", b"")),
         }
@@ -197,8 +204,13 @@ def arm_contract(**changes) -> dict:
         "state": [
             {"name": "shoulder", "topic": "/arm/joint_states", "field": "position[name=shoulder_joint]"},
             {"name": "elbow", "topic": "/arm/joint_states", "field": "position[name=elbow_joint]"},
-            {"name": "wrist", "topic": "/arm/joint_states", "field": "position[name=wrist_joint]", "scale": 2.0,
-             "offset": -1.0},
+            {
+                "name": "wrist",
+                "topic": "/arm/joint_states",
+                "field": "position[name=wrist_joint]",
+                "scale": 2.0,
+                "offset": -1.0,
+            },
         ],
         "action": [
             {"name": "vx", "topic": "/arm/cmd_vel", "field": "linear.x"},
@@ -353,8 +365,9 @@ def test_clock_jump_ends_the_episode(arm_env):
 def test_fixed_windows(arm_env):
     rec = ArmRecording(seconds=4.0)
     mcap = write_arm_mcap(arm_env / "arm.mcap", rec)
-    contract, spec = load_contract(write_contract(arm_env, arm_contract(segmentation={"mode": "windows",
-                                                                                      "window_s": 1.0})))
+    contract, spec = load_contract(
+        write_contract(arm_env, arm_contract(segmentation={"mode": "windows", "window_s": 1.0}))
+    )
     report = ingest_mcap(contract, spec, [mcap], IngestOptions(dry_run=True))
     total = len(expected_frames(rec)[0])
     full, rest = divmod(total, 10)

@@ -24,18 +24,22 @@ def flight_table(rows_per_flight=(50, 44, 10)) -> pd.DataFrame:
     parts = []
     for f, n in enumerate(rows_per_flight):
         i = np.arange(n)
-        parts.append(pd.DataFrame({
-            "flight": f"flight-{f}",
-            "t": 0.05 * i,
-            "pos_x": np.sin(0.1 * i) + f,
-            "pos_y": np.cos(0.1 * i),
-            "pos_z": 1.0 + 0.01 * i,
-            "yaw_deg": 3.0 * i,
-            "cmd_vx": 0.1 * i,
-            "cmd_vy": -0.2 * i,
-            "cmd_vz": 0.0 * i + f,
-            "cmd_yaw_rate": 0.5 * np.ones(n),
-        }))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "flight": f"flight-{f}",
+                    "t": 0.05 * i,
+                    "pos_x": np.sin(0.1 * i) + f,
+                    "pos_y": np.cos(0.1 * i),
+                    "pos_z": 1.0 + 0.01 * i,
+                    "yaw_deg": 3.0 * i,
+                    "cmd_vx": 0.1 * i,
+                    "cmd_vy": -0.2 * i,
+                    "cmd_vz": 0.0 * i + f,
+                    "cmd_yaw_rate": 0.5 * np.ones(n),
+                }
+            )
+        )
     return pd.concat(parts, ignore_index=True)
 
 

@@ -32,8 +32,9 @@ def test_specs_fit_their_bodies():
     assert tello.embodiment != dual.embodiment
     assert tello.state.names != dual.state.names
     assert "z" not in cuboat.state.names  # a boat stays on the water
-    team_spaces = {(tuple(get_robot_spec(r).state.names), tuple(get_robot_spec(r).action.names))
-                   for r in PAPER_ROBOTS["team"]}
+    team_spaces = {
+        (tuple(get_robot_spec(r).state.names), tuple(get_robot_spec(r).action.names)) for r in PAPER_ROBOTS["team"]
+    }
     assert len(team_spaces) == len(PAPER_ROBOTS["team"])
 
 
@@ -55,8 +56,12 @@ def _write(tmp_path: Path, name: str, body: dict) -> Path:
 
 def _good(name: str = "probe") -> dict:
     return {
-        "name": name, "embodiment": "drone", "fps": 10, "horizon": 20,
-        "state": {"names": ["x", "y"]}, "action": {"names": ["vx", "vy"]},
+        "name": name,
+        "embodiment": "drone",
+        "fps": 10,
+        "horizon": 20,
+        "state": {"names": ["x", "y"]},
+        "action": {"names": ["vx", "vy"]},
         "context": [{"name": "targets", "size": 3}],
     }
 
@@ -71,8 +76,14 @@ def _good(name: str = "probe") -> dict:
         (lambda b: b["context"][0].update(size=-3), "context.0.size"),
         (lambda b: b["action"].update(size=5), "action"),
     ],
-    ids=["missing-field", "wrong-type", "duplicate-state-names", "duplicate-context-names", "negative-size",
-         "size-mismatch"],
+    ids=[
+        "missing-field",
+        "wrong-type",
+        "duplicate-state-names",
+        "duplicate-context-names",
+        "negative-size",
+        "size-mismatch",
+    ],
 )
 def test_broken_spec_is_one_clear_line_and_exit_2(tmp_path, mutate, field_in_message):
     body = _good()

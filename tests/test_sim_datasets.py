@@ -17,8 +17,11 @@ from tests.cli_runner import run_iail
 
 
 def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
-            if p.is_file() and (p.suffix in (".parquet", ".json", ".jsonl"))}
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and (p.suffix in (".parquet", ".json", ".jsonl"))
+    }
 
 
 def test_team_datasets_load_validate_and_carry_intents(tmp_path):
@@ -65,8 +68,21 @@ def test_a_robot_generated_alone_equals_it_generated_with_the_others(tmp_path):
 
 def test_cli_generate_and_bad_input_leaves_nothing(tmp_path):
     out = tmp_path / "picked"
-    result = run_iail("sim", "generate", "--world", "picking", "-n", "2", "--seed", "1", "--out", str(out),
-                      "--robot", "ur5_right", "--json")
+    result = run_iail(
+        "sim",
+        "generate",
+        "--world",
+        "picking",
+        "-n",
+        "2",
+        "--seed",
+        "1",
+        "--out",
+        str(out),
+        "--robot",
+        "ur5_right",
+        "--json",
+    )
     assert result.exit_code == 0, result.stderr
     assert '"episodes": 2' in result.stdout
     assert validate_dataset(out / "ur5_right").ok

@@ -44,9 +44,12 @@ def test_drone_and_biped_can_see_both_boxes(monitoring):
     rng = np.random.default_rng(1)
     for robot in ("monitor_drone", "monitor_biped"):
         for target in ("blue_box", "red_box"):
-            results = [monitoring.expert_episode(robot, monitoring.initial_state(rng), rng,
-                                                 Intent("monitoring", target=target))[1].intent.target
-                       for _ in range(6)]
+            results = [
+                monitoring.expert_episode(
+                    robot, monitoring.initial_state(rng), rng, Intent("monitoring", target=target)
+                )[1].intent.target
+                for _ in range(6)
+            ]
             assert results.count(target) >= 5, (robot, target, results)
 
 
@@ -105,8 +108,12 @@ def test_ur5_experts_pick_their_item_and_misaligned_jaws_do_not(picking):
 
 def test_same_item_looks_different_to_each_camera_and_same_class_items_look_alike(picking):
     rng = np.random.default_rng(5)
-    ws = picking.initial_state(rng, scenario={r: ["yellow_tape", "black_tape", "red_paint_can", "blue_wood_block"]
-                                              for r in ("ur5_left", "ur5_center")})
+    ws = picking.initial_state(
+        rng,
+        scenario={
+            r: ["yellow_tape", "black_tape", "red_paint_can", "blue_wood_block"] for r in ("ur5_left", "ur5_center")
+        },
+    )
     looks = {}
     for robot in ("ur5_left", "ur5_center"):
         _, context = picking.observe(robot, ws, None)

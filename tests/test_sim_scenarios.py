@@ -68,7 +68,7 @@ def test_removing_the_only_capable_robot_makes_it_infeasible(world, scenarios):
 def test_save_and_load_round_trip(tmp_path, scenarios):
     path = save_scenarios(scenarios, tmp_path / "s.json")
     assert load_scenarios(path) == scenarios
-    (tmp_path / "bad.json").write_text("{\"format\": \"other\"}")
+    (tmp_path / "bad.json").write_text('{"format": "other"}')
     with pytest.raises(ScenarioError, match="field 'format'"):
         load_scenarios(tmp_path / "bad.json")
 
@@ -77,8 +77,13 @@ def test_five_step_demonstration_changes_the_world_step_by_step(world, scenarios
     s = scenarios[0]
     steps = demonstration(world, s, np.random.default_rng(1))
     assert [st.robot for st in steps] == ["tello", "dual_arm", "spark", "dual_arm", "spark"]
-    assert [st.intent.phase for st in steps] == ["monitoring", "picking", "prepare_handover", "complete_handover",
-                                                 "delivery"]
+    assert [st.intent.phase for st in steps] == [
+        "monitoring",
+        "picking",
+        "prepare_handover",
+        "complete_handover",
+        "delivery",
+    ]
     for st in steps:
         assert st.execution.intent == st.intent, (st.robot, st.execution.reason)
         assert st.episode.metadata["intent"] == st.intent.to_dict()

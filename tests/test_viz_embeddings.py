@@ -34,9 +34,18 @@ def bundle(tmp_path_factory):
     spec = get_robot_spec("cuboat")
     rng = np.random.default_rng(5)
     unknown = tmp / "cuboat-unknown"
-    write_episodes(spec, [Episode(rng.normal(size=(spec.horizon, spec.state_dim)),
-                                  rng.normal(size=(spec.horizon, spec.action_dim)), "unknown") for _ in range(5)],
-                   unknown)
+    write_episodes(
+        spec,
+        [
+            Episode(
+                rng.normal(size=(spec.horizon, spec.state_dim)),
+                rng.normal(size=(spec.horizon, spec.action_dim)),
+                "unknown",
+            )
+            for _ in range(5)
+        ],
+        unknown,
+    )
     yield home, a, b, unknown
     mp.undo()
 

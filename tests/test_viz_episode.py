@@ -44,9 +44,14 @@ def diablo(tmp_path_factory):
     """Two episodes of a wheeled biped (x/y path) with a three-level annotation set."""
     root = tmp_path_factory.mktemp("viz") / "diablo"
     episodes = _write(root, "diablo", [9, 12], seed=3)
-    labels = {i: [Label(f"drive to the drawer and pick item {i}", 0, "sim", "world"),
-                  Label(f"pick item {i}", 1, "rule", "rules-v1"), Label("pick", 2, "human", "ana")]
-              for i in range(2)}
+    labels = {
+        i: [
+            Label(f"drive to the drawer and pick item {i}", 0, "sim", "world"),
+            Label(f"pick item {i}", 1, "rule", "rules-v1"),
+            Label("pick", 2, "human", "ana"),
+        ]
+        for i in range(2)
+    }
     write_annotation_set(root, labels, note="test", created_at="2026-12-13T19:00:00Z")
     return root, episodes
 
@@ -100,8 +105,13 @@ def test_episode_recording_holds_curves_path_and_every_label(diablo, tmp_path):
     reader = RrdReader(out)
     assert [r.application_id for r in reader.recordings()] == ["iail_episode"]
     assert len(reader.blueprints()) == 1
-    assert _views(out) == {("TimeSeries", "/state"), ("TimeSeries", "/action"), ("3D", "/world"),
-                           ("TextLog", "/labels"), ("TextDocument", "/episode")}
+    assert _views(out) == {
+        ("TimeSeries", "/state"),
+        ("TimeSeries", "/action"),
+        ("3D", "/world"),
+        ("TextLog", "/labels"),
+        ("TextDocument", "/episode"),
+    }
     chunks = _chunks(out)
     spec = get_robot_spec("diablo")
     expected = {f"/state/{n}" for n in spec.state.names} | {f"/action/{n}" for n in spec.action.names}
@@ -131,8 +141,11 @@ def test_episode_recording_holds_curves_path_and_every_label(diablo, tmp_path):
     assert len(strip) == 1 and len(strip[0][0]) == 12
 
     texts = _flat(chunks["/labels"], "TextLog:text")
-    assert texts == ["[level 0] drive to the drawer and pick item 1  (sim, world)",
-                     "[level 1] pick item 1  (rule, rules-v1)", "[level 2] pick  (human, ana)"]
+    assert texts == [
+        "[level 0] drive to the drawer and pick item 1  (sim, world)",
+        "[level 1] pick item 1  (rule, rules-v1)",
+        "[level 2] pick  (human, ana)",
+    ]
     assert _flat(chunks["/labels"], "TextLog:level") == ["L0", "L1", "L2"]
     assert _column(chunks["/labels"], "frame") == [0, 0, 0]
     doc = _flat(chunks["/episode"], "TextDocument:text")[0]

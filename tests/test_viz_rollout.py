@@ -31,15 +31,20 @@ def _models(tmp_path: Path) -> tuple[Path, dict[str, str]]:
     for robot in world.robots:
         spec = world.spec(robot)
         s = spec.state_dim + spec.context_dim
-        encoders[robot] = MotionEncoder(MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=16,
-                                                            width=32, layers=2)).eval()
+        encoders[robot] = MotionEncoder(
+            MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=16, width=32, layers=2)
+        ).eval()
         gen = Generator(GeneratorConfig(robot, s, spec.horizon, spec.action_dim, width=32, layers=2)).eval()
         generators[robot] = str(gen.save(tmp_path / f"gen-{robot}"))
     annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
     annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
     # Thresholds that let every candidate pass, so that the rollout has executed steps to draw.
-    bundle = IntentionBundle(encoders, annotation.eval(), unknown_text="unknown",
-                             thresholds=BundleThresholds(epsilon_valid=-10.0, epsilon_aligned=0.0))
+    bundle = IntentionBundle(
+        encoders,
+        annotation.eval(),
+        unknown_text="unknown",
+        thresholds=BundleThresholds(epsilon_valid=-10.0, epsilon_aligned=0.0),
+    )
     return bundle.save(tmp_path / "bundle"), generators
 
 
@@ -64,8 +69,12 @@ def test_rollout_recording_holds_map_motion_and_decisions(tmp_path):
     demo_robots = {p.split("/")[3] for p in chunks if p.startswith("/world/demonstration/")}
     assert demo_robots == {"tello", "dual_arm", "spark"}
     assert any(p.startswith("/world/imitation/") for p in chunks)  # with pass-everything thresholds a learner acts
-    areas = [v for c in chunks["/world/areas"] for row in c.to_record_batch().column("Points2D:labels").to_pylist()
-             for v in row]
+    areas = [
+        v
+        for c in chunks["/world/areas"]
+        for row in c.to_record_batch().column("Points2D:labels").to_pylist()
+        for v in row
+    ]
     assert set(areas) == set(world.file.areas)
     decisions = [c for c in chunks["/decisions"] if not c.is_static]
     assert {"step", "time"} <= set(decisions[0].timeline_names)
@@ -75,6 +84,10 @@ def test_rollout_recording_holds_map_motion_and_decisions(tmp_path):
     assert all(t.startswith("imitation of ") for t in texts[5:])
     steps = [v for c in decisions for v in c.to_record_batch().column("step").to_pylist()]
     assert steps == list(range(10))
-    done = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(out)],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 0, done.stderr

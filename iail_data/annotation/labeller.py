@@ -126,8 +126,10 @@ def run_labeller(
     else:
         _save_session(path, {"root": str(root), "answered": answered, "pending": pending})
     stored_note = f"stored as {result.version}" if result.version else "nothing new to store"
-    say(f"{result.accepted} accepted, {result.edited} edited, {result.skipped} skipped; {stored_note}; "
-        f"{result.remaining} left")
+    say(
+        f"{result.accepted} accepted, {result.edited} edited, {result.skipped} skipped; {stored_note}; "
+        f"{result.remaining} left"
+    )
     return result
 
 

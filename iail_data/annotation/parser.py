@@ -88,8 +88,8 @@ def _assemble(text: str, vocab: Vocabulary, matched: list[tuple[str, Meaning]], 
         problems.append("names no action (verb) of the vocabulary")
     place = (by_kind.get("place") or [None])[0]
     wants_target = "target" in by_kind or "target_class" in by_kind
-    wants_item = "instance" in by_kind or "class" in by_kind or (
-        not wants_target and any(a in by_kind for a in ATTRIBUTES)
+    wants_item = (
+        "instance" in by_kind or "class" in by_kind or (not wants_target and any(a in by_kind for a in ATTRIBUTES))
     )
     attrs = {a: by_kind[a][0] for a in ATTRIBUTES if a in by_kind}
     item: ItemRef | None = None

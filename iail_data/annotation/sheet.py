@@ -298,15 +298,12 @@ def _human_labels(
     return out
 
 
-def human_labels(
-    text: str, vocab: Vocabulary, annotator: str = "", created_at: str | None = None
-) -> list[Label]:
+def human_labels(text: str, vocab: Vocabulary, annotator: str = "", created_at: str | None = None) -> list[Label]:
     """The labels one typed label becomes (the labeller's edit); AnnotationError when it is not understood."""
     texts = split_labels(text)
     if not texts or any(not t for t in texts):
         raise AnnotationError("empty label")
     try:
-        return _human_labels(texts, vocab, LabelGenerator(vocab, variants=0), annotator,
-                             created_at or now_iso())
+        return _human_labels(texts, vocab, LabelGenerator(vocab, variants=0), annotator, created_at or now_iso())
     except _LabelProblem as exc:
         raise AnnotationError(str(exc)) from None

@@ -45,8 +45,7 @@ class ActionSampler(Protocol):
         """(N, S) states in dataset units -> (N, n_per_state, H, A) action sequences, z from the prior."""
         ...
 
-    def provenance(self) -> dict[str, Any]:
-        ...
+    def provenance(self) -> dict[str, Any]: ...
 
 
 # executor(metadata of each sample's source episode, states (M, S), actions (M, H, A)) -> what each achieved

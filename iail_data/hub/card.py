@@ -37,8 +37,11 @@ def describe_dataset(root: Path, meta: LeRobotDatasetMetadata) -> str:
 def _robot_section(meta: LeRobotDatasetMetadata) -> str:
     robot = meta.robot_type or "unknown"
     spec = _known_spec(robot)
-    lines = [f"An IAIL trajectory dataset (one episode = one trajectory) of the robot **{robot}**"
-             + (f", a {spec.embodiment.replace('_', ' ')}" if spec else "") + "."]
+    lines = [
+        f"An IAIL trajectory dataset (one episode = one trajectory) of the robot **{robot}**"
+        + (f", a {spec.embodiment.replace('_', ' ')}" if spec else "")
+        + "."
+    ]
     if spec and spec.description.strip():
         lines += ["", spec.description.strip()]
     lines += [
@@ -56,8 +59,10 @@ def _robot_section(meta: LeRobotDatasetMetadata) -> str:
         shown = ", ".join(f"`{n}`" for n in names[:12]) + (f" ... ({len(names)} in all)" if len(names) > 12 else "")
         lines.append(f"- **{what}** (`{key}`, {tuple(ft['shape'])[0]} values): {shown or 'unnamed'}")
     if spec and spec.context:
-        lines.append("- **Context blocks:** " + "; ".join(
-            f"`{c.name}` ({c.size}){': ' + c.description if c.description else ''}" for c in spec.context))
+        lines.append(
+            "- **Context blocks:** "
+            + "; ".join(f"`{c.name}` ({c.size}){': ' + c.description if c.description else ''}" for c in spec.context)
+        )
     return "### Robot\n\n" + "\n".join(lines)
 
 
@@ -89,8 +94,11 @@ def _labels_section(root: Path) -> str:
     if example:
         lines += ["", "Labels of the first labelled episode:", ""]
         lines += [f"- level {lb.level} ({lb.source}): {lb.text}" for lb in example]
-    lines += ["", "Labels live in LeRobot's `language_persistent` column when an annotation set is present; each "
-              "label's level, source, annotator and time are in `meta/iail/annotations/`."]
+    lines += [
+        "",
+        "Labels live in LeRobot's `language_persistent` column when an annotation set is present; each "
+        "label's level, source, annotator and time are in `meta/iail/annotations/`.",
+    ]
     return "### Labels\n\n" + "\n".join(lines)
 
 
@@ -100,8 +108,10 @@ def _metadata_section(root: Path) -> str:
         return ""
     keys = Counter(k for r in records for k in r if k != "episode_index")
     listed = ", ".join(f"`{k}` ({n})" for k, n in sorted(keys.items())) or "none"
-    return (f"### Episode metadata\n\n`meta/iail/episodes.jsonl` holds one record per episode ({len(records)}); "
-            f"fields and how many episodes have them: {listed}.")
+    return (
+        f"### Episode metadata\n\n`meta/iail/episodes.jsonl` holds one record per episode ({len(records)}); "
+        f"fields and how many episodes have them: {listed}."
+    )
 
 
 def _known_spec(robot: str) -> RobotSpec | None:

@@ -78,8 +78,9 @@ def resolve_token(token: str | None = None, required: bool = True) -> str | None
     return token
 
 
-def hub_target(repo_id: str, endpoint: str | None = None, token: str | None = None,
-               token_required: bool = True) -> HubTarget:
+def hub_target(
+    repo_id: str, endpoint: str | None = None, token: str | None = None, token_required: bool = True
+) -> HubTarget:
     return HubTarget(check_repo_id(repo_id), resolve_endpoint(endpoint), resolve_token(token, token_required))
 
 

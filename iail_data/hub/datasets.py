@@ -76,11 +76,20 @@ def push_dataset(
     meta = open_metadata(root, repo_id=target.repo_id)
     report = validate_dataset(root)
     if not report.ok:
-        raise HubError(f"{root}: not pushed, {len(report.problems)} problem(s), first: {report.problems[0]} "
-                       f"(run `iail dataset validate {root}`)")
+        raise HubError(
+            f"{root}: not pushed, {len(report.problems)} problem(s), first: {report.problems[0]} "
+            f"(run `iail dataset validate {root}`)"
+        )
     card = dataset_card_text(root, target.repo_id, meta, license=license).encode()
-    pushed = commit_folder(target, root, repo_type="dataset", card=card, branch=branch, private=private,
-                           message=f"iail push: {meta.total_episodes} episodes of {meta.robot_type}")
+    pushed = commit_folder(
+        target,
+        root,
+        repo_type="dataset",
+        card=card,
+        branch=branch,
+        private=private,
+        message=f"iail push: {meta.total_episodes} episodes of {meta.robot_type}",
+    )
     api = target.api()
     # The data is on the hub now; a failure below must still say so and not report the push as done.
     tag_action = f"tag {target.repo_id}@{pushed.commit[:12]} as {CODEBASE_VERSION} (files pushed, tag not)"
@@ -134,15 +143,24 @@ def pull_dataset(
         try:
             meta = open_metadata(staging, repo_id=target.repo_id)
         except DatasetOpenError as exc:
-            raise HubError(f"{target.repo_id}@{revision}: pulled files are not a readable dataset "
-                           f"({str(exc).replace(str(staging), 'dataset')})") from None
+            raise HubError(
+                f"{target.repo_id}@{revision}: pulled files are not a readable dataset "
+                f"({str(exc).replace(str(staging), 'dataset')})"
+            ) from None
         files = sum(1 for p in staging.rglob("*") if p.is_file())
         record = {"repo_id": target.repo_id, "endpoint": target.endpoint, "revision": revision, "commit": commit}
         (staging / PULL_RECORD).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
         _swap_into_place(staging, dest)
         return PullResult(
-            repo_id=target.repo_id, endpoint=target.endpoint, revision=revision, commit=commit, root=dest,
-            files=files, episodes=meta.total_episodes, frames=meta.total_frames, robot_type=meta.robot_type,
+            repo_id=target.repo_id,
+            endpoint=target.endpoint,
+            revision=revision,
+            commit=commit,
+            root=dest,
+            files=files,
+            episodes=meta.total_episodes,
+            frames=meta.total_frames,
+            robot_type=meta.robot_type,
         )
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -152,8 +170,13 @@ def _check_remote_format(target: HubTarget, commit: str, revision: str, staging:
     where = f"{target.repo_id}@{revision}"
     try:
         info_path = hf_hub_download(
-            target.repo_id, "meta/info.json", repo_type="dataset", revision=commit, local_dir=staging,
-            endpoint=target.endpoint, token=target.token,
+            target.repo_id,
+            "meta/info.json",
+            repo_type="dataset",
+            revision=commit,
+            local_dir=staging,
+            endpoint=target.endpoint,
+            token=target.token,
         )
     except EntryNotFoundError:
         raise HubError(f"{where}: not a LeRobot dataset (no meta/info.json); nothing was pulled") from None
@@ -162,8 +185,10 @@ def _check_remote_format(target: HubTarget, commit: str, revision: str, staging:
     except json.JSONDecodeError as exc:
         raise HubError(f"{where}: meta/info.json is not valid JSON ({exc.msg}); nothing was pulled") from None
     if version != CODEBASE_VERSION:
-        raise HubError(f"{where}: meta/info.json codebase_version is {version!r}; only LeRobot {CODEBASE_VERSION} "
-                       "datasets can be pulled (nothing was pulled)")
+        raise HubError(
+            f"{where}: meta/info.json codebase_version is {version!r}; only LeRobot {CODEBASE_VERSION} "
+            "datasets can be pulled (nothing was pulled)"
+        )
 
 
 def pull_record(root: Path | str) -> dict[str, str] | None:

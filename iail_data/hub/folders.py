@@ -73,10 +73,12 @@ def commit_folder(
         if card is not None:
             operations.append(CommitOperationAdd(path_in_repo=CARD_FILE, path_or_fileobj=card))
         operations += [CommitOperationDelete(path_in_repo=rel) for rel in stale]
-        info = api.create_commit(target.repo_id, operations=operations, commit_message=message,
-                                 repo_type=repo_type, revision=branch)
-    return FolderPush(target.repo_id, repo_type, target.endpoint, str(url), info.oid,
-                      len(operations) - len(stale), len(stale))
+        info = api.create_commit(
+            target.repo_id, operations=operations, commit_message=message, repo_type=repo_type, revision=branch
+        )
+    return FolderPush(
+        target.repo_id, repo_type, target.endpoint, str(url), info.oid, len(operations) - len(stale), len(stale)
+    )
 
 
 def download_revision(target: HubTarget, *, repo_type: str, revision: str, staging: Path) -> str:
@@ -89,8 +91,15 @@ def download_revision(target: HubTarget, *, repo_type: str, revision: str, stagi
         info = api.repo_info(target.repo_id, repo_type=repo_type, revision=revision)
         commit = info.sha
         assert commit is not None, "the hub answered repo info without a commit id"
-        snapshot_download(target.repo_id, repo_type=repo_type, revision=commit, local_dir=staging,
-                          endpoint=target.endpoint, token=target.token, ignore_patterns=NOT_PULLED)
+        snapshot_download(
+            target.repo_id,
+            repo_type=repo_type,
+            revision=commit,
+            local_dir=staging,
+            endpoint=target.endpoint,
+            token=target.token,
+            ignore_patterns=NOT_PULLED,
+        )
     shutil.rmtree(staging / ".cache", ignore_errors=True)
     return commit
 
@@ -109,8 +118,14 @@ def push_folder(
     """Publish a folder as it is (e.g. a registry export with its own README.md model card)."""
     folder = Path(folder)
     target = hub_target(repo_id, endpoint, token, token_required=True)
-    return commit_folder(target, folder, repo_type=repo_type, message=message or f"iail push: {folder.name}",
-                         branch=branch, private=private)
+    return commit_folder(
+        target,
+        folder,
+        repo_type=repo_type,
+        message=message or f"iail push: {folder.name}",
+        branch=branch,
+        private=private,
+    )
 
 
 def default_folder_cache(repo_id: str, repo_type: str, commit: str) -> Path:

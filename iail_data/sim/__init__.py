@@ -16,7 +16,22 @@ from iail_data.sim.state import ItemState, WorldState
 from iail_data.sim.world import BatchExecution, Execution, World
 
 __all__ = [
-    "CATEGORIES", "BatchExecution", "DemoStep", "Execution", "GenerateSummary", "ItemState", "Scenario", "World",
-    "WorldState", "categorise", "demonstration", "generate_datasets", "list_worlds", "load_scenarios", "load_world",
-    "load_world_from", "sample_scenarios", "save_scenarios",
+    "CATEGORIES",
+    "BatchExecution",
+    "DemoStep",
+    "Execution",
+    "GenerateSummary",
+    "ItemState",
+    "Scenario",
+    "World",
+    "WorldState",
+    "categorise",
+    "demonstration",
+    "generate_datasets",
+    "list_worlds",
+    "load_scenarios",
+    "load_world",
+    "load_world_from",
+    "sample_scenarios",
+    "save_scenarios",
 ]

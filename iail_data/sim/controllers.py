@@ -20,12 +20,17 @@ class GoToGains:
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> GoToGains:
-        return cls(k_dist=rng.uniform(2.5, 4.0), k_turn=rng.uniform(3.0, 5.0), k_final_turn=rng.uniform(4.0, 6.0),
-                   arrive=rng.uniform(0.15, 0.25))
+        return cls(
+            k_dist=rng.uniform(2.5, 4.0),
+            k_turn=rng.uniform(3.0, 5.0),
+            k_final_turn=rng.uniform(4.0, 6.0),
+            arrive=rng.uniform(0.15, 0.25),
+        )
 
 
-def unicycle_to_pose(x: float, y: float, theta: float, goal: np.ndarray, goal_theta: float, gains: GoToGains,
-                     reverse_ok: bool = False) -> tuple[float, float]:
+def unicycle_to_pose(
+    x: float, y: float, theta: float, goal: np.ndarray, goal_theta: float, gains: GoToGains, reverse_ok: bool = False
+) -> tuple[float, float]:
     """(v, omega) steering a unicycle to (goal, goal_theta): turn toward the goal, drive, then turn to the heading."""
     dx, dy = goal[0] - x, goal[1] - y
     rho = float(np.hypot(dx, dy))

@@ -30,8 +30,11 @@ def describe_intent(intent: Intent) -> str:
             where = f" from {_SURFACES.get(intent.place, 'the ' + intent.place)}" if intent.place else " from the table"
             return f"pick {item}{where}"
         case "prepare_handover":
-            return f"move close to the arm holding {item} to receive it in a handover" if item else \
-                "move close to an arm to receive a handover"
+            return (
+                f"move close to the arm holding {item} to receive it in a handover"
+                if item
+                else "move close to an arm to receive a handover"
+            )
         case "complete_handover":
             return f"hand {item} over into the waiting transporter's basket"
         case "delivery":

@@ -41,8 +41,9 @@ class Embodiment(ABC):
     def action_limits(self) -> np.ndarray:
         """(action_dim,) symmetric bounds on every command; actions beyond are saturated by `step`."""
 
-    def rollout(self, state0: np.ndarray, actions: np.ndarray, dt: float,
-                noise: np.ndarray | None = None) -> np.ndarray:
+    def rollout(
+        self, state0: np.ndarray, actions: np.ndarray, dt: float, noise: np.ndarray | None = None
+    ) -> np.ndarray:
         """States (B, H+1, ds) from start states (B, ds) under actions (B, H, da); `noise` is added to commands."""
         b, h, _ = actions.shape
         out = np.empty((b, h + 1, state0.shape[-1]))
@@ -245,11 +246,26 @@ class DualArm(Embodiment):
 
     kind: ClassVar[str] = "dual_arm"
     state_names: ClassVar[tuple[str, ...]] = (
-        "left_x", "left_y", "left_z", "left_grip", "left_holding",
-        "right_x", "right_y", "right_z", "right_grip", "right_holding",
+        "left_x",
+        "left_y",
+        "left_z",
+        "left_grip",
+        "left_holding",
+        "right_x",
+        "right_y",
+        "right_z",
+        "right_grip",
+        "right_holding",
     )
     action_names: ClassVar[tuple[str, ...]] = (
-        "left_dx", "left_dy", "left_dz", "left_dgrip", "right_dx", "right_dy", "right_dz", "right_dgrip",
+        "left_dx",
+        "left_dy",
+        "left_dz",
+        "left_dgrip",
+        "right_dx",
+        "right_dy",
+        "right_dz",
+        "right_dgrip",
     )
     max_ee_speed: float = 1.0
     grip_rate: float = 6.0
@@ -264,9 +280,9 @@ class DualArm(Embodiment):
     def integrate(self, state, a, dt):
         out = state.copy()
         for s0, a0, shoulder in ((0, 0, self.left_shoulder), (5, 4, self.right_shoulder)):
-            ee = clip_to_sphere(state[:, s0:s0 + 3] + a[:, a0:a0 + 3] * dt, np.asarray(shoulder), self.reach)
+            ee = clip_to_sphere(state[:, s0 : s0 + 3] + a[:, a0 : a0 + 3] * dt, np.asarray(shoulder), self.reach)
             ee[:, 2] = np.maximum(ee[:, 2], self.min_z)
-            out[:, s0:s0 + 3] = ee
+            out[:, s0 : s0 + 3] = ee
             out[:, s0 + 3] = _grip_step(state[:, s0 + 3], a[:, a0 + 3], self.grip_rate, dt)
         return out
 
@@ -277,10 +293,21 @@ class UR5Arm(Embodiment):
 
     kind: ClassVar[str] = "ur5"
     state_names: ClassVar[tuple[str, ...]] = (
-        "shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3", "gripper",
+        "shoulder_pan",
+        "shoulder_lift",
+        "elbow",
+        "wrist_1",
+        "wrist_2",
+        "wrist_3",
+        "gripper",
     )
     action_names: ClassVar[tuple[str, ...]] = (
-        "shoulder_pan_vel", "shoulder_lift_vel", "elbow_vel", "wrist_1_vel", "wrist_2_vel", "wrist_3_vel",
+        "shoulder_pan_vel",
+        "shoulder_lift_vel",
+        "elbow_vel",
+        "wrist_1_vel",
+        "wrist_2_vel",
+        "wrist_3_vel",
         "gripper_cmd",
     )
     max_joint_speed: float = 3.15  # rad/s, the UR5's rated joint speed
@@ -300,8 +327,19 @@ class UR5Arm(Embodiment):
 
 EMBODIMENTS: dict[str, type[Embodiment]] = {
     cls.kind: cls
-    for cls in (Drone, Boat, WheeledBase, WheeledTransporter, WheeledBiped, CarrierBiped, HeadCameraBase,
-                MobileManipulator, FixedArm, DualArm, UR5Arm)
+    for cls in (
+        Drone,
+        Boat,
+        WheeledBase,
+        WheeledTransporter,
+        WheeledBiped,
+        CarrierBiped,
+        HeadCameraBase,
+        MobileManipulator,
+        FixedArm,
+        DualArm,
+        UR5Arm,
+    )
 }
 
 
@@ -315,6 +353,7 @@ def make_embodiment(kind: str, params: dict[str, Any] | None, where: str) -> Emb
     for key in params:
         if key not in known:
             raise EmbodimentError(
-                f"{where}: embodiment {kind!r} has no parameter {key!r} (has: {', '.join(sorted(known))})")
+                f"{where}: embodiment {kind!r} has no parameter {key!r} (has: {', '.join(sorted(known))})"
+            )
     converted = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
     return cls(**converted)

@@ -57,14 +57,16 @@ def expert_dataset_episode(world: World, robot: str, seed: int, index: int) -> t
         wanted = Intent.from_dict(episode.metadata[INTENT_METADATA_KEY])
         if execution.intent.to_dict() == wanted.to_dict():
             episode.metadata.update(
-                {"episode_seed": [*robot_seed(seed, robot), index, attempt], "attempts": attempt + 1})
+                {"episode_seed": [*robot_seed(seed, robot), index, attempt], "attempts": attempt + 1}
+            )
             episode.task = describe_intent(execution.intent)
             return episode, attempt + 1
     raise SimError(f"{world.name}/{robot}: the expert failed {MAX_ATTEMPTS} times in a row (world file inconsistent?)")
 
 
-def generate_robot_dataset(world: World, robot: str, episodes: int, seed: int, root: Path,
-                           progress: Callable[[int], None] | None = None) -> RobotSummary:
+def generate_robot_dataset(
+    world: World, robot: str, episodes: int, seed: int, root: Path, progress: Callable[[int], None] | None = None
+) -> RobotSummary:
     """One robot's expert dataset at `root`, written atomically."""
     spec = world.spec(robot)
     intents: Counter[str] = Counter()
@@ -78,8 +80,9 @@ def generate_robot_dataset(world: World, robot: str, episodes: int, seed: int, r
             if progress is not None:
                 progress(1)
         summary = writer.summary
-    return RobotSummary(robot, root, summary.episodes_written, summary.frames_written, attempts,
-                        dict(sorted(intents.items())))
+    return RobotSummary(
+        robot, root, summary.episodes_written, summary.frames_written, attempts, dict(sorted(intents.items()))
+    )
 
 
 def generate_datasets(
@@ -106,12 +109,12 @@ def generate_datasets(
         if (out_dir / r).exists():
             raise SimError(f"{out_dir / r}: already exists (choose another --out or remove it)")
     if workers <= 1 or len(robots) == 1:
-        summaries = [generate_robot_dataset(world, r, episodes_per_robot, seed, out_dir / r, progress)
-                     for r in robots]
+        summaries = [generate_robot_dataset(world, r, episodes_per_robot, seed, out_dir / r, progress) for r in robots]
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(robots))) as pool:
-            futures = {r: pool.submit(generate_robot_dataset, world, r, episodes_per_robot, seed, out_dir / r)
-                       for r in robots}
+            futures = {
+                r: pool.submit(generate_robot_dataset, world, r, episodes_per_robot, seed, out_dir / r) for r in robots
+            }
             done = {}
             for future in as_completed(futures.values()):
                 summary = future.result()

@@ -19,14 +19,37 @@ ATTRIBUTE_KEYS = ("colour", "material", "shape")
 
 # What a camera sees of a colour name (RGB in [0, 1]); materials and shapes map to a gloss and an elongation cue.
 _COLOUR_RGB = {
-    "natural": (0.76, 0.6, 0.42), "red": (0.85, 0.1, 0.1), "blue": (0.1, 0.2, 0.85), "white": (0.95, 0.95, 0.95),
-    "clear": (0.8, 0.85, 0.9), "yellow": (0.95, 0.85, 0.1), "black": (0.08, 0.08, 0.08), "silver": (0.7, 0.7, 0.72),
+    "natural": (0.76, 0.6, 0.42),
+    "red": (0.85, 0.1, 0.1),
+    "blue": (0.1, 0.2, 0.85),
+    "white": (0.95, 0.95, 0.95),
+    "clear": (0.8, 0.85, 0.9),
+    "yellow": (0.95, 0.85, 0.1),
+    "black": (0.08, 0.08, 0.08),
+    "silver": (0.7, 0.7, 0.72),
     "green": (0.1, 0.7, 0.2),
 }
-_MATERIAL_GLOSS = {"wood": 0.1, "paper": 0.05, "plastic": 0.5, "ceramic": 0.7, "glass": 0.95, "metal": 0.85,
-                   "cloth": 0.15}
-_SHAPE_ELONGATION = {"cube": 0.0, "cylinder": 0.4, "cuboid": 0.6, "tapered": 0.35, "mug": 0.25, "pistol": 0.9,
-                     "roll": 0.1, "can": 0.45, "spray can": 0.75, "bottle": 0.8}
+_MATERIAL_GLOSS = {
+    "wood": 0.1,
+    "paper": 0.05,
+    "plastic": 0.5,
+    "ceramic": 0.7,
+    "glass": 0.95,
+    "metal": 0.85,
+    "cloth": 0.15,
+}
+_SHAPE_ELONGATION = {
+    "cube": 0.0,
+    "cylinder": 0.4,
+    "cuboid": 0.6,
+    "tapered": 0.35,
+    "mug": 0.25,
+    "pistol": 0.9,
+    "roll": 0.1,
+    "can": 0.45,
+    "spray can": 0.75,
+    "bottle": 0.8,
+}
 # Class identity dominates appearance (same-class items look alike); attributes move an item within its class.
 _CLASS_WEIGHT = 1.0
 _ATTRIBUTE_WEIGHT = 0.25
@@ -85,7 +108,8 @@ class ItemCatalogue:
             return self.items[instance]
         except KeyError:
             raise ItemCatalogueError(
-                f"{where}: unknown item {instance!r} (not in datasets/worlds/items.yaml)") from None
+                f"{where}: unknown item {instance!r} (not in datasets/worlds/items.yaml)"
+            ) from None
 
     def same_class(self, a: str, b: str) -> bool:
         return self.items[a].item_class == self.items[b].item_class

@@ -209,8 +209,9 @@ class MonitoringWorld(World):
             moved[:, 0] += dx
             moved[:, 1] += dy
             moved[:, 3 if self.embodiments[robot].kind == "drone" else 2] += dyaw
-            ok = self.visible(robot, moved)[:, t_i] & ~self.visible(robot, moved)[:, [i for i in range(len(
-                self.target_names)) if i != t_i]].any(axis=1)
+            ok = self.visible(robot, moved)[:, t_i] & ~self.visible(robot, moved)[
+                :, [i for i in range(len(self.target_names)) if i != t_i]
+            ].any(axis=1)
             score += ok & (self.collisions(robot, moved)[0] < 0)
         # Travel time at the embodiment's top speed, plus the turn onto the path: the expert has ~1.4 s to arrive.
         emb = self.embodiments[robot]

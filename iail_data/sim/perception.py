@@ -64,8 +64,12 @@ HELD_ITEM = APPEARANCE_DIM + 1  # (appearance, present)
 
 
 def item_slots_block(
-    camera: CameraModel, local_xyz: np.ndarray, looks: np.ndarray, present: np.ndarray,
-    rng: np.random.Generator | None, noise_scale: float,
+    camera: CameraModel,
+    local_xyz: np.ndarray,
+    looks: np.ndarray,
+    present: np.ndarray,
+    rng: np.random.Generator | None,
+    noise_scale: float,
 ) -> np.ndarray:
     """Flattened (x, y, z, appearance[6], present) per slot; an empty slot is all zeros."""
     pos = camera.positions(local_xyz, rng, noise_scale)

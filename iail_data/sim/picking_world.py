@@ -41,9 +41,13 @@ class PickingWorld(World):
             if all(np.linalg.norm(p - q) >= t.min_separation for q in positions):
                 positions.append(p)
         return [
-            ItemState(uid=f"{robot}/{k}", instance=str(inst), place=self.place(robot),
-                      position=(float(p[0]), float(p[1]), float(self.grasp_z)),
-                      yaw=float(rng.uniform(-np.pi / 2, np.pi / 2)))
+            ItemState(
+                uid=f"{robot}/{k}",
+                instance=str(inst),
+                place=self.place(robot),
+                position=(float(p[0]), float(p[1]), float(self.grasp_z)),
+                yaw=float(rng.uniform(-np.pi / 2, np.pi / 2)),
+            )
             for k, (inst, p) in enumerate(zip(items, positions, strict=True))
         ]
 
@@ -93,8 +97,11 @@ class PickingWorld(World):
         jaw = np.abs(wrap_half_turn(tool_yaw(r_c)[:, None] - item_yaw[None]))
         down = r_c[:, 2, 2] < TOOL_DOWN
         ok = (d_xy < GRASP_RADIUS) & (d_z < GRASP_DZ) & (jaw < JAW_TOLERANCE) & down[:, None] & has_close[:, None]
-        grasped = np.where(ok.any(axis=1), np.argmin(np.where(ok, d_xy, np.inf), axis=1), -1) if items else \
-            np.full(len(b_idx), -1)
+        grasped = (
+            np.where(ok.any(axis=1), np.argmin(np.where(ok, d_xy, np.inf), axis=1), -1)
+            if items
+            else np.full(len(b_idx), -1)
+        )
         frames = np.arange(states.shape[1])[None]
         opened_after = (~grip & (frames > t_close[:, None])).any(axis=1)
         into_table = pos[..., 2] < self.table.surface_z - 0.005
@@ -125,8 +132,11 @@ class PickingWorld(World):
         if which >= 0:
             items = [it for it in ws.items if it.place == self.place(robot) and it.status == PLACED]
             picked = items[which]
-            out = out.with_item(ItemState(picked.uid, picked.instance, picked.place, picked.position, picked.yaw,
-                                          status="held", holder=robot))
+            out = out.with_item(
+                ItemState(
+                    picked.uid, picked.instance, picked.place, picked.position, picked.yaw, status="held", holder=robot
+                )
+            )
         return out
 
     def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
@@ -159,13 +169,18 @@ class PickingWorld(World):
             applied = actions[t] if noise is None else actions[t] + noise[t]
             states[t + 1] = emb.step(states[t][None], applied[None], self.dt(robot))[0]
         intents, reasons, which = self.judge(robot, ws, states[None])
-        return states, actions, Execution(robot, intents[0], states, self._after(robot, ws, states, which[0]),
-                                          reasons[0])
+        return (
+            states,
+            actions,
+            Execution(robot, intents[0], states, self._after(robot, ws, states, which[0]), reasons[0]),
+        )
 
     # -- experts ---------------------------------------------------------------------------------------------------
     def intents_in(self, robot, ws):
-        return [(Intent(phase="picking", item=self.catalogue.get(it.instance).ref()), 1.0)
-                for it in ws.items_at(self.place(robot))]
+        return [
+            (Intent(phase="picking", item=self.catalogue.get(it.instance).ref()), 1.0)
+            for it in ws.items_at(self.place(robot))
+        ]
 
     def sample_task(self, robot, rng):
         ws = self.initial_state(rng)

@@ -47,10 +47,17 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Scenario:
-        return cls(id=str(d["id"]), seed=int(d["seed"]), user_location=d["user_location"], demo_item=d["demo_item"],
-                   destination=d["destination"], items={k: list(v) for k, v in d["items"].items()},
-                   removed=d.get("removed"), category=d.get("category", ""),
-                   deliverable=list(d.get("deliverable", [])))
+        return cls(
+            id=str(d["id"]),
+            seed=int(d["seed"]),
+            user_location=d["user_location"],
+            demo_item=d["demo_item"],
+            destination=d["destination"],
+            items={k: list(v) for k, v in d["items"].items()},
+            removed=d.get("removed"),
+            category=d.get("category", ""),
+            deliverable=list(d.get("deliverable", [])),
+        )
 
 
 def _require_team(world: World) -> TeamWorld:
@@ -77,8 +84,11 @@ def sample_scenarios(world: World, count: int, seed: int) -> list[Scenario]:
                 items[name] = list(rng.choice(area.items, size=area.count, replace=False))
         demo_area = next(n for n, a in world.item_areas.items() if a.count is None)
         scenario = Scenario(
-            id=f"s{k:03d}", seed=sub_seed, user_location=str(rng.choice(monitors)),
-            demo_item=str(rng.choice(items[demo_area])), destination=str(rng.choice(list(world.deliveries))),
+            id=f"s{k:03d}",
+            seed=sub_seed,
+            user_location=str(rng.choice(monitors)),
+            demo_item=str(rng.choice(items[demo_area])),
+            destination=str(rng.choice(list(world.deliveries))),
             items={a: [str(x) for x in v] for a, v in items.items()},
             removed=str(rng.choice(learners)) if k in removed_at else None,
         )
@@ -92,10 +102,16 @@ def categorise(world: World, scenario: Scenario) -> Scenario:
     ws = scenario_world_state(world, scenario, np.random.default_rng(scenario.seed), "learner")
     demo_class = world.catalogue.get(scenario.demo_item).item_class
     # Only same-class items decide the category; each is checked by executing a whole pick-to-delivery chain.
-    candidates = [it for it in ws.items if it.status == PLACED and world.catalogue.get(it.instance).item_class ==
-                  demo_class and world.item_areas[it.place].count is not None]
-    deliverable = sorted({it.instance for it in candidates
-                          if _deliverable(world, ws, it.uid, scenario.destination, scenario.seed)})
+    candidates = [
+        it
+        for it in ws.items
+        if it.status == PLACED
+        and world.catalogue.get(it.instance).item_class == demo_class
+        and world.item_areas[it.place].count is not None
+    ]
+    deliverable = sorted(
+        {it.instance for it in candidates if _deliverable(world, ws, it.uid, scenario.destination, scenario.seed)}
+    )
     if scenario.demo_item in deliverable:
         category = SAME_ITEM
     elif any(world.catalogue.get(i).item_class == demo_class for i in deliverable):

@@ -23,13 +23,27 @@ class ItemState:
     holder: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"uid": self.uid, "instance": self.instance, "place": self.place, "position": list(self.position),
-                "yaw": self.yaw, "status": self.status, "holder": self.holder}
+        return {
+            "uid": self.uid,
+            "instance": self.instance,
+            "place": self.place,
+            "position": list(self.position),
+            "yaw": self.yaw,
+            "status": self.status,
+            "holder": self.holder,
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ItemState:
-        return cls(d["uid"], d["instance"], d["place"], tuple(d["position"]), d.get("yaw", 0.0),
-                   d.get("status", PLACED), d.get("holder"))
+        return cls(
+            d["uid"],
+            d["instance"],
+            d["place"],
+            tuple(d["position"]),
+            d.get("yaw", 0.0),
+            d.get("status", PLACED),
+            d.get("holder"),
+        )
 
 
 @dataclass(frozen=True)
@@ -71,10 +85,16 @@ class WorldState:
         return None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"robots": {k: [float(x) for x in v] for k, v in self.robots.items()},
-                "items": [it.to_dict() for it in self.items], "info": dict(self.info)}
+        return {
+            "robots": {k: [float(x) for x in v] for k, v in self.robots.items()},
+            "items": [it.to_dict() for it in self.items],
+            "info": dict(self.info),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> WorldState:
-        return cls(robots={k: np.asarray(v, dtype=float) for k, v in d["robots"].items()},
-                   items=tuple(ItemState.from_dict(x) for x in d.get("items", [])), info=dict(d.get("info", {})))
+        return cls(
+            robots={k: np.asarray(v, dtype=float) for k, v in d["robots"].items()},
+            items=tuple(ItemState.from_dict(x) for x in d.get("items", [])),
+            info=dict(d.get("info", {})),
+        )

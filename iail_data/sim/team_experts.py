@@ -49,15 +49,20 @@ def _paths_free(world: TeamWorld, robot: str, a: np.ndarray, b: np.ndarray) -> n
     return world.free_space(robot, pts, margin=0.1).all(axis=-1)
 
 
-def plan_waypoints(world: TeamWorld, robot: str, start: np.ndarray, goal: np.ndarray,
-                   rng: np.random.Generator) -> list[np.ndarray]:
+def plan_waypoints(
+    world: TeamWorld, robot: str, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator
+) -> list[np.ndarray]:
     """Straight to the goal when the way is free (sometimes through a side point: another way to go), otherwise
     through the shortest free intermediate point."""
     direct = bool(_paths_free(world, robot, start, goal))
-    candidates = np.concatenate([start + rng.uniform(-1.8, 1.8, (80, 2)),
-                                 (start + goal) / 2 + rng.uniform(-0.8, 0.8, (40, 2))])
-    ok = (world.free_space(robot, candidates, margin=0.1) & _paths_free(world, robot, start, candidates)
-          & _paths_free(world, robot, candidates, goal))
+    candidates = np.concatenate(
+        [start + rng.uniform(-1.8, 1.8, (80, 2)), (start + goal) / 2 + rng.uniform(-0.8, 0.8, (40, 2))]
+    )
+    ok = (
+        world.free_space(robot, candidates, margin=0.1)
+        & _paths_free(world, robot, start, candidates)
+        & _paths_free(world, robot, candidates, goal)
+    )
     free = candidates[ok]
     length = np.linalg.norm(free - start, axis=1) + np.linalg.norm(goal - free, axis=1)
     straight = float(np.linalg.norm(goal - start))
@@ -115,8 +120,11 @@ def _drive(world: TeamWorld, robot: str, ws, goal: np.ndarray, goal_theta: float
 
     def policy(t: int, s: np.ndarray) -> np.ndarray:
         v, w = follow(s[0], s[1], s[2])
-        extra = {"dheight": 2.0 * (height_goal - s[3]) if len(s) > 4 else 0.0, "hand": np.zeros(3),
-                 "dgrip": 6.0 if holding else -6.0}
+        extra = {
+            "dheight": 2.0 * (height_goal - s[3]) if len(s) > 4 else 0.0,
+            "hand": np.zeros(3),
+            "dgrip": 6.0 if holding else -6.0,
+        }
         return _base_command(world, robot, v, w, s, extra)
 
     return policy
@@ -155,8 +163,10 @@ def _monitor(world: TeamWorld, robot: str, ws, place: str, rng: np.random.Genera
     travel = np.linalg.norm(goals[:, :2] - start[:2], axis=1)
     seconds = travel / emb.max_speed * 1.3
     if emb.kind != "drone":
-        seconds += np.abs(wrap_angle(np.arctan2(goals[:, 1] - start[1], goals[:, 0] - start[0]) - start[2])) / \
-            emb.max_turn_rate
+        seconds += (
+            np.abs(wrap_angle(np.arctan2(goals[:, 1] - start[1], goals[:, 0] - start[0]) - start[2]))
+            / emb.max_turn_rate
+        )
     best = np.flatnonzero(score == score.max())
     quick = best[seconds[best] < 1.2]
     pool = quick if quick.size else best[np.argsort(seconds[best])[: max(1, len(best) // 6)]]
@@ -250,16 +260,23 @@ def _arm_pick(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Policy:
     if not free_hands:
         raise SimError(f"{robot}: every hand is already holding something")
     reach = [h for h in free_hands if _reachable(world, robot, h, p, state) < -0.03]
-    hand = reach[int(rng.integers(len(reach)))] if reach else min(
-        free_hands, key=lambda h: _reachable(world, robot, h, p, state))
+    hand = (
+        reach[int(rng.integers(len(reach)))]
+        if reach
+        else min(free_hands, key=lambda h: _reachable(world, robot, h, p, state))
+    )
     local = world.world_to_hand_frame(robot, hand, p, state)
     above = local + np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(0.08, 0.16)])
     grasp = local + np.array([0.0, 0.0, rng.uniform(-0.01, 0.01)])
     lift = local + np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(0.15, 0.25)])
     t_above = min(max(int(rng.integers(6, 10)), _frames_needed(world, robot, state[hand.pos], above)), 12)
     t_grasp = t_above + int(rng.integers(3, 5))
-    plan = [(t_above, above, False), (t_grasp, grasp, False), (t_grasp + 2, grasp, True),
-            (world.spec(robot).horizon, lift, True)]
+    plan = [
+        (t_above, above, False),
+        (t_grasp, grasp, False),
+        (t_grasp + 2, grasp, True),
+        (world.spec(robot).horizon, lift, True),
+    ]
     return _segments_policy(world, robot, hand, plan, state)
 
 
@@ -271,12 +288,15 @@ def _arm_handover(world: TeamWorld, robot: str, ws, rng) -> Policy:
     hand = holding[0]
     partners = [b for b in world.basket_robots if b in ws.robots and ws.robot_state(b)[-1] < 0.5]
     if partners:
-        basket = min((world.basket_world(b, ws.robot_state(b)) for b in partners),
-                     key=lambda q: _reachable(world, robot, hand, q, state))
+        basket = min(
+            (world.basket_world(b, ws.robot_state(b)) for b in partners),
+            key=lambda q: _reachable(world, robot, hand, q, state),
+        )
     else:  # nobody to receive it: the expert still reaches to where a transporter would wait
         basket = np.array([*world.entry(robot).handover_spot, 0.5])
-    over = world.world_to_hand_frame(robot, hand, basket + np.array([*rng.uniform(-0.05, 0.05, 2),
-                                                                     rng.uniform(0.12, 0.22)]), state)
+    over = world.world_to_hand_frame(
+        robot, hand, basket + np.array([*rng.uniform(-0.05, 0.05, 2), rng.uniform(0.12, 0.22)]), state
+    )
     retreat = over + np.array([rng.uniform(-0.15, -0.05), 0.0, rng.uniform(0.08, 0.15)])
     t_over = min(max(int(rng.integers(8, 12)), _frames_needed(world, robot, state[hand.pos], over) + 1), 15)
     plan = [(t_over, over, True), (t_over + 2, over, False), (world.spec(robot).horizon, retreat, False)]
@@ -287,9 +307,14 @@ def _prepare(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Policy:
     arms = [a for a in world.arms if a in ws.robots]
     holding = [a for a in arms if any(ws.robot_state(a)[h.holding] > 0.5 for h in world.hands[a])]
     if intent.item is not None:
-        wanted = [a for a in holding if any(
-            (it := ws.held_by(f"{a}:{h.name}")) is not None and it.instance == intent.item.instance
-            for h in world.hands[a])]
+        wanted = [
+            a
+            for a in holding
+            if any(
+                (it := ws.held_by(f"{a}:{h.name}")) is not None and it.instance == intent.item.instance
+                for h in world.hands[a]
+            )
+        ]
         holding = wanted or holding
     choice = holding or arms or world.arms
     arm = choice[int(rng.integers(len(choice)))]
@@ -314,9 +339,10 @@ def _mobile_pick(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Polic
     free = world.free_space(robot, poses[:, :2], margin=0.1)
     emb = world.embodiments[robot]
     path_dir = np.arctan2(poses[:, 1] - start[1], poses[:, 0] - start[0])
-    seconds = (np.linalg.norm(poses[:, :2] - start[:2], axis=1) / emb.max_speed
-               + (np.abs(wrap_angle(path_dir - start[2])) + np.abs(wrap_angle(poses[:, 2] - path_dir)))
-               / emb.max_turn_rate)
+    seconds = (
+        np.linalg.norm(poses[:, :2] - start[:2], axis=1) / emb.max_speed
+        + (np.abs(wrap_angle(path_dir - start[2])) + np.abs(wrap_angle(poses[:, 2] - path_dir))) / emb.max_turn_rate
+    )
     ok = np.flatnonzero(free & (slack < -0.15))
     if ok.size:
         k = int(rng.choice(ok[np.argsort(seconds[ok])[: max(1, ok.size // 8)]]))
@@ -329,8 +355,9 @@ def _mobile_pick(world: TeamWorld, robot: str, ws, intent: Intent, rng) -> Polic
     h = world.spec(robot).horizon
     t_arrive = int(rng.integers(10, 13))
     t_grasp = t_arrive + 3
-    above_local = world.world_to_hand_frame(robot, hand, p + np.array([0, 0, rng.uniform(0.08, 0.14)]),
-                                            np.array([*approach, *start[3:]]))
+    above_local = world.world_to_hand_frame(
+        robot, hand, p + np.array([0, 0, rng.uniform(0.08, 0.14)]), np.array([*approach, *start[3:]])
+    )
     lift_dz = rng.uniform(0.15, 0.22)
 
     def policy(t: int, s: np.ndarray) -> np.ndarray:

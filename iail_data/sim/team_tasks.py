@@ -13,8 +13,9 @@ if TYPE_CHECKING:
     from iail_data.sim.team_world import TeamWorld
 
 
-def put_in_hand(world: TeamWorld, ws: WorldState, robot: str, hand_name: str, uid: str,
-                rng: np.random.Generator) -> WorldState:
+def put_in_hand(
+    world: TeamWorld, ws: WorldState, robot: str, hand_name: str, uid: str, rng: np.random.Generator
+) -> WorldState:
     """The world with an item already held (hand closed, at a carrying pose a little above the robot's home)."""
     state = ws.robot_state(robot)
     hand = next(h for h in world.hands[robot] if h.name == hand_name)
@@ -31,8 +32,9 @@ def put_in_basket(world: TeamWorld, ws: WorldState, robot: str, uid: str) -> Wor
     state[-1] = 1.0
     it = ws.item(uid)
     ws = ws.with_robot(robot, state)
-    return ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(world.basket_world(robot, state)), it.yaw,
-                                  CARRIED, robot))
+    return ws.with_item(
+        ItemState(it.uid, it.instance, it.place, tuple(world.basket_world(robot, state)), it.yaw, CARRIED, robot)
+    )
 
 
 def _random_item(ws: WorldState, rng: np.random.Generator, places: list[str]) -> ItemState:
@@ -106,12 +108,20 @@ def team_intents_in(world: TeamWorld, robot: str, ws: WorldState) -> list[tuple[
                 options = [Intent(phase="monitoring", place=p) for p in task.places]
             case "picking":
                 if any(state[h.holding] < 0.5 for h in world.hands[robot]):
-                    options = [Intent(phase="picking", place=it.place, item=cat.get(it.instance).ref())
-                               for p in task.places for it in ws.items_at(p)]
+                    options = [
+                        Intent(phase="picking", place=it.place, item=cat.get(it.instance).ref())
+                        for p in task.places
+                        for it in ws.items_at(p)
+                    ]
             case "prepare_handover":
                 if state[-1] < 0.5:
-                    held = [it for a in world.arms if a in ws.robots for h in world.hands[a]
-                            if (it := ws.held_by(f"{a}:{h.name}")) is not None]
+                    held = [
+                        it
+                        for a in world.arms
+                        if a in ws.robots
+                        for h in world.hands[a]
+                        if (it := ws.held_by(f"{a}:{h.name}")) is not None
+                    ]
                     options = [Intent(phase="prepare_handover", item=cat.get(it.instance).ref()) for it in held]
             case "complete_handover":
                 held = [it for h in world.hands[robot] if (it := ws.held_by(f"{robot}:{h.name}")) is not None]

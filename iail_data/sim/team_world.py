@@ -58,8 +58,10 @@ class TeamWorld(World):
             case "fixed_arm":
                 return [Hand("hand", slice(0, 3), 3, 4, "base", np.asarray(emb.shoulder), emb.reach)]
             case "dual_arm":
-                return [Hand("left", slice(0, 3), 3, 4, "base", np.asarray(emb.left_shoulder), emb.reach),
-                        Hand("right", slice(5, 8), 8, 9, "base", np.asarray(emb.right_shoulder), emb.reach)]
+                return [
+                    Hand("left", slice(0, 3), 3, 4, "base", np.asarray(emb.left_shoulder), emb.reach),
+                    Hand("right", slice(5, 8), 8, 9, "base", np.asarray(emb.right_shoulder), emb.reach),
+                ]
         return []
 
     # -- frames ----------------------------------------------------------------------------------------------------
@@ -263,11 +265,15 @@ class TeamWorld(World):
                     bstate = ws.robot_state(b)
                     basket = self.basket_world(b, bstate)
                     dz = p[2] - basket[2]
-                    if (np.linalg.norm(p[:2] - basket[:2]) <= BASKET_RADIUS and BASKET_DEPTH[0] <= dz <= BASKET_DEPTH[1]
-                            and bstate[-1] < 0.5):
+                    if (
+                        np.linalg.norm(p[:2] - basket[:2]) <= BASKET_RADIUS
+                        and BASKET_DEPTH[0] <= dz <= BASKET_DEPTH[1]
+                        and bstate[-1] < 0.5
+                    ):
                         bstate[-1] = 1.0
                         ws = ws.with_robot(b, bstate).with_item(
-                            ItemState(it.uid, it.instance, it.place, tuple(basket), it.yaw, CARRIED, b))
+                            ItemState(it.uid, it.instance, it.place, tuple(basket), it.yaw, CARRIED, b)
+                        )
                         return ws, after, ("handover", it.uid)
                 ws = ws.with_item(ItemState(it.uid, it.instance, "floor", (p[0], p[1], 0.0), it.yaw, DROPPED, None))
                 return ws, after, ("drop", it.uid)
@@ -282,8 +288,11 @@ class TeamWorld(World):
         if self.entry(robot).carrier == "basket":
             it = ws.held_by(robot)
             if it is not None:
-                ws = ws.with_item(ItemState(it.uid, it.instance, it.place, tuple(self.basket_world(robot, state)),
-                                            it.yaw, CARRIED, robot))
+                ws = ws.with_item(
+                    ItemState(
+                        it.uid, it.instance, it.place, tuple(self.basket_world(robot, state)), it.yaw, CARRIED, robot
+                    )
+                )
         return ws
 
     def _judge(self, robot, start: WorldState, ws: WorldState, states, grasped, handed, invalid):
@@ -301,8 +310,9 @@ class TeamWorld(World):
                 item = None
                 if carried is not None:
                     item = self.catalogue.get(carried.instance).ref()
-                    ws = ws.with_item(ItemState(carried.uid, carried.instance, place, carried.position, carried.yaw,
-                                                DELIVERED, None))
+                    ws = ws.with_item(
+                        ItemState(carried.uid, carried.instance, place, carried.position, carried.yaw, DELIVERED, None)
+                    )
                     cleared = ws.robot_state(robot)
                     cleared[-1] = 0.0  # basket_load or holding
                     ws = ws.with_robot(robot, cleared)
@@ -322,7 +332,7 @@ class TeamWorld(World):
             if partner_end is not None and partner_start is None:
                 item = self.catalogue.get(partner_end[1].instance).ref()
                 return Intent(phase="prepare_handover", item=item), ws, ""
-        seen = self.sees(robot, states[-self.file.hold_frames:])
+        seen = self.sees(robot, states[-self.file.hold_frames :])
         watched = [name for name, ok in seen.items() if ok.all()]
         if watched:
             cam = self.camera_world(robot, final)
@@ -387,8 +397,9 @@ class TeamWorld(World):
             it = next((x for h in self.hands[robot] if (x := ws.held_by(f"{robot}:{h.name}")) is not None), None)
         if it is None:
             return np.zeros((t, HELD_ITEM))
-        look = self.cameras[robot].appearance(np.broadcast_to(self.catalogue.get(it.instance).appearance, (t, 6)),
-                                              rng, noise)
+        look = self.cameras[robot].appearance(
+            np.broadcast_to(self.catalogue.get(it.instance).appearance, (t, 6)), rng, noise
+        )
         return np.concatenate([look, np.ones((t, 1))], axis=1)
 
     def _perceive_partner(self, robot, ws, t, rng, noise):
@@ -454,10 +465,18 @@ class TeamWorld(World):
             return scenario_world_state(self, scenario, rng, "learner")
         return WorldState(robots={r: self.home_state(r, rng) for r in self.robots}, items=tuple(self.place_items(rng)))
 
-    def state_for(self, robots: list[str], rng: np.random.Generator, items: dict[str, list[str]] | None = None,
-                  info: dict | None = None) -> WorldState:
-        return WorldState(robots={r: self.home_state(r, rng) for r in robots},
-                          items=tuple(self.place_items(rng, items)), info=dict(info or {}))
+    def state_for(
+        self,
+        robots: list[str],
+        rng: np.random.Generator,
+        items: dict[str, list[str]] | None = None,
+        info: dict | None = None,
+    ) -> WorldState:
+        return WorldState(
+            robots={r: self.home_state(r, rng) for r in robots},
+            items=tuple(self.place_items(rng, items)),
+            info=dict(info or {}),
+        )
 
     # -- experts -----------------------------------------------------------------------------------------------------
     def sample_task(self, robot, rng):

@@ -114,13 +114,15 @@ class World(ABC):
         """A start state: robots at home poses, items placed (from the scenario when one is given)."""
 
     @abstractmethod
-    def perceive(self, robot: str, ws: WorldState, robot_state: np.ndarray, rng: np.random.Generator | None,
-                 noise: float) -> np.ndarray:
+    def perceive(
+        self, robot: str, ws: WorldState, robot_state: np.ndarray, rng: np.random.Generator | None, noise: float
+    ) -> np.ndarray:
         """The robot's context vector at one of its states (its own sensor model, noise scaled by `noise`)."""
 
     @abstractmethod
-    def _simulate(self, robot: str, ws: WorldState, policy: Policy, rng: np.random.Generator | None,
-                  actuator_noise: float) -> tuple[np.ndarray, np.ndarray, Execution]:
+    def _simulate(
+        self, robot: str, ws: WorldState, policy: Policy, rng: np.random.Generator | None, actuator_noise: float
+    ) -> tuple[np.ndarray, np.ndarray, Execution]:
         """Run a policy for one horizon: (states (H+1, ds), commanded actions (H, da), execution with the oracle)."""
 
     @abstractmethod
@@ -142,8 +144,9 @@ class World(ABC):
     def controller(self, robot: str, ws: WorldState, intent: Intent, rng: np.random.Generator) -> Policy:
         """A scripted closed-loop expert for the intent, with its own random variation (path, pose, timing)."""
 
-    def perceive_frames(self, robot: str, ws: WorldState, states: np.ndarray, rng: np.random.Generator | None,
-                        noise: float) -> np.ndarray:
+    def perceive_frames(
+        self, robot: str, ws: WorldState, states: np.ndarray, rng: np.random.Generator | None, noise: float
+    ) -> np.ndarray:
         """Context vectors (T, context_dim) along an episode's states (T, ds); worlds may vectorise this."""
         if self.spec(robot).context_dim == 0:
             return np.zeros((len(states), 0))
@@ -161,25 +164,29 @@ class World(ABC):
             return state.copy()
         return state + rng.normal(scale=0.003 * self.sensor_noise, size=state.shape)
 
-    def execute(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
-                ) -> Execution:
+    def execute(
+        self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+    ) -> Execution:
         """Execute an action sequence (H, action_dim) open loop from `ws`; the oracle says what it achieved."""
         actions = self._check_actions(robot, actions)
         _, _, execution = self._simulate(robot, ws, lambda t, s: actions[t], rng, self.actuator_noise)
         return execution
 
-    def execute_batch(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
-                      ) -> BatchExecution:
+    def execute_batch(
+        self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+    ) -> BatchExecution:
         """Execute B sequences (B, H, action_dim) from the same start; worlds override this with vectorised code."""
         actions = np.asarray(actions, dtype=float)
         if actions.ndim != 3:
             raise SimError(f"{robot}: execute_batch wants actions of shape (B, H, action_dim), got {actions.shape}")
         runs = [self.execute(robot, ws, a, rng) for a in actions]
-        return BatchExecution(robot, [r.intent for r in runs], np.stack([r.states for r in runs]),
-                              [r.reason for r in runs])
+        return BatchExecution(
+            robot, [r.intent for r in runs], np.stack([r.states for r in runs]), [r.reason for r in runs]
+        )
 
-    def outcome(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
-                ) -> Intent:
+    def outcome(
+        self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
+    ) -> Intent:
         """Only the oracle's verdict of executing `actions` from `ws`."""
         return self.execute(robot, ws, actions, rng).intent
 
@@ -192,15 +199,22 @@ class World(ABC):
             raise SimError(f"{robot}: actions contain non-finite values")
         return actions
 
-    def actuator_noise_for(self, robot: str, rng: np.random.Generator | None, shape: tuple[int, ...],
-                           scale: float) -> np.ndarray | None:
+    def actuator_noise_for(
+        self, robot: str, rng: np.random.Generator | None, shape: tuple[int, ...], scale: float
+    ) -> np.ndarray | None:
         if rng is None or scale == 0:
             return None
         limits = self.embodiments[robot].action_limits()
         return rng.normal(size=shape) * limits * self.file.noise.actuator_std * scale
 
-    def expert_episode(self, robot: str, ws: WorldState, rng: np.random.Generator, intent: Intent | None = None,
-                       seed: int | None = None) -> tuple[Episode, Execution]:
+    def expert_episode(
+        self,
+        robot: str,
+        ws: WorldState,
+        rng: np.random.Generator,
+        intent: Intent | None = None,
+        seed: int | None = None,
+    ) -> tuple[Episode, Execution]:
         """One scripted demonstration from `ws` of `intent`; without an intent, one its repertoire allows in `ws`;
         without a world state either, a repertoire task together with a start state that meets its preconditions."""
         self._check_robot(robot)
@@ -224,8 +238,11 @@ class World(ABC):
         }
         spec = self.spec(robot)
         episode = Episode(
-            state=frames.astype(np.float32), action=actions.astype(np.float32), task=describe_intent(intent),
-            context=context.astype(np.float32) if spec.context_dim > 0 else None, metadata=metadata,
+            state=frames.astype(np.float32),
+            action=actions.astype(np.float32),
+            task=describe_intent(intent),
+            context=context.astype(np.float32) if spec.context_dim > 0 else None,
+            metadata=metadata,
         )
         return episode, execution
 

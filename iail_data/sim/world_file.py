@@ -159,11 +159,15 @@ def _check_references(path: Path, world: WorldFile, catalogue: ItemCatalogue) ->
         if cls is None:
             raise WorldFileError(f"{where}.embodiment: unknown embodiment {entry.embodiment!r}")
         if tuple(spec.state.names) != cls.state_names:
-            raise WorldFileError(f"{where}: spec state {spec.state.names} does not match {entry.embodiment} "
-                                 f"state {list(cls.state_names)}")
+            raise WorldFileError(
+                f"{where}: spec state {spec.state.names} does not match {entry.embodiment} "
+                f"state {list(cls.state_names)}"
+            )
         if tuple(spec.action.names) != cls.action_names:
-            raise WorldFileError(f"{where}: spec action {spec.action.names} does not match {entry.embodiment} "
-                                 f"action {list(cls.action_names)}")
+            raise WorldFileError(
+                f"{where}: spec action {spec.action.names} does not match {entry.embodiment} "
+                f"action {list(cls.action_names)}"
+            )
         for key in entry.home:
             if key not in cls.state_names:
                 raise WorldFileError(f"{where}.home: {key!r} is not a state of {entry.embodiment}")

@@ -60,8 +60,9 @@ def mmd2(x: torch.Tensor, y: torch.Tensor, bandwidths: tuple[float, ...]) -> tor
 
 
 @torch.no_grad()
-def posterior_means(generator: Generator, states: np.ndarray | torch.Tensor, actions: np.ndarray | torch.Tensor
-                    ) -> torch.Tensor:
+def posterior_means(
+    generator: Generator, states: np.ndarray | torch.Tensor, actions: np.ndarray | torch.Tensor
+) -> torch.Tensor:
     """The skill code of each trajectory: the mean of the generator's q(z | s, a)."""
     s_n, a_n = generator.normalize(as_tensor(states), as_tensor(actions))
     return generator.posterior(s_n, a_n)[0]
@@ -95,8 +96,11 @@ class DensityBaseline(nn.Module):
         fwd, rev = self.forward_net(z_d), self.reverse_net(z_l)
         cycle = ((self.reverse_net(fwd) - z_d) ** 2).sum(1).mean() + ((self.forward_net(rev) - z_l) ** 2).sum(1).mean()
         match = mmd2(fwd, z_l, self.config.bandwidths) + mmd2(rev, z_d, self.config.bandwidths)
-        return {"loss": self.config.cycle_weight * cycle + self.config.match_weight * match, "cycle": cycle,
-                "match": match}
+        return {
+            "loss": self.config.cycle_weight * cycle + self.config.match_weight * match,
+            "cycle": cycle,
+            "match": match,
+        }
 
     @torch.no_grad()
     def act_batch(self, demo_states, demo_actions, learner_states) -> np.ndarray:
@@ -112,8 +116,9 @@ class DensityBaseline(nn.Module):
             raise IailError(f"density baseline {self.robots[0]} -> {self.robots[1]}: demonstration is by {demo.robot}")
         if demo.actions is None:
             raise IailError("the density baseline imitates trajectories, not text instructions")
-        return self.act_batch(np.asarray(demo.state)[None], np.asarray(demo.actions)[None],
-                              np.asarray(learner_state)[None])[0]
+        return self.act_batch(
+            np.asarray(demo.state)[None], np.asarray(demo.actions)[None], np.asarray(learner_state)[None]
+        )[0]
 
     def save(self, directory: Path | str) -> Path:
         """The translators' weights and config; the two generators are saved (and registered) on their own."""
@@ -122,8 +127,12 @@ class DensityBaseline(nn.Module):
         tensors = {f"forward.{k}": v for k, v in self.forward_net.state_dict().items()}
         tensors |= {f"reverse.{k}": v for k, v in self.reverse_net.state_dict().items()}
         save_file({k: v.detach().contiguous() for k, v in tensors.items()}, str(directory / WEIGHTS_FILE))
-        config = {"kind": DENSITY_KIND, "demonstrator": self.robots[0], "learner": self.robots[1],
-                  "config": asdict(self.config)}
+        config = {
+            "kind": DENSITY_KIND,
+            "demonstrator": self.robots[0],
+            "learner": self.robots[1],
+            "config": asdict(self.config),
+        }
         (directory / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
         return directory
 
@@ -132,8 +141,10 @@ class DensityBaseline(nn.Module):
         directory = Path(directory)
         raw = read_model_config(directory, DENSITY_KIND)
         if (raw.get("demonstrator"), raw.get("learner")) != (demonstrator.config.robot, learner.config.robot):
-            raise IailError(f"{directory}: translates {raw.get('demonstrator')} -> {raw.get('learner')}, not "
-                            f"{demonstrator.config.robot} -> {learner.config.robot}")
+            raise IailError(
+                f"{directory}: translates {raw.get('demonstrator')} -> {raw.get('learner')}, not "
+                f"{demonstrator.config.robot} -> {learner.config.robot}"
+            )
         cfg = dict(raw["config"])
         cfg["bandwidths"] = tuple(cfg.get("bandwidths", DensityConfig.bandwidths))
         model = cls(demonstrator, learner, DensityConfig(**cfg))
@@ -153,8 +164,9 @@ def train_density_baseline(
     z_d = posterior_means(demonstrator, *demonstrator_data)
     z_l = posterior_means(learner, *learner_data)
     if z_d.shape[0] < 2 or z_l.shape[0] < 2:
-        raise IailError(f"density baseline: need at least 2 trajectories per robot, got {z_d.shape[0]} and "
-                        f"{z_l.shape[0]}")
+        raise IailError(
+            f"density baseline: need at least 2 trajectories per robot, got {z_d.shape[0]} and {z_l.shape[0]}"
+        )
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         model = DensityBaseline(demonstrator, learner, config)

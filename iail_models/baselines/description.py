@@ -46,14 +46,28 @@ class DescriptionConfig:
 class LanguagePolicy(nn.Module):
     """pi(a | s, text embedding) for one learner; inputs and outputs in the learner's dataset units."""
 
-    def __init__(self, robot: str, state_dim: int, horizon: int, action_dim: int, text_dim: int,
-                 normalizer: Normalizer | None = None, config: DescriptionConfig = DescriptionConfig()):
+    def __init__(
+        self,
+        robot: str,
+        state_dim: int,
+        horizon: int,
+        action_dim: int,
+        text_dim: int,
+        normalizer: Normalizer | None = None,
+        config: DescriptionConfig = DescriptionConfig(),
+    ):
         super().__init__()
         self.robot, self.horizon, self.action_dim, self.text_dim, self.config = (
-            robot, horizon, action_dim, text_dim, config)
+            robot,
+            horizon,
+            action_dim,
+            text_dim,
+            config,
+        )
         self.net = mlp(state_dim + text_dim, horizon * action_dim, config.width, config.layers)
-        norm = normalizer or Normalizer(np.zeros(state_dim), np.ones(state_dim), np.zeros(action_dim),
-                                        np.ones(action_dim))
+        norm = normalizer or Normalizer(
+            np.zeros(state_dim), np.ones(state_dim), np.zeros(action_dim), np.ones(action_dim)
+        )
         self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(state_dim))
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(state_dim))
         self.register_buffer("action_mean", as_tensor(norm.action_mean).reshape(action_dim))
@@ -72,9 +86,15 @@ class LanguagePolicy(nn.Module):
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         save_file({k: v.detach().contiguous() for k, v in self.state_dict().items()}, str(directory / WEIGHTS_FILE))
-        config = {"kind": POLICY_KIND, "robot": self.robot, "state_dim": int(self.state_mean.shape[0]),
-                  "horizon": self.horizon, "action_dim": self.action_dim, "text_dim": self.text_dim,
-                  "config": asdict(self.config)}
+        config = {
+            "kind": POLICY_KIND,
+            "robot": self.robot,
+            "state_dim": int(self.state_mean.shape[0]),
+            "horizon": self.horizon,
+            "action_dim": self.action_dim,
+            "text_dim": self.text_dim,
+            "config": asdict(self.config),
+        }
         (directory / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
         return directory
 
@@ -82,8 +102,14 @@ class LanguagePolicy(nn.Module):
     def load(cls, directory: Path | str) -> LanguagePolicy:
         directory = Path(directory)
         raw = read_model_config(directory, POLICY_KIND)
-        policy = cls(raw["robot"], raw["state_dim"], raw["horizon"], raw["action_dim"], raw["text_dim"],
-                     config=DescriptionConfig(**raw["config"]))
+        policy = cls(
+            raw["robot"],
+            raw["state_dim"],
+            raw["horizon"],
+            raw["action_dim"],
+            raw["text_dim"],
+            config=DescriptionConfig(**raw["config"]),
+        )
         load_weights(policy, directory / WEIGHTS_FILE)
         return policy.eval()
 
@@ -109,8 +135,9 @@ def train_language_policy(
     text = torch.tensor([text_index[t] for _, t in rows])
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
-        policy = LanguagePolicy(robot, states.shape[1], actions.shape[1], actions.shape[2], table.shape[1],
-                                normalizer, config)
+        policy = LanguagePolicy(
+            robot, states.shape[1], actions.shape[1], actions.shape[2], table.shape[1], normalizer, config
+        )
     s_n = (as_tensor(states) - policy.state_mean) / policy.state_std
     a_n = (as_tensor(actions) - policy.action_mean) / policy.action_std
     opt = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
@@ -152,8 +179,9 @@ class DescriptionBaseline:
     def describe(self, demo: Demonstration) -> str:
         if demo.instruction is not None:
             return demo.instruction
-        return self.texts[self.describe_batch(demo.robot, np.asarray(demo.state)[None],
-                                              np.asarray(demo.actions)[None])[0]]
+        return self.texts[
+            self.describe_batch(demo.robot, np.asarray(demo.state)[None], np.asarray(demo.actions)[None])[0]
+        ]
 
     def act_batch(self, robot: str, demo_states, demo_actions, learner_states) -> np.ndarray:
         """Demonstrations by `robot` (B, S_d), (B, H, A_d) and learner states (B, S_l) -> (B, H_l, A_l)."""

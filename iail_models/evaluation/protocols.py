@@ -137,8 +137,9 @@ class Candidates:
     embeddings: torch.Tensor  # (R, K, D)
 
 
-def iail_candidates(imitator: Imitator, learner: str, learner_states: np.ndarray, candidates: int, seed: int
-                    ) -> Candidates:
+def iail_candidates(
+    imitator: Imitator, learner: str, learner_states: np.ndarray, candidates: int, seed: int
+) -> Candidates:
     """Sample K candidates per run from the learner's generator and embed them with its motion encoder (Fig. 2A-B)."""
     generator, encoder = imitator.generators[learner], imitator.motion_encoders[learner]
     s = torch.as_tensor(np.asarray(learner_states, np.float32))
@@ -148,26 +149,48 @@ def iail_candidates(imitator: Imitator, learner: str, learner_states: np.ndarray
     return Candidates(acts.numpy(), emb.reshape(s.shape[0], candidates, -1).float())
 
 
-def _iail_actions(models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
-                  config: ProtocolConfig, shared: Candidates | None = None) -> np.ndarray:
+def _iail_actions(
+    models: SeedModels,
+    pair: Pair,
+    demos: DemoSet,
+    learner_states: np.ndarray,
+    config: ProtocolConfig,
+    shared: Candidates | None = None,
+) -> np.ndarray:
     """Eqs. 8-10 for every run: the best valid, aligned candidate, or inactive (a NaN row)."""
     imitator = models.imitator
-    cands = shared or iail_candidates(imitator, pair.learner, learner_states, config.candidates,
-                                      stable_seed("iail", pair.learner, models.seed, config.world_seed))
+    cands = shared or iail_candidates(
+        imitator,
+        pair.learner,
+        learner_states,
+        config.candidates,
+        stable_seed("iail", pair.learner, models.seed, config.world_seed),
+    )
     with torch.no_grad():
-        demo_emb = imitator.motion_encoders[pair.demonstrator].encode(torch.as_tensor(demos.states),
-                                                                      torch.as_tensor(demos.actions)).float()
+        demo_emb = (
+            imitator.motion_encoders[pair.demonstrator]
+            .encode(torch.as_tensor(demos.states), torch.as_tensor(demos.actions))
+            .float()
+        )
     th = imitator.thresholds
-    decisions = associate_rows(cands.embeddings, demo_emb, imitator.unknown, th.valid_for(pair.learner),
-                               th.aligned_for(pair.learner))
+    decisions = associate_rows(
+        cands.embeddings, demo_emb, imitator.unknown, th.valid_for(pair.learner), th.aligned_for(pair.learner)
+    )
     chosen = np.full((demos.states.shape[0], *cands.actions.shape[2:]), np.nan, dtype=np.float32)
     active = np.flatnonzero(decisions.chosen >= 0)
     chosen[active] = cands.actions[active, decisions.chosen[active]]
     return chosen
 
 
-def method_actions(method: str, models: SeedModels, pair: Pair, demos: DemoSet, learner_states: np.ndarray,
-                   config: ProtocolConfig, shared: Candidates | None = None) -> np.ndarray:
+def method_actions(
+    method: str,
+    models: SeedModels,
+    pair: Pair,
+    demos: DemoSet,
+    learner_states: np.ndarray,
+    config: ProtocolConfig,
+    shared: Candidates | None = None,
+) -> np.ndarray:
     """(R, H, A) actions of one method under one seed for every run of a pair; NaN rows are inactive runs."""
     if method == "iail":
         return _iail_actions(models, pair, demos, learner_states, config, shared)
@@ -178,14 +201,22 @@ def method_actions(method: str, models: SeedModels, pair: Pair, demos: DemoSet, 
     if method == "description":
         if pair.learner not in models.description:
             raise IailError(f"seed {models.seed}: no description baseline for learner {pair.learner}")
-        return models.description[pair.learner].act_batch(pair.demonstrator, demos.states, demos.actions,
-                                                          learner_states)
+        return models.description[pair.learner].act_batch(
+            pair.demonstrator, demos.states, demos.actions, learner_states
+        )
     raise IailError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
 
 
-def run_pair(world: World, pair: Pair, demos: DemoSet, models: Sequence[SeedModels], config: ProtocolConfig,
-             methods: Sequence[str], timings: dict[str, float] | None = None,
-             shared: dict[int, Candidates] | None = None) -> dict[str, PairRuns]:
+def run_pair(
+    world: World,
+    pair: Pair,
+    demos: DemoSet,
+    models: Sequence[SeedModels],
+    config: ProtocolConfig,
+    methods: Sequence[str],
+    timings: dict[str, float] | None = None,
+    shared: dict[int, Candidates] | None = None,
+) -> dict[str, PairRuns]:
     """Every method under every seed on every run of one pair, executed and scored.
 
     `timings`, when given, accumulates seconds per stage: `act:<method>`, and `execute:<method>` (each batched
@@ -194,15 +225,18 @@ def run_pair(world: World, pair: Pair, demos: DemoSet, models: Sequence[SeedMode
     clock = timings if timings is not None else {}
     learner_states = learner_observations(world, pair.learner, demos, config.world_seed)
     runs = demos.states.shape[0]
-    best = np.array([best_achievable(demos.intents[r], achievable_intents(world, pair.learner, demos.world_states[r]))
-                     for r in range(runs)])
+    best = np.array(
+        [
+            best_achievable(demos.intents[r], achievable_intents(world, pair.learner, demos.world_states[r]))
+            for r in range(runs)
+        ]
+    )
     keys = [(m, sm.seed) for sm in models for m in methods]
     acts = {}
     for m in methods:
         start = time.perf_counter()
         for sm in models:
-            acts[(m, sm.seed)] = method_actions(m, sm, pair, demos, learner_states, config,
-                                                (shared or {}).get(sm.seed))
+            acts[(m, sm.seed)] = method_actions(m, sm, pair, demos, learner_states, config, (shared or {}).get(sm.seed))
         clock[f"act:{m}"] = clock.get(f"act:{m}", 0.0) + time.perf_counter() - start
     scores = {k: np.zeros(runs) for k in keys}
     for r in range(runs):
@@ -211,8 +245,9 @@ def run_pair(world: World, pair: Pair, demos: DemoSet, models: Sequence[SeedMode
             continue
         start = time.perf_counter()
         batch = np.stack([acts[k][r] for k in active])
-        rng = np.random.default_rng(stable_seed("execute", world.name, pair.demonstrator, pair.learner,
-                                                config.world_seed, r))
+        rng = np.random.default_rng(
+            stable_seed("execute", world.name, pair.demonstrator, pair.learner, config.world_seed, r)
+        )
         executed = world.execute_batch(pair.learner, demos.world_states[r], batch, rng)
         for k, achieved in zip(active, executed.intents, strict=True):
             scores[k][r] = score_outcome(demos.intents[r], achieved)
@@ -259,8 +294,13 @@ def run_world_protocol(
     methods = list(methods or [m for m in METHODS if all(m in sm.methods() for sm in models)])
     if not methods:
         raise IailError("protocol: no method has models under every seed")
-    scores = WorldScores(world=world.file.kind, pairs=list(pairs), seeds=[sm.seed for sm in models],
-                         runs_per_pair=config.runs, models=dict(versions or {}))
+    scores = WorldScores(
+        world=world.file.kind,
+        pairs=list(pairs),
+        seeds=[sm.seed for sm in models],
+        runs_per_pair=config.runs,
+        models=dict(versions or {}),
+    )
     demo_sets: dict[str, DemoSet] = {}
     shared: dict[str, tuple[DemoSet, dict[int, Candidates]]] = {}
     for pair in pairs:
@@ -273,11 +313,19 @@ def run_world_protocol(
             # Run r starts from the same state whoever demonstrates, so a learner's candidates serve every pair.
             start = time.perf_counter()
             states = learner_observations(world, pair.learner, demos, config.world_seed)
-            shared[pair.learner] = (demos, {
-                sm.seed: iail_candidates(sm.imitator, pair.learner, states, config.candidates,
-                                         stable_seed("iail", pair.learner, sm.seed, config.world_seed))
-                for sm in models
-            })
+            shared[pair.learner] = (
+                demos,
+                {
+                    sm.seed: iail_candidates(
+                        sm.imitator,
+                        pair.learner,
+                        states,
+                        config.candidates,
+                        stable_seed("iail", pair.learner, sm.seed, config.world_seed),
+                    )
+                    for sm in models
+                },
+            )
             clock["act:iail"] = clock.get("act:iail", 0.0) + time.perf_counter() - start
         cands = None
         if pair.learner in shared and same_starts(shared[pair.learner][0], demos):
@@ -303,11 +351,17 @@ def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
             continue
         achieved = step.achieved
         feasible = achieved is not None and achieved.is_task
-        assignments.append(Assignment(achieved.phase if feasible else step.demo_intent.phase, step.decision.robot,
-                                      feasible))
-    return ScenarioOutcome(scenario=int(str(verdict["scenario"]).lstrip("s") or 0), seed=seed,
-                           situation=verdict["category"], success=verdict["success"],
-                           best=verdict["best_adaptation"], assignments=tuple(assignments))
+        assignments.append(
+            Assignment(achieved.phase if feasible else step.demo_intent.phase, step.decision.robot, feasible)
+        )
+    return ScenarioOutcome(
+        scenario=int(str(verdict["scenario"]).lstrip("s") or 0),
+        seed=seed,
+        situation=verdict["category"],
+        success=verdict["success"],
+        best=verdict["best_adaptation"],
+        assignments=tuple(assignments),
+    )
 
 
 def run_team_protocol(
@@ -329,8 +383,14 @@ def run_team_protocol(
     for k, scenario in enumerate(drawn):
         demo = demonstration(world, scenario, np.random.default_rng(stable_seed("team-demo", world_seed, scenario.id)))
         for seed, imitator in imitators.items():
-            rollout = imitate_scenario(world, imitator, scenario, seed=stable_seed("team", seed, scenario.id),
-                                       candidates=candidates, demo_steps=demo)
+            rollout = imitate_scenario(
+                world,
+                imitator,
+                scenario,
+                seed=stable_seed("team", seed, scenario.id),
+                candidates=candidates,
+                demo_steps=demo,
+            )
             outcomes.append(team_outcome(rollout, world.catalogue, seed))
         if on_scenario is not None:
             on_scenario(k)
@@ -338,9 +398,14 @@ def run_team_protocol(
 
 
 # -- the latent space (Tables 3-5) --------------------------------------------------------------------------------
-def held_out_latent_set(world: World, encode: Callable[[str, np.ndarray, np.ndarray], np.ndarray],
-                        robots: Sequence[str], per_task: int = 3, seed: int = 1000, max_draws: int = 120
-                        ) -> LatentSet:
+def held_out_latent_set(
+    world: World,
+    encode: Callable[[str, np.ndarray, np.ndarray], np.ndarray],
+    robots: Sequence[str],
+    per_task: int = 3,
+    seed: int = 1000,
+    max_draws: int = 120,
+) -> LatentSet:
     """Fresh expert trajectories (never in any training set: drawn with their own seed), `per_task` per robot and
     task, embedded with `encode(robot, states, actions)`. A robot draws from its own repertoire until every task it
     has produced has `per_task` samples or `max_draws` draws are spent."""
@@ -358,8 +423,13 @@ def held_out_latent_set(world: World, encode: Callable[[str, np.ndarray, np.ndar
             bucket = kept.setdefault(key, [])
             if len(bucket) < per_task:
                 context = episode.context[0] if episode.context is not None else None
-                bucket.append((trajectory_state(episode.state[0], context),
-                               resample_sequence(episode.action, horizon), execution.intent))
+                bucket.append(
+                    (
+                        trajectory_state(episode.state[0], context),
+                        resample_sequence(episode.action, horizon),
+                        execution.intent,
+                    )
+                )
             if all(len(b) >= per_task for b in kept.values()) and len(kept) >= _repertoire_size(world, robot):
                 break
         rows = [row for bucket in kept.values() for row in bucket]

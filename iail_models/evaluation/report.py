@@ -259,11 +259,19 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
     rows = []
     for robot, ours in team.table2.items():
         ref = paper.TABLE2.get(robot, {})
-        rows.append([paper.PAPER_NAMES.get(robot, robot), share(ours.get("monitoring")), share(ours.get("picking")),
-                     deliver(ours.get("delivery"), ours.get("delivery_handover")), share(ours.get("feasible")),
-                     share(ref.get("monitoring")), share(ref.get("picking")),
-                     deliver(ref.get("delivery"), ref.get("delivery_handover")) if ref else "-",
-                     share(ref.get("feasible"))])
+        rows.append(
+            [
+                paper.PAPER_NAMES.get(robot, robot),
+                share(ours.get("monitoring")),
+                share(ours.get("picking")),
+                deliver(ours.get("delivery"), ours.get("delivery_handover")),
+                share(ours.get("feasible")),
+                share(ref.get("monitoring")),
+                share(ref.get("picking")),
+                deliver(ref.get("delivery"), ref.get("delivery_handover")) if ref else "-",
+                share(ref.get("feasible")),
+            ]
+        )
     lines += ["### Table 2 (share of successful scenarios per phase; feasible-assignment rate)", ""] + _table(
         [
             "robot",
@@ -359,29 +367,58 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
         for baseline in (b for b in BASELINES if b in scores.methods):
             rows = world_statistics(scores, baseline)
             higher = sum(r.delta > 0 for r in rows.values())
-            checks.append((f"{scores.world}: IAIL mean above {baseline} on {higher}/{len(rows)} pairs",
-                           higher == len(rows)))
+            checks.append(
+                (f"{scores.world}: IAIL mean above {baseline} on {higher}/{len(rows)} pairs", higher == len(rows))
+            )
             marked = highlighted_pairs(scores.world, baseline)
-            checks.append((f"{scores.world}: P < 0.001 against {baseline} on all highlighted pairs",
-                           all(rows[p].p < 0.001 for p in marked)))
+            checks.append(
+                (
+                    f"{scores.world}: P < 0.001 against {baseline} on all highlighted pairs",
+                    all(rows[p].p < 0.001 for p in marked),
+                )
+            )
             ours, ref = highlighted_average(scores, baseline), paper.paper_average(scores.world, baseline)
-            checks.append((f"{scores.world}: average Δ over {baseline} {ours.mean:.2f} reaches the paper's "
-                           f"{ref.mean:.2f}", ours.mean >= ref.mean))
+            checks.append(
+                (
+                    f"{scores.world}: average Δ over {baseline} {ours.mean:.2f} reaches the paper's {ref.mean:.2f}",
+                    ours.mean >= ref.mean,
+                )
+            )
     if inputs.team is not None:
         rows = {r.name: r for r in inputs.team.table1}
-        checks.append((f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%)",
-                       rows["Task success"].rate >= 0.95))
-        checks.append((f"team: best adaptation {rows['Best adaptation'].rate:.0%} >= 93% (paper 88%)",
-                       rows["Best adaptation"].rate >= 0.93))
-        checks.append((f"team: feasible assignments {inputs.team.feasible_assignment_rate:.0%} = 100%",
-                       inputs.team.feasible_assignment_rate >= 1.0))
+        checks.append(
+            (
+                f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%)",
+                rows["Task success"].rate >= 0.95,
+            )
+        )
+        checks.append(
+            (
+                f"team: best adaptation {rows['Best adaptation'].rate:.0%} >= 93% (paper 88%)",
+                rows["Best adaptation"].rate >= 0.93,
+            )
+        )
+        checks.append(
+            (
+                f"team: feasible assignments {inputs.team.feasible_assignment_rate:.0%} = 100%",
+                inputs.team.feasible_assignment_rate >= 1.0,
+            )
+        )
         checks.append(("team: every learner used in some scenario", inputs.team.every_learner_used))
     if inputs.latent is not None:
         sep, ali = inputs.latent.separation_ratio.mean, inputs.latent.alignment_ratio.mean
-        checks.append((f"latent: separation ratio {_pm(inputs.latent.separation_ratio)} >= {paper.SEPARATION_RATIO}",
-                       sep is not None and sep >= paper.SEPARATION_RATIO))
-        checks.append((f"latent: alignment ratio {_pm(inputs.latent.alignment_ratio)} >= {paper.ALIGNMENT_RATIO}",
-                       ali is not None and ali >= paper.ALIGNMENT_RATIO))
+        checks.append(
+            (
+                f"latent: separation ratio {_pm(inputs.latent.separation_ratio)} >= {paper.SEPARATION_RATIO}",
+                sep is not None and sep >= paper.SEPARATION_RATIO,
+            )
+        )
+        checks.append(
+            (
+                f"latent: alignment ratio {_pm(inputs.latent.alignment_ratio)} >= {paper.ALIGNMENT_RATIO}",
+                ali is not None and ali >= paper.ALIGNMENT_RATIO,
+            )
+        )
     return checks
 
 

@@ -72,8 +72,18 @@ class EvalRequest:
             args += ["--data", str(root)]
         for robot, ref in sorted(self.generators.items()):
             args += ["--generator", f"{robot}={ref}"]
-        args += ["--methods", ",".join(self.methods), "--runs", str(self.runs), "--scenarios", str(self.scenarios),
-                 "--candidates", str(self.candidates), "--world-seed", str(self.world_seed)]
+        args += [
+            "--methods",
+            ",".join(self.methods),
+            "--runs",
+            str(self.runs),
+            "--scenarios",
+            str(self.scenarios),
+            "--candidates",
+            str(self.candidates),
+            "--world-seed",
+            str(self.world_seed),
+        ]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
         if self.registry_uri:
@@ -115,8 +125,10 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
     settings = BaselineSettings()
     if request.baseline_steps is not None:
-        settings = BaselineSettings(density=replace(settings.density, steps=request.baseline_steps),
-                                    description=replace(settings.description, steps=request.baseline_steps))
+        settings = BaselineSettings(
+            density=replace(settings.density, steps=request.baseline_steps),
+            description=replace(settings.description, steps=request.baseline_steps),
+        )
     config = ProtocolConfig(runs=request.runs, candidates=request.candidates, world_seed=request.world_seed)
     for kind in ("monitoring", "picking"):
         if kind not in parts:
@@ -129,14 +141,30 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         per_seed = []
         with stage(f"{kind}: models", len(seeds)) as bar:
             for seed, ref in zip(seeds, request.models, strict=True):
-                models, versions = build_seed_models(seed, ref, world.robots, pairs, request.methods, datasets,
-                                                     request.generators, request.registry_uri, settings)
+                models, versions = build_seed_models(
+                    seed,
+                    ref,
+                    world.robots,
+                    pairs,
+                    request.methods,
+                    datasets,
+                    request.generators,
+                    request.registry_uri,
+                    settings,
+                )
                 per_seed.append(models)
                 inputs.models.update(versions)
                 bar.advance(1)
         with stage(f"{kind}: {len(pairs)} pairs x {request.runs} runs x {len(seeds)} seeds", len(pairs)) as bar:
-            scores = run_world_protocol(world, pairs, per_seed, config, request.methods,
-                                        on_pair=lambda _p: bar.advance(1), versions=inputs.models)
+            scores = run_world_protocol(
+                world,
+                pairs,
+                per_seed,
+                config,
+                request.methods,
+                on_pair=lambda _p: bar.advance(1),
+                versions=inputs.models,
+            )
         setattr(inputs, kind, scores)
     if "team" in parts:
         world = load_world("team")
@@ -146,8 +174,14 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             imitators[seed], _ = build_imitator(ref, learners, request.generators, request.registry_uri)
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
         with stage(f"team: {request.scenarios} scenarios x {len(seeds)} seeds", request.scenarios) as bar:
-            outcomes = run_team_protocol(world, imitators, request.scenarios, request.world_seed,
-                                         request.candidates, on_scenario=lambda _k: bar.advance(1))
+            outcomes = run_team_protocol(
+                world,
+                imitators,
+                request.scenarios,
+                request.world_seed,
+                request.candidates,
+                on_scenario=lambda _k: bar.advance(1),
+            )
         inputs.team = team_tables(outcomes, learners)
     if "latent" in parts:
         world = load_world("team")
@@ -159,8 +193,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 latent = held_out_latent_set(world, bundle.encode_motion, robots, seed=request.world_seed + 1000)
                 per_seed.append(latent_metrics(latent))
                 if tsne is None:
-                    tsne = TsneMap(tsne_projection(latent.embeddings, seed=request.world_seed), list(latent.robots),
-                                   [task_key(i, "class") for i in latent.intents])
+                    tsne = TsneMap(
+                        tsne_projection(latent.embeddings, seed=request.world_seed),
+                        list(latent.robots),
+                        [task_key(i, "class") for i in latent.intents],
+                    )
                 inputs.models.setdefault(f"seed {seed} intention bundle", str(ref))
                 bar.advance(1)
         inputs.latent = summarise_seeds(per_seed)

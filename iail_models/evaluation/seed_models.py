@@ -62,9 +62,11 @@ def build_seed_models(
         cfg = replace(settings.density, seed=seed)
         for d, le in sorted({tuple(sorted(p)) for p in pairs}):
             fit = train_density_baseline(
-                imitator.generators[d], imitator.generators[le],
+                imitator.generators[d],
+                imitator.generators[le],
                 (datasets[d].trajectories.states, datasets[d].trajectories.actions),
-                (datasets[le].trajectories.states, datasets[le].trajectories.actions), cfg,
+                (datasets[le].trajectories.states, datasets[le].trajectories.actions),
+                cfg,
             )
             models.density[Pair(d, le)] = fit
             models.density[Pair(le, d)] = fit if d == le else fit.reversed()
@@ -73,12 +75,20 @@ def build_seed_models(
         versions[f"seed {seed} density"] = f"trained here: {cfg.steps} steps, seed {seed}"
     if "description" in methods:
         cfg = replace(settings.description, seed=seed)
-        texts = list(bundle.vocabulary) or sorted({t for ds in datasets.values() for labels in ds.labels
-                                                   for t in labels})
+        texts = list(bundle.vocabulary) or sorted(
+            {t for ds in datasets.values() for labels in ds.labels for t in labels}
+        )
         for learner in sorted({p.learner for p in pairs}):
             ds = datasets[learner]
-            policy = train_language_policy(learner, ds.trajectories.states, ds.trajectories.actions, ds.labels,
-                                           bundle.encode_text, ds.trajectories.normalizer, cfg)
+            policy = train_language_policy(
+                learner,
+                ds.trajectories.states,
+                ds.trajectories.actions,
+                ds.labels,
+                bundle.encode_text,
+                ds.trajectories.normalizer,
+                cfg,
+            )
             models.description[learner] = DescriptionBaseline(bundle, texts, policy)
             if on_trained:
                 on_trained(f"description policy {learner}")

@@ -78,6 +78,7 @@ class BatchedGroup:
 
 def shape_signature(generator: nn.Module, encoder: nn.Module) -> tuple:
     """Robots with equal signatures can share a batched group."""
+
     def shapes(net: nn.Sequential) -> tuple:
         return tuple(tuple(m.weight.shape) for m in net if isinstance(m, nn.Linear))
 

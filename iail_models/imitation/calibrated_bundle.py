@@ -61,8 +61,9 @@ def register_calibrated_bundle(
         lineage["calibrated_from"] = provenance
         lineage["calibration_datasets"] = [dataset_lineage(p, "calibration", None) for p in [*expert, *unknown]]
         (out / LINEAGE_FILE).write_text(json.dumps(lineage, indent=2, sort_keys=True))
-        tracker = MlflowTracker(registry.registry, INTENTION_EXPERIMENT, run_name="calibration",
-                                tags={"iail.kind": "calibration"})
+        tracker = MlflowTracker(
+            registry.registry, INTENTION_EXPERIMENT, run_name="calibration", tags={"iail.kind": "calibration"}
+        )
         tracker.log_params({f"threshold.{r}.{k}": v for r, d in thresholds.per_robot.items() for k, v in d.items()})
         tracker.finish()
         parent = f"{provenance.get('name', 'folder')}/{provenance.get('version', provenance.get('path', ''))}"

@@ -35,8 +35,9 @@ class EmbeddedSet:
     keys: list[tuple | None]  # acceptance key per trajectory; None for "unknown" samples
 
 
-def embed_dataset(bundle, root: Path | str, unknown: bool = False, limit: int | None = None, seed: int = 0
-                  ) -> EmbeddedSet:
+def embed_dataset(
+    bundle, root: Path | str, unknown: bool = False, limit: int | None = None, seed: int = 0
+) -> EmbeddedSet:
     """Embed a dataset's trajectories with its robot's motion encoder; keys from the episodes' stored intents."""
     traj = load_trajectories(root)
     idx = np.arange(len(traj))
@@ -58,8 +59,9 @@ def embed_dataset(bundle, root: Path | str, unknown: bool = False, limit: int | 
     return EmbeddedSet(traj.robot, emb.float(), keys)
 
 
-def calibration_data(expert: Sequence[EmbeddedSet], unknown: Sequence[EmbeddedSet], unknown_embedding: torch.Tensor
-                     ) -> dict[str, RobotCalibrationData]:
+def calibration_data(
+    expert: Sequence[EmbeddedSet], unknown: Sequence[EmbeddedSet], unknown_embedding: torch.Tensor
+) -> dict[str, RobotCalibrationData]:
     """Cosines per robot: own experts and own unknown samples against "unknown"; own experts against every other
     robot's experts, split into same-acceptance-key (aligned) and different-key (misaligned) pairs."""
     by_robot = {s.robot: s for s in expert}
@@ -88,8 +90,9 @@ def calibration_data(expert: Sequence[EmbeddedSet], unknown: Sequence[EmbeddedSe
     return out
 
 
-def calibrate_bundle(bundle, expert: Sequence[Path | str], unknown: Sequence[Path | str] = (),
-                     limit: int | None = 200, seed: int = 0) -> Thresholds:
+def calibrate_bundle(
+    bundle, expert: Sequence[Path | str], unknown: Sequence[Path | str] = (), limit: int | None = 200, seed: int = 0
+) -> Thresholds:
     """Calibrated per-robot thresholds for a bundle from held-out expert datasets and "unknown" companion datasets.
 
     A robot without unknown samples keeps the default valid threshold; a robot alone (no other robot's data to pair

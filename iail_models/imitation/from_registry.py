@@ -20,8 +20,7 @@ def bundle_thresholds(bundle: IntentionBundle) -> Thresholds:
         return Thresholds.from_dict(stored)
     t = bundle.thresholds
     per_robot = {
-        r: {("valid" if k == "epsilon_valid" else "aligned"): v for k, v in d.items()}
-        for r, d in t.per_robot.items()
+        r: {("valid" if k == "epsilon_valid" else "aligned"): v for k, v in d.items()} for r, d in t.per_robot.items()
     }
     return Thresholds(t.epsilon_valid, t.epsilon_aligned, per_robot, "fixed" if not per_robot else t.source)
 
@@ -69,7 +68,9 @@ def build_imitator(
     for robot, gen in gens.items():
         enc = bundle.encoder(robot).config
         if (gen.config.state_dim, gen.config.horizon, gen.config.action_dim) != (
-            enc.state_dim, enc.horizon, enc.action_dim
+            enc.state_dim,
+            enc.horizon,
+            enc.action_dim,
         ):
             raise ImitationError(
                 f"learner {robot!r}: generator sizes (state {gen.config.state_dim}, horizon {gen.config.horizon}, "

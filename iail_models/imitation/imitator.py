@@ -108,8 +108,9 @@ class Imitator:
         rng = torch.Generator().manual_seed(seed)
         t_sample = t_encode = 0.0
         for group in self._groups_for(tuple(learner_states)):
-            states = torch.stack([torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1)
-                                  for r in group.robots])
+            states = torch.stack(
+                [torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1) for r in group.robots]
+            )
             z = torch.randn(len(group.robots), candidates, group.latent_dim, generator=rng)
             ta = time.perf_counter()
             actions = group.sample(states, z)

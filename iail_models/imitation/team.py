@@ -73,8 +73,12 @@ class TeamRollout:
             "best_adaptation": bool(best),
             "delivered": self.delivered,
             "assignments": [
-                {"step": i, "demo": s.demo_intent.phase, "robot": s.decision.robot,
-                 "achieved": None if s.achieved is None else s.achieved.to_dict()}
+                {
+                    "step": i,
+                    "demo": s.demo_intent.phase,
+                    "robot": s.decision.robot,
+                    "achieved": None if s.achieved is None else s.achieved.to_dict(),
+                }
                 for i, s in enumerate(self.steps)
             ],
         }
@@ -86,12 +90,14 @@ def demonstration_of(step: Any, horizon: int) -> Demonstration:
     state = episode.state[0]
     if episode.context is not None and np.asarray(episode.context).size:
         state = np.concatenate([state, episode.context[0]])
-    return Demonstration(robot=step.robot, state=state.astype(np.float32),
-                         actions=resample_sequence(episode.action, horizon))
+    return Demonstration(
+        robot=step.robot, state=state.astype(np.float32), actions=resample_sequence(episode.action, horizon)
+    )
 
 
-def observe_learners(world: TeamWorld, ws: WorldState, learners: list[str], rng: np.random.Generator
-                     ) -> dict[str, np.ndarray]:
+def observe_learners(
+    world: TeamWorld, ws: WorldState, learners: list[str], rng: np.random.Generator
+) -> dict[str, np.ndarray]:
     """Each learner's s now: its sensed state followed by its perceived context."""
     out = {}
     for robot in learners:

@@ -22,8 +22,18 @@ METHODS = ("pca", "tsne")
 # Class ids of the AnnotationContext: robots from 1 (in the order given), then the two kinds of anchor.
 LABEL_CLASS = 100
 UNKNOWN_CLASS = 101
-_PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+_PALETTE = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+]
 
 
 class EmbeddingViewError(IailError):
@@ -80,8 +90,16 @@ def embed_datasets(bundle: IntentionBundle, roots: list[Path | str]) -> Embeddin
     with torch.no_grad():
         anchors = np.asarray(bundle.encode_text(anchor_texts)) if anchor_texts else np.zeros((0, points[0].shape[1]))
         unknown = np.asarray(bundle.unknown_encoding())
-    return EmbeddingSet(np.concatenate(points).astype(np.float32), robots, tasks, names, anchor_texts,
-                        anchors.astype(np.float32), bundle.unknown_text, unknown.astype(np.float32))
+    return EmbeddingSet(
+        np.concatenate(points).astype(np.float32),
+        robots,
+        tasks,
+        names,
+        anchor_texts,
+        anchors.astype(np.float32),
+        bundle.unknown_text,
+        unknown.astype(np.float32),
+    )
 
 
 def project(vectors: np.ndarray, method: str = "pca", seed: int = 0) -> np.ndarray:
@@ -93,8 +111,18 @@ def project(vectors: np.ndarray, method: str = "pca", seed: int = 0) -> np.ndarr
         from sklearn.manifold import TSNE
 
         perplexity = min(30.0, max(1.0, (len(x) - 1) / 3.0))
-        return TSNE(n_components=3, perplexity=perplexity, metric="cosine", init="pca", random_state=seed,
-                    method="barnes_hut" if len(x) > 1000 else "exact").fit_transform(x).astype(np.float32)
+        return (
+            TSNE(
+                n_components=3,
+                perplexity=perplexity,
+                metric="cosine",
+                init="pca",
+                random_state=seed,
+                method="barnes_hut" if len(x) > 1000 else "exact",
+            )
+            .fit_transform(x)
+            .astype(np.float32)
+        )
     centred = x - x.mean(axis=0)
     # The top 3 right singular vectors from the D x D covariance: O(N D^2), no N x N matrix for 20,000 points.
     eigvals, eigvecs = np.linalg.eigh(centred.T @ centred)
@@ -116,8 +144,10 @@ def latent_metrics(es: EmbeddingSet) -> dict[str, dict[str, float]]:
     to_unknown = es.points @ es.unknown
     for robot in es.robot_names:
         known = (robots == robot) & ~unknown_mask
-        row: dict[str, float] = {"trajectories": float(((robots == robot)).sum()),
-                                 "unknown samples": float(((robots == robot) & unknown_mask).sum())}
+        row: dict[str, float] = {
+            "trajectories": float((robots == robot).sum()),
+            "unknown samples": float(((robots == robot) & unknown_mask).sum()),
+        }
         if known.any() and sims.shape[1]:
             own = np.array([index[t] for t, k in zip(es.tasks, known, strict=True) if k])
             row["cos to own label"] = float(sims[known, own].mean())
@@ -140,16 +170,23 @@ def embedding_blueprint() -> rrb.Blueprint:
     )
 
 
-def log_embeddings(rec: rr.RecordingStream, es: EmbeddingSet, method: str = "pca", seed: int = 0,
-                   metrics: dict[str, dict[str, float]] | None = None) -> EmbeddingViewSummary:
+def log_embeddings(
+    rec: rr.RecordingStream,
+    es: EmbeddingSet,
+    method: str = "pca",
+    seed: int = 0,
+    metrics: dict[str, dict[str, float]] | None = None,
+) -> EmbeddingViewSummary:
     """Log the projected space: trajectories per robot, "unknown" samples apart, label and "unknown" anchors."""
     everything = np.concatenate([es.points, es.anchors, es.unknown[None, :]])
     coords = project(everything, method, seed)
     n, n_anchors = len(es.points), len(es.anchors)
-    traj, anchor_xyz, unknown_xyz = coords[:n], coords[n:n + n_anchors], coords[n + n_anchors:]
+    traj, anchor_xyz, unknown_xyz = coords[:n], coords[n : n + n_anchors], coords[n + n_anchors :]
     class_of = {robot: i + 1 for i, robot in enumerate(es.robot_names)}
-    descriptions = [rr.ClassDescription(info=rr.AnnotationInfo(id=cid, label=robot, color=_PALETTE[(cid - 1) % 10]))
-                    for robot, cid in class_of.items()]
+    descriptions = [
+        rr.ClassDescription(info=rr.AnnotationInfo(id=cid, label=robot, color=_PALETTE[(cid - 1) % 10]))
+        for robot, cid in class_of.items()
+    ]
     descriptions += [
         rr.ClassDescription(info=rr.AnnotationInfo(id=LABEL_CLASS, label="label text", color=(20, 20, 20))),
         rr.ClassDescription(info=rr.AnnotationInfo(id=UNKNOWN_CLASS, label="unknown", color=(160, 160, 160))),
@@ -162,27 +199,53 @@ def log_embeddings(rec: rr.RecordingStream, es: EmbeddingSet, method: str = "pca
     for robot in es.robot_names:
         mine = robots == robot
         # Coloured by robot (class id) in both; "unknown" samples apart under their own entity, without a label.
-        for name, mask in ((f"embeddings/trajectories/{robot}", mine & ~unknown_mask),
-                           (f"embeddings/unknown_samples/{robot}", mine & unknown_mask)):
+        for name, mask in (
+            (f"embeddings/trajectories/{robot}", mine & ~unknown_mask),
+            (f"embeddings/unknown_samples/{robot}", mine & unknown_mask),
+        ):
             if not mask.any():
                 continue
             labelled = "unknown_samples" not in name
-            rec.log(name, rr.Points3D(traj[mask], class_ids=np.full(int(mask.sum()), class_of[robot]), radii=0.01,
-                                      labels=list(tasks[mask]) if labelled else None, show_labels=False), static=True)
+            rec.log(
+                name,
+                rr.Points3D(
+                    traj[mask],
+                    class_ids=np.full(int(mask.sum()), class_of[robot]),
+                    radii=0.01,
+                    labels=list(tasks[mask]) if labelled else None,
+                    show_labels=False,
+                ),
+                static=True,
+            )
             entities.append(name)
     if n_anchors:
-        rec.log("embeddings/anchors/labels", rr.Points3D(anchor_xyz, class_ids=np.full(n_anchors, LABEL_CLASS),
-                                                         labels=es.anchor_texts, radii=0.03, show_labels=True),
-                static=True)
+        rec.log(
+            "embeddings/anchors/labels",
+            rr.Points3D(
+                anchor_xyz,
+                class_ids=np.full(n_anchors, LABEL_CLASS),
+                labels=es.anchor_texts,
+                radii=0.03,
+                show_labels=True,
+            ),
+            static=True,
+        )
         entities.append("embeddings/anchors/labels")
-    rec.log("embeddings/anchors/unknown", rr.Points3D(unknown_xyz, class_ids=[UNKNOWN_CLASS], labels=[es.unknown_text],
-                                                      radii=0.05, show_labels=True), static=True)
+    rec.log(
+        "embeddings/anchors/unknown",
+        rr.Points3D(unknown_xyz, class_ids=[UNKNOWN_CLASS], labels=[es.unknown_text], radii=0.05, show_labels=True),
+        static=True,
+    )
     metrics = metrics if metrics is not None else latent_metrics(es)
-    rec.log("metrics", rr.TextDocument(_metrics_markdown(es, metrics, method), media_type=rr.MediaType.MARKDOWN),
-            static=True)
+    rec.log(
+        "metrics",
+        rr.TextDocument(_metrics_markdown(es, metrics, method), media_type=rr.MediaType.MARKDOWN),
+        static=True,
+    )
     entities += ["embeddings/anchors/unknown", "metrics", "embeddings"]
-    return EmbeddingViewSummary(None, method, n, int(unknown_mask.sum()), list(es.robot_names), n_anchors, entities,
-                                metrics)
+    return EmbeddingViewSummary(
+        None, method, n, int(unknown_mask.sum()), list(es.robot_names), n_anchors, entities, metrics
+    )
 
 
 def save_embedding_view(es: EmbeddingSet, out: Path | str, method: str = "pca", seed: int = 0) -> EmbeddingViewSummary:
@@ -219,11 +282,17 @@ def show_embedding_view(es: EmbeddingSet, method: str = "pca", seed: int = 0, se
 
 def _metrics_markdown(es: EmbeddingSet, metrics: dict[str, dict[str, float]], method: str) -> str:
     columns = sorted({k for row in metrics.values() for k in row})
-    lines = [f"## Intention space ({method.upper()}, {len(es.points)} trajectories, {len(es.anchor_texts)} label "
-             f"texts)", "", "| robot | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    lines = [
+        f"## Intention space ({method.upper()}, {len(es.points)} trajectories, {len(es.anchor_texts)} label texts)",
+        "",
+        "| robot | " + " | ".join(columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
     for robot, row in metrics.items():
-        cells = [f"{row[c]:.0f}" if c in ("trajectories", "unknown samples") else f"{row[c]:.3f}" if c in row else "-"
-                 for c in columns]
+        cells = [
+            f"{row[c]:.0f}" if c in ("trajectories", "unknown samples") else f"{row[c]:.3f}" if c in row else "-"
+            for c in columns
+        ]
         lines.append(f"| {robot} | " + " | ".join(cells) + " |")
     lines += ["", f'"{es.unknown_text}" is the grey anchor; unknown samples are under `unknown_samples/`.']
     return "\n".join(lines)

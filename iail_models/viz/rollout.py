@@ -42,8 +42,10 @@ def rollout_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="/world", name="team world"),
-            rrb.Vertical(rrb.TextLogView(origin="/decisions", name="decisions"),
-                         rrb.TextDocumentView(origin="/scenario", name="scenario")),
+            rrb.Vertical(
+                rrb.TextLogView(origin="/decisions", name="decisions"),
+                rrb.TextDocumentView(origin="/scenario", name="scenario"),
+            ),
             column_shares=[3, 2],
         ),
         rrb.TimePanel(timeline=STEP_TIMELINE),
@@ -55,13 +57,22 @@ def log_world_map(rec: rr.RecordingStream, world: TeamWorld) -> list[str]:
     """The floor, obstacles (pool, tables, drawer) and the named areas, all static."""
     f = world.file
     x0, y0, x1, y1 = f.floor
-    rec.log("world/floor", rr.Boxes2D(mins=[[x0, y0]], sizes=[[x1 - x0, y1 - y0]], labels=["floor"],
-                                      colors=[(200, 200, 200)]), static=True)
+    rec.log(
+        "world/floor",
+        rr.Boxes2D(mins=[[x0, y0]], sizes=[[x1 - x0, y1 - y0]], labels=["floor"], colors=[(200, 200, 200)]),
+        static=True,
+    )
     rects = np.array([o.rect for o in f.obstacles], dtype=np.float64)
-    rec.log("world/obstacles", rr.Boxes2D(
-        mins=rects[:, :2], sizes=rects[:, 2:] - rects[:, :2], labels=[o.name for o in f.obstacles],
-        colors=[(70, 130, 220) if o.water else (150, 110, 80) for o in f.obstacles],
-    ), static=True)
+    rec.log(
+        "world/obstacles",
+        rr.Boxes2D(
+            mins=rects[:, :2],
+            sizes=rects[:, 2:] - rects[:, :2],
+            labels=[o.name for o in f.obstacles],
+            colors=[(70, 130, 220) if o.water else (150, 110, 80) for o in f.obstacles],
+        ),
+        static=True,
+    )
     names, positions, colours = [], [], []
     for name, area in f.areas.items():
         if area.position is not None:
@@ -89,28 +100,39 @@ def _xy(world: TeamWorld, robot: str, states: np.ndarray) -> np.ndarray:
 def log_rollout(rec: rr.RecordingStream, world: TeamWorld, rollout: TeamRollout) -> RolloutViewSummary:
     entities = log_world_map(rec, world)
     scenario = rollout.scenario
-    rec.log("scenario", rr.TextDocument(
-        f"## Scenario {scenario.id} ({scenario.category})\n\n"
-        f"- user at **{scenario.user_location}**, demonstrated item **{scenario.demo_item}**, "
-        f"deliver to **{scenario.destination}**\n- learners: {', '.join(rollout.learners)}"
-        + (f" (removed: {scenario.removed})" if scenario.removed else "")
-        + "\n- items: " + "; ".join(f"{a}: {', '.join(v)}" for a, v in scenario.items.items()),
-        media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log(
+        "scenario",
+        rr.TextDocument(
+            f"## Scenario {scenario.id} ({scenario.category})\n\n"
+            f"- user at **{scenario.user_location}**, demonstrated item **{scenario.demo_item}**, "
+            f"deliver to **{scenario.destination}**\n- learners: {', '.join(rollout.learners)}"
+            + (f" (removed: {scenario.removed})" if scenario.removed else "")
+            + "\n- items: "
+            + "; ".join(f"{a}: {', '.join(v)}" for a, v in scenario.items.items()),
+            media_type=rr.MediaType.MARKDOWN,
+        ),
+        static=True,
+    )
     entities.append("scenario")
     clock = 0.0
     decisions: list[str] = []
-    phases = [("demonstration", s.robot, s.execution, f"demonstration: {s.robot} {s.intent.key()}")
-              for s in rollout.demo]
+    phases = [
+        ("demonstration", s.robot, s.execution, f"demonstration: {s.robot} {s.intent.key()}") for s in rollout.demo
+    ]
     for s in rollout.steps:
         d = s.decision
         if d.inactive:
             text = f"imitation of {s.demo_intent.key()}: {d.reason}"
         else:
-            tops = "; ".join(f"{c.robot}#{c.index} V_valid={c.v_valid:.2f} V_aligned={c.v_aligned:.2f}"
-                             f"{' pass' if c.passed else ''}" for cs in d.top.values() for c in cs[:1])
+            tops = "; ".join(
+                f"{c.robot}#{c.index} V_valid={c.v_valid:.2f} V_aligned={c.v_aligned:.2f}{' pass' if c.passed else ''}"
+                for cs in d.top.values()
+                for c in cs[:1]
+            )
             achieved = s.achieved.key() if s.achieved else "nothing"
-            text = (f"imitation of {s.demo_intent.key()}: {d.robot} chosen ({d.reason}); top: {tops}; "
-                    f"achieved {achieved}")
+            text = (
+                f"imitation of {s.demo_intent.key()}: {d.robot} chosen ({d.reason}); top: {tops}; achieved {achieved}"
+            )
         phases.append(("imitation", d.robot, s.execution, text))
     for k, (part, robot, execution, text) in enumerate(phases):
         rec.set_time(STEP_TIMELINE, sequence=k)
@@ -133,8 +155,15 @@ def log_rollout(rec: rr.RecordingStream, world: TeamWorld, rollout: TeamRollout)
     return RolloutViewSummary(None, len(phases), decisions, entities)
 
 
-def rollout_for(bundle_ref: str | Path, scenario_file: Path | str, index: int, generators: dict[str, str] | None,
-                registry_uri: str | None, candidates: int, seed: int) -> tuple[TeamWorld, TeamRollout]:
+def rollout_for(
+    bundle_ref: str | Path,
+    scenario_file: Path | str,
+    index: int,
+    generators: dict[str, str] | None,
+    registry_uri: str | None,
+    candidates: int,
+    seed: int,
+) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
     if not 0 <= index < len(scenarios):
@@ -145,9 +174,16 @@ def rollout_for(bundle_ref: str | Path, scenario_file: Path | str, index: int, g
     return world, imitate_scenario(world, imitator, scenario, seed=seed, candidates=candidates)
 
 
-def save_rollout_view(bundle_ref: str | Path, scenario_file: Path | str, index: int, out: Path | str,
-                      generators: dict[str, str] | None = None, registry_uri: str | None = None,
-                      candidates: int = 256, seed: int = 0) -> RolloutViewSummary:
+def save_rollout_view(
+    bundle_ref: str | Path,
+    scenario_file: Path | str,
+    index: int,
+    out: Path | str,
+    generators: dict[str, str] | None = None,
+    registry_uri: str | None = None,
+    candidates: int = 256,
+    seed: int = 0,
+) -> RolloutViewSummary:
     """Imitate one scenario and write its recording to `out` (.rrd) atomically."""
     out = Path(out)
     if out.suffix != ".rrd":
