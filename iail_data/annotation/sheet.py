@@ -266,7 +266,7 @@ def _validate(
 
 
 class _LabelProblem(Exception):
-    pass
+    """One sheet row's label cannot be used; collected so that the whole sheet is checked before anything is written."""
 
 
 def _human_labels(
