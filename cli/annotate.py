@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from iail_data.annotation.rules import RuleSet
+    from iail_data.annotation.vocabulary import Vocabulary
 from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, print_json
-from iail_data.annotation.auto import auto_annotate
-from iail_data.annotation.labeller import run_labeller
-from iail_data.annotation.report import annotation_stats
-from iail_data.annotation.rules import RuleSet, load_rules
-from iail_data.annotation.sheet import export_sheet, import_sheets
-from iail_data.annotation.store import read_episode_labels
-from iail_data.annotation.vocabulary import Vocabulary, load_vocabulary
-from iail_data.dataset_inspect import dataset_info
 
 app = IailTyper(help="Language labels for trajectories: 3-5 levels, detailed -> concise; review; 'unknown' samples.")
 
@@ -31,10 +27,14 @@ AnnotatorOption = Annotated[str, typer.Option("--annotator", help="Who is labell
 
 
 def _vocab(paths: list[Path] | None) -> Vocabulary:
+    from iail_data.annotation.vocabulary import load_vocabulary
+
     return load_vocabulary(list(paths) if paths else None)
 
 
 def _rules(path: Path | None, vocab: Vocabulary) -> RuleSet | None:
+    from iail_data.annotation.rules import load_rules
+
     return load_rules(path, vocab) if path is not None else None
 
 
@@ -48,6 +48,8 @@ def auto(
     as_json: JsonFlag = False,
 ) -> None:
     """Label episodes from their simulated intents (and rules for the rest) as a new annotation set."""
+    from iail_data.annotation.auto import auto_annotate
+
     v = _vocab(vocab)
     result = auto_annotate(path, v, _rules(rules, v), variants=variants, seed=seed)
     if as_json:
@@ -72,6 +74,8 @@ def export_(
     as_json: JsonFlag = False,
 ) -> None:
     """Write an editable review sheet: summary, current labels and suggestions per episode; edit the labels column."""
+    from iail_data.annotation.sheet import export_sheet
+
     v = _vocab(vocab)
     result = export_sheet(path, sheet, v, _rules(rules, v), only_unlabelled=unlabelled)
     if as_json:
@@ -95,6 +99,8 @@ def import_(
     as_json: JsonFlag = False,
 ) -> None:
     """Validate the whole sheet, then store every changed row as one new annotation set (all or nothing)."""
+    from iail_data.annotation.sheet import import_sheets
+
     results = import_sheets(sheets, dataset, _vocab(vocab), annotator=annotator)
     if as_json:
         print_json(results)
@@ -116,6 +122,8 @@ def label(
     vocab: VocabOption = None,
 ) -> None:
     """Go through unlabelled episodes in the terminal: accept the suggestion, edit, skip, or quit (and resume later)."""
+    from iail_data.annotation.labeller import run_labeller
+
     v = _vocab(vocab)
     run_labeller(path, v, _rules(rules, v), annotator=annotator, say=typer.echo)
 
@@ -128,6 +136,8 @@ def show(
     as_json: JsonFlag = False,
 ) -> None:
     """Labels per episode with their level, source and annotator."""
+    from iail_data.annotation.store import read_episode_labels
+
     labels = read_episode_labels(path, version)
     if episode is not None:
         if episode not in labels:
@@ -155,6 +165,8 @@ def stats(
     as_json: JsonFlag = False,
 ) -> None:
     """Coverage, labels per level and source, labels per episode, the most frequent labels, unlabelled episodes."""
+    from iail_data.annotation.report import annotation_stats
+
     s = annotation_stats(path, version, top=top)
     if as_json:
         print_json({**s.__dict__, "coverage": s.coverage})
@@ -205,6 +217,7 @@ def unknown(
 ) -> None:
     """Draw action sequences from the robot's generator (z from the prior) at dataset states; store them labelled."""
     from iail_data.annotation.unknown import draw_unknown_samples
+    from iail_data.dataset_inspect import dataset_info
     from iail_data.errors import IailError
     from iail_models.loading import GeneratorSampler
 

@@ -9,7 +9,6 @@ import typer
 from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, print_json
-from iail_data.dataset_inspect import dataset_info, validate_dataset
 
 app = IailTyper(help="Inspect and validate LeRobot v3 datasets (ours or anyone's).")
 
@@ -19,6 +18,8 @@ DatasetPath = Annotated[Path, typer.Argument(help="A LeRobot v3 dataset director
 @app.command()
 def info(path: DatasetPath, as_json: JsonFlag = False) -> None:
     """Robot type, fps, episodes, frames, features with shapes and label coverage."""
+    from iail_data.dataset_inspect import dataset_info
+
     result = dataset_info(path)
     if as_json:
         print_json({**result.__dict__, "label_coverage": result.label_coverage})
@@ -52,6 +53,8 @@ def info(path: DatasetPath, as_json: JsonFlag = False) -> None:
 @app.command()
 def validate(path: DatasetPath, as_json: JsonFlag = False) -> None:
     """Check metadata, files, frame indices, timestamps, values and stats; list every problem found."""
+    from iail_data.dataset_inspect import validate_dataset
+
     report = validate_dataset(path)
     if as_json:
         print_json(

@@ -9,7 +9,6 @@ import typer
 
 from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
 from iail_data.errors import IailError
-from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
 app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
 
@@ -63,6 +62,8 @@ def _run(
     attach,
     as_json,
 ) -> None:
+    from iail_models.evaluation.runner import EvalRequest, run_evaluation
+
     request = EvalRequest(
         what=what,
         models=list(model),

@@ -11,9 +11,6 @@ from typing import Annotated
 import typer
 
 from cli.common import IailTyper, JsonFlag, console, err_console, print_json
-from iail_data.hub import pull_dataset, pull_folder, push_dataset, push_folder
-from iail_models.registry.hub_folder import export_model, import_model
-from iail_models.registry.models import ModelRegistry
 
 push_app = IailTyper(help="Publish to a Hugging Face-compatible hub (token: HF_TOKEN or `hf auth login`).")
 pull_app = IailTyper(help="Fetch from a Hugging Face-compatible hub into the local cache.")
@@ -46,6 +43,8 @@ def push_dataset_cmd(
     as_json: JsonFlag = False,
 ) -> None:
     """Upload a dataset with its card (robot spec, label levels, provenance) in one commit; tag it v3.0."""
+    from iail_data.hub import push_dataset
+
     with err_console.status(f"pushing {path} to {repo_id}", spinner="dots") if not as_json else nullcontext():
         result = push_dataset(path, repo_id, endpoint=endpoint, branch=branch, private=private, license=license)
     if as_json:
@@ -68,6 +67,8 @@ def pull_dataset_cmd(
     as_json: JsonFlag = False,
 ) -> None:
     """Download one revision of a LeRobot v3 dataset; every `iail` command can then use it by path."""
+    from iail_data.hub import pull_dataset
+
     with err_console.status(f"pulling {repo_id}", spinner="dots") if not as_json else nullcontext():
         result = pull_dataset(repo_id, revision=revision, dest=output, endpoint=endpoint)
     if as_json:
@@ -90,6 +91,10 @@ def push_model_cmd(
     as_json: JsonFlag = False,
 ) -> None:
     """Export the version from the registry (safetensors, config, lineage, model card) and push it in one commit."""
+    from iail_data.hub import push_folder
+    from iail_models.registry.hub_folder import export_model
+    from iail_models.registry.models import ModelRegistry
+
     scratch = Path(tempfile.mkdtemp(prefix="iail-push-model-"))
     try:
         folder = export_model(ModelRegistry(uri=registry_uri), ref, scratch / "model")
@@ -119,6 +124,10 @@ def pull_model_cmd(
     as_json: JsonFlag = False,
 ) -> None:
     """Download a model repo into IAIL_HOME/hub/models/ORG/NAME/COMMIT and register it as a new version."""
+    from iail_data.hub import pull_folder
+    from iail_models.registry.hub_folder import import_model
+    from iail_models.registry.models import ModelRegistry
+
     with err_console.status(f"pulling {repo_id}", spinner="dots") if not as_json else nullcontext():
         pulled = pull_folder(repo_id, repo_type="model", revision=revision, endpoint=endpoint)
     try:

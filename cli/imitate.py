@@ -3,22 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
+
+if TYPE_CHECKING:
+    from iail_models.imitation.association import Decision
+    from iail_models.imitation.imitator import Demonstration
 from rich.table import Table
 
 from cli.common import JsonFlag, console, print_json
 from iail_data.errors import IailError
-from iail_data.sim.loader import load_world
-from iail_data.sim.scenarios import load_scenarios
-from iail_data.sim.team_world import scenario_world_state
-from iail_data.trajectory import load_trajectories
-from iail_models.imitation.association import Decision
-from iail_models.imitation.from_registry import build_imitator
-from iail_models.imitation.imitator import Demonstration
-from iail_models.imitation.team import imitate_scenario, observe_learners
 
 
 class ImitateArgumentError(IailError):
@@ -33,6 +29,9 @@ def _parse_episode_ref(text: str) -> tuple[Path, int]:
 
 
 def _demonstrations(demo: str | None, instruction: str | None) -> list[Demonstration]:
+    from iail_data.trajectory import load_trajectories
+    from iail_models.imitation.imitator import Demonstration
+
     if instruction is not None:
         if demo is not None:
             raise ImitateArgumentError("give either --demo or --instruction, not both")
@@ -119,6 +118,12 @@ def _run(
     registry_uri,
     as_json,
 ) -> None:
+    from iail_data.sim.loader import load_world
+    from iail_data.sim.scenarios import load_scenarios
+    from iail_data.sim.team_world import scenario_world_state
+    from iail_models.imitation.from_registry import build_imitator
+    from iail_models.imitation.team import imitate_scenario, observe_learners
+
     demos = _demonstrations(demo, instruction)
     sim = load_world(world_name) if world_name else None
     scen = None

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+if TYPE_CHECKING:
+    from iail_data.ingest.pipeline import IngestOptions
+    from iail_data.ingest.report import IngestReport
+
 from cli.common import IailTyper, JsonFlag, console, err_console, print_json, progress_bar
-from iail_data.ingest.contract import load_contract
-from iail_data.ingest.pipeline import IngestOptions, ingest_lerobot, ingest_mcap, ingest_table
-from iail_data.ingest.report import IngestReport
 
 app = IailTyper(help="Ingest real recordings into per-robot LeRobot v3 datasets through an ingest contract.")
 
@@ -23,6 +24,8 @@ RepoIdOpt = Annotated[str | None, typer.Option("--repo-id", help="repo_id record
 
 
 def _options(out: Path | None, dry_run: bool, strict: bool, append: bool, repo_id: str | None) -> IngestOptions:
+    from iail_data.ingest.pipeline import IngestOptions
+
     return IngestOptions(out=out, dry_run=dry_run, strict=strict, append=append, repo_id=repo_id)
 
 
@@ -68,6 +71,9 @@ def mcap(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest MCAP files: `iail ingest mcap datasets/contracts/cub1.yaml flight.mcap --out cub1_ds`."""
+    from iail_data.ingest.contract import load_contract
+    from iail_data.ingest.pipeline import ingest_mcap
+
     ctr, spec = load_contract(contract)
     with progress_bar("ingest mcap", total=len(files), enabled=not as_json) as bar:
         report = ingest_mcap(ctr, spec, files, _options(out, dry_run, strict, append, repo_id), lambda _: bar.advance())
@@ -86,6 +92,9 @@ def table(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest CSV / Parquet tables with a column mapping and an episode column."""
+    from iail_data.ingest.contract import load_contract
+    from iail_data.ingest.pipeline import ingest_table
+
     ctr, spec = load_contract(contract)
     with progress_bar("ingest table", total=len(files), enabled=not as_json) as bar:
         report = ingest_table(
@@ -106,6 +115,9 @@ def lerobot(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest an existing LeRobot v3 dataset with a feature mapping, keeping its task strings as labels."""
+    from iail_data.ingest.contract import load_contract
+    from iail_data.ingest.pipeline import ingest_lerobot
+
     ctr, spec = load_contract(contract)
     with progress_bar("ingest lerobot", total=None, enabled=not as_json) as bar:
         report = ingest_lerobot(

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from iail_models.registry.models import ModelRegistry
 from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, print_json
-from iail_models.registry.hub_folder import export_model, import_model
-from iail_models.registry.models import ModelRegistry
 
 app = IailTyper(help="MLflow-backed model registry: versions, aliases, lineage, export/import (`mlflow ui` works too).")
 alias_app = IailTyper(help="Point an alias (production, candidate, any) at a version, or remove it.")
@@ -23,6 +24,8 @@ RefArg = Annotated[str, typer.Argument(help="NAME, NAME@ALIAS, NAME/VERSION or m
 
 
 def _registry(uri: str | None) -> ModelRegistry:
+    from iail_models.registry.models import ModelRegistry
+
     return ModelRegistry(uri=uri)
 
 
@@ -119,6 +122,8 @@ def compare(ref_a: RefArg, ref_b: RefArg, registry_uri: UriOpt = None, as_json: 
 @app.command("export")
 def export(ref: RefArg, out: Path, registry_uri: UriOpt = None, as_json: JsonFlag = False) -> None:
     """Write a folder ready for a hub: model.safetensors, config.json, lineage.json, README.md model card."""
+    from iail_models.registry.hub_folder import export_model
+
     folder = export_model(_registry(registry_uri), ref, out)
     if as_json:
         print_json({"folder": folder, "files": sorted(p.name for p in folder.iterdir())})
@@ -135,6 +140,8 @@ def import_(
     as_json: JsonFlag = False,
 ) -> None:
     """Register an exported folder (or one downloaded from a hub) as a new version."""
+    from iail_models.registry.hub_folder import import_model
+
     info = import_model(_registry(registry_uri), folder, name, alias or [])
     if as_json:
         print_json({"name": info.name, "version": info.version, "aliases": info.aliases})

@@ -11,7 +11,6 @@ from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
 from iail_data.paths import home_subdir
-from iail_data.sim import generate_datasets, list_worlds, load_world, sample_scenarios, save_scenarios
 
 app = IailTyper(help="Simulated heterogeneous-robot worlds: expert datasets, executor + oracle, scenarios.")
 
@@ -22,6 +21,8 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed
 @app.command()
 def worlds(as_json: JsonFlag = False) -> None:
     """List the worlds with their robots and areas."""
+    from iail_data.sim import list_worlds, load_world
+
     rows = []
     for name in list_worlds():
         world = load_world(name)
@@ -55,6 +56,8 @@ def generate(
     as_json: JsonFlag = False,
 ) -> None:
     """Write one LeRobot dataset per robot of a world, each episode with its executed structured intent."""
+    from iail_data.sim import generate_datasets, load_world
+
     w = load_world(world)
     chosen = robots or w.robots
     out = out or home_subdir("datasets") / f"sim-{world}"
@@ -89,6 +92,8 @@ def scenarios(
     as_json: JsonFlag = False,
 ) -> None:
     """Sample team-world evaluation scenarios; each one's category is computed by executing the learners' experts."""
+    from iail_data.sim import load_world, sample_scenarios, save_scenarios
+
     w = load_world(world)
     with progress_bar("categorising scenarios", None, enabled=not as_json):
         result = sample_scenarios(w, count, seed)

@@ -7,16 +7,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+if TYPE_CHECKING:
+    from iail_models.training.runs import TrainingOutcome
+
 from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
-from iail_models.losses import LOSS_NAMES
-from iail_models.training.config_file import load_train_config
-from iail_models.training.generator_training import GeneratorTrainConfig
-from iail_models.training.intention_training import IntentionTrainConfig
-from iail_models.training.runs import TrainingOutcome, run_generator_training, run_intention_training
 
 app = IailTyper(help="Train generators and the intention space; every run is logged and registered.")
 
@@ -88,6 +86,10 @@ def generator(
     as_json: JsonFlag = False,
 ) -> None:
     """Train one robot's state-conditioned VAE generator p(a | s, z) and register it as iail-generator-ROBOT."""
+    from iail_models.training.config_file import load_train_config
+    from iail_models.training.generator_training import GeneratorTrainConfig
+    from iail_models.training.runs import run_generator_training
+
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
                      checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
@@ -108,7 +110,7 @@ def intention(
     batch_size: BatchOpt = None,
     lr: LrOpt = None,
     seed: SeedOpt = None,
-    loss: Annotated[str | None, typer.Option("--loss", help=f"One of: {', '.join(LOSS_NAMES)}.")] = None,
+    loss: Annotated[str | None, typer.Option("--loss", help="paper (Eqs. 2-5) or improved.")] = None,
     embed_dim: Annotated[int | None, typer.Option("--embed-dim", help="Size of the intention space.")] = None,
     finetune_backbone: Annotated[
         bool | None, typer.Option("--finetune-backbone/--frozen-backbone", help="Train the text backbone too.")
@@ -122,6 +124,10 @@ def intention(
     as_json: JsonFlag = False,
 ) -> None:
     """Train all motion encoders with the annotation encoder and register the bundle as iail-intention."""
+    from iail_models.training.config_file import load_train_config
+    from iail_models.training.intention_training import IntentionTrainConfig
+    from iail_models.training.runs import run_intention_training
+
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)

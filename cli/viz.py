@@ -11,9 +11,6 @@ import typer
 from cli.common import IailTyper, JsonFlag, console, print_json
 from iail_data.errors import IailError
 from iail_data.paths import home_subdir
-from iail_models.loading import load_bundle
-from iail_models.viz.embeddings import METHODS, embed_datasets, save_embedding_view, show_embedding_view
-from iail_models.viz.episode import save_episode_view, serve_episode_view, spawn_episode_view
 
 app = IailTyper(help="Rerun views: --save FILE.rrd (the default, headless), --spawn a viewer, or --serve one.")
 
@@ -28,6 +25,8 @@ def episode(
     as_json: JsonFlag = False,
 ) -> None:
     """State and action curves, the robot's path and every label with its level, on `frame` and `time`."""
+    from iail_models.viz.episode import save_episode_view, serve_episode_view, spawn_episode_view
+
     if sum([save is not None, spawn, serve]) > 1:
         raise IailError("choose one of --save FILE, --spawn, --serve")
     if spawn:
@@ -61,7 +60,7 @@ def episode(
 def embeddings(
     model: Annotated[str, typer.Option("--model", help="Intention bundle: registry ref or exported folder.")],
     data: Annotated[list[Path], typer.Option("--data", help="Datasets to embed, one per robot (repeat).")],
-    method: Annotated[str, typer.Option(help=f"Projection to 3D: {', '.join(METHODS)}.")] = "pca",
+    method: Annotated[str, typer.Option(help="Projection to 3D: pca or tsne.")] = "pca",
     seed: Annotated[int, typer.Option(help="Seed of the t-SNE projection.")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     spawn: Annotated[bool, typer.Option("--spawn", help="Open a native Rerun viewer instead.")] = False,
@@ -70,6 +69,9 @@ def embeddings(
     as_json: JsonFlag = False,
 ) -> None:
     """The intention space: trajectories coloured by robot, label texts and "unknown" as anchors, latent metrics."""
+    from iail_models.loading import load_bundle
+    from iail_models.viz.embeddings import METHODS, embed_datasets, save_embedding_view, show_embedding_view
+
     if sum([save is not None, spawn, serve]) > 1:
         raise IailError("choose one of --save FILE, --spawn, --serve")
     if method not in METHODS:
