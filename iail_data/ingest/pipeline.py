@@ -73,6 +73,20 @@ def _sink(spec: RobotSpec, options: IngestOptions, report: IngestReport) -> Iter
         report.written = writer.summary
 
 
+def _require_source(contract: IngestContract, source: str) -> None:
+    if contract.source != source:
+        raise IngestError(f"contract for {contract.robot!r} has source {contract.source!r}, not {source!r}")
+
+
+def _source_files(contract: IngestContract, source: str, files: Iterable[Path | str], what: str) -> list[Path]:
+    """The contract must be for this kind of input, and there must be something to read."""
+    _require_source(contract, source)
+    paths = [Path(f) for f in files]
+    if not paths:
+        raise IngestError(f"no {what} files given")
+    return paths
+
+
 # -- MCAP --------------------------------------------------------------------------------------------------------------
 
 
@@ -84,11 +98,7 @@ def ingest_mcap(
     progress: Progress | None = None,
 ) -> IngestReport:
     """Ingest MCAP files into one dataset of `spec`; nothing is written unless every file ingests cleanly."""
-    if contract.source != "mcap":
-        raise IngestError(f"contract for {contract.robot!r} has source {contract.source!r}, not 'mcap'")
-    files = [Path(f) for f in files]
-    if not files:
-        raise IngestError("no MCAP files given")
+    files = _source_files(contract, "mcap", files, "MCAP")
     report = IngestReport(robot=spec.name, out=str(options.out) if options.out else None, dry_run=options.dry_run)
     with _sink(spec, options, report) as sink:
         for path in files:
@@ -371,11 +381,7 @@ def ingest_table(
     progress: Progress | None = None,
 ) -> IngestReport:
     """Ingest CSV / Parquet tables; one source episode per value of the episode column (or per file)."""
-    if contract.source != "table":
-        raise IngestError(f"contract for {contract.robot!r} has source {contract.source!r}, not 'table'")
-    files = [Path(f) for f in files]
-    if not files:
-        raise IngestError("no table files given")
+    files = _source_files(contract, "table", files, "table")
     # All tables are read and checked before the writer opens, so a bad file leaves nothing behind.
     batches = [table_sources(contract, path, spec.fps) for path in files]
     return _ingest_frames(spec, contract, batches, options, progress)
@@ -389,8 +395,7 @@ def ingest_lerobot(
     progress: Progress | None = None,
 ) -> IngestReport:
     """Ingest an existing LeRobot v3 dataset through the contract's feature mapping; its tasks become labels."""
-    if contract.source != "lerobot":
-        raise IngestError(f"contract for {contract.robot!r} has source {contract.source!r}, not 'lerobot'")
+    _require_source(contract, "lerobot")
     frames, root = lerobot_sources(contract, source)
     if options.out is not None and options.out.resolve() == root.resolve():
         raise IngestError(f"{options.out}: the output may not be the source dataset")
