@@ -22,7 +22,14 @@ class PaperLoss(nn.Module):
     with temperature 1; rows that share a text are (wrongly) each other's negatives, as in the paper.
     """
 
-    def forward(self, motion: torch.Tensor, text: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        motion: torch.Tensor,
+        text: torch.Tensor,
+        text_ids: torch.Tensor,
+        label_sets: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """`label_sets` is accepted for a common signature and ignored: the paper has one positive per row."""
         logits = motion @ text.T
         target = torch.arange(motion.shape[0], device=motion.device)
         return F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)
@@ -38,6 +45,12 @@ class ImprovedLoss(nn.Module):
     Motion -> text: each row is classified among the batch's distinct texts, so a shared text is one column, never a
     negative of itself. Text -> motion: each distinct text scores every row, and all rows carrying it are positives
     (-log of the softmax mass on the positive set).
+
+    With `label_sets` (N, V) -- which vocabulary texts are labels of each row -- a column is a positive of every row
+    that has it among its labels, not only of the rows that drew it this step. A trajectory's 3-5 labels run from
+    detailed to concise ("pick up the blue glue gun from the main table" ... "pick up a glue gun"), and another
+    row's draw of the concise label must not be pushed away from this row: without this, the hierarchy of labels
+    fights itself and the detailed distinctions are lost.
     """
 
     def __init__(self, init_temperature: float = 0.1, max_scale: float = 100.0):
@@ -49,7 +62,13 @@ class ImprovedLoss(nn.Module):
     def scale(self) -> float:
         return float(self.logit_scale.detach().clamp(max=self.max_log_scale).exp())
 
-    def forward(self, motion: torch.Tensor, text: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        motion: torch.Tensor,
+        text: torch.Tensor,
+        text_ids: torch.Tensor,
+        label_sets: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         unique_ids, column = torch.unique(text_ids, sorted=True, return_inverse=True)
         # One representative encoding per distinct text: the first row carrying it (all rows hold the same vector).
         first = torch.full((unique_ids.shape[0],), motion.shape[0], dtype=torch.long, device=motion.device)
@@ -57,13 +76,14 @@ class ImprovedLoss(nn.Module):
         columns = text[first]
         scale = self.logit_scale.clamp(max=self.max_log_scale).exp()
         logits = scale * motion @ columns.T  # (N, U)
-        motion_to_text = F.cross_entropy(logits, column)
-        positives = F.one_hot(column, unique_ids.shape[0]).T.bool()  # (U, N)
-        per_text = logits.T
-        text_to_motion = (
-            torch.logsumexp(per_text, dim=1) - torch.logsumexp(per_text.masked_fill(~positives, -torch.inf), dim=1)
-        ).mean()
-        return motion_to_text + text_to_motion
+        drawn = F.one_hot(column, unique_ids.shape[0]).bool()  # (N, U)
+        positives = drawn if label_sets is None else drawn | label_sets[:, unique_ids].bool()
+        return _positive_set_nll(logits, positives) + _positive_set_nll(logits.T, positives.T)
+
+
+def _positive_set_nll(logits: torch.Tensor, positives: torch.Tensor) -> torch.Tensor:
+    """Mean over rows of -log(softmax mass on the row's positive set); every row has at least one positive."""
+    return (torch.logsumexp(logits, dim=1) - torch.logsumexp(logits.masked_fill(~positives, -torch.inf), dim=1)).mean()
 
 
 def make_loss(name: str, init_temperature: float = 0.1) -> PaperLoss | ImprovedLoss:

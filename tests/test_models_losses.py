@@ -47,3 +47,28 @@ def test_improved_loss_gradient_reaches_the_temperature():
     loss(m, t, torch.tensor([0, 1, 1, 2, 3])).backward()
     assert loss.logit_scale.grad is not None and float(loss.logit_scale.grad.abs()) > 0
     assert math.isclose(loss.scale, 10.0, rel_tol=1e-6)
+
+
+def test_improved_loss_counts_every_label_of_a_row_as_its_positive():
+    # Two rows, two texts: row 0 drew the detailed text 0, row 1 drew the concise text 1, which is also a label of
+    # row 0 (one hierarchy). Both motions sit between the two texts.
+    text = _unit(torch.tensor([[1.0, 0.0], [0.0, 1.0]]))
+    ids = torch.tensor([0, 1])
+    m = _unit(torch.tensor([[1.0, 1.0], [1.0, 1.0]]))
+    loss = ImprovedLoss(init_temperature=0.05)
+    sets = torch.tensor([[True, True], [False, True]])
+    alone = float(loss(m, text[ids], ids).detach())
+    with_sets = float(loss(m, text[ids], ids, sets).detach())
+    # Row 0's similarity to its other label is no longer a negative: its motion -> text term drops to zero.
+    assert with_sets < alone
+    per_row = [0.0, math.log(2.0)]  # row 1 still splits its mass between text 0 and text 1
+    per_text = [math.log(2.0), 0.0]  # text 0 has one positive of two equal rows; text 1 has both
+    assert math.isclose(with_sets, sum(per_row) / 2 + sum(per_text) / 2, rel_tol=1e-4)
+
+
+def test_paper_loss_ignores_label_sets():
+    g = torch.Generator().manual_seed(3)
+    m, t = _unit(torch.randn(4, 8, generator=g)), _unit(torch.randn(4, 8, generator=g))
+    ids = torch.arange(4)
+    sets = torch.ones(4, 4, dtype=torch.bool)
+    assert float(PaperLoss()(m, t, ids, sets)) == float(PaperLoss()(m, t, ids))
