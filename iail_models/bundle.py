@@ -17,6 +17,7 @@ from safetensors.torch import load_file, save_file
 from iail_data.errors import IailError
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpec, RobotSpecError, get_robot_spec
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.imitation.thresholds import Thresholds
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, ModelFileError, load_weights, read_model_config
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
@@ -26,25 +27,6 @@ TEXT_CACHE_KEY = "text_cache.embeddings"
 
 class BundleMismatchError(IailError):
     """A bundle does not fit the datasets or robots it is used with."""
-
-
-@dataclass
-class Thresholds:
-    """The association thresholds of Eq. 8 (on exp-cosine scores), global and per robot once calibrated."""
-
-    epsilon_valid: float = -1.6487212707001282  # -exp(0.5): closer to "unknown" than cos 0.5 is invalid
-    epsilon_aligned: float = 1.6487212707001282  # exp(0.5)
-    per_robot: dict[str, dict[str, float]] = field(default_factory=dict)
-    source: str = "default"  # "default" until a calibration replaces them
-
-    def for_robot(self, robot: str) -> dict[str, float]:
-        base = {"epsilon_valid": self.epsilon_valid, "epsilon_aligned": self.epsilon_aligned}
-        return base | self.per_robot.get(robot, {})
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Thresholds:
-        known = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in data.items() if k in known})
 
 
 @dataclass
@@ -140,7 +122,7 @@ class IntentionBundle:
             "motion_encoders": {r: asdict(e.config) for r, e in sorted(self.motion_encoders.items())},
             "annotation_encoder": self.annotation_encoder.config.to_dict(),
             "unknown_text": self.unknown_text,
-            "thresholds": asdict(self.thresholds),
+            "thresholds": self.thresholds.to_dict(),
             "specs": {r: (s.model_dump(mode="json") if s is not None else None) for r, s in sorted(self.specs.items())},
             "loss": self.loss,
             "logit_scale": self.logit_scale,

@@ -85,3 +85,17 @@ def test_calibrate_gives_each_robot_its_own_pair():
     assert math.log(th.aligned_for("tight")) > 0.6 and 0.3 < math.log(th.aligned_for("loose")) < 0.4
     assert Thresholds.from_dict(th.to_dict()) == th
     assert th.fixed().per_robot == {}
+
+
+def test_thresholds_read_from_bundles_written_with_the_older_keys():
+    legacy = {
+        "epsilon_valid": -1.5,
+        "epsilon_aligned": 1.7,
+        "per_robot": {"pepper": {"epsilon_valid": -1.2, "epsilon_aligned": 1.9}},
+        "source": "calibrated",
+    }
+    th = Thresholds.from_dict(legacy)
+    assert (th.valid, th.aligned) == (-1.5, 1.7)
+    assert (th.valid_for("pepper"), th.aligned_for("pepper")) == (-1.2, 1.9)
+    assert th.valid_for("spark") == -1.5 and th.source == "calibrated"
+    assert Thresholds.from_dict({"source": "default"}).source == "fixed"

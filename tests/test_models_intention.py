@@ -91,7 +91,7 @@ def test_bundle_round_trip_and_dataset_mismatch(team, tmp_path):
     loaded = IntentionBundle.load(bundle.save(tmp_path / "bundle"))
     assert loaded.robots == sorted(ROBOTS) and loaded.unknown_text == "unknown"
     assert loaded.specs["diablo"] == get_robot_spec("diablo")
-    assert loaded.thresholds.for_robot("diablo")["epsilon_valid"] < 0
+    assert loaded.thresholds.valid_for("diablo") < 0
     rows = corpus.holdout["diablo"]
     assert torch.equal(loaded.encode_motion("diablo", rows.states, rows.actions),
                        bundle.encode_motion("diablo", rows.states, rows.actions))  # fmt: skip

@@ -18,8 +18,8 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.bundle import IntentionBundle
-from iail_models.bundle import Thresholds as BundleThresholds
 from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.thresholds import Thresholds
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 from tests.cli_runner import run_iail
 
@@ -43,7 +43,7 @@ def _models(tmp_path: Path) -> tuple[Path, dict[str, str]]:
         encoders,
         annotation.eval(),
         unknown_text="unknown",
-        thresholds=BundleThresholds(epsilon_valid=-10.0, epsilon_aligned=0.0),
+        thresholds=Thresholds(valid=-10.0, aligned=0.0),
     )
     return bundle.save(tmp_path / "bundle"), generators
 

@@ -11,7 +11,6 @@ from pathlib import Path
 
 from iail_data.paths import home_subdir
 from iail_models.bundle import IntentionBundle
-from iail_models.bundle import Thresholds as BundleThresholds
 from iail_models.imitation.calibration import calibrate_bundle
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.loading import model_folder
@@ -29,14 +28,6 @@ class CalibrationOutcome:
     folder: Path | None
 
 
-def as_bundle_thresholds(th: Thresholds) -> BundleThresholds:
-    per_robot = {
-        r: {("epsilon_valid" if k == "valid" else "epsilon_aligned"): v for k, v in d.items()}
-        for r, d in th.per_robot.items()
-    }
-    return BundleThresholds(epsilon_valid=th.valid, epsilon_aligned=th.aligned, per_robot=per_robot, source=th.source)
-
-
 def register_calibrated_bundle(
     ref: str | Path,
     expert: Sequence[Path | str],
@@ -49,7 +40,7 @@ def register_calibrated_bundle(
     folder, provenance = model_folder(ref, registry_uri)
     bundle = IntentionBundle.load(folder)
     thresholds = calibrate_bundle(bundle, expert, unknown, seed=seed)
-    bundle.thresholds = as_bundle_thresholds(thresholds)
+    bundle.thresholds = thresholds
     bundle.extra.pop("provenance", None)
 
     registry = ModelRegistry(uri=registry_uri)

@@ -15,14 +15,8 @@ from iail_models.registry.store import RegistryError
 
 def bundle_thresholds(bundle: IntentionBundle) -> Thresholds:
     """The thresholds stored with a bundle (the paper's fixed pair until `calibrate` has replaced them)."""
-    stored = bundle.extra.get("imitation_thresholds")
-    if stored:
-        return Thresholds.from_dict(stored)
-    t = bundle.thresholds
-    per_robot = {
-        r: {("valid" if k == "epsilon_valid" else "aligned"): v for k, v in d.items()} for r, d in t.per_robot.items()
-    }
-    return Thresholds(t.epsilon_valid, t.epsilon_aligned, per_robot, "fixed" if not per_robot else t.source)
+    stored = bundle.extra.get("imitation_thresholds")  # where versions before the merge of the two classes kept them
+    return Thresholds.from_dict(stored) if stored else bundle.thresholds
 
 
 def generator_ref(robot: str, alias: str = "production") -> str:

@@ -39,13 +39,20 @@ class Thresholds:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> Thresholds:
+        """Also reads bundles written before the two threshold classes were one (keys `epsilon_valid`/`_aligned`)."""
         if not data:
             return cls()
+
+        def key(k: str) -> str:
+            return k.removeprefix("epsilon_")
+
+        per_robot = {r: {key(k): float(v) for k, v in t.items()} for r, t in data.get("per_robot", {}).items()}
+        source = str(data.get("source", "fixed"))
         return cls(
-            valid=float(data.get("valid", DEFAULT_VALID)),
-            aligned=float(data.get("aligned", DEFAULT_ALIGNED)),
-            per_robot={r: {k: float(v) for k, v in t.items()} for r, t in data.get("per_robot", {}).items()},
-            source=str(data.get("source", "fixed")),
+            valid=float(data.get("valid", data.get("epsilon_valid", DEFAULT_VALID))),
+            aligned=float(data.get("aligned", data.get("epsilon_aligned", DEFAULT_ALIGNED))),
+            per_robot=per_robot,
+            source="fixed" if source == "default" else source,
         )
 
 

@@ -15,8 +15,9 @@ import torch
 
 from iail_data.paths import home_subdir
 from iail_data.trajectory import load_trajectories
-from iail_models.bundle import IntentionBundle, Thresholds, spec_or_none
+from iail_models.bundle import IntentionBundle, spec_or_none
 from iail_models.data import TrainingDataError, build_corpus, load_labelled_dataset
+from iail_models.imitation.thresholds import Thresholds
 from iail_models.registry.lineage import LINEAGE_FILE, code_version, dataset_lineage
 from iail_models.registry.models import ModelRegistry, replace_folder, stage_folder
 from iail_models.registry.refs import INTENTION_MODEL, generator_model_name
