@@ -32,6 +32,12 @@ CandOpt = Annotated[int, typer.Option("--candidates", help="Generator samples pe
 WorldSeedOpt = Annotated[int, typer.Option("--world-seed", help="Seeds demonstrations, start states, scenarios.")]
 StepsOpt = Annotated[int | None, typer.Option("--baseline-steps", help="Training steps of each baseline model.")]
 UriOpt = Annotated[str | None, typer.Option("--registry-uri", help="Model registry (default: IAIL_HOME's).")]
+PaperLossOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--paper-loss-model", help="Bundle trained with the paper's loss, for the ablation (one per --model)."
+    ),
+]
 AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
 
 
@@ -61,6 +67,7 @@ def _run(
     registry_uri,
     attach,
     as_json,
+    paper_loss_model=None,
 ) -> None:
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
@@ -79,6 +86,7 @@ def _run(
         baseline_steps=baseline_steps,
         registry_uri=registry_uri,
         attach=attach,
+        paper_loss_models=list(paper_loss_model or []),
     )
     files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
     if as_json:
@@ -107,6 +115,7 @@ def _command(what: str, doc: str):
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,
+        paper_loss_model: PaperLossOpt = None,
         as_json: JsonFlag = False,
     ) -> None:
         _run(
@@ -125,6 +134,7 @@ def _command(what: str, doc: str):
             registry_uri,
             attach,
             as_json,
+            paper_loss_model,
         )
 
     command.__doc__ = doc
@@ -140,4 +150,10 @@ app.command("picking")(
 )
 app.command("team")(_command("team", "The team world's scenarios under every seed (Tables 1 and 2)."))
 app.command("latent")(_command("latent", "Latent intention space on held-out trajectories (Tables 3-5, fig. S5)."))
+app.command("ablations")(
+    _command(
+        "ablations",
+        "Team-world ablations: fixed vs calibrated thresholds, noise levels, the paper's loss (--paper-loss-model).",
+    )
+)
 app.command("all")(_command("all", "Every evaluation the bundles' robots cover, in one report."))

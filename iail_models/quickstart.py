@@ -228,7 +228,30 @@ def run_quickstart(
         )
     bundle_ref = state["calibrate"]["ref"]
 
-    # 7. the team-to-team evaluation (Tables 1-2) and the latent metrics (Tables 3-5)
+    # 6b. the ablation's intention space: the same data and steps under the paper's loss, calibrated the same way
+    if not have("paper_loss"):
+        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed, loss="paper")
+        with stage("train the intention space with the paper's loss (ablation)", settings.intention_steps) as bar:
+            outcome = run_intention_training(
+                [data_dir / r for r in robots],
+                config,
+                unknown=unknown_dirs,
+                registry_uri=registry_uri,
+                aliases=[],
+                run_dir=out / "runs" / "intention-paper-loss",
+                on_step=lambda _s, _l: bar.advance(1),
+            )
+            calibrated = register_calibrated_bundle(
+                f"models:/{INTENTION_MODEL}/{outcome.version}",
+                [heldout_dir / r for r in robots],
+                unknown_dirs,
+                registry_uri=registry_uri,
+                aliases=["ablation-paper-loss"],
+                seed=settings.seed,
+            )
+        done("paper_loss", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
+
+    # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
     report_dir = out / "report"
     if not have("evaluate", report_dir / "report.md"):
         request = EvalRequest(
@@ -240,6 +263,7 @@ def run_quickstart(
             candidates=settings.candidates,
             registry_uri=registry_uri,
             world_seed=settings.seed,
+            paper_loss_models=[state["paper_loss"]["ref"]],
         )
         _, summary = run_evaluation(request, stage)
         done("evaluate", report=str(report_dir / "report.md"), summary=summary)

@@ -16,10 +16,12 @@ from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 from tests.cli_runner import run_iail
 
 
-def _folders(tmp_path):
-    world = load_world("monitoring")
+def _folders(tmp_path, world_name="monitoring"):
+    world = load_world(world_name)
     torch.manual_seed(0)
-    texts = sorted({describe_intent(i) for r in world.robots for i in demonstrations(world, r, 3, 5).intents})
+    texts = ["monitor M1", "pick up a cup"]
+    if world_name == "monitoring":
+        texts = sorted({describe_intent(i) for r in world.robots for i in demonstrations(world, r, 3, 5).intents})
     annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
     annotation.load_cache(texts + ["unknown"], torch.randn(len(texts) + 1, 384))
     encoders, gen_args = {}, []
@@ -43,7 +45,7 @@ def _folders(tmp_path):
 def test_help_lists_every_protocol():
     result = run_iail("eval", "--help")
     assert result.exit_code == 0
-    for name in ("monitoring", "picking", "team", "latent", "all"):
+    for name in ("monitoring", "picking", "team", "latent", "ablations", "all"):
         assert name in result.stdout
 
 
@@ -52,6 +54,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
         (["--methods", "density"], "must include iail"),
         (["--generator", "oops"], "use ROBOT=REF"),
         (["--runs", "1"], "--runs must be >= 2"),
+        (["--paper-loss-model", "a", "--paper-loss-model", "b"], "2 --paper-loss-model references for 1"),
     ):
         result = run_iail(
             "eval", "monitoring", "--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "o"), *args
@@ -90,3 +93,36 @@ def test_reduced_monitoring_run_writes_the_report(tmp_path):
     assert "## Monitoring world" in text and "--methods iail" in text
     scores = json.loads((out / "monitoring_scores.json").read_text())
     assert len(scores["runs"]) == 16 and all(len(r["scores"]) == 2 for r in scores["runs"])
+
+
+def test_reduced_ablations_write_one_row_per_variant(tmp_path):
+    bundle, gen_args = _folders(tmp_path, "team")
+    out = tmp_path / "ablations"
+    result = run_iail(
+        "eval",
+        "ablations",
+        "--model",
+        str(bundle),
+        "--paper-loss-model",
+        str(bundle),
+        *gen_args,
+        "--scenarios",
+        "1",
+        "--candidates",
+        "8",
+        "--out",
+        str(out),
+        "--no-attach",
+        "--json",
+    )
+    assert result.exit_code == 0, result.stderr
+    summary = json.loads(result.stdout)
+    results = json.loads((out / "results.json").read_text())
+    names = [row["name"] for row in results["ablations"]]
+    assert names == ["reference", "fixed thresholds", "paper loss", "noise x0", "noise x2"]
+    for name in names:
+        key = name.replace(" ", "_")
+        assert 0.0 <= summary[f"ablation.{key}.task_success"] <= 1.0
+    text = (out / "report.md").read_text()
+    assert "## Ablations (team world)" in text and "--paper-loss-model" in text
+    assert "## Team world" not in text  # only what was asked for

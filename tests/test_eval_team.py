@@ -9,6 +9,7 @@ import torch
 from iail_data.errors import IailError
 from iail_data.sim.loader import load_world
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import task_key
 from iail_models.evaluation.protocols import held_out_latent_set, run_team_protocol
 from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, team_tables
@@ -84,8 +85,7 @@ def test_infeasible_assignments_are_counted():
         ScenarioOutcome(0, 0, "maybe", True, True)
 
 
-def test_reduced_team_protocol_and_latent_set():
-    world = load_world("team")
+def _untrained_models(world):
     torch.manual_seed(0)
     gens, encs = {}, {}
     for r in world.robots:
@@ -101,6 +101,12 @@ def test_reduced_team_protocol_and_latent_set():
         ).eval()
     annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
     annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
+    return gens, encs, annotation
+
+
+def test_reduced_team_protocol_and_latent_set():
+    world = load_world("team")
+    gens, encs, annotation = _untrained_models(world)
     imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-2.0, aligned=1.1))
     outcomes = run_team_protocol(world, {0: imitator, 1: imitator}, scenarios=2, candidates=16)
     assert len(outcomes) == 4 and {o.seed for o in outcomes} == {0, 1}
@@ -116,3 +122,27 @@ def test_reduced_team_protocol_and_latent_set():
         key = (robot, task_key(intent, "item"))
         counts[key] = counts.get(key, 0) + 1
     assert all(intent.is_task for intent in latent.intents) and max(counts.values()) <= 2
+
+
+def test_ablations_change_one_thing_each_against_the_reference():
+    world = load_world("team")
+    gens, encs, annotation = _untrained_models(world)
+    # "stored" thresholds let every candidate pass; the paper's fixed pair is far stricter for untrained encoders.
+    stored = Thresholds(valid=-10.0, aligned=0.0)
+    calls = []
+
+    def build(ref, mode):
+        calls.append((ref, mode))
+        thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
+        return Imitator(gens, encs, annotation.encode, "unknown", thresholds)
+
+    rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
+    assert [r.name for r in rows] == ["reference", "fixed thresholds", "paper loss", "noise x0"]
+    assert calls == [("ours", "stored"), ("ours", "fixed"), ("paper", "stored"), ("ours", "stored")]
+    # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
+    reference = team_tables(run_team_protocol(world, {0: build("ours", "stored")}, scenarios=2, candidates=8), LEARNERS)
+    table1 = {r.name: r for r in reference.table1}
+    assert rows[0].task_success == table1["Task success"].rate
+    assert rows[0].best_adaptation == table1["Best adaptation"].rate
+    assert rows[0].feasible_assignments == reference.feasible_assignment_rate
+    assert all(0.0 <= r.task_success <= 1.0 and 0.0 <= r.best_adaptation <= 1.0 for r in rows)

@@ -18,6 +18,7 @@ import numpy as np
 from iail_data.errors import IailError
 from iail_models.evaluation import figures
 from iail_models.evaluation import paper_numbers as paper
+from iail_models.evaluation.ablations import AblationRow
 from iail_models.evaluation.latent_metrics import SeedStat, SeedSummary
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import BASELINES, WorldScores, summarise_runs
@@ -74,6 +75,7 @@ class ReportInputs:
     team: TeamTables | None = None
     latent: SeedSummary | None = None
     tsne: TsneMap | None = None
+    ablations: list[AblationRow] | None = None
     notes: list[str] = field(default_factory=list)
 
 
@@ -422,6 +424,31 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
     return checks
 
 
+def _ablation_section(rows: list[AblationRow], results: dict) -> list[str]:
+    lines = [
+        "## Ablations (team world)",
+        "",
+        "The same scenarios, demonstrations and seeds under each variant; one thing changes against the reference.",
+        "",
+    ]
+    lines += _table(
+        ["variant", "what changes", "task success", "best adaptation", "feasible assignments", "every learner used"],
+        [
+            [
+                r.name,
+                r.changes,
+                f"{r.task_success:.0%}",
+                f"{r.best_adaptation:.0%}",
+                f"{r.feasible_assignments:.0%}",
+                "yes" if r.every_learner_used else "no",
+            ]
+            for r in rows
+        ],
+    )
+    results["ablations"] = [r.to_dict() for r in rows]
+    return lines
+
+
 def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, list[Path]]:
     """Draw the figures into `directory/figures` and return the markdown text and the results dict."""
     figure_dir = directory / "figures"
@@ -457,7 +484,9 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
         part, drawn = _latent_section(inputs.latent, inputs.tsne, figure_dir, results)
         lines += part
         files += drawn
-    if not files and inputs.team is None and inputs.latent is None:
+    if inputs.ablations:
+        lines += _ablation_section(inputs.ablations, results)
+    if not files and inputs.team is None and inputs.latent is None and not inputs.ablations:
         raise IailError("report: nothing to report (no monitoring, picking, team or latent results)")
     checks = goal_checks(inputs)
     if checks:

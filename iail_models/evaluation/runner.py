@@ -18,6 +18,7 @@ import numpy as np
 from iail_data.errors import IailError
 from iail_data.sim.loader import load_world
 from iail_models.evaluation import paper_numbers as paper
+from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import ProtocolConfig, held_out_latent_set, run_team_protocol, run_world_protocol
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
@@ -27,7 +28,7 @@ from iail_models.evaluation.team_metrics import team_tables
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.loading import load_bundle
 
-WHATS = ("monitoring", "picking", "team", "latent", "all")
+WHATS = ("monitoring", "picking", "team", "latent", "ablations", "all")
 WORLD_PAIRS = {"monitoring": paper.MONITOR_PAIRS, "picking": paper.PICKING_PAIRS}
 
 Stage = Callable[[str, int], AbstractContextManager[Any]]  # (description, total) -> a bar with .advance()
@@ -58,6 +59,7 @@ class EvalRequest:
     baseline_steps: int | None = None
     registry_uri: str | None = None
     attach: bool = True
+    paper_loss_models: list[str] = field(default_factory=list)  # the ablation's bundles, one per seed
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -86,6 +88,8 @@ class EvalRequest:
         ]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
+        for ref in self.paper_loss_models:
+            args += ["--paper-loss-model", str(ref)]
         if self.registry_uri:
             args += ["--registry-uri", self.registry_uri]
         return shlex.join(args + ["--out", str(self.out)])
@@ -102,6 +106,10 @@ class EvalRequest:
             raise IailError(f"--methods {','.join(self.methods)}: must include iail, from {', '.join(METHODS)}")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
+        if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
+            raise IailError(
+                f"{len(self.paper_loss_models)} --paper-loss-model references for {len(self.models)} --model references"
+            )
 
 
 def _worlds_for(what: str, robots: set[str]) -> list[str]:
@@ -110,7 +118,7 @@ def _worlds_for(what: str, robots: set[str]) -> list[str]:
     out = [w for w, pairs in WORLD_PAIRS.items() if {r for p in pairs for r in p} <= robots]
     team = set(paper.TEAM_DEMONSTRATORS + paper.TEAM_LEARNERS)
     if team <= robots:
-        out += ["team", "latent"]
+        out += ["team", "latent", "ablations"]
     if not out:
         raise IailError(f"the bundle's robots ({', '.join(sorted(robots))}) cover none of the evaluation worlds")
     return out
@@ -202,6 +210,28 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 bar.advance(1)
         inputs.latent = summarise_seeds(per_seed)
         inputs.tsne = tsne
+    if "ablations" in parts:
+        world = load_world("team")
+        learners = list(world.file.teams["learner"])
+
+        def build(ref: str, mode: str):
+            return build_imitator(ref, learners, request.generators, request.registry_uri, threshold_mode=mode)[0]
+
+        for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
+            inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
+        variants = 4 + (1 if request.paper_loss_models else 0)
+        with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
+            inputs.ablations = run_team_ablations(
+                world,
+                build,
+                request.models,
+                seeds,
+                request.paper_loss_models,
+                request.scenarios,
+                request.world_seed,
+                request.candidates,
+                on_variant=lambda _n: bar.advance(1),
+            )
     files = write_report(inputs, request.out)
     summary = summarise(inputs, files)
     if request.attach:
@@ -224,6 +254,10 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.task_success"] = round(rows["Task success"].rate, 4)
         out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
+    for row in inputs.ablations or []:
+        key = row.name.replace(" ", "_")
+        out[f"ablation.{key}.task_success"] = round(row.task_success, 4)
+        out[f"ablation.{key}.best_adaptation"] = round(row.best_adaptation, 4)
     if inputs.latent is not None:
         out["latent.separation_ratio"] = _round(inputs.latent.separation_ratio.mean)
         out["latent.alignment_ratio"] = _round(inputs.latent.alignment_ratio.mean)
