@@ -38,6 +38,10 @@ PaperLossOpt = Annotated[
         "--paper-loss-model", help="Bundle trained with the paper's loss, for the ablation (one per --model)."
     ),
 ]
+HeldoutOpt = Annotated[
+    list[Path] | None,
+    typer.Option("--heldout", help="Held-out simulated dataset: execute its robot's generator there (repeat)."),
+]
 AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
 
 
@@ -68,6 +72,7 @@ def _run(
     attach,
     as_json,
     paper_loss_model=None,
+    heldout=None,
 ) -> None:
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
@@ -87,6 +92,7 @@ def _run(
         registry_uri=registry_uri,
         attach=attach,
         paper_loss_models=list(paper_loss_model or []),
+        heldout=list(heldout or []),
     )
     files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
     if as_json:
@@ -116,6 +122,7 @@ def _command(what: str, doc: str):
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,
         paper_loss_model: PaperLossOpt = None,
+        heldout: HeldoutOpt = None,
         as_json: JsonFlag = False,
     ) -> None:
         _run(
@@ -135,6 +142,7 @@ def _command(what: str, doc: str):
             attach,
             as_json,
             paper_loss_model,
+            heldout,
         )
 
     command.__doc__ = doc

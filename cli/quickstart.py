@@ -39,6 +39,7 @@ def quickstart(
     console.print(f"  generators      {', '.join(st['generators']['refs'].values())}")
     console.print(f"  unknown samples {len(st['unknown']['datasets'])} companion datasets")
     console.print(f"  intention       {st['intention']['ref']} -> calibrated {st['calibrate']['ref']} (production)")
+    console.print(f"  paper's loss    {st['paper_loss']['ref']} (the ablation's intention space)")
     console.print(f"  report          {st['evaluate']['report']}")
     summary = st["evaluate"].get("summary", {})
     for key, value in sorted(summary.items()):

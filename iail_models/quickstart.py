@@ -264,6 +264,7 @@ def run_quickstart(
             registry_uri=registry_uri,
             world_seed=settings.seed,
             paper_loss_models=[state["paper_loss"]["ref"]],
+            heldout=[heldout_dir / r for r in robots],
         )
         _, summary = run_evaluation(request, stage)
         done("evaluate", report=str(report_dir / "report.md"), summary=summary)

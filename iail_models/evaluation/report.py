@@ -19,6 +19,7 @@ from iail_data.errors import IailError
 from iail_models.evaluation import figures
 from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import AblationRow
+from iail_models.evaluation.generator_quality import GeneratorQuality
 from iail_models.evaluation.latent_metrics import SeedStat, SeedSummary
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import BASELINES, WorldScores, summarise_runs
@@ -76,6 +77,7 @@ class ReportInputs:
     latent: SeedSummary | None = None
     tsne: TsneMap | None = None
     ablations: list[AblationRow] | None = None
+    generators: list[GeneratorQuality] | None = None
     notes: list[str] = field(default_factory=list)
 
 
@@ -424,6 +426,31 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
     return checks
 
 
+def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]:
+    lines = [
+        "## Generators at held-out states",
+        "",
+        "Prior samples executed in the world from start states no generator trained on. Imitation chooses among these "
+        "candidates, so these rates bound what the team protocol can reach.",
+        "",
+    ]
+    lines += _table(
+        ["robot", "states x samples", "achieves a task", "the expert's phase", "the expert's exact intent"],
+        [
+            [
+                paper.PAPER_NAMES.get(g.robot, g.robot),
+                f"{g.states} x {g.samples_per_state}",
+                f"{g.task_rate:.0%}",
+                f"{g.expert_phase_rate:.0%}",
+                f"{g.expert_intent_rate:.0%}",
+            ]
+            for g in rows
+        ],
+    )
+    results["generators"] = [g.to_dict() for g in rows]
+    return lines
+
+
 def _ablation_section(rows: list[AblationRow], results: dict) -> list[str]:
     lines = [
         "## Ablations (team world)",
@@ -486,7 +513,9 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
         files += drawn
     if inputs.ablations:
         lines += _ablation_section(inputs.ablations, results)
-    if not files and inputs.team is None and inputs.latent is None and not inputs.ablations:
+    if inputs.generators:
+        lines += _generator_section(inputs.generators, results)
+    if not files and inputs.team is None and inputs.latent is None and not inputs.ablations and not inputs.generators:
         raise IailError("report: nothing to report (no monitoring, picking, team or latent results)")
     checks = goal_checks(inputs)
     if checks:

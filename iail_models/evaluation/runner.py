@@ -16,16 +16,19 @@ from typing import Any
 import numpy as np
 
 from iail_data.errors import IailError
+from iail_data.robot_spec import get_robot_spec
 from iail_data.sim.loader import load_world
+from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import run_team_ablations
+from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import ProtocolConfig, held_out_latent_set, run_team_protocol, run_world_protocol
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
 from iail_models.evaluation.team_metrics import team_tables
-from iail_models.imitation.from_registry import build_imitator
+from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.loading import load_bundle
 
 WHATS = ("monitoring", "picking", "team", "latent", "ablations", "all")
@@ -60,6 +63,7 @@ class EvalRequest:
     registry_uri: str | None = None
     attach: bool = True
     paper_loss_models: list[str] = field(default_factory=list)  # the ablation's bundles, one per seed
+    heldout: list[Path] = field(default_factory=list)  # held-out simulated datasets: the generators' check
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -90,6 +94,8 @@ class EvalRequest:
             args += ["--baseline-steps", str(self.baseline_steps)]
         for ref in self.paper_loss_models:
             args += ["--paper-loss-model", str(ref)]
+        for root in self.heldout:
+            args += ["--heldout", str(root)]
         if self.registry_uri:
             args += ["--registry-uri", self.registry_uri]
         return shlex.join(args + ["--out", str(self.out)])
@@ -232,11 +238,31 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 request.candidates,
                 on_variant=lambda _n: bar.advance(1),
             )
+    if request.heldout:
+        inputs.generators = check_generators(request, stage)
     files = write_report(inputs, request.out)
     summary = summarise(inputs, files)
     if request.attach:
         summary["attached_to"] = attach_results(request.models, summary, request.registry_uri)
     return files, summary
+
+
+def check_generators(request: EvalRequest, stage: Stage) -> list[GeneratorQuality]:
+    """Each held-out dataset's robot's generator (given, or the registry's production one), executed at its states."""
+    out = []
+    with stage(
+        f"generators: prior samples at held-out states of {len(request.heldout)} datasets", len(request.heldout)
+    ) as bar:
+        for root in request.heldout:
+            robot = load_trajectories(root).robot
+            world_name = get_robot_spec(robot).world
+            if world_name is None:
+                raise IailError(f"--heldout {root}: robot {robot!r} belongs to no simulated world to execute in")
+            world = load_world(world_name)
+            generator = load_learner_generators([robot], request.generators, request.registry_uri)[robot]
+            out.append(generator_quality(generator, root, world, seed=request.world_seed))
+            bar.advance(1)
+    return out
 
 
 def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
@@ -254,6 +280,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.task_success"] = round(rows["Task success"].rate, 4)
         out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
+    for g in inputs.generators or []:
+        out[f"generator.{g.robot}.task_rate"] = round(g.task_rate, 4)
     for row in inputs.ablations or []:
         key = row.name.replace(" ", "_")
         out[f"ablation.{key}.task_success"] = round(row.task_success, 4)

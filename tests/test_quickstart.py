@@ -1,0 +1,49 @@
+"""`iail quickstart --fast`, the README's main command at smoke-test sizes: every stage runs, the report has every
+part, `production` points at the calibrated bundle, and a second run reuses everything."""
+
+from __future__ import annotations
+
+import json
+
+from iail_models.registry.models import ModelRegistry
+from iail_models.registry.refs import INTENTION_MODEL
+from tests.cli_runner import run_iail
+
+STAGES = (
+    "generate",
+    "annotate",
+    "generators",
+    "unknown",
+    "intention",
+    "calibrate",
+    "paper_loss",
+    "evaluate",
+    "rollout",
+)
+
+
+def test_fast_quickstart_end_to_end_then_reused(tmp_path):
+    out, uri = tmp_path / "qs", f"sqlite:///{tmp_path / 'registry.db'}"
+    first = run_iail("quickstart", "--fast", "--out", str(out), "--registry-uri", uri, "--json")
+    assert first.exit_code == 0, first.stderr
+    stages = json.loads(first.stdout)["stages"]
+    assert set(STAGES) <= set(stages)
+
+    text = (out / "report" / "report.md").read_text()
+    for section in ("## Team world (Tables 1 and 2)", "## Latent", "## Ablations (team world)", "## Goals (issue 6)"):
+        assert section in text
+    results = json.loads((out / "report" / "results.json").read_text())
+    assert [r["name"] for r in results["ablations"]][:3] == ["reference", "fixed thresholds", "paper loss"]
+    summary = stages["evaluate"]["summary"]
+    assert 0.0 <= summary["team.task_success"] <= 1.0 and "latent.separation_ratio" in summary
+
+    registry = ModelRegistry(uri=uri)
+    production = registry.version_info(f"models:/{INTENTION_MODEL}@production")
+    assert production.ref == stages["calibrate"]["ref"] and "production" in production.aliases
+    assert registry.version_info(stages["paper_loss"]["ref"]).version != production.version
+    assert (out / "team-rollout.rrd").stat().st_size > 0
+
+    again = run_iail("quickstart", "--fast", "--out", str(out), "--registry-uri", uri, "--json")
+    assert again.exit_code == 0, again.stderr
+    reused = json.loads(again.stdout)["stages"]
+    assert all(reused[s]["finished"] == stages[s]["finished"] for s in STAGES)  # nothing was redone
