@@ -194,32 +194,30 @@ def run_quickstart(
                 bar.advance(1)
         done("unknown", datasets=[str(d) for d in unknown_dirs])
 
+    def train_intention_space(loss: str, aliases: list[str], run_dir: Path, bar):
+        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed, loss=loss)
+        expert = [data_dir / r for r in robots]
+        return run_intention_training(
+            expert, config, unknown=unknown_dirs, registry_uri=registry_uri, aliases=aliases, run_dir=run_dir,
+            on_step=lambda _s, _l: bar.advance(1),
+        )  # fmt: skip
+
+    def calibrate(ref: str, aliases: list[str]):
+        heldout = [heldout_dir / r for r in robots]
+        return register_calibrated_bundle(
+            ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=settings.seed
+        )
+
     # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples
     if not have("intention"):
-        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed)
         with stage("train the intention space", settings.intention_steps) as bar:
-            outcome = run_intention_training(
-                [data_dir / r for r in robots],
-                config,
-                unknown=unknown_dirs,
-                registry_uri=registry_uri,
-                aliases=["candidate"],
-                run_dir=out / "runs" / "intention",
-                on_step=lambda _s, _l: bar.advance(1),
-            )
+            outcome = train_intention_space("improved", ["candidate"], out / "runs" / "intention", bar)
         done("intention", ref=f"models:/{INTENTION_MODEL}/{outcome.version}", loss=outcome.final_loss)
 
     # 6. per-robot thresholds calibrated on the held-out datasets; that version becomes `production`
     if not have("calibrate"):
         with stage("calibrate thresholds on held-out data", 1) as bar:
-            calibrated = register_calibrated_bundle(
-                state["intention"]["ref"],
-                [heldout_dir / r for r in robots],
-                unknown_dirs,
-                registry_uri=registry_uri,
-                aliases=["production"],
-                seed=settings.seed,
-            )
+            calibrated = calibrate(state["intention"]["ref"], ["production"])
             bar.advance(1)
         done(
             "calibrate",
@@ -230,25 +228,9 @@ def run_quickstart(
 
     # 6b. the ablation's intention space: the same data and steps under the paper's loss, calibrated the same way
     if not have("paper_loss"):
-        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed, loss="paper")
         with stage("train the intention space with the paper's loss (ablation)", settings.intention_steps) as bar:
-            outcome = run_intention_training(
-                [data_dir / r for r in robots],
-                config,
-                unknown=unknown_dirs,
-                registry_uri=registry_uri,
-                aliases=[],
-                run_dir=out / "runs" / "intention-paper-loss",
-                on_step=lambda _s, _l: bar.advance(1),
-            )
-            calibrated = register_calibrated_bundle(
-                f"models:/{INTENTION_MODEL}/{outcome.version}",
-                [heldout_dir / r for r in robots],
-                unknown_dirs,
-                registry_uri=registry_uri,
-                aliases=["ablation-paper-loss"],
-                seed=settings.seed,
-            )
+            outcome = train_intention_space("paper", [], out / "runs" / "intention-paper-loss", bar)
+            calibrated = calibrate(f"models:/{INTENTION_MODEL}/{outcome.version}", ["ablation-paper-loss"])
         done("paper_loss", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
 
     # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
