@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from iail_data.robot_spec import get_robot_spec
@@ -25,28 +26,31 @@ def _robot(name: str, seed: int):
     return gen, enc, s
 
 
-def test_groups_match_each_models_own_forward():
+@pytest.mark.parametrize("merge", [True, False], ids=["padded", "exact-shape"])
+def test_groups_match_each_models_own_forward(merge):
     gens, encs, dims = {}, {}, {}
-    # Two tellos with different weights share one group; pepper has its own shapes.
-    for i, (name, body) in enumerate([("tello_a", "tello"), ("tello_b", "tello"), ("pepper", "pepper")]):
+    # Two tellos with different weights; Pepper and the dual arm have other state, action and horizon sizes.
+    bodies = [("tello_a", "tello"), ("tello_b", "tello"), ("pepper", "pepper"), ("dual_arm", "dual_arm")]
+    for i, (name, body) in enumerate(bodies):
         gen, enc, s = _robot(body, seed=i)
         gens[name], encs[name], dims[name] = gen, enc, s
-    groups = build_groups(gens, encs)
-    assert sorted(len(g.robots) for g in groups) == [1, 2]
+    groups = build_groups(gens, encs, merge=merge)
+    # Padded, the four bodies share one group; exact-shape, only the two tellos do.
+    assert sorted(len(g.robots) for g in groups) == ([4] if merge else [1, 1, 2])
     torch.manual_seed(5)
     for group in groups:
-        states = torch.randn(len(group.robots), dims[group.robots[0]])
+        own = [torch.randn(dims[r]) for r in group.robots]
+        states = group.stack_states(own)
         z = torch.randn(len(group.robots), 7, group.latent_dim)
         actions = group.sample(states, z)
         emb = group.encode(states, actions)
         for i, robot in enumerate(group.robots):
             g = gens[robot]
+            s = own[i][None].expand(7, -1)
             with torch.no_grad():
-                expected = g.decode(g.normalize(states[i : i + 1]).expand(7, -1), z[i]) * g.action_std + g.action_mean
-            torch.testing.assert_close(actions[i], expected, rtol=1e-5, atol=1e-5)
-            torch.testing.assert_close(
-                emb[i], encs[robot].encode(states[i : i + 1].expand(7, -1), expected), rtol=1e-5, atol=1e-5
-            )
+                expected = g.decode(g.normalize(s), z[i]) * g.action_std + g.action_mean
+            torch.testing.assert_close(group.actions_of(i, actions), expected, rtol=1e-5, atol=1e-5)
+            torch.testing.assert_close(emb[i], encs[robot].encode(s, expected), rtol=1e-5, atol=1e-5)
 
 
 def test_imitator_step_is_deterministic_and_explained():

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from iail_models.imitation.scoring import overall, v_aligned, v_valid
+from iail_models.imitation.scoring import overall, v_valid
 from iail_models.imitation.thresholds import Thresholds
 
 
@@ -62,21 +62,20 @@ def associate(
     robots = [r for r, e in embeddings.items() if e.shape[0] > 0]
     if not robots:
         return Decision(None, None, None, reason="no learner produced candidates")
-    stacked = torch.cat([embeddings[r] for r in robots], dim=0)
-    owner = np.concatenate([np.full(embeddings[r].shape[0], i) for i, r in enumerate(robots)])
-    offsets = np.concatenate([[0], np.cumsum([embeddings[r].shape[0] for r in robots])])
+    counts = np.array([embeddings[r].shape[0] for r in robots])
+    owner = np.repeat(np.arange(len(robots)), counts)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
     with torch.no_grad():
-        valid = v_valid(stacked, unknown)
-        aligned = v_aligned(stacked, demonstration)
-        total = overall(valid, aligned)
-    eps_valid = torch.tensor([thresholds.valid_for(r) for r in robots], dtype=valid.dtype)[owner]
-    eps_aligned = torch.tensor([thresholds.aligned_for(r) for r in robots], dtype=valid.dtype)[owner]
-    ok_valid = valid > eps_valid
-    ok_aligned = aligned > eps_aligned
-    passing = ok_valid & ok_aligned
-
-    valid_np, aligned_np = valid.numpy(), aligned.numpy()
-    ok_v, ok_a = ok_valid.numpy(), ok_aligned.numpy()
+        stacked = torch.cat([embeddings[r] for r in robots], dim=0) if len(robots) > 1 else embeddings[robots[0]]
+        # Eqs. 6 and 7 for every candidate in one matmul against ["unknown", demonstration]; the selection below is
+        # a few microsecond-sized numpy ops on ~1,000 numbers, where a torch op each would cost far more per call.
+        references = torch.stack([unknown, demonstration], dim=1).to(stacked.dtype)
+        e = torch.exp(stacked @ references).numpy()
+    valid_np, aligned_np = -e[:, 0], e[:, 1]
+    total_np = aligned_np + valid_np  # Eq. 10
+    ok_v = valid_np > np.repeat([thresholds.valid_for(r) for r in robots], counts)
+    ok_a = aligned_np > np.repeat([thresholds.aligned_for(r) for r in robots], counts)
+    passing = ok_v & ok_a
 
     def score(flat: int) -> CandidateScore:
         r = int(owner[flat])
@@ -91,18 +90,17 @@ def associate(
 
     top: dict[str, list[CandidateScore]] = {}
     passing_count: dict[str, int] = {}
-    total_np = total.numpy()
     for r, name in enumerate(robots):
         lo, hi = int(offsets[r]), int(offsets[r + 1])
         # Show the passing candidates first, then the best of the rest, each by overall score.
-        order = np.lexsort((-total_np[lo:hi], ~passing.numpy()[lo:hi]))[:top_k]
+        order = np.lexsort((-total_np[lo:hi], ~passing[lo:hi]))[:top_k]
         top[name] = [score(lo + int(i)) for i in order]
         passing_count[name] = int(passing[lo:hi].sum())
 
-    if not bool(passing.any()):
+    if not passing.any():
         return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a))
-    masked = torch.where(passing, total, torch.full_like(total, -torch.inf))
-    best = int(torch.argmax(masked))
+    masked = np.where(passing, total_np, -np.inf)
+    best = int(np.argmax(masked))
     chosen = score(best)
     runner_up = _best_other_robot(masked, owner, best)
     why = f"{chosen.robot} candidate {chosen.index} has the highest V = {chosen.v:.3f} among passing candidates"
@@ -112,12 +110,11 @@ def associate(
     return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why)
 
 
-def _best_other_robot(masked: torch.Tensor, owner: np.ndarray, best: int) -> int | None:
-    other = masked.clone()
-    other[torch.from_numpy(owner == owner[best])] = -torch.inf
-    if not torch.isfinite(other).any():
+def _best_other_robot(masked: np.ndarray, owner: np.ndarray, best: int) -> int | None:
+    other = np.where(owner == owner[best], -np.inf, masked)
+    if not np.isfinite(other).any():
         return None
-    return int(torch.argmax(other))
+    return int(np.argmax(other))
 
 
 def _inactive_reason(ok_valid: np.ndarray, ok_aligned: np.ndarray) -> str:

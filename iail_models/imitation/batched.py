@@ -1,10 +1,13 @@
 """Many robots' generators and motion encoders evaluated as one batched matmul per layer.
 
-Robots whose networks have the same layer shapes (copies of one body, or bodies of equal sizes) are stacked into
-(R, out, in) weight tensors once; a step then costs one `baddbmm` per layer for the whole group instead of one small
-matmul per robot. This is what lets a thousand robots x 256 candidates fit in the bench's one-second budget; for a
-handful of robots it is the same arithmetic as calling each model. torch.func.vmap over stacked module states would
-also work, but it re-traces per call and does not batch the normalisation buffers, so the plain stacked form is used.
+Robots whose networks have the same hidden layers are stacked into (R, out, in) weight tensors once; a step then
+costs one `baddbmm` per layer for the whole group instead of one small matmul per robot. Robots of different bodies
+(other state, action or horizon sizes) join one group by zero-padding: a padded input column meets a zero weight
+column and a padded output row is a zero weight row, so every robot's numbers are exactly its own model's. Padding
+costs FLOPs, so it is used while a step is small (a few learners x a few hundred candidates, where per-op overhead
+dominates: one group instead of one per body); large fleets and large K keep one exact-shape group per body.
+torch.func.vmap over stacked module states would also work, but it re-traces per call and does not batch the
+normalisation buffers, so the plain stacked form is used.
 """
 
 from __future__ import annotations
@@ -15,6 +18,21 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+# Up to this many candidate rows per step (robots x K), bodies of different sizes share one padded group: measured
+# on the bench, 4 learners x 256 went 8.0 -> 6.0 ms padded, while 4 x 1,024 went 17 -> 23 ms (compute-bound).
+MERGE_ROWS = 2048
+
+
+def merge_bodies(robots: int, candidates: int) -> bool:
+    return robots * candidates <= MERGE_ROWS
+
+
+def _linears(net: nn.Sequential) -> list[nn.Linear]:
+    layers = [m for m in net if isinstance(m, nn.Linear)]
+    if [type(m) for m in net if not isinstance(m, nn.Linear)] != [nn.SiLU] * (len(layers) - 1):
+        raise ValueError("batched evaluation supports Linear/SiLU stacks only")
+    return layers
+
 
 @dataclass
 class _StackedMLP:
@@ -22,14 +40,36 @@ class _StackedMLP:
     biases: list[torch.Tensor]  # each (R, 1, out)
 
     @classmethod
-    def from_modules(cls, nets: list[nn.Sequential]) -> _StackedMLP:
-        layers = [[m for m in net if isinstance(m, nn.Linear)] for net in nets]
-        acts = [[type(m) for m in net if not isinstance(m, nn.Linear)] for net in nets]
-        if any(a != [nn.SiLU] * (len(layers[0]) - 1) for a in acts):
-            raise ValueError("batched evaluation supports Linear/SiLU stacks only")
-        weights = [torch.stack([ls[i].weight.detach() for ls in layers]) for i in range(len(layers[0]))]
-        biases = [torch.stack([ls[i].bias.detach() for ls in layers]).unsqueeze(1) for i in range(len(layers[0]))]
+    def from_modules(
+        cls, nets: list[nn.Sequential], in_columns: list[torch.Tensor], in_width: int, out_width: int
+    ) -> _StackedMLP:
+        """`in_columns[r]` says where robot r's first-layer inputs sit in the padded input of width `in_width`;
+        outputs are padded to `out_width` rows."""
+        layers = [_linears(net) for net in nets]
+        depth = len(layers[0])
+        weights, biases = [], []
+        for i in range(depth):
+            w0 = layers[0][i].weight
+            rows = out_width if i == depth - 1 else w0.shape[0]
+            cols = in_width if i == 0 else w0.shape[1]
+            w = torch.zeros(len(nets), rows, cols)
+            b = torch.zeros(len(nets), 1, rows)
+            for r, ls in enumerate(layers):
+                lw, lb = ls[i].weight.detach(), ls[i].bias.detach()
+                if i == 0:
+                    w[r, : lw.shape[0]][:, in_columns[r]] = lw
+                else:
+                    w[r, : lw.shape[0], : lw.shape[1]] = lw
+                b[r, 0, : lb.shape[0]] = lb
+            weights.append(w)
+            biases.append(b)
         return cls(weights, biases)
+
+    def rest(self, first: torch.Tensor) -> torch.Tensor:
+        """The layers after the first, given the first layer's pre-activation output (R, K, hidden)."""
+        if len(self.weights) == 1:
+            return first
+        return _StackedMLP(self.weights[1:], self.biases[1:])(F.silu(first))
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """x (R, K, in) -> (R, K, out), SiLU between layers as in `iail_models.nets.mlp`."""
@@ -41,43 +81,110 @@ class _StackedMLP:
         return x
 
 
-def _stack(models: list[nn.Module], name: str) -> torch.Tensor:
-    return torch.stack([getattr(m, name).detach() for m in models]).unsqueeze(1)  # (R, 1, dim)
+def _padded(vectors: list[torch.Tensor], width: int, fill: float) -> torch.Tensor:
+    """(R, 1, width): each robot's vector, padded with `fill`."""
+    out = torch.full((len(vectors), 1, width), fill)
+    for r, v in enumerate(vectors):
+        out[r, 0, : v.numel()] = v.detach().reshape(-1)
+    return out
 
 
 class BatchedGroup:
-    """One group of robots with identical network shapes: sample, then encode, for all of them at once."""
+    """One group of robots whose hidden layers agree: sample, then encode, for all of them at once.
+
+    States go in padded to `state_width`; actions come out flat, padded to `action_width` (H * A of the widest
+    robot); `actions_of(i, flat)` gives robot i's own (K, H, A).
+    """
 
     def __init__(self, robots: list[str], generators: list[nn.Module], encoders: list[nn.Module]):
         self.robots = robots
-        g0 = generators[0].config
-        self.horizon, self.action_dim, self.latent_dim = g0.horizon, g0.action_dim, g0.latent_dim
-        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators])
-        self.encoder = _StackedMLP.from_modules([e.net for e in encoders])
-        self.g_state = (_stack(generators, "state_mean"), _stack(generators, "state_std"))
-        self.g_action = (_stack(generators, "action_mean"), _stack(generators, "action_std"))
-        self.e_state = (_stack(encoders, "state_mean"), _stack(encoders, "state_std"))
-        self.e_action = (_stack(encoders, "action_mean"), _stack(encoders, "action_std"))
+        self.latent_dim = generators[0].config.latent_dim
+        self.shapes = [(g.config.state_dim, g.config.horizon, g.config.action_dim) for g in generators]
+        self.state_width = max(s for s, _, _ in self.shapes)
+        self.action_width = max(h * a for _, h, a in self.shapes)
+        sw, aw, zd = self.state_width, self.action_width, self.latent_dim
+
+        def columns(first: int, second_start: int, second: int) -> torch.Tensor:
+            return torch.cat([torch.arange(first), second_start + torch.arange(second)])
+
+        dec_cols = [columns(s, sw, zd) for s, _, _ in self.shapes]  # [state | z]
+        enc_cols = [columns(s, sw, h * a) for s, h, a in self.shapes]  # [state | flat actions]
+        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, sw + zd, aw)
+        embed = _linears(encoders[0].net)[-1].weight.shape[0]
+        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, sw + aw, embed)
+
+        def tiled(models, name: str) -> list[torch.Tensor]:  # per-step action stats repeated over the horizon
+            return [getattr(m, name).detach().repeat(h) for m, (_, h, _) in zip(models, self.shapes, strict=True)]
+
+        def pair(models, mean: str, std: str, width: int, per_step: bool = False):
+            means = tiled(models, mean) if per_step else [getattr(m, mean) for m in models]
+            stds = tiled(models, std) if per_step else [getattr(m, std) for m in models]
+            return _padded(means, width, 0.0), _padded(stds, width, 1.0)
+
+        g_state = pair(generators, "state_mean", "state_std", sw)
+        g_action = pair(generators, "action_mean", "action_std", aw, per_step=True)
+        e_state = pair(encoders, "state_mean", "state_std", sw)
+        e_action = pair(encoders, "action_mean", "action_std", aw, per_step=True)
+        # The normalisations are folded into the weights (x_n = (x - m) / sd meets W: W / sd and b - W m / sd; the
+        # decoder's un-normalising output a = out * sd + m scales its last rows), and the state's share of each
+        # first layer is computed once per robot rather than once per candidate: a step is then matmuls and SiLUs.
+        _fold_output(self.decoder, *g_action)
+        self.dec_state, self.dec_rest_input = _split_first_layer(self.decoder, sw, g_state)
+        self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, sw, e_state, e_action)
+
+    def stack_states(self, states: list[torch.Tensor]) -> torch.Tensor:
+        """(R, state_width): each robot's state vector, zero-padded."""
+        return _padded(states, self.state_width, 0.0).squeeze(1)
+
+    def actions_of(self, i: int, flat: torch.Tensor) -> torch.Tensor:
+        """Robot i's (K, H, A) from the group's flat padded (R, K, action_width) actions."""
+        _, h, a = self.shapes[i]
+        return flat[i, :, : h * a].reshape(flat.shape[1], h, a)
 
     @torch.no_grad()
     def sample(self, states: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """states (R, S), z (R, K, Z) from the prior -> actions (R, K, H, A) in dataset units (the decoder's mean)."""
-        r, k = z.shape[0], z.shape[1]
-        s_gen = ((states.unsqueeze(1) - self.g_state[0]) / self.g_state[1]).expand(r, k, -1)
-        out = self.decoder(torch.cat([s_gen, z], dim=2)).reshape(r, k, self.horizon, self.action_dim)
-        return out * self.g_action[1].unsqueeze(1) + self.g_action[0].unsqueeze(1)
+        """states (R, state_width), z (R, K, Z) from the prior -> flat actions (R, K, action_width) in dataset units
+        (the decoder's mean); padded entries hold zeros."""
+        return self.decoder.rest(_first_layer(self.dec_state, self.dec_rest_input, states, z))
 
     @torch.no_grad()
     def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """states (R, S), actions (R, K, H, A) -> (R, K, D) unit embeddings from each robot's own motion encoder."""
-        r, k = actions.shape[0], actions.shape[1]
-        s_enc = ((states.unsqueeze(1) - self.e_state[0]) / self.e_state[1]).expand(r, k, -1)
-        a_enc = (actions - self.e_action[0].unsqueeze(1)) / self.e_action[1].unsqueeze(1)
-        return F.normalize(self.encoder(torch.cat([s_enc, a_enc.flatten(2)], dim=2)), dim=-1)
+        """states (R, state_width), flat actions (R, K, action_width) -> (R, K, D) unit embeddings, each robot's by
+        its own motion encoder (padded columns meet zero weights)."""
+        h = _first_layer(self.enc_state, self.enc_rest_input, states, actions)
+        return F.normalize(self.encoder.rest(h), dim=-1)
+
+
+def _fold_output(mlp: _StackedMLP, mean: torch.Tensor, std: torch.Tensor) -> None:
+    """out * std + mean folded into the last layer (mean, std: (R, 1, out))."""
+    mlp.weights[-1] = mlp.weights[-1] * std.transpose(1, 2)
+    mlp.biases[-1] = mlp.biases[-1] * std + mean
+
+
+def _split_first_layer(mlp: _StackedMLP, state_width: int, state_norm, rest_norm=None):
+    """The first layer as (state weights with bias (R, H, S), (R, 1, H)) and the weights of the rest of its input
+    (z or actions), each with its normalisation folded in; `mlp.rest` then runs the remaining layers."""
+    w, b = mlp.weights[0], mlp.biases[0]
+    w_state, w_rest = w[:, :, :state_width], w[:, :, state_width:]
+    mean, std = state_norm
+    w_state = w_state / std  # (R, H, S) / (R, 1, S)
+    b = b - torch.bmm(mean, w_state.transpose(1, 2))
+    if rest_norm is not None:
+        r_mean, r_std = rest_norm
+        w_rest = w_rest / r_std
+        b = b - torch.bmm(r_mean, w_rest.transpose(1, 2))
+    return (w_state, b), w_rest
+
+
+def _first_layer(state_part, rest_weight: torch.Tensor, states: torch.Tensor, rest: torch.Tensor) -> torch.Tensor:
+    """(R, K, H): W_state s (once per robot, as a bias) + W_rest x (per candidate)."""
+    w_state, b = state_part
+    per_robot = torch.baddbmm(b, states.unsqueeze(1), w_state.transpose(1, 2))
+    return torch.baddbmm(per_robot, rest, rest_weight.transpose(1, 2))
 
 
 def shape_signature(generator: nn.Module, encoder: nn.Module) -> tuple:
-    """Robots with equal signatures can share a batched group."""
+    """Robots with equal signatures have identical networks and share a group at any fleet size."""
 
     def shapes(net: nn.Sequential) -> tuple:
         return tuple(tuple(m.weight.shape) for m in net if isinstance(m, nn.Linear))
@@ -85,10 +192,25 @@ def shape_signature(generator: nn.Module, encoder: nn.Module) -> tuple:
     return shapes(generator.decoder), shapes(encoder.net), generator.config.latent_dim
 
 
-def build_groups(generators: dict[str, nn.Module], encoders: dict[str, nn.Module]) -> list[BatchedGroup]:
+def hidden_signature(generator: nn.Module, encoder: nn.Module) -> tuple:
+    """Robots with equal hidden layers (any input and output sizes) can share a padded group."""
+
+    def hidden(net: nn.Sequential) -> tuple:
+        layers = _linears(net)
+        return tuple(tuple(m.weight.shape) for m in layers[1:-1]), layers[0].weight.shape[0], layers[-1].weight.shape[1]
+
+    embed = _linears(encoder.net)[-1].weight.shape[0]
+    return hidden(generator.decoder), hidden(encoder.net), embed, generator.config.latent_dim
+
+
+def build_groups(
+    generators: dict[str, nn.Module], encoders: dict[str, nn.Module], merge: bool = False
+) -> list[BatchedGroup]:
+    """Exact-shape groups, or (`merge`) bodies with equal hidden layers sharing padded groups."""
+    signature = hidden_signature if merge else shape_signature
     by_sig: dict[tuple, list[str]] = {}
     for robot in generators:
-        by_sig.setdefault(shape_signature(generators[robot], encoders[robot]), []).append(robot)
+        by_sig.setdefault(signature(generators[robot], encoders[robot]), []).append(robot)
     return [
         BatchedGroup(robots, [generators[r] for r in robots], [encoders[r] for r in robots])
         for robots in by_sig.values()

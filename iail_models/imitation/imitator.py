@@ -13,7 +13,7 @@ from torch import nn
 
 from iail_data.errors import IailError
 from iail_models.imitation.association import BatchDecisions, Decision, associate, associate_rows
-from iail_models.imitation.batched import BatchedGroup, build_groups
+from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
 from iail_models.imitation.thresholds import Thresholds
 
 
@@ -75,7 +75,7 @@ class Imitator:
         self.motion_encoders = motion_encoders
         self.encode_texts = encode_texts
         self.thresholds = thresholds
-        self._groups: dict[tuple[str, ...], list[BatchedGroup]] = {}
+        self._groups: dict[tuple[tuple[str, ...], bool], list[BatchedGroup]] = {}
         with torch.no_grad():
             self.unknown = encode_texts([unknown_text])[0].float()
 
@@ -107,8 +107,8 @@ class Imitator:
         # One random stream per step: z ~ N(0, I) for every learner's candidates (the generators' prior).
         rng = torch.Generator().manual_seed(seed)
         t_sample = t_encode = 0.0
-        for group in self._groups_for(tuple(learner_states)):
-            states = torch.stack(
+        for group in self._groups_for(tuple(learner_states), candidates):
+            states = group.stack_states(
                 [torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1) for r in group.robots]
             )
             z = torch.randn(len(group.robots), candidates, group.latent_dim, generator=rng)
@@ -119,7 +119,7 @@ class Imitator:
             t_sample += tb - ta
             t_encode += time.perf_counter() - tb
             for i, robot in enumerate(group.robots):
-                samples[robot], embeddings[robot] = actions[i], emb[i]
+                samples[robot], embeddings[robot] = group.actions_of(i, actions), emb[i]
         t1 = time.perf_counter()
         decision = associate(embeddings, target, self.unknown, thresholds or self.thresholds, top_k=top_k)
         t2 = time.perf_counter()
@@ -159,18 +159,19 @@ class Imitator:
         chosen[active] = actions.numpy()[active, decisions.chosen[active]]
         return BatchResult(decisions, chosen)
 
-    def _groups_for(self, learners: tuple[str, ...]) -> list[BatchedGroup]:
-        """Stacked networks for this set of learners, built once per distinct team."""
-        if learners not in self._groups:
+    def _groups_for(self, learners: tuple[str, ...], candidates: int) -> list[BatchedGroup]:
+        """Stacked networks for this set of learners, built once per distinct team and grouping."""
+        merge = merge_bodies(len(learners), candidates)
+        if (learners, merge) not in self._groups:
             for robot in learners:
                 if robot not in self.generators:
                     have = ", ".join(sorted(self.generators))
                     raise ImitationError(f"no generator for learner {robot!r} (have: {have})")
                 self._encoder(robot)
-            self._groups[learners] = build_groups(
-                {r: self.generators[r] for r in learners}, {r: self.motion_encoders[r] for r in learners}
+            self._groups[learners, merge] = build_groups(
+                {r: self.generators[r] for r in learners}, {r: self.motion_encoders[r] for r in learners}, merge
             )
-        return self._groups[learners]
+        return self._groups[learners, merge]
 
     def _encoder(self, robot: str | None) -> nn.Module:
         if robot not in self.motion_encoders:

@@ -1,0 +1,100 @@
+"""`iail imitate` on saved model folders: a scenario rollout, an instruction, demonstrations, and one-line errors.
+
+The models are untrained (weights from a seed): these tests check the command's contract -- every step decided and
+explained, decisions executed in the world, the same seed giving the same choices -- not imitation quality, which
+the evaluation reports measure."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_data.sim.scenarios import sample_scenarios, save_scenarios
+from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
+from iail_models.bundle import IntentionBundle
+from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.thresholds import Thresholds
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from tests.cli_runner import run_iail
+
+TEXTS = ["unknown", "deliver a cup to D2", "monitor M1"]
+
+
+@pytest.fixture(scope="module")
+def team_models(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("imitate")
+    world = load_world("team")
+    torch.manual_seed(0)
+    encoders = {}
+    for r in world.robots:
+        spec = world.spec(r)
+        s = spec.state_dim + spec.context_dim
+        encoders[r] = MotionEncoder(
+            MotionEncoderConfig(r, s, spec.horizon, spec.action_dim, embed_dim=16, width=32, layers=2)
+        )
+        Generator(GeneratorConfig(r, s, spec.horizon, spec.action_dim, width=32, layers=2)).save(tmp / f"gen-{r}")
+    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
+    annotation.load_cache(TEXTS, torch.randn(len(TEXTS), 384, generator=torch.Generator().manual_seed(1)))
+    # Thresholds that let every candidate pass, so that decisions are made and executed.
+    bundle = IntentionBundle(encoders, annotation, vocabulary=TEXTS, thresholds=Thresholds(valid=-10.0, aligned=0.0))
+    bundle.save(tmp / "bundle")
+    registry = f"sqlite:///{tmp / 'registry.db'}"
+    for r in world.robots:  # the generators the command finds: registered as each robot's production model
+        result = run_iail("registry", "import", str(tmp / f"gen-{r}"), "--name", f"iail-generator-{r}",
+                          "--alias", "production", "--registry-uri", registry)  # fmt: skip
+        assert result.exit_code == 0, result.stderr
+    scenarios = save_scenarios(sample_scenarios(world, 3, 0), tmp / "scenarios.json")
+    generate_datasets(world, 2, 3, tmp / "data", robots=["tello"])
+    return tmp, registry, scenarios
+
+
+def _imitate(team_models, *args):
+    tmp, registry, _ = team_models
+    return run_iail("imitate", "--model", str(tmp / "bundle"), "--registry-uri", registry, "--candidates", "8", *args)
+
+
+def test_scenario_rollout_is_decided_step_by_step_and_reproducible(team_models):
+    _, _, scenarios = team_models
+    first = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--json")
+    assert first.exit_code == 0, first.stderr
+    out = json.loads(first.stdout)
+    assert len(out["steps"]) == 5 and out["outcome"]["scenario"] == "s000"
+    for step in out["steps"]:
+        assert step["reason"]  # every step says why
+        chosen = [row for row in step["decision"] if row["chosen"]]
+        assert len(chosen) == 1 and chosen[0]["passed"]  # pass-everything thresholds: always a choice
+        assert step["achieved"] is not None  # ... executed in the world
+    again = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--json")
+    assert json.loads(again.stdout) == out
+
+
+def test_instruction_and_demonstrations_as_the_demo(team_models):
+    tmp, _, _ = team_models
+    by_text = _imitate(team_models, "--world", "team", "--learners", "pepper,diablo", "--instruction",
+                       "deliver a cup to D2", "--json")  # fmt: skip
+    assert by_text.exit_code == 0, by_text.stderr
+    [step] = json.loads(by_text.stdout)
+    assert step["demonstration"] == "instruction 'deliver a cup to D2'"
+    assert step["chosen_robot"] in ("pepper", "diablo")
+    demos = f"{tmp / 'data' / 'tello'}:0,{tmp / 'data' / 'tello'}:1"
+    by_demo = _imitate(team_models, "--world", "team", "--learners", "cuboat", "--demo", demos, "--json")
+    assert by_demo.exit_code == 0, by_demo.stderr
+    assert [s["demonstration"] for s in json.loads(by_demo.stdout)] == ["demonstration by tello"] * 2
+
+
+def test_bad_input_is_one_line_and_exit_2(team_models):
+    tmp, _, scenarios = team_models
+    for args, needle in (
+        (["--world", "team", "--scenario", f"{scenarios}:9"], "N < 3"),
+        (["--world", "team", "--learners", "r2d2", "--instruction", "x"], "r2d2"),
+        (["--learners", "pepper", "--demo", "nowhere"], "expected DATASET:EPISODE"),
+        (["--world", "team", "--learners", "cuboat", "--demo", f"{tmp / 'data' / 'tello'}:7"], "has no episode 7"),
+        (["--learners", "pepper", "--instruction", "x", "--demo", f"{tmp / 'data' / 'tello'}:0"], "not both"),
+    ):
+        result = _imitate(team_models, *args)
+        assert result.exit_code == 2, (args, result.stdout)
+        assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
