@@ -99,3 +99,18 @@ def test_thresholds_read_from_bundles_written_with_the_older_keys():
     assert (th.valid_for("pepper"), th.aligned_for("pepper")) == (-1.2, 1.9)
     assert th.valid_for("spark") == -1.5 and th.source == "calibrated"
     assert Thresholds.from_dict({"source": "default"}).source == "fixed"
+
+
+def test_top_candidates_are_ordered_the_same_for_equal_and_unequal_candidate_counts():
+    g = torch.Generator().manual_seed(4)
+    pool = torch.nn.functional.normalize(torch.randn(12, 3, generator=g), dim=1)
+    th = Thresholds(valid=-2.0, aligned=1.2)
+    equal = associate({"a": pool[:6], "b": pool[6:]}, DEMO, UNKNOWN, th, top_k=6)
+    unequal = associate({"a": pool[:6], "b": pool[6:11]}, DEMO, UNKNOWN, th, top_k=6)
+    for d, n_b in ((equal, 6), (unequal, 5)):
+        for robot, n in (("a", 6), ("b", n_b)):
+            top = d.top[robot]
+            assert sorted(c.index for c in top) == list(range(n))  # every candidate, each once
+            keys = [(not c.passed, -c.v) for c in top]
+            assert keys == sorted(keys)  # passing first, then by V
+    assert equal.top["a"] == unequal.top["a"]

@@ -62,19 +62,33 @@ def associate(
     robots = [r for r, e in embeddings.items() if e.shape[0] > 0]
     if not robots:
         return Decision(None, None, None, reason="no learner produced candidates")
-    counts = np.array([embeddings[r].shape[0] for r in robots])
-    owner = np.repeat(np.arange(len(robots)), counts)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
+    stacked = torch.cat([embeddings[r] for r in robots], dim=0) if len(robots) > 1 else embeddings[robots[0]]
+    counts = [embeddings[r].shape[0] for r in robots]
+    return decide(robots, counts, exp_cosines(stacked, demonstration, unknown), thresholds, top_k)
+
+
+def exp_cosines(embeddings: torch.Tensor, demonstration: torch.Tensor, unknown: torch.Tensor) -> np.ndarray:
+    """(..., 2): exp(cos) of each candidate to "unknown" and to the demonstration -- Eqs. 6 and 7 are -[..., 0] and
+    [..., 1] -- in one matmul against both."""
     with torch.no_grad():
-        stacked = torch.cat([embeddings[r] for r in robots], dim=0) if len(robots) > 1 else embeddings[robots[0]]
-        # Eqs. 6 and 7 for every candidate in one matmul against ["unknown", demonstration]; the selection below is
-        # a few microsecond-sized numpy ops on ~1,000 numbers, where a torch op each would cost far more per call.
-        references = torch.stack([unknown, demonstration], dim=1).to(stacked.dtype)
-        e = torch.exp(stacked @ references).numpy()
-    valid_np, aligned_np = -e[:, 0], e[:, 1]
+        references = torch.stack([unknown, demonstration], dim=1).to(embeddings.dtype)
+        return torch.exp(embeddings @ references).numpy()
+
+
+def decide(
+    robots: list[str], counts: list[int], exp_cos: np.ndarray, thresholds: Thresholds, top_k: int = 3
+) -> Decision:
+    """Eqs. 8-11 on scored candidates: `exp_cos` (sum(counts), 2) from `exp_cosines`, robots' rows in order.
+
+    Plain numpy: the selection is a few microsecond-sized operations on all candidates at once, where a torch op
+    each would cost far more per call."""
+    counts_np = np.asarray(counts)
+    owner = np.repeat(np.arange(len(robots)), counts_np)
+    offsets = np.concatenate([[0], np.cumsum(counts_np)])
+    valid_np, aligned_np = -exp_cos[:, 0], exp_cos[:, 1]
     total_np = aligned_np + valid_np  # Eq. 10
-    ok_v = valid_np > np.repeat([thresholds.valid_for(r) for r in robots], counts)
-    ok_a = aligned_np > np.repeat([thresholds.aligned_for(r) for r in robots], counts)
+    ok_v = valid_np > np.repeat([thresholds.valid_for(r) for r in robots], counts_np)
+    ok_a = aligned_np > np.repeat([thresholds.aligned_for(r) for r in robots], counts_np)
     passing = ok_v & ok_a
 
     def score(flat: int) -> CandidateScore:
@@ -88,14 +102,20 @@ def associate(
             bool(ok_a[flat]),
         )
 
-    top: dict[str, list[CandidateScore]] = {}
-    passing_count: dict[str, int] = {}
-    for r, name in enumerate(robots):
-        lo, hi = int(offsets[r]), int(offsets[r + 1])
-        # Show the passing candidates first, then the best of the rest, each by overall score.
-        order = np.lexsort((-total_np[lo:hi], ~passing[lo:hi]))[:top_k]
-        top[name] = [score(lo + int(i)) for i in order]
-        passing_count[name] = int(passing[lo:hi].sum())
+    # Per robot, the passing candidates first, then the best of the rest, each by overall score.
+    if len(set(counts)) == 1:  # the usual case: every learner drew K candidates, one 2-D sort for all
+        k = counts[0]
+        order = np.lexsort((-total_np.reshape(-1, k), ~passing.reshape(-1, k)), axis=-1)[:, :top_k]
+        firsts = [offsets[r] + order[r] for r in range(len(robots))]
+        passing_counts = passing.reshape(-1, k).sum(1)
+    else:
+        firsts, passing_counts = [], []
+        for r in range(len(robots)):
+            lo, hi = int(offsets[r]), int(offsets[r + 1])
+            firsts.append(lo + np.lexsort((-total_np[lo:hi], ~passing[lo:hi]))[:top_k])
+            passing_counts.append(int(passing[lo:hi].sum()))
+    top = {name: [score(int(i)) for i in firsts[r]] for r, name in enumerate(robots)}
+    passing_count = {name: int(passing_counts[r]) for r, name in enumerate(robots)}
 
     if not passing.any():
         return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a))

@@ -69,7 +69,7 @@ class _StackedMLP:
         """The layers after the first, given the first layer's pre-activation output (R, K, hidden)."""
         if len(self.weights) == 1:
             return first
-        return _StackedMLP(self.weights[1:], self.biases[1:])(F.silu(first))
+        return _StackedMLP(self.weights[1:], self.biases[1:])(F.silu(first, inplace=True))
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """x (R, K, in) -> (R, K, out), SiLU between layers as in `iail_models.nets.mlp`."""
@@ -77,7 +77,7 @@ class _StackedMLP:
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             x = torch.baddbmm(b, x, w.transpose(1, 2))
             if i < last:
-                x = F.silu(x)
+                x = F.silu(x, inplace=True)  # a fresh buffer from baddbmm: no second allocation
         return x
 
 

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from iail_data.errors import IailError
-from iail_models.imitation.association import BatchDecisions, Decision, associate, associate_rows
+from iail_models.imitation.association import BatchDecisions, Decision, associate_rows, decide, exp_cosines
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
 from iail_models.imitation.thresholds import Thresholds
 
@@ -103,10 +103,11 @@ class Imitator:
         t0 = time.perf_counter()
         target = demo if isinstance(demo, torch.Tensor) else self.embed_demonstration(demo)
         samples: dict[str, torch.Tensor] = {}
-        embeddings: dict[str, torch.Tensor] = {}
+        robots: list[str] = []
+        scored: list[np.ndarray] = []
         # One random stream per step: z ~ N(0, I) for every learner's candidates (the generators' prior).
         rng = torch.Generator().manual_seed(seed)
-        t_sample = t_encode = 0.0
+        t_sample = t_encode = t_score = 0.0
         for group in self._groups_for(tuple(learner_states), candidates):
             states = group.stack_states(
                 [torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1) for r in group.robots]
@@ -116,14 +117,21 @@ class Imitator:
             actions = group.sample(states, z)
             tb = time.perf_counter()
             emb = group.encode(states, actions)
+            tc = time.perf_counter()
+            # Scored per group (R, K, 2), so that a thousand robots' embeddings are never copied into one tensor.
+            scored.append(exp_cosines(emb, target, self.unknown).reshape(-1, 2))
             t_sample += tb - ta
-            t_encode += time.perf_counter() - tb
+            t_encode += tc - tb
+            t_score += time.perf_counter() - tc
+            robots += group.robots
             for i, robot in enumerate(group.robots):
-                samples[robot], embeddings[robot] = group.actions_of(i, actions), emb[i]
+                samples[robot] = group.actions_of(i, actions)
         t1 = time.perf_counter()
-        decision = associate(embeddings, target, self.unknown, thresholds or self.thresholds, top_k=top_k)
+        exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
+        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds or self.thresholds, top_k)
         t2 = time.perf_counter()
-        timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * (t2 - t1), total=1e3 * (t2 - t0))
+        scoring = t_score + t2 - t1
+        timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
         chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
