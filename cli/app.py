@@ -9,6 +9,7 @@ import typer
 
 from cli import annotate, dataset, hub, ingest, registry, robots, sim, train, viz
 from cli import eval as evaluation
+from cli.calibrate import calibrate
 from cli.common import IailTyper, JsonFlag, console, print_json
 from cli.imitate import imitate
 from cli.quickstart import quickstart
@@ -26,6 +27,7 @@ app.add_typer(train.app, name="train")
 app.add_typer(registry.app, name="registry")
 app.add_typer(evaluation.app, name="eval")
 app.command(name="imitate")(imitate)
+app.command(name="calibrate")(calibrate)
 app.command(name="quickstart")(quickstart)
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")

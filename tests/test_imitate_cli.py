@@ -1,4 +1,5 @@
-"""`iail imitate` on saved model folders: a scenario rollout, an instruction, demonstrations, and one-line errors.
+"""`iail imitate` and `iail calibrate` on saved model folders: a scenario rollout, an instruction, demonstrations,
+thresholds calibrated on held-out data, and one-line errors.
 
 The models are untrained (weights from a seed): these tests check the command's contract -- every step decided and
 explained, decisions executed in the world, the same seed giving the same choices -- not imitation quality, which
@@ -48,7 +49,7 @@ def team_models(tmp_path_factory):
                           "--alias", "production", "--registry-uri", registry)  # fmt: skip
         assert result.exit_code == 0, result.stderr
     scenarios = save_scenarios(sample_scenarios(world, 3, 0), tmp / "scenarios.json")
-    generate_datasets(world, 2, 3, tmp / "data", robots=["tello"])
+    generate_datasets(world, 4, 3, tmp / "data", robots=["tello", "cuboat"])
     return tmp, registry, scenarios
 
 
@@ -98,3 +99,30 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
         result = _imitate(team_models, *args)
         assert result.exit_code == 2, (args, result.stdout)
         assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
+    from iail_models.imitation.from_registry import bundle_thresholds
+    from iail_models.loading import load_bundle
+
+    tmp, registry, _ = team_models
+    data = tmp / "data"
+    drawn = run_iail("annotate", "unknown", str(data / "cuboat"), "--model", str(tmp / "gen-cuboat"), "--count", "6",
+                     "--mode", "executed", "--world", "team", "--replace", "--json")  # fmt: skip
+    assert drawn.exit_code == 0, drawn.stderr
+    result = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(data / "tello"), "--heldout",
+                      str(data / "cuboat"), "--unknown", str(data / "cuboat-unknown"), "--alias", "calibrated",
+                      "--registry-uri", registry, "--json")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    out = json.loads(result.stdout)
+    th = out["thresholds"]
+    assert th["source"] == "calibrated" and out["aliases"] == ["calibrated"]
+    assert set(th["per_robot"]["cuboat"]) == {"valid", "aligned"}  # it has unknown samples and a partner robot
+    assert set(th["per_robot"]["tello"]) == {"aligned"}  # no unknown samples: the default valid threshold stays
+    stored = bundle_thresholds(load_bundle("models:/iail-intention@calibrated", registry_uri=registry))
+    assert stored.to_dict() == th
+
+    missing = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(tmp / "nowhere"),
+                       "--registry-uri", registry)  # fmt: skip
+    assert missing.exit_code == 2 and len(missing.stderr.strip().splitlines()) == 1, missing.stderr
+    assert "nowhere" in missing.stderr
