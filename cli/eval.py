@@ -55,45 +55,30 @@ def _generators(values: list[str] | None) -> dict[str, str]:
     return out
 
 
-def _run(
-    what: str,
-    model,
-    out,
-    data,
-    generator,
-    seed,
-    methods,
-    runs,
-    scenarios,
-    candidates,
-    world_seed,
-    baseline_steps,
-    registry_uri,
-    attach,
-    as_json,
-    paper_loss_model=None,
-    heldout=None,
-) -> None:
+def _run(what: str, options: dict) -> None:
+    """`options`: the command's parameters by name (see `_command`), so that they are listed once, in its signature."""
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
+    o = options
     request = EvalRequest(
         what=what,
-        models=list(model),
-        out=out,
-        seeds=list(seed or []),
-        data=list(data or []),
-        generators=_generators(generator),
-        methods=[m.strip() for m in methods.split(",") if m.strip()],
-        runs=runs,
-        scenarios=scenarios,
-        candidates=candidates,
-        world_seed=world_seed,
-        baseline_steps=baseline_steps,
-        registry_uri=registry_uri,
-        attach=attach,
-        paper_loss_models=list(paper_loss_model or []),
-        heldout=list(heldout or []),
+        models=list(o["model"]),
+        out=o["out"],
+        seeds=list(o["seed"] or []),
+        data=list(o["data"] or []),
+        generators=_generators(o["generator"]),
+        methods=[m.strip() for m in o["methods"].split(",") if m.strip()],
+        runs=o["runs"],
+        scenarios=o["scenarios"],
+        candidates=o["candidates"],
+        world_seed=o["world_seed"],
+        baseline_steps=o["baseline_steps"],
+        registry_uri=o["registry_uri"],
+        attach=o["attach"],
+        paper_loss_models=list(o["paper_loss_model"] or []),
+        heldout=list(o["heldout"] or []),
     )
+    as_json = o["as_json"]
     files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
     if as_json:
         print_json(summary)
@@ -125,25 +110,7 @@ def _command(what: str, doc: str):
         heldout: HeldoutOpt = None,
         as_json: JsonFlag = False,
     ) -> None:
-        _run(
-            what,
-            model,
-            out,
-            data,
-            generator,
-            seed,
-            methods,
-            runs,
-            scenarios,
-            candidates,
-            world_seed,
-            baseline_steps,
-            registry_uri,
-            attach,
-            as_json,
-            paper_loss_model,
-            heldout,
-        )
+        _run(what, dict(locals()))
 
     command.__doc__ = doc
     command.__name__ = what
