@@ -21,6 +21,7 @@ from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
 TEAM = ["cuboat", "single_arm", "pepper", "diablo"]
 EMBED = 64
+EXEMPLARS = 600
 
 
 def _models(robot: str, spec_of: str | None = None):
@@ -28,6 +29,12 @@ def _models(robot: str, spec_of: str | None = None):
     s = spec.state_dim + spec.context_dim
     torch.manual_seed(0)
     gen = Generator(GeneratorConfig(robot, s, spec.horizon, spec.action_dim)).eval()
+    # The default exemplar prior, with as many stored episodes as the quickstart trains on (its cost is part of a step).
+    rng = np.random.default_rng(0)
+    gen.set_exemplars(
+        rng.normal(size=(EXEMPLARS, s)).astype(np.float32),
+        rng.normal(size=(EXEMPLARS, spec.horizon, spec.action_dim)).astype(np.float32),
+    )
     enc = MotionEncoder(MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=EMBED)).eval()
     return gen, enc, s
 

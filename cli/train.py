@@ -77,6 +77,17 @@ def generator(
     seed: SeedOpt = None,
     beta_kl: Annotated[float | None, typer.Option("--beta-kl", help="Weight of the KL term (Eq. 1).")] = None,
     latent_dim: Annotated[int | None, typer.Option("--latent-dim", help="Size of z.")] = None,
+    prior: Annotated[
+        str | None,
+        typer.Option(
+            "--prior",
+            help="z at sampling time: exemplar (the training episodes' posteriors near the state; default) or "
+            "standard (the paper's N(0, I)).",
+        ),
+    ] = None,
+    neighbours: Annotated[
+        int | None, typer.Option("--neighbours", help="The exemplar prior's bandwidth, in nearest start states.")
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -91,7 +102,7 @@ def generator(
     from iail_models.training.runs import run_generator_training
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
-                     checkpoint_every=checkpoint_every)  # fmt: skip
+                     prior=prior, neighbours=neighbours, checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
     with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_generator_training(

@@ -1,9 +1,19 @@
-"""The per-robot motion generator p_theta(a | s, z): a state-conditioned VAE trained with the beta-KL ELBO of Eq. 1."""
+"""The per-robot motion generator p_theta(a | s, z): a state-conditioned VAE trained with the beta-KL ELBO of Eq. 1.
+
+Two priors to sample z from. `standard` is the paper's N(0, I). `exemplar` is the conditional form of the Exemplar
+VAE's prior (Norouzi et al., NeurIPS 2020): a mixture of the training episodes' posteriors q(z | s_n, a_n), weighted
+by how close each episode's start state s_n is to the query state. Measured on held-out team-world states, the
+encoder's z is state-relative (it codes "this way from here" as much as "that goal"), so a z drawn from N(0, I) or
+from a far-away episode's posterior decodes into a motion that achieves nothing far more often than a z from a
+nearby episode's posterior: the share of prior samples achieving a task went 0.29 -> 0.58 (Tello) and 0.32 -> 0.70
+(Cuboat) at 300 episodes, 0.39 -> 0.93 (Cuboat) and 0.75 -> 0.85 (Single-Arm) at 3,000. The mixture keeps every
+demonstrated mode in its proportion near that state (no mode is dropped, as a fitted mixture prior did).
+"""
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +28,7 @@ from iail_models.nets import mlp
 from iail_models.tensors import as_tensor, like_input, torch_generator
 
 GENERATOR_KIND = "iail-generator"
+PRIORS = ("standard", "exemplar")
 
 
 @dataclass(frozen=True)
@@ -32,6 +43,13 @@ class GeneratorConfig:
     width: int = 128
     layers: int = 3
     beta_kl: float = 1.0
+    prior: str = "standard"  # a file without the key was written before the exemplar prior existed
+    exemplars: int = 0  # training episodes stored for the exemplar prior
+    neighbours: int = 8  # the exemplar prior's bandwidth: the distance to this many nearest start states
+
+    def __post_init__(self) -> None:
+        if self.prior not in PRIORS:
+            raise ModelFileError(f"generator for {self.robot!r}: prior must be one of {PRIORS}, got {self.prior!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorConfig:
@@ -56,6 +74,11 @@ class Generator(nn.Module):
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
         self.register_buffer("action_mean", as_tensor(norm.action_mean).reshape(a))
         self.register_buffer("action_std", as_tensor(norm.action_std).reshape(a))
+        # The exemplar prior's mixture: normalised start states and posterior means / standard deviations.
+        e = config.exemplars
+        self.register_buffer("exemplar_states", torch.zeros(e, s))
+        self.register_buffer("exemplar_mu", torch.zeros(e, z))
+        self.register_buffer("exemplar_sd", torch.ones(e, z))
 
     # -- the maths on normalised tensors ------------------------------------------------------------------------------
     def normalize(self, states: torch.Tensor, actions: torch.Tensor | None = None):
@@ -88,6 +111,32 @@ class Generator(nn.Module):
     def forward(self, states: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         return self.elbo_terms(states, actions, noise)["loss"]
 
+    @torch.no_grad()
+    def set_exemplars(self, states: torch.Tensor | np.ndarray, actions: torch.Tensor | np.ndarray) -> None:
+        """Store the training episodes' posteriors as the exemplar prior's mixture (after training)."""
+        s_n, a_n = self.normalize(as_tensor(states, self.state_mean.device), as_tensor(actions, self.state_mean.device))
+        mu, logvar = self.posterior(s_n, a_n)
+        self.exemplar_states, self.exemplar_mu, self.exemplar_sd = s_n, mu, torch.exp(0.5 * logvar)
+        self.config = replace(self.config, prior="exemplar", exemplars=int(s_n.shape[0]))
+
+    @torch.no_grad()
+    def latents(self, s_n: torch.Tensor, n: int, gen: torch.Generator | None = None) -> torch.Tensor:
+        """n draws of z from the prior at each normalised state: (N, S) -> (N, n, Z)."""
+        count, zd = s_n.shape[0], self.config.latent_dim
+        eps = torch.randn(count, n, zd, generator=gen).to(s_n.device)
+        if self.config.prior == "standard":
+            return eps
+        if self.config.exemplars == 0:
+            raise ModelFileError(f"generator for {self.config.robot!r}: exemplar prior without exemplars")
+        d2 = torch.cdist(s_n, self.exemplar_states).square()  # (N, E)
+        k = min(self.config.neighbours, d2.shape[1])
+        # Adaptive bandwidth: a Gaussian kernel as wide as the k-th nearest start state, so sparse regions of the
+        # state space still draw from several episodes and dense ones stay local.
+        h2 = d2.kthvalue(k, dim=1, keepdim=True).values.clamp_min(1e-6)
+        weights = torch.softmax(-d2 / (2 * h2), dim=1)
+        pick = torch.multinomial(weights.cpu(), n, replacement=True, generator=gen).to(s_n.device)  # (N, n)
+        return self.exemplar_mu[pick] + self.exemplar_sd[pick] * eps
+
     # -- what other parts of the toolkit call -------------------------------------------------------------------------
     @torch.no_grad()
     def sample(
@@ -106,9 +155,9 @@ class Generator(nn.Module):
             )
         gen = torch_generator(seed, generator)
         count = s.shape[0]
-        z = torch.randn(count * n, self.config.latent_dim, generator=gen).to(s.device)
-        s_rep = self.normalize(s).repeat_interleave(n, dim=0)
-        a = self.decode(s_rep, z) * self.action_std + self.action_mean
+        s_n = self.normalize(s)
+        z = self.latents(s_n, n, gen).reshape(count * n, self.config.latent_dim)
+        a = self.decode(s_n.repeat_interleave(n, dim=0), z) * self.action_std + self.action_mean
         return like_input(a.reshape(count, n, self.config.horizon, self.config.action_dim), states)
 
     @torch.no_grad()

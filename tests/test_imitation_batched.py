@@ -108,3 +108,39 @@ def test_step_many_equals_one_decision_per_row():
         else:
             assert np.isnan(batch.actions[i]).all()
     assert 0 < batch.inactive.sum() < 6  # the thresholds leave some runs inactive and some not
+
+
+def _with_exemplars(gen: Generator, count: int, seed: int) -> Generator:
+    rng = np.random.default_rng(seed)
+    c = gen.config
+    gen.set_exemplars(
+        rng.normal(size=(count, c.state_dim)).astype(np.float32),
+        rng.normal(size=(count, c.horizon, c.action_dim)).astype(np.float32),
+    )
+    return gen
+
+
+def test_group_prior_draws_each_robot_from_its_own_prior():
+    """A padded group of an exemplar Tello (30 episodes), an exemplar Pepper (50) and a Cuboat on N(0, I)."""
+    gens, encs, dims = {}, {}, {}
+    for i, (name, count) in enumerate([("tello", 30), ("pepper", 50), ("cuboat", 0)]):
+        gen, enc, s = _robot(name, seed=20 + i)
+        gens[name], encs[name], dims[name] = (_with_exemplars(gen, count, i) if count else gen), enc, s
+    # A group of one draws exactly what the generator's own `latents` draws from the same stream.
+    (single,) = build_groups({"tello": gens["tello"]}, {"tello": encs["tello"]})
+    state = torch.randn(dims["tello"])
+    z_group = single.latents(single.stack_states([state]), 64, torch.Generator().manual_seed(3))
+    z_own = gens["tello"].latents(gens["tello"].normalize(state[None]), 64, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(z_group, z_own, rtol=1e-5, atol=1e-5)
+
+    for robot in ("tello", "pepper"):
+        gens[robot].exemplar_sd.fill_(1e-6)  # z is then exactly one of the robot's own posterior means
+    (group,) = build_groups(gens, encs, merge=True)
+    states = group.stack_states([torch.randn(dims[r]) for r in group.robots])
+    z = group.latents(states, 500, torch.Generator().manual_seed(4))
+    for i, robot in enumerate(group.robots):
+        if robot == "cuboat":
+            assert abs(float(z[i].mean())) < 0.1 and abs(float(z[i].std()) - 1) < 0.1
+            continue
+        own = torch.cdist(z[i], gens[robot].exemplar_mu).min(1).values
+        assert float(own.max()) < 1e-2, robot  # never a padded row, never another robot's exemplar

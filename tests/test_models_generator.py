@@ -6,20 +6,25 @@ import numpy as np
 import pytest
 import torch
 
+from iail_data.dataset_writer import write_episodes
+from iail_data.robot_spec import get_robot_spec
 from iail_data.trajectory import load_trajectories
-from iail_models.generator import Generator
+from iail_models.generator import Generator, GeneratorConfig
 from iail_models.model_files import ModelFileError
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
-from tests.goal_datasets import nearest_goal, write_split_dataset
+from tests.goal_datasets import goal_episode, nearest_goal, write_split_dataset
 
 
-@pytest.fixture(scope="module")
-def split_run(tmp_path_factory):
-    """The monitoring drone's 90/10 case: from one state, 90% of the expert episodes go north, 10% go east."""
+@pytest.fixture(scope="module", params=["exemplar", "standard"])
+def split_run(request, tmp_path_factory):
+    """The monitoring drone's 90/10 case: from one state, 90% of the expert episodes go north, 10% go east; under
+    both priors (the exemplar mixture, the default, and the paper's N(0, I))."""
     torch.set_num_threads(1)
     root = write_split_dataset(tmp_path_factory.mktemp("split") / "drone", "monitor_drone", 200, "north", "east", 0.1)
     traj = load_trajectories(root)
-    run = train_generator(traj, GeneratorTrainConfig(steps=1500, batch_size=128, beta_kl=1.0, latent_dim=8))
+    config = GeneratorTrainConfig(steps=1500, batch_size=128, beta_kl=1.0, latent_dim=8, prior=request.param)
+    run = train_generator(traj, config)
+    assert run.model.config.prior == request.param
     return traj, run
 
 
@@ -60,3 +65,51 @@ def test_save_load_round_trip_and_shape_errors(split_run, tmp_path):
     (folder / "config.json").write_text('{"kind": "iail-intention-bundle"}')
     with pytest.raises(ModelFileError, match="field 'kind'"):
         Generator.load(folder)
+
+
+@pytest.fixture(scope="module")
+def two_region_run(tmp_path_factory):
+    """Starts near (-2, 0) always go north, starts near (+2, 0) always go east: what z means depends on where."""
+    torch.set_num_threads(1)
+    spec = get_robot_spec("monitor_drone")
+    rng = np.random.default_rng(3)
+    episodes = []
+    for i in range(160):
+        x = -2.0 if i % 2 == 0 else 2.0
+        start = np.array([x, 0.0]) + rng.uniform(-0.3, 0.3, 2)
+        episodes.append(goal_episode(spec, rng, "north" if x < 0 else "east", start))
+    root = tmp_path_factory.mktemp("regions") / "drone"
+    write_episodes(spec, episodes, root)
+    traj = load_trajectories(root)
+    return traj, train_generator(traj, GeneratorTrainConfig(steps=800, batch_size=80, prior="exemplar")).model
+
+
+def test_exemplar_prior_draws_from_the_episodes_that_started_nearby(two_region_run):
+    traj, gen = two_region_run
+    assert gen.config.exemplars == len(traj) and gen.exemplar_states.shape == (len(traj), traj.state_dim)
+    for x, wanted in ((-2.0, "north"), (2.0, "east")):
+        state = traj.states[:1].copy()
+        state[0, :2] = (x + 0.1, 0.05)  # a start no episode had
+        with torch.no_grad():
+            s_n = gen.normalize(torch.as_tensor(state))
+            z = gen.latents(s_n, 400, torch.Generator().manual_seed(0))[0]
+            d2 = torch.cdist(s_n, gen.exemplar_states).square()[0]
+        # The mixture's mass sits on the episodes of this start region: z lies near their posterior means.
+        near = gen.exemplar_mu[d2 < d2.median()]
+        far = gen.exemplar_mu[d2 >= d2.median()]
+        assert torch.cdist(z, near).min(1).values.mean() < torch.cdist(z, far).min(1).values.mean()
+        goals = nearest_goal(state[0, :2], gen.sample(state, 200, seed=2)[0])
+        assert goals.count(wanted) / len(goals) > 0.9, (wanted, goals.count(wanted))
+
+
+def test_exemplars_survive_save_and_load_and_old_files_mean_the_standard_prior(two_region_run, tmp_path):
+    traj, gen = two_region_run
+    folder = gen.save(tmp_path / "gen")
+    loaded = Generator.load(folder)
+    assert loaded.config.prior == "exemplar" and loaded.config.exemplars == len(traj)
+    assert np.array_equal(loaded.sample(traj.states[:3], 5, seed=4), gen.sample(traj.states[:3], 5, seed=4))
+    # A config written before the exemplar prior existed has no prior key: it loads as the paper's N(0, I).
+    config = GeneratorConfig.from_dict({"robot": "r", "state_dim": 2, "horizon": 4, "action_dim": 2})
+    assert config.prior == "standard" and config.exemplars == 0
+    with pytest.raises(ModelFileError, match="prior must be one of"):
+        GeneratorConfig(robot="r", state_dim=2, horizon=4, action_dim=2, prior="gaussian-mixture")

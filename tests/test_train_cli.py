@@ -33,6 +33,16 @@ def test_generator_config_file_and_resume(tmp_path):
     assert more.exit_code == 0, more.stderr
     assert json.loads(more.stdout)["steps_done"] == 30
     assert load_generator(run_dir / "model").config.robot == "cuboat"
+    assert load_generator(run_dir / "model").config.prior == "exemplar"  # the default: see iail_models.generator
+
+    paper = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--prior", "standard",
+                     "--run-dir", tmp_path / "paper", "--no-register", "--json")  # fmt: skip
+    assert paper.exit_code == 0, paper.stderr
+    assert load_generator(tmp_path / "paper" / "model").config.prior == "standard"
+    bad_prior = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--prior",
+                         "flow", "--run-dir", tmp_path / "flow", "--no-register")  # fmt: skip
+    assert bad_prior.exit_code == 2 and "prior must be one of" in bad_prior.stderr
+    assert not (tmp_path / "flow" / "model").exists()
 
 
 def test_intention_with_unknown_registers_a_bundle(tmp_path):

@@ -32,6 +32,11 @@ class Embodiment(ABC):
     def integrate(self, state: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
         """Next states (B, ds) from states (B, ds) under commands (B, da) already within the limits."""
 
+    def saturate(self, action: np.ndarray) -> np.ndarray:
+        """Commands clipped to the limits, as a robot's driver passes them on (and as the datasets record them)."""
+        limits = self.action_limits()
+        return np.clip(action, -limits, limits)
+
     def step(self, state: np.ndarray, action: np.ndarray, dt: float) -> np.ndarray:
         """Next states (B, ds) under commands (B, da) held for dt seconds; commands beyond the limits saturate."""
         limits = self.action_limits()

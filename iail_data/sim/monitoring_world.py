@@ -132,7 +132,9 @@ class MonitoringWorld(World):
         actions = np.empty((h, self.spec(robot).action_dim))
         noise = self.actuator_noise_for(robot, rng, actions.shape, actuator_noise)
         for t in range(h):
-            actions[t] = policy(t, states[t])
+            # Recorded as sent: a P-controller's 11 rad/s turn and the 3 rad/s the limit lets through do the same, and
+            # a generator trained on the raw number would spend its capacity on values that have no effect.
+            actions[t] = emb.saturate(policy(t, states[t]))
             applied = actions[t] if noise is None else actions[t] + noise[t]
             states[t + 1] = emb.step(states[t][None], applied[None], dt)[0]
         intents, reasons = self.judge(robot, states[None])

@@ -165,7 +165,9 @@ class PickingWorld(World):
         actions = np.empty((spec.horizon, spec.action_dim))
         noise = self.actuator_noise_for(robot, rng, actions.shape, actuator_noise)
         for t in range(spec.horizon):
-            actions[t] = policy(t, states[t])
+            # Recorded as sent: a P-controller's 11 rad/s turn and the 3 rad/s the limit lets through do the same, and
+            # a generator trained on the raw number would spend its capacity on values that have no effect.
+            actions[t] = emb.saturate(policy(t, states[t]))
             applied = actions[t] if noise is None else actions[t] + noise[t]
             states[t + 1] = emb.step(states[t][None], applied[None], self.dt(robot))[0]
         intents, reasons, which = self.judge(robot, ws, states[None])

@@ -215,7 +215,9 @@ class TeamWorld(World):
         grasped: list[str] = []  # uids picked up during the episode
         handed: list[str] = []  # uids released into a basket
         for t in range(h):
-            actions[t] = policy(t, states[t])
+            # Recorded as sent: a P-controller's 11 rad/s turn and the 3 rad/s the limit lets through do the same, and
+            # a generator trained on the raw number would spend its capacity on values that have no effect.
+            actions[t] = emb.saturate(policy(t, states[t]))
             applied = actions[t] if noise is None else actions[t] + noise[t]
             s = self.constrain(robot, emb.step(states[t][None], applied[None], dt)[0])
             cur, s, event = self._hand_events(robot, cur, states[t], s)

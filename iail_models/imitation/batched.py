@@ -89,6 +89,64 @@ def _padded(vectors: list[torch.Tensor], width: int, fill: float) -> torch.Tenso
     return out
 
 
+@dataclass
+class _StackedPrior:
+    """Every robot's prior over z for the whole group at once: N(0, I), or its exemplar mixture (the same maths as
+    `Generator.latents`, with each robot's stored exemplars zero-padded to the group's widest and largest)."""
+
+    exemplar: torch.Tensor  # (R,) bool: this robot samples from its exemplars
+    state_mean: torch.Tensor  # (R, 1, state_width)
+    state_std: torch.Tensor
+    states: torch.Tensor  # (R, E, state_width) normalised start states
+    sq_norms: torch.Tensor  # (R, 1, E), +inf where robot r has fewer than E exemplars
+    mu: torch.Tensor  # (R, E, Z)
+    sd: torch.Tensor
+    neighbours: torch.Tensor  # (R, 1): the bandwidth's k, at most the robot's exemplar count
+
+    @classmethod
+    def from_generators(cls, generators: list[nn.Module], state_width: int) -> _StackedPrior:
+        r, zd = len(generators), generators[0].config.latent_dim
+        e = max(g.config.exemplars if g.config.prior == "exemplar" else 0 for g in generators)
+        states, mu, sd = torch.zeros(r, e, state_width), torch.zeros(r, e, zd), torch.ones(r, e, zd)
+        sq = torch.full((r, 1, e), float("inf"))
+        exemplar, k = torch.zeros(r, dtype=torch.bool), torch.ones(r, 1, dtype=torch.long)
+        for i, g in enumerate(generators):
+            if g.config.prior != "exemplar":
+                continue
+            n, s = g.exemplar_states.shape
+            states[i, :n, :s], mu[i, :n], sd[i, :n] = g.exemplar_states, g.exemplar_mu, g.exemplar_sd
+            sq[i, 0, :n] = g.exemplar_states.square().sum(1)
+            exemplar[i], k[i, 0] = True, min(g.config.neighbours, n)
+        return cls(
+            exemplar,
+            _padded([g.state_mean for g in generators], state_width, 0.0),
+            _padded([g.state_std for g in generators], state_width, 1.0),
+            states,
+            sq,
+            mu,
+            sd,
+            k,
+        )
+
+    def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
+        """states (R, state_width) in dataset units -> z (R, K, Z)."""
+        eps = torch.randn(states.shape[0], k, self.mu.shape[2], generator=rng)
+        if not bool(self.exemplar.any()):
+            return eps
+        s_n = (states[:, None] - self.state_mean) / self.state_std  # (R, 1, S)
+        # |s - e|^2 as one batched matmul, without an (R, E, S) difference tensor (1,000 robots x E exemplars).
+        d2 = torch.baddbmm(
+            self.sq_norms + s_n.square().sum(-1, keepdim=True), s_n, self.states.transpose(1, 2), alpha=-2
+        )
+        d2 = d2[:, 0].clamp_min(0.0)  # (R, E); +inf on padding
+        h2 = d2.sort(dim=1).values.gather(1, self.neighbours - 1).clamp_min(1e-6)
+        weights = torch.softmax(-d2 / (2 * h2), dim=1)
+        weights = torch.where(self.exemplar[:, None], weights, torch.ones_like(weights))  # N(0, I) robots: unused
+        pick = torch.multinomial(weights, k, replacement=True, generator=rng)[..., None].expand(-1, -1, eps.shape[2])
+        mixture = self.mu.gather(1, pick) + self.sd.gather(1, pick) * eps
+        return torch.where(self.exemplar[:, None, None], mixture, eps)
+
+
 class BatchedGroup:
     """One group of robots whose hidden layers agree: sample, then encode, for all of them at once.
 
@@ -131,6 +189,11 @@ class BatchedGroup:
         _fold_output(self.decoder, *g_action)
         self.dec_state, self.dec_rest_input = _split_first_layer(self.decoder, sw, g_state)
         self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, sw, e_state, e_action)
+        self.prior = _StackedPrior.from_generators(generators, sw)
+
+    def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
+        """K draws of z per robot from its own generator's prior: states (R, state_width) -> (R, K, Z)."""
+        return self.prior.latents(states, k, rng)
 
     def stack_states(self, states: list[torch.Tensor]) -> torch.Tensor:
         """(R, state_width): each robot's state vector, zero-padded."""

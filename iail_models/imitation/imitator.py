@@ -105,16 +105,15 @@ class Imitator:
         samples: dict[str, torch.Tensor] = {}
         robots: list[str] = []
         scored: list[np.ndarray] = []
-        # One random stream per step: z ~ N(0, I) for every learner's candidates (the generators' prior).
+        # One random stream per step for every learner's candidates, z from each generator's own prior.
         rng = torch.Generator().manual_seed(seed)
         t_sample = t_encode = t_score = 0.0
         for group in self._groups_for(tuple(learner_states), candidates):
             states = group.stack_states(
                 [torch.as_tensor(np.asarray(learner_states[r], np.float32)).reshape(-1) for r in group.robots]
             )
-            z = torch.randn(len(group.robots), candidates, group.latent_dim, generator=rng)
             ta = time.perf_counter()
-            actions = group.sample(states, z)
+            actions = group.sample(states, group.latents(states, candidates, rng))
             tb = time.perf_counter()
             emb = group.encode(states, actions)
             tc = time.perf_counter()

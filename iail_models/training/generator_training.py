@@ -11,7 +11,8 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
-from iail_models.generator import Generator, GeneratorConfig
+from iail_models.generator import PRIORS, Generator, GeneratorConfig
+from iail_models.model_files import ModelFileError
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
@@ -28,6 +29,8 @@ class GeneratorTrainConfig:
     width: int = 128
     layers: int = 3
     beta_kl: float = 1.0
+    prior: str = "exemplar"  # or "standard", the paper's N(0, I); see iail_models.generator
+    neighbours: int = 8
     checkpoint_every: int = 500
     log_every: int = 1
 
@@ -57,7 +60,10 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         width=config.width,
         layers=config.layers,
         beta_kl=config.beta_kl,
+        neighbours=config.neighbours,
     )
+    if config.prior not in PRIORS:
+        raise ModelFileError(f"generator training: prior must be one of {PRIORS}, got {config.prior!r}")
     return Generator(gcfg, traj.normalizer)
 
 
@@ -125,6 +131,8 @@ def train_generator(
                 },
             )
     model.eval()
+    if end == config.steps and config.prior == "exemplar":
+        model.set_exemplars(states, actions)
     final = generator_metrics(model, traj) if end == config.steps else {}
     if final and dist.is_main:
         tracker.log_metrics(final, end)
