@@ -29,6 +29,11 @@ from iail_models.tensors import as_tensor, like_input, torch_generator
 
 GENERATOR_KIND = "iail-generator"
 PRIORS = ("standard", "exemplar")
+# The exemplar kernel's weight is exp(-KERNEL_SHARPNESS * (d / h)^2), h the distance to the k-th nearest start state.
+# Measured share of held-out prior samples achieving a task (Tello, Cuboat; 300 episodes): k = 8 with a plain Gaussian
+# (sharpness 0.5) 0.41, 0.49; k = 4 with sharpness 2 0.51, 0.71; the hard 4 nearest 0.57, 0.76. The hard cut-off is a
+# little better but a kernel keeps rare modes when every start state is alike (the 90/10 test: then d ~ h for all).
+KERNEL_SHARPNESS = 2.0
 
 
 @dataclass(frozen=True)
@@ -45,7 +50,7 @@ class GeneratorConfig:
     beta_kl: float = 1.0
     prior: str = "standard"  # a file without the key was written before the exemplar prior existed
     exemplars: int = 0  # training episodes stored for the exemplar prior
-    neighbours: int = 8  # the exemplar prior's bandwidth: the distance to this many nearest start states
+    neighbours: int = 4  # the exemplar prior's bandwidth: the distance to this many nearest start states
 
     def __post_init__(self) -> None:
         if self.prior not in PRIORS:
@@ -130,10 +135,10 @@ class Generator(nn.Module):
             raise ModelFileError(f"generator for {self.config.robot!r}: exemplar prior without exemplars")
         d2 = torch.cdist(s_n, self.exemplar_states).square()  # (N, E)
         k = min(self.config.neighbours, d2.shape[1])
-        # Adaptive bandwidth: a Gaussian kernel as wide as the k-th nearest start state, so sparse regions of the
-        # state space still draw from several episodes and dense ones stay local.
+        # Adaptive bandwidth: a kernel as wide as the k-th nearest start state, so sparse regions of the state space
+        # still draw from several episodes and dense ones stay local.
         h2 = d2.kthvalue(k, dim=1, keepdim=True).values.clamp_min(1e-6)
-        weights = torch.softmax(-d2 / (2 * h2), dim=1)
+        weights = torch.softmax(-KERNEL_SHARPNESS * d2 / h2, dim=1)
         pick = torch.multinomial(weights.cpu(), n, replacement=True, generator=gen).to(s_n.device)  # (N, n)
         return self.exemplar_mu[pick] + self.exemplar_sd[pick] * eps
 

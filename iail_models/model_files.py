@@ -38,7 +38,10 @@ def read_model_config(directory: Path, kind: str | None) -> dict[str, Any]:
 
 
 def load_weights(module: nn.Module, path: Path, prefix: str = "") -> None:
-    """Load safetensors into a module, naming the first missing or mis-shaped tensor when they do not fit."""
+    """Load safetensors into a module, naming the first missing or mis-shaped tensor when they do not fit.
+
+    An empty tensor the file lacks is not missing: a buffer added in a later version, empty in that model's config
+    (a generator written before the exemplar prior has no `exemplar_*` tensors and 0 exemplars)."""
     if not path.exists():
         raise ModelFileError(f"{path.parent}: no {path.name}")
     tensors = load_file(str(path))
@@ -46,6 +49,8 @@ def load_weights(module: nn.Module, path: Path, prefix: str = "") -> None:
         tensors = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
     expected = module.state_dict()
     for name, tensor in expected.items():
+        if name not in tensors and tensor.numel() == 0:
+            tensors[name] = tensor
         if name not in tensors:
             raise ModelFileError(f"{path}: tensor {prefix + name!r} is missing")
         if tuple(tensors[name].shape) != tuple(tensor.shape):

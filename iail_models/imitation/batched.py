@@ -18,6 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from iail_models.generator import KERNEL_SHARPNESS
+
 # Up to this many candidate rows per step (robots x K), bodies of different sizes share one padded group: measured
 # on the bench, 4 learners x 256 went 8.0 -> 6.0 ms padded, while 4 x 1,024 went 17 -> 23 ms (compute-bound).
 MERGE_ROWS = 2048
@@ -140,7 +142,7 @@ class _StackedPrior:
         )
         d2 = d2[:, 0].clamp_min(0.0)  # (R, E); +inf on padding
         h2 = d2.sort(dim=1).values.gather(1, self.neighbours - 1).clamp_min(1e-6)
-        weights = torch.softmax(-d2 / (2 * h2), dim=1)
+        weights = torch.softmax(-KERNEL_SHARPNESS * d2 / h2, dim=1)
         weights = torch.where(self.exemplar[:, None], weights, torch.ones_like(weights))  # N(0, I) robots: unused
         pick = torch.multinomial(weights, k, replacement=True, generator=rng)[..., None].expand(-1, -1, eps.shape[2])
         mixture = self.mu.gather(1, pick) + self.sd.gather(1, pick) * eps

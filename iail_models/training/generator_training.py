@@ -30,7 +30,7 @@ class GeneratorTrainConfig:
     layers: int = 3
     beta_kl: float = 1.0
     prior: str = "exemplar"  # or "standard", the paper's N(0, I); see iail_models.generator
-    neighbours: int = 8
+    neighbours: int = 4
     checkpoint_every: int = 500
     log_every: int = 1
 
