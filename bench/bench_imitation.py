@@ -6,6 +6,8 @@ classes at the real robots' sizes with their initial weights; model loading is e
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import statistics
 import time
 
@@ -102,6 +104,18 @@ def main() -> None:
     print(
         f"  sampling {med['sampling']:.2f} ms, encoding {med['encoding']:.2f} ms, scoring+selection "
         f"{med['scoring']:.2f} ms; decision: {result.decision.robot or 'inactive'}"
+    )
+
+    paper_prior = {r: copy.deepcopy(g) for r, g in imitator.generators.items()}
+    for g in paper_prior.values():
+        g.config = dataclasses.replace(g.config, prior="standard")
+    paper = Imitator(paper_prior, imitator.motion_encoders, _text_encoder, "unknown", Thresholds())
+    paper_ms = statistics.median(
+        paper.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
+    )
+    print(
+        f"  the same step with the paper's N(0, I) prior: {paper_ms:.2f} ms; the exemplar prior costs "
+        f"{med['total'] - paper_ms:+.2f} ms ({med['total'] / paper_ms:.2f}x)"
     )
 
     print("growth with K (4 learners):")

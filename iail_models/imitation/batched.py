@@ -99,10 +99,9 @@ class _StackedPrior:
     exemplar: torch.Tensor  # (R,) bool: this robot samples from its exemplars
     state_mean: torch.Tensor  # (R, 1, state_width)
     state_std: torch.Tensor
-    states: torch.Tensor  # (R, E, state_width) normalised start states
+    states_t: torch.Tensor  # (R, state_width, E) normalised start states, transposed for one bmm
     sq_norms: torch.Tensor  # (R, 1, E), +inf where robot r has fewer than E exemplars
-    mu: torch.Tensor  # (R, E, Z)
-    sd: torch.Tensor
+    mu_sd: torch.Tensor  # (R * E, 2 Z): posterior means and standard deviations, flat for one index_select
     neighbours: torch.Tensor  # (R, 1): the bandwidth's k, at most the robot's exemplar count
 
     @classmethod
@@ -123,30 +122,33 @@ class _StackedPrior:
             exemplar,
             _padded([g.state_mean for g in generators], state_width, 0.0),
             _padded([g.state_std for g in generators], state_width, 1.0),
-            states,
+            states.transpose(1, 2).contiguous(),
             sq,
-            mu,
-            sd,
+            torch.cat([mu, sd], dim=2).reshape(r * e, 2 * zd),
             k,
         )
 
     def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
         """states (R, state_width) in dataset units -> z (R, K, Z)."""
-        eps = torch.randn(states.shape[0], k, self.mu.shape[2], generator=rng)
+        r, zd = states.shape[0], self.mu_sd.shape[1] // 2
+        eps = torch.randn(r, k, zd, generator=rng)
         if not bool(self.exemplar.any()):
             return eps
         s_n = (states[:, None] - self.state_mean) / self.state_std  # (R, 1, S)
-        # |s - e|^2 as one batched matmul, without an (R, E, S) difference tensor (1,000 robots x E exemplars).
-        d2 = torch.baddbmm(
-            self.sq_norms + s_n.square().sum(-1, keepdim=True), s_n, self.states.transpose(1, 2), alpha=-2
-        )
-        d2 = d2[:, 0].clamp_min(0.0)  # (R, E); +inf on padding
-        h2 = d2.sort(dim=1).values.gather(1, self.neighbours - 1).clamp_min(1e-6)
-        weights = torch.softmax(-KERNEL_SHARPNESS * d2 / h2, dim=1)
-        weights = torch.where(self.exemplar[:, None], weights, torch.ones_like(weights))  # N(0, I) robots: unused
-        pick = torch.multinomial(weights, k, replacement=True, generator=rng)[..., None].expand(-1, -1, eps.shape[2])
-        mixture = self.mu.gather(1, pick) + self.sd.gather(1, pick) * eps
-        return torch.where(self.exemplar[:, None, None], mixture, eps)
+        # |s - e|^2 = |e|^2 - 2 s.e + |s|^2 as one batched matmul (no (R, E, S) difference tensor for 1,000 robots).
+        d2 = torch.baddbmm(self.sq_norms, s_n, self.states_t, alpha=-2)[:, 0] + s_n[:, 0].square().sum(1, True)
+        d2 = d2.clamp_min_(0.0)  # (R, E); +inf on padding
+        kmax = int(self.neighbours.max())
+        h2 = d2.topk(kmax, dim=1, largest=False).values.gather(1, self.neighbours - 1).clamp_min_(1e-6)
+        weights = torch.softmax(d2.div_(h2).mul_(-KERNEL_SHARPNESS), dim=1)
+        mixed = not bool(self.exemplar.all())
+        if mixed:  # N(0, I) robots' rows (all +inf, NaN weights) are drawn from but not used
+            weights = torch.where(self.exemplar[:, None], weights, torch.ones_like(weights))
+        pick = torch.multinomial(weights, k, replacement=True, generator=rng)  # (R, K)
+        e = d2.shape[1]
+        rows = self.mu_sd.index_select(0, (pick + torch.arange(r)[:, None] * e).reshape(-1))
+        mixture = torch.addcmul(rows[:, :zd], rows[:, zd:], eps.reshape(-1, zd)).reshape(r, k, zd)
+        return torch.where(self.exemplar[:, None, None], mixture, eps) if mixed else mixture
 
 
 class BatchedGroup:
