@@ -32,7 +32,10 @@ def team(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("team")
     roots = {r: write_goal_dataset(tmp / r, r, 25, seed=i) for i, r in enumerate(ROBOTS)}
     boat = load_trajectories(roots["cuboat"])
-    gen = train_generator(boat, GeneratorTrainConfig(steps=60, batch_size=50, beta_kl=1.0)).model
+    # A barely trained generator under the paper's N(0, I) prior: its samples often miss, which is what these tests
+    # need for the "unknown" set (the exemplar prior's samples stay close to the expert episodes).
+    config = GeneratorTrainConfig(steps=60, batch_size=50, beta_kl=1.0, prior="standard")
+    gen = train_generator(boat, config).model
     # Unknown samples start from fresh states: sampled at the expert states themselves, a held-out episode's state
     # would have been seen in training only with the label "unknown".
     starts = load_trajectories(write_goal_dataset(tmp / "starts", "cuboat", 20, seed=7)).states
