@@ -36,6 +36,12 @@ PRIORS = ("standard", "exemplar")
 KERNEL_SHARPNESS = 2.0
 
 
+def check_prior(prior: str, where: str) -> None:
+    """One line naming the bad prior, for a model file's config and a training config alike."""
+    if prior not in PRIORS:
+        raise ModelFileError(f"{where}: prior must be one of {PRIORS}, got {prior!r}")
+
+
 @dataclass(frozen=True)
 class GeneratorConfig:
     """Sizes come from the robot's dataset; the rest are the VAE's hyperparameters."""
@@ -53,8 +59,7 @@ class GeneratorConfig:
     neighbours: int = 4  # the exemplar prior's bandwidth: the distance to this many nearest start states
 
     def __post_init__(self) -> None:
-        if self.prior not in PRIORS:
-            raise ModelFileError(f"generator for {self.robot!r}: prior must be one of {PRIORS}, got {self.prior!r}")
+        check_prior(self.prior, f"generator for {self.robot!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorConfig:

@@ -11,8 +11,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
-from iail_models.generator import PRIORS, Generator, GeneratorConfig
-from iail_models.model_files import ModelFileError
+from iail_models.generator import Generator, GeneratorConfig, check_prior
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
@@ -33,6 +32,9 @@ class GeneratorTrainConfig:
     neighbours: int = 4
     checkpoint_every: int = 500
     log_every: int = 1
+
+    def __post_init__(self) -> None:
+        check_prior(self.prior, "generator training")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorTrainConfig:
@@ -62,8 +64,6 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         beta_kl=config.beta_kl,
         neighbours=config.neighbours,
     )
-    if config.prior not in PRIORS:
-        raise ModelFileError(f"generator training: prior must be one of {PRIORS}, got {config.prior!r}")
     return Generator(gcfg, traj.normalizer)
 
 
