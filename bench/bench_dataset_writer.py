@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from iail_data.dataset_writer import Episode, write_episodes
-from iail_data.lerobot_io import LeRobotDataset
+from iail_data.episode_stats import episode_stats
+from iail_data.lerobot_io import LeRobotDataset, compute_episode_stats
 from iail_data.robot_spec import get_robot_spec
 
 EPISODES, FRAMES = 200, 50
@@ -44,6 +45,34 @@ def _plain_lerobot(spec, episodes: list[Episode], root: Path) -> None:
     ds.finalize()
 
 
+def _stats_per_episode_ms(spec, episodes: list[Episode]) -> tuple[float, float]:
+    """Median ms of our episode stats and of lerobot's `compute_episode_stats` on the same columns, alternated."""
+    from lerobot.utils.constants import DEFAULT_FEATURES
+
+    features = {**spec.lerobot_features(), **DEFAULT_FEATURES}  # the index columns lerobot adds, as its metadata has
+    columns = [
+        {
+            "observation.state": ep.state,
+            "action": ep.action,
+            "timestamp": np.arange(ep.length) / spec.fps,
+            "frame_index": np.arange(ep.length, dtype=np.int64),
+            "episode_index": np.full(ep.length, i, dtype=np.int64),
+            "index": np.arange(i * ep.length, (i + 1) * ep.length, dtype=np.int64),
+            "task_index": np.zeros(ep.length, dtype=np.int64),
+        }
+        for i, ep in enumerate(episodes[:50])
+    ]
+    ours, theirs = [], []
+    for c in columns:
+        t = time.perf_counter()
+        episode_stats(c, features)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        compute_episode_stats(c, features)
+        theirs.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ours)), 1e3 * float(np.median(theirs))
+
+
 def main() -> None:
     import datasets
 
@@ -71,6 +100,11 @@ def main() -> None:
     print(f"iail writer      {ours_fps:10.0f} frames/s")
     print(f"lerobot loop     {plain_fps:10.0f} frames/s")
     print(f"ratio            {ours_fps / plain_fps:10.2f}x  (goal >= 1.0, stretch >= 5)")
+    mine, lerobot = _stats_per_episode_ms(spec, episodes)
+    print(
+        f"episode stats    {mine:10.2f} ms per episode, lerobot's compute_episode_stats {lerobot:.2f} ms "
+        f"({lerobot / mine:.1f}x; the same numbers, tests/test_episode_stats.py)"
+    )
 
 
 if __name__ == "__main__":

@@ -15,11 +15,11 @@ import numpy as np
 
 from iail_data.episode_data_files import EpisodeDataFiles
 from iail_data.episode_metadata import EPISODE_METADATA_FILE, read_episode_metadata
+from iail_data.episode_stats import episode_stats
 from iail_data.errors import IailError
 from iail_data.lerobot_io import (
     LeRobotDatasetMetadata,
     aggregate_stats,
-    compute_episode_stats,
     flatten_dict,
     write_info,
     write_stats,
@@ -173,9 +173,10 @@ class TrajectoryDatasetWriter:
         """Validate one episode against the spec and write it; returns its episode index.
 
         The same steps as lerobot's `save_episode` (tasks, frame columns, episode stats, episode metadata) with
-        lerobot's own metadata class and stats function, but the frames go to parquet as one Arrow table per episode:
-        lerobot's writer builds a `datasets.Dataset` per episode (dill-hashing it for a fingerprint) and runs
-        `embed_images` row by row, which is most of its time for vector-only data. See bench/dataset_writer.py.
+        lerobot's own metadata class, but the frames go to parquet as one Arrow table per episode: lerobot's writer
+        builds a `datasets.Dataset` per episode (dill-hashing it for a fingerprint) and runs `embed_images` row by
+        row, which is most of its time for vector-only data. The episode stats are lerobot's numbers computed without
+        its per-column histograms (`iail_data.episode_stats`). See bench/bench_dataset_writer.py.
         """
         if self._meta is None or self._data_files is None:
             raise RuntimeError("TrajectoryDatasetWriter must be used as a context manager")
@@ -187,7 +188,7 @@ class TrajectoryDatasetWriter:
         columns["episode_index"] = np.full(n, index, dtype=np.int64)
         columns["index"] = np.arange(meta.total_frames, meta.total_frames + n, dtype=np.int64)
         columns["task_index"] = np.full(n, meta.get_task_index(episode.task), dtype=np.int64)
-        stats = compute_episode_stats(columns, meta.features)
+        stats = episode_stats(columns, meta.features)
         location = self._data_files.write_episode(columns)
         # What lerobot's `meta.save_episode` does, except that info.json and stats.json are written once at the end
         # instead of after every episode (rewriting both per episode was most of the remaining per-episode cost).

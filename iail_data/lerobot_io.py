@@ -10,7 +10,11 @@ import os
 logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from lerobot.datasets.compute_stats import aggregate_stats, compute_episode_stats  # noqa: E402
+from lerobot.datasets.compute_stats import (  # noqa: E402
+    DEFAULT_QUANTILES,
+    aggregate_stats,
+    compute_episode_stats,
+)
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.feature_utils import get_hf_features_from_features  # noqa: E402
 from lerobot.datasets.io_utils import write_info, write_stats  # noqa: E402
@@ -19,6 +23,7 @@ from lerobot.datasets.utils import update_chunk_file_indices  # noqa: E402
 from lerobot.utils.utils import flatten_dict  # noqa: E402
 
 __all__ = [
+    "DEFAULT_QUANTILES",
     "LeRobotDataset",
     "LeRobotDatasetMetadata",
     "aggregate_stats",
