@@ -50,3 +50,56 @@ def test_a_dataset_without_stored_intents_is_refused(tmp_path):
     jsonl.write_text("")  # an ingested recording has no simulated intent per episode
     with pytest.raises(IailError, match="no stored intent"):
         generator_quality(ReplayExpert(root), root, world)
+
+
+class HalfIdle(ReplayExpert):
+    """Half the candidates stand still (achieve nothing), the other half replay the expert."""
+
+    def sample(self, states, n, seed=None):
+        replay = super().sample(states, n)
+        replay[:, : n // 2] = 0.0
+        return replay
+
+
+class ActionBundle:
+    """A stand-in intention bundle with a known geometry: a motion's embedding is its actions' direction (a fixed
+    random projection), orthogonal to "unknown"; standing still embeds as "unknown" itself. `constant` embeds every
+    motion alike, so V cannot tell candidates apart."""
+
+    def __init__(self, robot, constant=False):
+        self.robots = [robot]
+        self.constant = constant
+        self.dim = 8
+        self.unknown = torch.zeros(self.dim)
+        self.unknown[-1] = 1.0
+
+    def unknown_encoding(self):
+        return self.unknown
+
+    def encode_motion(self, robot, states, actions):
+        flat = torch.as_tensor(actions, dtype=torch.float32).flatten(1)
+        if self.constant:
+            return torch.nn.functional.normalize(torch.ones(flat.shape[0], self.dim), dim=1)
+        proj = torch.randn(flat.shape[1], self.dim - 1, generator=torch.Generator().manual_seed(0))
+        moving = torch.cat([flat @ proj, torch.zeros(flat.shape[0], 1)], dim=1)
+        still = flat.abs().sum(1, keepdim=True) == 0
+        return torch.where(still, self.unknown.expand_as(moving), torch.nn.functional.normalize(moving, dim=1))
+
+
+def test_selection_by_v_against_the_oracle(tmp_path):
+    world = load_world("team")
+    generate_datasets(world, 8, 4, tmp_path, robots=["single_arm"])
+    root = tmp_path / "single_arm"
+    generator = HalfIdle(root)
+    good = generator_quality(generator, root, world, samples_per_state=4, limit=None, bundle=ActionBundle("single_arm"))
+    # The replayed half does what the expert did; standing still does nothing: the oracle always has a good one.
+    assert good.oracle_rate == 1.0
+    # The expert's replay is the demonstration itself (cosine 1, orthogonal to "unknown"): V picks it every time.
+    assert good.chosen_rate == 1.0 and good.selection_auc == 1.0
+    blind = generator_quality(
+        generator, root, world, samples_per_state=4, limit=None, bundle=ActionBundle("single_arm", constant=True)
+    )
+    # Every V equal: the first candidate (standing still) is chosen, and V ranks nothing above anything.
+    assert blind.oracle_rate == 1.0 and blind.chosen_rate == 0.0 and blind.selection_auc == 0.0
+    plain = generator_quality(generator, root, world, samples_per_state=4, limit=None)
+    assert plain.oracle_rate is None and plain.chosen_rate is None and plain.selection_auc is None

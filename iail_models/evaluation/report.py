@@ -431,11 +431,24 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
         "## Generators at held-out states",
         "",
         "Prior samples executed in the world from start states no generator trained on. Imitation chooses among these "
-        "candidates, so these rates bound what the team protocol can reach.",
+        "candidates, so these rates bound what the team protocol can reach. The last three columns are self-imitation "
+        "of each held-out trajectory among the same samples (no embodiment gap): how often some sample does what "
+        "imitation accepts (the oracle), how often the one with the highest V does, and the AUC of V between the "
+        "samples that do and those that do not (0.5 is chance). A chosen rate far below the oracle's points at the "
+        "intention space, not the generator.",
         "",
     ]
     lines += _table(
-        ["robot", "states x samples", "achieves a task", "the expert's phase", "the expert's exact intent"],
+        [
+            "robot",
+            "states x samples",
+            "achieves a task",
+            "the expert's phase",
+            "the expert's exact intent",
+            "oracle",
+            "chosen by V",
+            "AUC of V",
+        ],
         [
             [
                 paper.PAPER_NAMES.get(g.robot, g.robot),
@@ -443,6 +456,9 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
                 f"{g.task_rate:.0%}",
                 f"{g.expert_phase_rate:.0%}",
                 f"{g.expert_intent_rate:.0%}",
+                "-" if g.oracle_rate is None else f"{g.oracle_rate:.0%}",
+                "-" if g.chosen_rate is None else f"{g.chosen_rate:.0%}",
+                "-" if g.selection_auc is None else f"{g.selection_auc:.2f}",
             ]
             for g in rows
         ],

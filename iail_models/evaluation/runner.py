@@ -239,7 +239,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:
-        inputs.generators = check_generators(request, stage)
+        inputs.generators = check_generators(request, stage, first)
     files = write_report(inputs, request.out)
     summary = summarise(inputs, files)
     if request.attach:
@@ -247,8 +247,9 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
     return files, summary
 
 
-def check_generators(request: EvalRequest, stage: Stage) -> list[GeneratorQuality]:
-    """Each held-out dataset's robot's generator (given, or the registry's production one), executed at its states."""
+def check_generators(request: EvalRequest, stage: Stage, bundle=None) -> list[GeneratorQuality]:
+    """Each held-out dataset's robot's generator (given, or the registry's production one), executed at its states;
+    with `bundle` (the first seed's intention bundle), association's choice among the samples too."""
     out = []
     with stage(
         f"generators: prior samples at held-out states of {len(request.heldout)} datasets", len(request.heldout)
@@ -260,7 +261,10 @@ def check_generators(request: EvalRequest, stage: Stage) -> list[GeneratorQualit
                 raise IailError(f"--heldout {root}: robot {robot!r} belongs to no simulated world to execute in")
             world = load_world(world_name)
             generator = load_learner_generators([robot], request.generators, request.registry_uri)[robot]
-            out.append(generator_quality(generator, root, world, seed=request.world_seed))
+            knows = bundle is not None and robot in bundle.robots
+            out.append(
+                generator_quality(generator, root, world, seed=request.world_seed, bundle=bundle if knows else None)
+            )
             bar.advance(1)
     return out
 
