@@ -7,12 +7,13 @@ import pytest
 import torch
 
 from iail_data.errors import IailError
+from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import task_key
-from iail_models.evaluation.protocols import held_out_latent_set, run_team_protocol
-from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, team_tables
+from iail_models.evaluation.protocols import held_out_latent_set, run_team_protocol, step_result
+from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, StepOutcome, team_tables
 from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.thresholds import Thresholds
@@ -76,6 +77,39 @@ def test_table2_by_hand():
     assert tables.every_learner_used and tables.feasible_assignment_rate == 1.0
 
 
+def test_steps_by_phase_by_hand():
+    def scenario(k, situation, *results):
+        phases = ("monitoring", "picking", "delivery")
+        steps = tuple(StepOutcome(p, r) for p, r in zip(phases, results, strict=True))
+        return ScenarioOutcome(k, 0, situation, False, False, (), steps)
+
+    outcomes = [
+        scenario(0, "same_item", "imitated", "other_task", "inactive"),
+        scenario(1, "same_class", "imitated", "imitated", "no_task"),
+        scenario(2, "infeasible", "no_task", "no_task", "no_task"),  # not counted: no right answer to imitate
+    ]
+    steps = team_tables(outcomes, LEARNERS).steps
+    assert list(steps) == ["monitoring", "picking", "delivery"]
+    assert steps["monitoring"] == {"steps": 2, "imitated": 1.0, "other_task": 0.0, "no_task": 0.0, "inactive": 0.0}
+    assert steps["picking"]["imitated"] == 0.5 and steps["picking"]["other_task"] == 0.5
+    assert steps["delivery"]["inactive"] == 0.5 and steps["delivery"]["no_task"] == 0.5
+    with pytest.raises(IailError, match="step result"):
+        StepOutcome("picking", "maybe")
+
+
+def test_a_step_counts_as_imitated_when_imitation_would_accept_it():
+    cup = {"instance": "red_cup", "class": "cup"}
+    other_cup = {"instance": "blue_cup", "class": "cup"}
+    tape = {"instance": "black_tape", "class": "tape"}
+    pick = Intent.from_dict({"phase": "picking", "place": "I1", "item": cup})
+    assert step_result(pick, None) == "inactive"
+    assert step_result(pick, Intent.from_dict({"phase": "none"})) == "no_task"
+    assert step_result(pick, Intent.from_dict({"phase": "picking", "place": "I2", "item": other_cup})) == "imitated"
+    assert step_result(pick, Intent.from_dict({"phase": "picking", "place": "I1", "item": tape})) == "other_task"
+    monitor = Intent.from_dict({"phase": "monitoring", "place": "M1"})
+    assert step_result(monitor, Intent.from_dict({"phase": "monitoring", "place": "M2"})) == "other_task"
+
+
 def test_infeasible_assignments_are_counted():
     outs = [_handover(0, 0, "same_class", False, False, "cuboat")]
     tables = team_tables(outs, LEARNERS)
@@ -113,6 +147,9 @@ def test_reduced_team_protocol_and_latent_set():
     # The same imitator under two seeds sees the same scenarios and demonstrations.
     assert [o.situation for o in outcomes[::2]] == [o.situation for o in outcomes[1::2]]
     assert all(a.robot in LEARNERS for o in outcomes for a in o.assignments)
+    # Every demonstrated step (the team world's five) has a result, acted on or not.
+    assert all(len(o.steps) == 5 for o in outcomes)
+    assert [s.phase for s in outcomes[0].steps][0] == "monitoring"
     latent = held_out_latent_set(
         world, lambda r, s, a: encs[r].encode(s, a), ["pepper", "single_arm"], per_task=2, max_draws=12
     )

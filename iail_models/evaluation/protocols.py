@@ -29,8 +29,9 @@ from iail_models.baselines.description import DescriptionBaseline
 from iail_models.evaluation.latent_metrics import LatentSet, task_key
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
-from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome
+from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, StepOutcome
 from iail_models.imitation.association import associate_rows
+from iail_models.imitation.calibration import acceptance_key
 from iail_models.imitation.imitator import Imitator
 
 MAX_EXPERT_TRIES = 20
@@ -339,7 +340,7 @@ def run_world_protocol(
 
 # -- the team world (Tables 1 and 2) ------------------------------------------------------------------------------
 def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
-    """Table 1's verdicts and Table 2's assignments of one team rollout.
+    """Table 1's verdicts, Table 2's assignments and what became of each demonstrated step of one team rollout.
 
     An assignment is the step's learner and the phase it achieved (the demonstrated phase when it achieved none);
     it counts as within the learner's capabilities when its execution achieved a task (not none, not invalid).
@@ -361,7 +362,17 @@ def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
         success=verdict["success"],
         best=verdict["best_adaptation"],
         assignments=tuple(assignments),
+        steps=tuple(StepOutcome(s.demo_intent.phase, step_result(s.demo_intent, s.achieved)) for s in rollout.steps),
     )
+
+
+def step_result(demonstrated: Intent, achieved: Intent | None) -> str:
+    """One of STEP_RESULTS: inactive, no task, what imitation accepts of the demonstrated intent, or another task."""
+    if achieved is None:
+        return "inactive"
+    if not achieved.is_task:
+        return "no_task"
+    return "imitated" if acceptance_key(achieved) == acceptance_key(demonstrated) else "other_task"
 
 
 def run_team_protocol(

@@ -297,6 +297,27 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "feasible_assignment_rate": team.feasible_assignment_rate,
         "seeds": team.seeds,
     }
+    if team.steps:
+        lines += [
+            "### Steps by demonstrated phase",
+            "",
+            "Over the feasible scenarios: what the team did with each demonstrated step. Imitated means what "
+            "imitation accepts of the demonstrated intent (the place; the item's class). Where the chain breaks; a "
+            "step after a failed one may have no right answer.",
+            "",
+        ]
+        lines += _table(
+            ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive"],
+            [
+                [
+                    phase,
+                    str(int(row["steps"])),
+                    *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
+                ]
+                for phase, row in team.steps.items()
+            ],
+        )
+        results["team"]["steps"] = team.steps
     return lines
 
 

@@ -25,6 +25,10 @@ import numpy as np
 from iail_data.errors import IailError
 
 SITUATIONS = ("same_item", "same_class", "infeasible")
+# What the team did with one demonstrated step: what imitation accepts of the demonstrated intent (the place, or the
+# item's class: `acceptance_key`), another task, a motion that achieved no task (nothing or an invalid one), or
+# staying inactive.
+STEP_RESULTS = ("imitated", "other_task", "no_task", "inactive")
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,18 @@ class Assignment:
 
 
 @dataclass(frozen=True)
+class StepOutcome:
+    """One demonstrated step of a scenario and what the learner team did with it."""
+
+    phase: str  # the demonstrated phase
+    result: str  # one of STEP_RESULTS
+
+    def __post_init__(self) -> None:
+        if self.result not in STEP_RESULTS:
+            raise IailError(f"step result {self.result!r} is not one of {STEP_RESULTS}")
+
+
+@dataclass(frozen=True)
 class ScenarioOutcome:
     """What the learner team did in one scenario under one training seed."""
 
@@ -46,6 +62,7 @@ class ScenarioOutcome:
     success: bool
     best: bool
     assignments: tuple[Assignment, ...] = ()
+    steps: tuple[StepOutcome, ...] = ()
 
     def __post_init__(self) -> None:
         if self.situation not in SITUATIONS:
@@ -70,6 +87,9 @@ class TeamTables:
     seeds: list[int] = field(default_factory=list)
     every_learner_used: bool = False
     feasible_assignment_rate: float = 1.0
+    # Over the feasible scenarios: per demonstrated phase (in the order first demonstrated), the number of steps and
+    # the share of each STEP_RESULTS. Where the team's chain breaks; a step after a failed one may have no right answer.
+    steps: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
@@ -119,7 +139,20 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
         seeds=seeds,
         every_learner_used=set(learners) <= used,
         feasible_assignment_rate=sum(a.feasible for a in every) / len(every) if every else 1.0,
+        steps=step_table([o for o in outcomes if feasible(o)]),
     )
+
+
+def step_table(outcomes: Sequence[ScenarioOutcome]) -> dict[str, dict[str, float]]:
+    """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}."""
+    by_phase: dict[str, list[str]] = {}
+    for o in outcomes:
+        for step in o.steps:
+            by_phase.setdefault(step.phase, []).append(step.result)
+    return {
+        phase: {"steps": len(results), **{r: results.count(r) / len(results) for r in STEP_RESULTS}}
+        for phase, results in by_phase.items()
+    }
 
 
 def _did(outcome: ScenarioOutcome, robot: str, column: str) -> bool:
