@@ -126,6 +126,13 @@ def intention(
     finetune_backbone: Annotated[
         bool | None, typer.Option("--finetune-backbone/--frozen-backbone", help="Train the text backbone too.")
     ] = None,
+    rollout: Annotated[
+        bool | None,
+        typer.Option(
+            "--rollout/--no-rollout",
+            help="Fit each robot's dynamics on its recorded frames; its encoder also reads the predicted states.",
+        ),
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -140,7 +147,8 @@ def intention(
     from iail_models.training.runs import run_intention_training
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
-                     finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every)  # fmt: skip
+                     finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
+                     rollout=rollout)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_intention_training(

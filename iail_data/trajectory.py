@@ -63,6 +63,9 @@ class Trajectories:
     normalizer: Normalizer
     state_names: list[str]
     action_names: list[str]
+    # (N, horizon, body) observation.state at every frame, resampled like the actions (transition t: the state at
+    # frame t, action t -> the state at frame t + 1); what a dynamics model learns from. None when not read.
+    state_frames: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.episode_index)
@@ -125,6 +128,9 @@ def load_trajectories(root: Path | str, horizon: int | None = None, repo_id: str
     if has_context:
         state_first = np.concatenate([state_first, frames[CONTEXT_KEY][starts]], axis=1)
     actions = np.stack([resample_sequence(frames[ACTION_KEY][a:b], horizon) for a, b in zip(starts, ends, strict=True)])
+    state_frames = np.stack(
+        [resample_sequence(frames[STATE_KEY][a:b], horizon) for a, b in zip(starts, ends, strict=True)]
+    )
 
     ep_index = episode_ids[starts].astype(np.int64)
     task_of = _episode_tasks(meta)
@@ -145,6 +151,7 @@ def load_trajectories(root: Path | str, horizon: int | None = None, repo_id: str
         normalizer=_normalizer(meta, has_context),
         state_names=list(names),
         action_names=list(action_names),
+        state_frames=state_frames.astype(np.float32),
     )
 
 

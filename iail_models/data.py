@@ -58,6 +58,8 @@ class RobotTrajectories:
     label_ids: list[list[int]]
     unknown: np.ndarray  # (N,) bool: row came from an "unknown" companion dataset
     normalizer: Normalizer
+    # (N, H, body) recorded states per frame (a generated "unknown" sample's are its start repeated); None if absent
+    state_frames: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.states.shape[0])
@@ -71,6 +73,7 @@ class RobotTrajectories:
             [self.label_ids[int(i)] for i in rows],
             self.unknown[rows],
             self.normalizer,
+            None if self.state_frames is None else self.state_frames[idx],
         )
 
 
@@ -127,6 +130,7 @@ def build_corpus(
             [[index[x] for x in texts] for texts in d.labels],
             np.full(len(t), d.unknown),
             normalizers[d.robot],
+            None if t.state_frames is None else torch.as_tensor(t.state_frames),
         )
         order = rng.permutation(len(t))
         n_hold = int(round(holdout_fraction * len(t))) if len(t) > 1 else 0
@@ -150,4 +154,5 @@ def concat_rows(parts: list[RobotTrajectories]) -> RobotTrajectories:
         [ids for p in parts for ids in p.label_ids],
         np.concatenate([p.unknown for p in parts]),
         first.normalizer,
+        None if any(p.state_frames is None for p in parts) else torch.cat([p.state_frames for p in parts]),
     )

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_data.trajectory import Normalizer
+from iail_models.dynamics import DynamicsConfig, ForwardModel
 from iail_models.model_files import ModelFileError
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor, like_input
@@ -27,11 +28,26 @@ class MotionEncoderConfig:
     embed_dim: int = 64
     width: int = 128
     layers: int = 3
+    # With a learned dynamics model the encoder also reads the states it predicts for the actions (rollout
+    # features, `iail_models.dynamics`); None: start state and actions only, as in the paper.
+    dynamics: DynamicsConfig | None = None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MotionEncoderConfig:
         known = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in data.items() if k in known})
+        values = {k: v for k, v in data.items() if k in known}
+        if isinstance(values.get("dynamics"), dict):
+            values["dynamics"] = DynamicsConfig.from_dict(values["dynamics"])
+        return cls(**values)
+
+    @property
+    def rollout_dim(self) -> int:
+        """Width of the rollout features: the predicted states' features after each of the horizon's actions."""
+        return 0 if self.dynamics is None else self.horizon * self.dynamics.feature_dim
+
+    @property
+    def input_dim(self) -> int:
+        return self.state_dim + self.horizon * self.action_dim + self.rollout_dim
 
 
 class MotionEncoder(nn.Module):
@@ -44,8 +60,9 @@ class MotionEncoder(nn.Module):
     def __init__(self, config: MotionEncoderConfig, normalizer: Normalizer | None = None):
         super().__init__()
         self.config = config
-        s, h, a = config.state_dim, config.horizon, config.action_dim
-        self.net = mlp(s + h * a, config.embed_dim, config.width, config.layers)
+        s, a = config.state_dim, config.action_dim
+        self.net = mlp(config.input_dim, config.embed_dim, config.width, config.layers)
+        self.dynamics = ForwardModel(config.dynamics) if config.dynamics is not None else None
         norm = normalizer or Normalizer(np.zeros(s), np.ones(s), np.zeros(a), np.ones(a))
         self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(s))
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
@@ -54,9 +71,23 @@ class MotionEncoder(nn.Module):
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, S) and (N, H, A) in the dataset's units -> (N, D) unit vectors, differentiable."""
+        return F.normalize(self.net(self.inputs(states, actions)), dim=-1)
+
+    def inputs(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The network's input (N, input_dim): normalised s, flat normalised a, and the rollout features if any."""
         s_n = (states - self.state_mean) / self.state_std
         a_n = (actions - self.action_mean) / self.action_std
-        return F.normalize(self.net(torch.cat([s_n, a_n.flatten(1)], dim=1)), dim=-1)
+        parts = [s_n, a_n.flatten(1)]
+        if self.dynamics is not None:
+            parts.append(self.rollout_features(states, actions))
+        return torch.cat(parts, dim=1)
+
+    def rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(N, rollout_dim): the dynamics model's predicted states from the body part of s (no gradient: the model
+        is fitted before the encoder and stays fixed)."""
+        assert self.dynamics is not None
+        with torch.no_grad():
+            return self.dynamics.rollout_features(states[:, : self.dynamics.config.body_dim], actions)
 
     @torch.no_grad()
     def encode(self, states: torch.Tensor | np.ndarray, actions: torch.Tensor | np.ndarray):

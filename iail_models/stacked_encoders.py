@@ -22,7 +22,7 @@ class StackedMotionEncoders(nn.Module):
         self.robots = sorted(encoders)
         self.index = {r: i for i, r in enumerate(self.robots)}
         self.configs = {r: encoders[r].config for r in self.robots}
-        self.in_dims = [c.state_dim + c.horizon * c.action_dim for c in self.configs.values()]
+        self.in_dims = [c.input_dim for c in self.configs.values()]
         self.in_max = max(self.in_dims)
         linears = {r: [m for m in encoders[r].net if isinstance(m, nn.Linear)] for r in self.robots}
         depth = {len(v) for v in linears.values()}
@@ -42,12 +42,20 @@ class StackedMotionEncoders(nn.Module):
         for r in self.robots:
             for name in ("state_mean", "state_std", "action_mean", "action_std"):
                 self.register_buffer(f"{name}_{r}", getattr(encoders[r], name).clone())
+        # The fixed dynamics models of encoders that read rollout features (not trained here).
+        self.dynamics = nn.ModuleDict({r: encoders[r].dynamics for r in self.robots if encoders[r].dynamics})
 
     def normalized_inputs(self, robot: str, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(N, in_max): the robot's normalised [s, flat a], zero-padded to the widest robot's input."""
+        """(N, in_max): the robot's encoder input (normalised s, flat a, rollout features if it reads them),
+        zero-padded to the widest robot's input."""
         s = (states - getattr(self, f"state_mean_{robot}")) / getattr(self, f"state_std_{robot}")
         a = (actions - getattr(self, f"action_mean_{robot}")) / getattr(self, f"action_std_{robot}")
-        x = torch.cat([s, a.flatten(1)], dim=1)
+        parts = [s, a.flatten(1)]
+        if robot in self.dynamics:
+            model = self.dynamics[robot]
+            with torch.no_grad():
+                parts.append(model.rollout_features(states[:, : model.config.body_dim], actions))
+        x = torch.cat(parts, dim=1)
         return F.pad(x, (0, self.in_max - x.shape[1]))
 
     def forward(self, inputs: torch.Tensor, robot_of: torch.Tensor) -> torch.Tensor:
@@ -77,6 +85,8 @@ class StackedMotionEncoders(nn.Module):
         )
         enc = MotionEncoder(cfg, norm)
         linears = [m for m in enc.net if isinstance(m, nn.Linear)]
+        if enc.dynamics is not None:
+            enc.dynamics.load_state_dict(self.dynamics[robot].state_dict())
         with torch.no_grad():
             for layer, lin in enumerate(linears):
                 lin.weight.copy_(self.weights[layer][i, : lin.in_features].T)

@@ -144,3 +144,44 @@ def test_group_prior_draws_each_robot_from_its_own_prior():
             continue
         own = torch.cdist(z[i], gens[robot].exemplar_mu).min(1).values
         assert float(own.max()) < 1e-2, robot  # never a padded row, never another robot's exemplar
+
+
+def _with_dynamics(name: str, seed: int):
+    """A robot whose encoder reads rollout features of a (randomly initialised) dynamics model."""
+    from iail_models.dynamics import DynamicsConfig, ForwardModel
+
+    gen, enc, s = _robot(name, seed)
+    spec = get_robot_spec(name)
+    cfg = MotionEncoderConfig(
+        name,
+        s,
+        spec.horizon,
+        spec.action_dim,
+        embed_dim=32,
+        dynamics=DynamicsConfig(spec.state_dim, spec.action_dim, (0,)),
+    )
+    torch.manual_seed(seed + 100)
+    norm = Normalizer(enc.state_mean.numpy(), enc.state_std.numpy(), enc.action_mean.numpy(), enc.action_std.numpy())
+    enc = MotionEncoder(cfg, norm).eval()
+    ForwardModel(cfg.dynamics)  # the same construction the encoder used: its weights stay the random ones
+    return gen, enc, s
+
+
+@pytest.mark.parametrize("merge", [True, False], ids=["padded", "exact-shape"])
+def test_groups_with_rollout_encoders_match_each_models_own_forward(merge):
+    gens, encs, dims = {}, {}, {}
+    # Pepper and Cuboat read rollouts, the dual arm does not: one padded group holds both kinds.
+    for i, (name, rollout) in enumerate([("pepper", True), ("cuboat", True), ("dual_arm", False)]):
+        gen, enc, s = (_with_dynamics if rollout else _robot)(name, seed=20 + i)
+        gens[name], encs[name], dims[name] = gen, enc, s
+    groups = build_groups(gens, encs, merge=merge)
+    torch.manual_seed(6)
+    for group in groups:
+        own = [torch.randn(dims[r]) for r in group.robots]
+        states = group.stack_states(own)
+        actions = group.sample(states, torch.randn(len(group.robots), 5, group.latent_dim))
+        emb = group.encode(states, actions)
+        for i, robot in enumerate(group.robots):
+            s = own[i][None].expand(5, -1)
+            expected = encs[robot].encode(s, group.actions_of(i, actions))
+            torch.testing.assert_close(emb[i], expected, rtol=1e-5, atol=1e-5)

@@ -170,10 +170,17 @@ class BatchedGroup:
             return torch.cat([torch.arange(first), second_start + torch.arange(second)])
 
         dec_cols = [columns(s, sw, zd) for s, _, _ in self.shapes]  # [state | z]
-        enc_cols = [columns(s, sw, h * a) for s, h, a in self.shapes]  # [state | flat actions]
+        # [state | flat actions | rollout features]: the last block only for encoders with a dynamics model.
+        self.dynamics = [e.dynamics for e in encoders]
+        self.rollout_widths = [e.config.rollout_dim for e in encoders]
+        rw = max(self.rollout_widths)
+        enc_cols = [
+            torch.cat([columns(s, sw, h * a), sw + aw + torch.arange(r)])
+            for (s, h, a), r in zip(self.shapes, self.rollout_widths, strict=True)
+        ]
         self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, sw + zd, aw)
         embed = _linears(encoders[0].net)[-1].weight.shape[0]
-        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, sw + aw, embed)
+        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, sw + aw + rw, embed)
 
         def tiled(models, name: str) -> list[torch.Tensor]:  # per-step action stats repeated over the horizon
             return [getattr(m, name).detach().repeat(h) for m, (_, h, _) in zip(models, self.shapes, strict=True)]
@@ -187,6 +194,8 @@ class BatchedGroup:
         g_action = pair(generators, "action_mean", "action_std", aw, per_step=True)
         e_state = pair(encoders, "state_mean", "state_std", sw)
         e_action = pair(encoders, "action_mean", "action_std", aw, per_step=True)
+        if rw:  # rollout features come normalised already
+            e_action = (F.pad(e_action[0], (0, rw)), F.pad(e_action[1], (0, rw), value=1.0))
         # The normalisations are folded into the weights (x_n = (x - m) / sd meets W: W / sd and b - W m / sd; the
         # decoder's un-normalising output a = out * sd + m scales its last rows), and the state's share of each
         # first layer is computed once per robot rather than once per candidate: a step is then matmuls and SiLUs.
@@ -218,8 +227,23 @@ class BatchedGroup:
     def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """states (R, state_width), flat actions (R, K, action_width) -> (R, K, D) unit embeddings, each robot's by
         its own motion encoder (padded columns meet zero weights)."""
-        h = _first_layer(self.enc_state, self.enc_rest_input, states, actions)
+        rest = actions
+        if max(self.rollout_widths):
+            rest = torch.cat([actions, self._rollout_features(states, actions)], dim=2)
+        h = _first_layer(self.enc_state, self.enc_rest_input, states, rest)
         return F.normalize(self.encoder.rest(h), dim=-1)
+
+    def _rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(R, K, widest rollout): each robot's predicted states for its candidates, zeros for encoders without a
+        dynamics model (their weights for these columns are zero). One rollout per robot: the models differ."""
+        r, k = actions.shape[:2]
+        out = actions.new_zeros(r, k, max(self.rollout_widths))
+        for i, model in enumerate(self.dynamics):
+            if model is None:
+                continue
+            body = states[i, : model.config.body_dim].expand(k, -1)
+            out[i, :, : self.rollout_widths[i]] = model.rollout_features(body, self.actions_of(i, actions))
+        return out
 
 
 def _fold_output(mlp: _StackedMLP, mean: torch.Tensor, std: torch.Tensor) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +11,8 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
-from iail_models.data import IntentionCorpus, RobotTrajectories
+from iail_models.data import IntentionCorpus, RobotTrajectories, TrainingDataError
+from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fit_forward_model
 from iail_models.intention_model import IntentionBatch, IntentionModel
 from iail_models.latent_metrics import latent_metrics
 from iail_models.losses import LOSS_NAMES, make_loss
@@ -41,6 +42,10 @@ class IntentionTrainConfig:
     unknown_text: str = "unknown"
     checkpoint_every: int = 500
     log_every: int = 1
+    # Rollout features: fit each robot's one-step dynamics on its expert episodes' recorded frames first, and let its
+    # motion encoder read the states predicted for the actions (`iail_models.dynamics`).
+    rollout: bool = False
+    dynamics_steps: int = 3000
 
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
@@ -110,7 +115,12 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
             width=config.width,
             layers=config.layers,
         )
+        dynamics = _fit_dynamics(rows, config) if config.rollout else None
+        if dynamics is not None:
+            mcfg = replace(mcfg, dynamics=dynamics.config)
         encoders[robot] = MotionEncoder(mcfg, rows.normalizer)
+        if dynamics is not None:
+            encoders[robot].dynamics.load_state_dict(dynamics.state_dict())
     acfg = AnnotationEncoderConfig(
         embed_dim=config.embed_dim,
         width=config.width,
@@ -121,6 +131,17 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
     annotation.cache_texts(corpus.vocabulary)  # once per vocabulary; also what the bundle ships
     vocab = None if config.finetune_backbone else annotation.cached_embeddings(corpus.vocabulary)
     return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab)
+
+
+def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:
+    """The robot's dynamics from its expert rows' recorded frames (a generated "unknown" sample has none)."""
+    if rows.state_frames is None:
+        raise TrainingDataError(f"robot {rows.robot!r}: --rollout needs the datasets' per-frame states")
+    expert = torch.as_tensor(~rows.unknown)
+    frames, actions = rows.state_frames[expert].numpy(), rows.actions[expert].numpy()
+    dcfg = DynamicsConfig(frames.shape[2], actions.shape[2], angle_columns(frames), steps=config.dynamics_steps)
+    model, _ = fit_forward_model(frames, actions, dcfg, seed=config.seed)
+    return model
 
 
 def _optimizer(model: IntentionModel, config: IntentionTrainConfig) -> torch.optim.Optimizer:

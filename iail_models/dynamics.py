@@ -1,0 +1,161 @@
+"""A robot's learned one-step dynamics, s_{t+1} = s_t + f(s_t, a_t), and the state rollouts it predicts for an action
+sequence: what a motion encoder reads besides the actions (`MotionEncoderConfig.dynamics`).
+
+Why: whether a candidate achieves a task depends on where the body ends up, and a motion encoder given only the start
+state and the commands has to learn the body's integration of them from labels alone; `bench/bench_encoder_inputs.py`
+measures that (success-vs-failure AUC 0.68 with the commands only, 0.89 with rollouts of this model, 0.91 with the
+simulator's). The model learns from the expert episodes' recorded state transitions, so it needs no simulator.
+
+Angles (state columns that wrap at +-pi) enter as sin/cos and their increments are wrapped; a rollout is clamped to
+the range of states seen in training widened by 10%, so that a long sequence of unusual commands cannot run away.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from iail_models.nets import mlp
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    body_dim: int  # the robot's own state (observation.state), without the perceived context
+    action_dim: int
+    angles: tuple[int, ...] = ()  # body columns that are angles wrapped to [-pi, pi]
+    width: int = 128
+    layers: int = 3
+    steps: int = 3000  # training steps (batch 512) when fitted
+
+    @property
+    def feature_dim(self) -> int:
+        return self.body_dim + len(self.angles)  # each angle becomes sin and cos
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DynamicsConfig:
+        known = set(cls.__dataclass_fields__)
+        values = {k: v for k, v in data.items() if k in known}
+        values["angles"] = tuple(values.get("angles", ()))
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "angles": list(self.angles)}
+
+
+def angle_columns(states: np.ndarray) -> tuple[int, ...]:
+    """Columns of recorded state sequences (E, T, B) that stay within [-pi, pi] and jump by more than pi between two
+    frames: headings and joint angles wrapped by the recorder."""
+    flat = states.reshape(-1, states.shape[-1])
+    jumps = np.abs(np.diff(states, axis=1)).reshape(-1, states.shape[-1])
+    wraps = (jumps > math.pi).any(axis=0) & (np.abs(flat) <= math.pi + 1e-6).all(axis=0)
+    return tuple(int(i) for i in np.flatnonzero(wraps))
+
+
+def _wrap(x: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(x + math.pi, 2 * math.pi) - math.pi
+
+
+class ForwardModel(nn.Module):
+    def __init__(self, config: DynamicsConfig):
+        super().__init__()
+        self.config = config
+        f, a, b = config.feature_dim, config.action_dim, config.body_dim
+        self.net = mlp(f + a, b, config.width, config.layers)
+        self.register_buffer("angle_mask", torch.zeros(b, dtype=torch.bool))
+        self.angle_mask[list(config.angles)] = True
+        for name, size in (("feature", f), ("action", a), ("delta", b)):
+            self.register_buffer(f"{name}_mean", torch.zeros(size))
+            self.register_buffer(f"{name}_std", torch.ones(size))
+        self.register_buffer("low", torch.full((b,), -math.inf))
+        self.register_buffer("high", torch.full((b,), math.inf))
+        self.requires_grad_(False)
+
+    def features(self, s: torch.Tensor) -> torch.Tensor:
+        """(..., B) -> (..., B + angles): angles as sin and cos."""
+        angles = s[..., self.angle_mask]
+        return torch.cat([s[..., ~self.angle_mask], torch.sin(angles), torch.cos(angles)], dim=-1)
+
+    def step(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        x = torch.cat(
+            [(self.features(s) - self.feature_mean) / self.feature_std, (a - self.action_mean) / self.action_std], -1
+        )
+        nxt = s + self.net(x) * self.delta_std + self.delta_mean
+        nxt = torch.where(self.angle_mask, _wrap(nxt), nxt)
+        span = self.high - self.low
+        return torch.maximum(torch.minimum(nxt, self.high + 0.1 * span), self.low - 0.1 * span)
+
+    def rollout(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """start (N, B), actions (N, H, A), both in the dataset's units -> states (N, H + 1, B)."""
+        states = [start]
+        for t in range(actions.shape[1]):
+            states.append(self.step(states[-1], actions[:, t]))
+        return torch.stack(states, dim=1)
+
+    def rollout_features(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The motion encoder's extra input: the predicted states after each action, normalised, flat: (N, H * F)."""
+        future = self.rollout(start, actions)[:, 1:]
+        return ((self.features(future) - self.feature_mean) / self.feature_std).flatten(1)
+
+
+@dataclass
+class FitReport:
+    steps: int
+    final_loss: float  # mean squared error of the normalised increments, last 100 steps
+    transitions: int
+    angles: tuple[int, ...] = field(default_factory=tuple)
+
+
+def fit_forward_model(
+    states: np.ndarray, actions: np.ndarray, config: DynamicsConfig | None = None, seed: int = 0
+) -> tuple[ForwardModel, FitReport]:
+    """Learn the one-step model from recorded episodes: states (E, T, B) and the actions (E, T, A) taken at them
+    (transition t: states[:, t], actions[:, t] -> states[:, t + 1])."""
+    states = np.asarray(states, dtype=np.float32)
+    actions = np.asarray(actions, dtype=np.float32)
+    if states.ndim != 3 or actions.ndim != 3 or states.shape[:2] != actions.shape[:2] or states.shape[1] < 2:
+        raise ValueError(
+            f"dynamics: want states (E, T, B) and actions (E, T, A) with T >= 2, got {states.shape}, {actions.shape}"
+        )
+    if config is None:
+        config = DynamicsConfig(states.shape[2], actions.shape[2], angle_columns(states))
+    model = ForwardModel(config)
+    b = config.body_dim
+    s0 = torch.as_tensor(states[:, :-1].reshape(-1, b))
+    delta = torch.as_tensor(states[:, 1:].reshape(-1, b)) - s0
+    delta = torch.where(model.angle_mask, _wrap(delta), delta)
+    u = torch.as_tensor(actions[:, :-1].reshape(-1, config.action_dim))
+    f = model.features(s0)
+    every = torch.as_tensor(states.reshape(-1, b))
+    with torch.no_grad():
+        for name, x in (("feature", f), ("action", u), ("delta", delta)):
+            getattr(model, f"{name}_mean").copy_(x.mean(0))
+            getattr(model, f"{name}_std").copy_(x.std(0) + 1e-6)
+        model.low.copy_(every.min(0).values)
+        model.high.copy_(every.max(0).values)
+    x = torch.cat([(f - model.feature_mean) / model.feature_std, (u - model.action_mean) / model.action_std], 1)
+    y = (delta - model.delta_mean) / model.delta_std
+    gen = torch.Generator().manual_seed(seed)
+    recent: list[float] = []
+    # Its own random stream: fitting must not move the caller's (the encoders' initial weights come after it).
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        model.net.requires_grad_(True)
+        model.net.apply(lambda m: m.reset_parameters() if isinstance(m, nn.Linear) else None)
+        opt = torch.optim.Adam(model.net.parameters(), 1e-3)
+        for _ in range(config.steps):
+            j = torch.randint(0, x.shape[0], (min(512, x.shape[0]),), generator=gen)
+            loss = ((model.net(x[j]) - y[j]) ** 2).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            recent = (recent + [float(loss.detach())])[-100:]
+    model.requires_grad_(False)
+    model.eval()
+    return model, FitReport(
+        config.steps, float(np.mean(recent)) if recent else math.nan, int(x.shape[0]), config.angles
+    )

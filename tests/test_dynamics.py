@@ -1,0 +1,83 @@
+"""The learned one-step dynamics and the motion encoder that reads its rollouts, on the simulated team world."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+import torch
+
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_data.trajectory import load_trajectories
+from iail_models.data import build_corpus, load_labelled_dataset
+from iail_models.dynamics import DynamicsConfig, angle_columns, fit_forward_model
+from iail_models.motion_encoder import MotionEncoderConfig
+from iail_models.training.intention_training import IntentionTrainConfig, train_intention
+
+
+@pytest.fixture(scope="module")
+def diablo(tmp_path_factory):
+    """Recorded Diablo episodes: 120 to learn from, 20 held out."""
+    root = tmp_path_factory.mktemp("dyn")
+    world = load_world("team")
+    generate_datasets(world, 120, 0, root / "train", robots=["diablo"])
+    generate_datasets(world, 20, 1, root / "heldout", robots=["diablo"])
+    return load_trajectories(root / "train" / "diablo"), load_trajectories(root / "heldout" / "diablo")
+
+
+def test_dynamics_predicts_held_out_episodes_from_their_commands(diablo):
+    train, held = diablo
+    assert train.state_frames.shape == (len(train), train.horizon, 5)  # x, y, theta, height, basket load
+    np.testing.assert_array_equal(train.state_frames[:, 0], train.states[:, :5])
+    assert angle_columns(train.state_frames) == (2,)  # the heading wraps at +-pi; nothing else does
+    model, report = fit_forward_model(train.state_frames, train.actions, DynamicsConfig(5, 3, (2,), steps=1500))
+    assert report.transitions == len(train) * (train.horizon - 1)
+    with torch.no_grad():
+        predicted = model.rollout(torch.as_tensor(held.state_frames[:, 0]), torch.as_tensor(held.actions))
+    assert predicted.shape == (len(held), held.horizon + 1, 5)
+    # Frame t + 1 predicted from the start and the commands alone, compared where recorded (frames 1 .. H - 1).
+    error = np.abs(predicted[:, 1 : held.horizon].numpy() - held.state_frames[:, 1:])
+    error[..., 2] = np.abs((error[..., 2] + np.pi) % (2 * np.pi) - np.pi)
+    spread = held.state_frames[:, 1:].reshape(-1, 5).std(0)
+    final = error[:, -1].mean(0)
+    assert final[0] < 0.2 * spread[0] and final[1] < 0.2 * spread[1], (final, spread)
+    with pytest.raises(ValueError, match="want states"):
+        fit_forward_model(train.state_frames[:, :1], train.actions[:, :1])
+
+
+def test_intention_training_with_rollout_features(diablo, tmp_path):
+    train, _ = diablo
+    corpus = build_corpus([load_labelled_dataset(train.root)], holdout_fraction=0.1, seed=0)
+    run = train_intention(corpus, IntentionTrainConfig(steps=30, batch_size=64, rollout=True, dynamics_steps=200))
+    enc = run.model.stack.encoder("diablo")
+    assert enc.config.dynamics is not None and enc.config.dynamics.angles == (2,)
+    assert enc.config.input_dim == enc.config.state_dim + 20 * 3 + 20 * 6  # heading as sin and cos: 6 features
+    states, actions = torch.as_tensor(train.states[:8]), torch.as_tensor(train.actions[:8])
+    # The stack used in training and the encoder it hands back compute the same embeddings.
+    stacked = run.model.stack(
+        run.model.stack.normalized_inputs("diablo", states, actions), torch.zeros(8, dtype=torch.long)
+    )
+    torch.testing.assert_close(stacked.detach(), enc.encode(states, actions), rtol=1e-5, atol=1e-5)
+    # The rollout matters: other commands from the same start give other rollout features.
+    assert not torch.allclose(enc.rollout_features(states, actions), enc.rollout_features(states, actions.flip(1)))
+    # The config survives a round trip through the dict a bundle stores.
+    assert MotionEncoderConfig.from_dict(asdict(enc.config)) == enc.config
+
+
+def test_a_bundle_with_rollout_encoders_saves_and_loads(diablo, tmp_path):
+    from iail_models.bundle import IntentionBundle
+    from iail_models.training.runs import bundle_from_run
+
+    train, _ = diablo
+    corpus = build_corpus([load_labelled_dataset(train.root)], holdout_fraction=0.1, seed=0)
+    config = IntentionTrainConfig(steps=5, batch_size=32, rollout=True, dynamics_steps=50)
+    run = train_intention(corpus, config)
+    bundle = bundle_from_run(run.model, corpus.vocabulary, config)
+    loaded = IntentionBundle.load(bundle.save(tmp_path / "bundle"))
+    states, actions = torch.as_tensor(train.states[:4]), torch.as_tensor(train.actions[:4])
+    assert loaded.encoder("diablo").dynamics is not None
+    torch.testing.assert_close(
+        loaded.encode_motion("diablo", states, actions), bundle.encode_motion("diablo", states, actions)
+    )
