@@ -12,8 +12,9 @@ candidates at held-out start states by the AUC of "achieves a task" against "doe
   recorded transitions only (what a robot can have);
 - start state + flat actions with an auxiliary head that regresses the executed trajectory (the cheaper idea).
 
-This is a study of a design choice, not product code: the dynamics model and classifier here are deliberately
-small and local. `python bench/bench_encoder_inputs.py [robot] [samples]`.
+This is a study of a design choice: the classifier is local to it, the dynamics model is the product's
+(`iail_models.dynamics`, what `iail train intention --rollout` fits).
+`python bench/bench_encoder_inputs.py [robot] [samples]`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from iail_data.annotation.sim_executor import WorldExecutor
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
+from iail_models.dynamics import fit_forward_model
 from iail_models.imitation.calibration import acceptance_key
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
 
@@ -53,60 +55,6 @@ def _executed(world, robot, traj, actions_of):
         rows[2].extend(_key(y) for y in batch.intents)
         rows[3].append(batch.states)
     return np.concatenate(rows[0]), np.concatenate(rows[1]), rows[2], np.concatenate(rows[3])
-
-
-class Dynamics:
-    """s_{t+1} = s_t + f(s_t, a_t), learned on expert transitions; angles (columns that wrap at +-pi) enter as sin/cos
-    and their increments are wrapped, and rollouts are clamped to the seen range widened by 10%."""
-
-    def __init__(self, states: np.ndarray, actions: np.ndarray, steps: int = 6000):
-        torch.manual_seed(0)
-        body = states.shape[2]
-        flat = states.reshape(-1, body)
-        jumps = np.abs(np.diff(states, axis=1)).reshape(-1, body)
-        self.angle = torch.as_tensor((jumps > np.pi).any(0) & (np.abs(flat) <= np.pi + 1e-6).all(0))
-        s0 = torch.tensor(states[:, :-1].reshape(-1, body), dtype=torch.float32)
-        delta = torch.tensor(states[:, 1:].reshape(-1, body), dtype=torch.float32) - s0
-        delta[:, self.angle] = self._wrap(delta[:, self.angle])
-        u = torch.tensor(actions[:, : states.shape[1] - 1].reshape(-1, actions.shape[2]), dtype=torch.float32)
-        f = self._features(s0)
-        self.f_mean, self.f_std = f.mean(0), f.std(0) + 1e-6
-        self.u_mean, self.u_std = u.mean(0), u.std(0) + 1e-6
-        self.d_mean, self.d_std = delta.mean(0), delta.std(0) + 1e-6
-        self.low, self.high = s0.min(0).values, s0.max(0).values
-        self.net = nn.Sequential(
-            nn.Linear(f.shape[1] + u.shape[1], 128), nn.SiLU(), nn.Linear(128, 128), nn.SiLU(), nn.Linear(128, body)
-        )
-        x = torch.cat([(f - self.f_mean) / self.f_std, (u - self.u_mean) / self.u_std], 1)
-        y = (delta - self.d_mean) / self.d_std
-        opt = torch.optim.Adam(self.net.parameters(), 1e-3)
-        for _ in range(steps):
-            j = torch.randint(0, len(x), (512,))
-            loss = ((self.net(x[j]) - y[j]) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-    @staticmethod
-    def _wrap(x: torch.Tensor) -> torch.Tensor:
-        return torch.remainder(x + torch.pi, 2 * torch.pi) - torch.pi
-
-    def _features(self, s: torch.Tensor) -> torch.Tensor:
-        return torch.cat([s[:, ~self.angle], torch.sin(s[:, self.angle]), torch.cos(s[:, self.angle])], 1)
-
-    @torch.no_grad()
-    def rollout(self, start: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        x = torch.tensor(start, dtype=torch.float32)
-        a = torch.tensor(actions, dtype=torch.float32)
-        span = self.high - self.low
-        out = [x]
-        for t in range(a.shape[1]):
-            inp = torch.cat([(self._features(x) - self.f_mean) / self.f_std, (a[:, t] - self.u_mean) / self.u_std], 1)
-            x = x + self.net(inp) * self.d_std + self.d_mean
-            x[:, self.angle] = self._wrap(x[:, self.angle])
-            x = torch.maximum(torch.minimum(x, self.high + 0.1 * span), self.low - 0.1 * span)
-            out.append(x)
-        return torch.stack(out, 1).numpy()
 
 
 def _auc(x_train, y_train, x_test, y_test, none: int, aux=None) -> float:
@@ -157,13 +105,17 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
     es, ea, ey, er = _executed(world, robot, train, lambda i: train.actions[i : i + 1].astype(float))
     gs, ga, gy, gr = _executed(world, robot, train, sampled(train, per, 0))
     ts, ta, ty, tr = _executed(world, robot, held, sampled(held, TEST_SAMPLES, 10**6))
-    dynamics = Dynamics(er, ea)
+    # The product's dynamics model (`iail_models.dynamics`), fitted on the expert episodes' executed states.
+    dynamics, _ = fit_forward_model(er[:, :-1], ea)
     xs, xa, xr = np.concatenate([es, gs]), np.concatenate([ea, ga]), np.concatenate([er, gr])
     keys = sorted(set(ey + gy) | set(ty))
     y_train = np.array([keys.index(k) for k in ey + gy])
     y_test = np.array([keys.index(k) for k in ty])
     none = keys.index(("none",))
-    pr, pt = dynamics.rollout(xr[:, 0], xa), dynamics.rollout(tr[:, 0], ta)
+    with torch.no_grad():
+        pr = dynamics.rollout(torch.as_tensor(xr[:, 0], dtype=torch.float32), torch.as_tensor(xa, dtype=torch.float32))
+        pt = dynamics.rollout(torch.as_tensor(tr[:, 0], dtype=torch.float32), torch.as_tensor(ta, dtype=torch.float32))
+    pr, pt = pr.numpy(), pt.numpy()
 
     def flat(s, a, *more):
         return np.concatenate([s, a.reshape(len(a), -1), *(m.reshape(len(m), -1) for m in more)], 1)

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from iail_data.robot_spec import get_robot_spec
+from iail_models.dynamics import DynamicsConfig
 from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.thresholds import Thresholds
@@ -39,6 +40,16 @@ def _models(robot: str, spec_of: str | None = None):
     )
     enc = MotionEncoder(MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=EMBED)).eval()
     return gen, enc, s
+
+
+def _with_rollout(encoder: MotionEncoder) -> MotionEncoder:
+    """The same robot's encoder reading rollout features of a dynamics model of the reference size (weights random:
+    the timing does not depend on them); the body is the spec's robot state, without the context."""
+    cfg = encoder.config
+    spec = get_robot_spec(cfg.robot)
+    dynamics = DynamicsConfig(spec.state_dim, cfg.action_dim, (min(2, spec.state_dim - 1),))
+    torch.manual_seed(1)
+    return MotionEncoder(dataclasses.replace(cfg, dynamics=dynamics)).eval()
 
 
 def _text_encoder(texts):
@@ -116,6 +127,16 @@ def main() -> None:
     print(
         f"  the same step with the paper's N(0, I) prior: {paper_ms:.2f} ms; the exemplar prior costs "
         f"{med['total'] - paper_ms:+.2f} ms ({med['total'] / paper_ms:.2f}x)"
+    )
+
+    rolling = {r: _with_rollout(e) for r, e in imitator.motion_encoders.items()}
+    with_rollout = Imitator(imitator.generators, rolling, _text_encoder, "unknown", Thresholds())
+    rollout_ms = statistics.median(
+        with_rollout.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
+    )
+    print(
+        f"  the same step with rollout-feature encoders (`--rollout`, a dynamics model per robot): {rollout_ms:.2f} ms "
+        f"({rollout_ms / med['total']:.2f}x the default)"
     )
 
     print("growth with K (4 learners):")

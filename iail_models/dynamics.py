@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from iail_models.nets import mlp
@@ -28,7 +29,9 @@ class DynamicsConfig:
     body_dim: int  # the robot's own state (observation.state), without the perceived context
     action_dim: int
     angles: tuple[int, ...] = ()  # body columns that are angles wrapped to [-pi, pi]
-    width: int = 128
+    # Narrower than the encoders: a rollout runs the model once per action for every candidate of every imitation
+    # step (bench_imitation: 69 ms per 4 x 256 step at width 128, 45 ms at 48, against 4.4 ms without rollouts).
+    width: int = 48
     layers: int = 3
     steps: int = 3000  # training steps (batch 512) when fitted
 
@@ -77,8 +80,11 @@ class ForwardModel(nn.Module):
 
     def features(self, s: torch.Tensor) -> torch.Tensor:
         """(..., B) -> (..., B + angles): angles as sin and cos."""
-        angles = s[..., self.angle_mask]
-        return torch.cat([s[..., ~self.angle_mask], torch.sin(angles), torch.cos(angles)], dim=-1)
+        if not self.config.angles:
+            return s
+        angles = s[..., list(self.config.angles)]
+        plain = [i for i in range(self.config.body_dim) if i not in self.config.angles]
+        return torch.cat([s[..., plain], torch.sin(angles), torch.cos(angles)], dim=-1)
 
     def step(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         x = torch.cat(
@@ -90,10 +96,39 @@ class ForwardModel(nn.Module):
         return torch.maximum(torch.minimum(nxt, self.high + 0.1 * span), self.low - 0.1 * span)
 
     def rollout(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """start (N, B), actions (N, H, A), both in the dataset's units -> states (N, H + 1, B)."""
-        states = [start]
+        """start (N, B), actions (N, H, A), both in the dataset's units -> states (N, H + 1, B).
+
+        The same maths as `step` repeated, with the normalisations folded into the first and last layers and every
+        action's share of the first layer computed in one matmul up front: a step is then a handful of small ops,
+        which is what a rollout per candidate per imitation step can afford."""
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        if len(linears) < 2:
+            states = [start]
+            for t in range(actions.shape[1]):
+                states.append(self.step(states[-1], actions[:, t]))
+            return torch.stack(states, dim=1)
+        first, middle, last = linears[0], linears[1:-1], linears[-1]
+        fdim = self.config.feature_dim
+        w_f = first.weight[:, :fdim] / self.feature_std
+        w_a = first.weight[:, fdim:] / self.action_std
+        bias = first.bias - w_f @ self.feature_mean - w_a @ self.action_mean
+        per_action = torch.matmul(actions, w_a.T) + bias  # (N, H, hidden)
+        w_out = (last.weight * self.delta_std[:, None]).T
+        b_out = last.bias * self.delta_std + self.delta_mean
+        span = self.high - self.low
+        low, high = self.low - 0.1 * span, self.high + 0.1 * span
+        angles = list(self.config.angles)
+        x = start
+        states = [x]
         for t in range(actions.shape[1]):
-            states.append(self.step(states[-1], actions[:, t]))
+            h = torch.addmm(per_action[:, t], self.features(x), w_f.T)
+            for m in middle:
+                h = F.linear(F.silu(h), m.weight, m.bias)
+            x = torch.addmm(x + b_out, F.silu(h), w_out)
+            if angles:
+                x[:, angles] = _wrap(x[:, angles])
+            x = torch.clamp(x, low, high)
+            states.append(x)
         return torch.stack(states, dim=1)
 
     def rollout_features(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:

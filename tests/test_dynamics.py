@@ -81,3 +81,13 @@ def test_a_bundle_with_rollout_encoders_saves_and_loads(diablo, tmp_path):
     torch.testing.assert_close(
         loaded.encode_motion("diablo", states, actions), bundle.encode_motion("diablo", states, actions)
     )
+
+
+def test_the_folded_rollout_is_the_step_by_step_one(diablo):
+    train, _ = diablo
+    model, _ = fit_forward_model(train.state_frames[:40], train.actions[:40], DynamicsConfig(5, 3, (2,), steps=100))
+    start, actions = torch.as_tensor(train.states[:6, :5]), torch.as_tensor(train.actions[:6])
+    states = [start]
+    for t in range(actions.shape[1]):
+        states.append(model.step(states[-1], actions[:, t]))
+    torch.testing.assert_close(model.rollout(start, actions), torch.stack(states, 1), rtol=1e-4, atol=1e-4)

@@ -45,6 +45,21 @@ def test_generator_config_file_and_resume(tmp_path):
     assert not (tmp_path / "flow" / "model").exists()
 
 
+def test_intention_with_rollout_features(tmp_path):
+    boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
+    result = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--rollout",
+                      "--alias", "rollout", "--json")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    bundle = load_bundle("models:/iail-intention@rollout")
+    encoder = bundle.encoder("cuboat")
+    assert encoder.dynamics is not None and encoder.config.dynamics.body_dim == 3  # x, y, heading
+    starts, actions = load_trajectories(boat).states, load_trajectories(boat).actions
+    assert bundle.encode_motion("cuboat", starts[:2], actions[:2]).shape == (2, 64)
+    plain = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--alias", "plain")
+    assert plain.exit_code == 0, plain.stderr
+    assert load_bundle("models:/iail-intention@plain").encoder("cuboat").dynamics is None
+
+
 def test_intention_with_unknown_registers_a_bundle(tmp_path):
     boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
     diablo = write_goal_dataset(tmp_path / "diablo", "diablo", 6, seed=1)
