@@ -119,7 +119,7 @@ def _edges(low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """
     start, stop = low - _PAD, high + _PAD
     flat = (stop - start) / _BINS == 0
-    edges = np.empty((low.shape[0], _BINS + 1), dtype=np.linspace(start[:1], stop[:1], 2).dtype)
+    edges = np.empty((low.shape[0], _BINS + 1), dtype=low.dtype)  # linspace keeps a float32 or float64 input's
     for group in (flat, ~flat):
         if group.any():
             edges[group] = np.linspace(start[group], stop[group], _BINS + 1, axis=1)

@@ -69,8 +69,6 @@ class ForwardModel(nn.Module):
         self.config = config
         f, a, b = config.feature_dim, config.action_dim, config.body_dim
         self.net = mlp(f + a, b, config.width, config.layers)
-        self.register_buffer("angle_mask", torch.zeros(b, dtype=torch.bool))
-        self.angle_mask[list(config.angles)] = True
         for name, size in (("feature", f), ("action", a), ("delta", b)):
             self.register_buffer(f"{name}_mean", torch.zeros(size))
             self.register_buffer(f"{name}_std", torch.ones(size))
@@ -90,10 +88,15 @@ class ForwardModel(nn.Module):
         x = torch.cat(
             [(self.features(s) - self.feature_mean) / self.feature_std, (a - self.action_mean) / self.action_std], -1
         )
-        nxt = s + self.net(x) * self.delta_std + self.delta_mean
-        nxt = torch.where(self.angle_mask, _wrap(nxt), nxt)
+        return self._settle(s + self.net(x) * self.delta_std + self.delta_mean)
+
+    def _settle(self, s: torch.Tensor) -> torch.Tensor:
+        """A freshly predicted state (changed in place) made valid: its angles wrapped, everything clamped to the
+        seen range widened by 10%."""
+        if self.config.angles:
+            s[..., list(self.config.angles)] = _wrap(s[..., list(self.config.angles)])
         span = self.high - self.low
-        return torch.maximum(torch.minimum(nxt, self.high + 0.1 * span), self.low - 0.1 * span)
+        return torch.clamp(s, self.low - 0.1 * span, self.high + 0.1 * span)
 
     def rollout(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """start (N, B), actions (N, H, A), both in the dataset's units -> states (N, H + 1, B).
@@ -115,19 +118,13 @@ class ForwardModel(nn.Module):
         per_action = torch.matmul(actions, w_a.T) + bias  # (N, H, hidden)
         w_out = (last.weight * self.delta_std[:, None]).T
         b_out = last.bias * self.delta_std + self.delta_mean
-        span = self.high - self.low
-        low, high = self.low - 0.1 * span, self.high + 0.1 * span
-        angles = list(self.config.angles)
         x = start
         states = [x]
         for t in range(actions.shape[1]):
             h = torch.addmm(per_action[:, t], self.features(x), w_f.T)
             for m in middle:
                 h = F.linear(F.silu(h), m.weight, m.bias)
-            x = torch.addmm(x + b_out, F.silu(h), w_out)
-            if angles:
-                x[:, angles] = _wrap(x[:, angles])
-            x = torch.clamp(x, low, high)
+            x = self._settle(torch.addmm(x + b_out, F.silu(h), w_out))
             states.append(x)
         return torch.stack(states, dim=1)
 
@@ -162,7 +159,8 @@ def fit_forward_model(
     b = config.body_dim
     s0 = torch.as_tensor(states[:, :-1].reshape(-1, b))
     delta = torch.as_tensor(states[:, 1:].reshape(-1, b)) - s0
-    delta = torch.where(model.angle_mask, _wrap(delta), delta)
+    angles = list(config.angles)
+    delta[:, angles] = _wrap(delta[:, angles])
     u = torch.as_tensor(actions[:, :-1].reshape(-1, config.action_dim))
     f = model.features(s0)
     every = torch.as_tensor(states.reshape(-1, b))
