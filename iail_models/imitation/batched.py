@@ -173,6 +173,7 @@ class BatchedGroup:
         # [state | flat actions | rollout features]: the last block only for encoders with a dynamics model.
         self.dynamics = [e.dynamics for e in encoders]
         self.rollout_widths = [e.config.rollout_dim for e in encoders]
+        self._stacked_dynamics: _StackedDynamics | None = None  # built on the first rollout
         rw = max(self.rollout_widths)
         enc_cols = [
             torch.cat([columns(s, sw, h * a), sw + aw + torch.arange(r)])
@@ -235,15 +236,110 @@ class BatchedGroup:
 
     def _rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(R, K, widest rollout): each robot's predicted states for its candidates, zeros for encoders without a
-        dynamics model (their weights for these columns are zero). One rollout per robot: the models differ."""
+        dynamics model (their weights for these columns are zero)."""
         r, k = actions.shape[:2]
         out = actions.new_zeros(r, k, max(self.rollout_widths))
-        for i, model in enumerate(self.dynamics):
-            if model is None:
-                continue
-            body = states[i, : model.config.body_dim].expand(k, -1)
-            out[i, :, : self.rollout_widths[i]] = model.rollout_features(body, self.actions_of(i, actions))
+        if self._stacked_dynamics is None:
+            self._stacked_dynamics = _StackedDynamics.from_models(self.dynamics, self.shapes)
+        stacked = self._stacked_dynamics
+        with_model = [i for i, m in enumerate(self.dynamics) if m is not None]
+        rollouts = stacked.rollout(states[with_model], actions[with_model])  # (M, K, H, widest body)
+        for j, i in enumerate(with_model):
+            model = self.dynamics[i]
+            future = rollouts[j, :, : self.shapes[i][1], : model.config.body_dim]
+            feats = (model.features(future) - model.feature_mean) / model.feature_std
+            out[i, :, : self.rollout_widths[i]] = feats.flatten(1)
         return out
+
+
+@dataclass
+class _StackedDynamics:
+    """The group's dynamics models (`iail_models.dynamics.ForwardModel`) as one stack, so that a rollout step costs one
+    batched matmul per layer for every learner at once instead of one small op chain per learner.
+
+    Bodies and actions are zero-padded to the widest; the features (plain columns, sin and cos of the angles) are
+    folded into the first layer as weights on [s, sin s, cos s] that are zero where a column is not of that kind, and
+    every normalisation is folded into the first and last layers, as `ForwardModel.rollout` does for one robot."""
+
+    first: torch.Tensor  # (M, hidden, 3 B): weights on [s, sin s, cos s]
+    action_weight: torch.Tensor  # (M, hidden, A)
+    bias: torch.Tensor  # (M, 1, hidden)
+    middle: list[tuple[torch.Tensor, torch.Tensor]]  # (M, hidden, hidden), (M, 1, hidden)
+    out_weight: torch.Tensor  # (M, B, hidden)
+    out_bias: torch.Tensor  # (M, 1, B)
+    angle: torch.Tensor  # (M, 1, B) bool
+    low: torch.Tensor  # (M, 1, B)
+    high: torch.Tensor
+    action_shapes: list[tuple[int, int]]  # each model's (H, A) inside the group's flat actions
+
+    @classmethod
+    def from_models(cls, models: list, shapes: list[tuple[int, int, int]]) -> _StackedDynamics:
+        used = [(m, shape) for m, shape in zip(models, shapes, strict=True) if m is not None]
+        b = max(m.config.body_dim for m, _ in used)
+        a = max(m.config.action_dim for m, _ in used)
+        linears = [_linears(m.net) for m, _ in used]
+        if (
+            len({len(ls) for ls in linears}) != 1
+            or len(linears[0]) < 2
+            or len({ls[0].weight.shape[0] for ls in linears}) != 1
+        ):
+            raise ValueError("stacked dynamics need the same depth (at least 2 layers) and width for every robot")
+        n, hidden = len(used), linears[0][0].weight.shape[0]
+        first = torch.zeros(n, hidden, 3 * b)
+        action_weight = torch.zeros(n, hidden, a)
+        bias = torch.zeros(n, 1, hidden)
+        out_weight = torch.zeros(n, b, hidden)
+        out_bias = torch.zeros(n, 1, b)
+        angle = torch.zeros(n, 1, b, dtype=torch.bool)
+        low, high = torch.full((n, 1, b), -torch.inf), torch.full((n, 1, b), torch.inf)
+        middle = [(torch.zeros(n, hidden, hidden), torch.zeros(n, 1, hidden)) for _ in linears[0][1:-1]]
+        for i, ((m, _), ls) in enumerate(zip(used, linears, strict=True)):
+            cfg = m.config
+            angles = list(cfg.angles)
+            plain = [c for c in range(cfg.body_dim) if c not in cfg.angles]
+            fdim = cfg.feature_dim
+            w_f = ls[0].weight[:, :fdim] / m.feature_std
+            w_a = ls[0].weight[:, fdim:] / m.action_std
+            bias[i, 0] = ls[0].bias - w_f @ m.feature_mean - w_a @ m.action_mean
+            action_weight[i, :, : cfg.action_dim] = w_a
+            # Feature order in ForwardModel.features: plain columns, then sin of the angles, then their cos.
+            first[i][:, plain] = w_f[:, : len(plain)]
+            first[i][:, [b + c for c in angles]] = w_f[:, len(plain) : len(plain) + len(angles)]
+            first[i][:, [2 * b + c for c in angles]] = w_f[:, len(plain) + len(angles) :]
+            for (w, bb), lin in zip(middle, ls[1:-1], strict=True):
+                w[i], bb[i, 0] = lin.weight, lin.bias
+            out_weight[i, : cfg.body_dim] = ls[-1].weight * m.delta_std[:, None]
+            out_bias[i, 0, : cfg.body_dim] = ls[-1].bias * m.delta_std + m.delta_mean
+            angle[i, 0, angles] = True
+            span = m.high - m.low
+            low[i, 0, : cfg.body_dim], high[i, 0, : cfg.body_dim] = m.low - 0.1 * span, m.high + 0.1 * span
+        shapes_used = [(h, a_) for _, (_, h, a_) in used]
+        return cls(first, action_weight, bias, middle, out_weight, out_bias, angle, low, high, shapes_used)
+
+    def rollout(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """states (M, state_width) and flat actions (M, K, action_width) of the robots with a model -> the predicted
+        states after each action (M, K, longest horizon, widest body); a robot with a shorter horizon runs on
+        zero commands after its own, and those steps are not read."""
+        m, k = actions.shape[:2]
+        b, steps = self.low.shape[2], max(h for h, _ in self.action_shapes)
+        acts = actions.new_zeros(m, k, steps, self.action_weight.shape[2])
+        for i, (h, a) in enumerate(self.action_shapes):
+            acts[i, :, :h, :a] = actions[i, :, : h * a].reshape(k, h, a)
+        # Every action's share of the first layer at once: (M, K, H, hidden).
+        pre = torch.baddbmm(self.bias, acts.reshape(m, k * steps, -1), self.action_weight.transpose(1, 2))
+        pre = pre.reshape(m, k, steps, -1)
+        x = states[:, None, :b].expand(m, k, b).contiguous()
+        first, out_weight = self.first.transpose(1, 2), self.out_weight.transpose(1, 2)
+        out = []
+        for t in range(steps):
+            h = torch.baddbmm(pre[:, :, t], torch.cat([x, torch.sin(x), torch.cos(x)], dim=2), first)
+            for w, bias in self.middle:
+                h = torch.baddbmm(bias, F.silu(h), w.transpose(1, 2))
+            x = torch.baddbmm(x + self.out_bias, F.silu(h), out_weight)
+            x = torch.where(self.angle, torch.remainder(x + torch.pi, 2 * torch.pi) - torch.pi, x)
+            x = torch.clamp(x, self.low, self.high)
+            out.append(x)
+        return torch.stack(out, dim=2)
 
 
 def _fold_output(mlp: _StackedMLP, mean: torch.Tensor, std: torch.Tensor) -> None:
