@@ -30,7 +30,8 @@ class DynamicsConfig:
     action_dim: int
     angles: tuple[int, ...] = ()  # body columns that are angles wrapped to [-pi, pi]
     # Narrower than the encoders: a rollout runs the model once per action for every candidate of every imitation
-    # step (bench_imitation: 69 ms per 4 x 256 step at width 128, 45 ms at 48, against 4.4 ms without rollouts).
+    # step (bench_imitation, learners one at a time: 69 ms per 4 x 256 step at width 128, 45 ms at 48, against 4.4 ms
+    # without rollouts; stacked, as batched imitation now runs them, 20 ms at 48).
     width: int = 48
     layers: int = 3
     steps: int = 3000  # training steps (batch 512) when fitted
