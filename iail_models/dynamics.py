@@ -92,47 +92,77 @@ class ForwardModel(nn.Module):
         return self._settle(s + self.net(x) * self.delta_std + self.delta_mean)
 
     def _settle(self, s: torch.Tensor) -> torch.Tensor:
-        """A freshly predicted state (changed in place) made valid: its angles wrapped, everything clamped to the
-        seen range widened by 10%."""
+        """A freshly predicted state (changed in place) made valid: its angles wrapped, everything clamped."""
         if self.config.angles:
             s[..., list(self.config.angles)] = _wrap(s[..., list(self.config.angles)])
+        return torch.clamp(s, *self.bounds())
+
+    def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The clamp range of a predicted state: the range seen in training widened by 10%."""
         span = self.high - self.low
-        return torch.clamp(s, self.low - 0.1 * span, self.high + 0.1 * span)
+        return self.low - 0.1 * span, self.high + 0.1 * span
+
+    def normalized_features(self, states: torch.Tensor) -> torch.Tensor:
+        """What the motion encoder reads of a predicted state (..., B): its features, normalised."""
+        return (self.features(states) - self.feature_mean) / self.feature_std
+
+    def folded(self) -> FoldedLayers:
+        """The network with its input normalisations folded into the first layer (split into the features' and the
+        action's weights) and the increment's un-normalisation into the last; needs at least two layers."""
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        if len(linears) < 2:
+            raise ValueError("folding a dynamics model needs at least two layers")
+        first, last = linears[0], linears[-1]
+        fdim = self.config.feature_dim
+        w_f = first.weight[:, :fdim] / self.feature_std
+        w_a = first.weight[:, fdim:] / self.action_std
+        return FoldedLayers(
+            features=w_f,
+            actions=w_a,
+            bias=first.bias - w_f @ self.feature_mean - w_a @ self.action_mean,
+            middle=[(m.weight, m.bias) for m in linears[1:-1]],
+            out=last.weight * self.delta_std[:, None],
+            out_bias=last.bias * self.delta_std + self.delta_mean,
+        )
 
     def rollout(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """start (N, B), actions (N, H, A), both in the dataset's units -> states (N, H + 1, B).
 
-        The same maths as `step` repeated, with the normalisations folded into the first and last layers and every
-        action's share of the first layer computed in one matmul up front: a step is then a handful of small ops,
-        which is what a rollout per candidate per imitation step can afford."""
-        linears = [m for m in self.net if isinstance(m, nn.Linear)]
-        if len(linears) < 2:
+        The same maths as `step` repeated, on the folded layers and with every action's share of the first layer
+        computed in one matmul up front: a step is then a handful of small ops, which is what a rollout per
+        candidate per imitation step can afford."""
+        if self.config.layers < 2:
             states = [start]
             for t in range(actions.shape[1]):
                 states.append(self.step(states[-1], actions[:, t]))
             return torch.stack(states, dim=1)
-        first, middle, last = linears[0], linears[1:-1], linears[-1]
-        fdim = self.config.feature_dim
-        w_f = first.weight[:, :fdim] / self.feature_std
-        w_a = first.weight[:, fdim:] / self.action_std
-        bias = first.bias - w_f @ self.feature_mean - w_a @ self.action_mean
-        per_action = torch.matmul(actions, w_a.T) + bias  # (N, H, hidden)
-        w_out = (last.weight * self.delta_std[:, None]).T
-        b_out = last.bias * self.delta_std + self.delta_mean
+        layers = self.folded()
+        per_action = torch.matmul(actions, layers.actions.T) + layers.bias  # (N, H, hidden)
         x = start
         states = [x]
         for t in range(actions.shape[1]):
-            h = torch.addmm(per_action[:, t], self.features(x), w_f.T)
-            for m in middle:
-                h = F.linear(F.silu(h), m.weight, m.bias)
-            x = self._settle(torch.addmm(x + b_out, F.silu(h), w_out))
+            h = torch.addmm(per_action[:, t], self.features(x), layers.features.T)
+            for w, b in layers.middle:
+                h = F.linear(F.silu(h), w, b)
+            x = self._settle(torch.addmm(x + layers.out_bias, F.silu(h), layers.out.T))
             states.append(x)
         return torch.stack(states, dim=1)
 
     def rollout_features(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The motion encoder's extra input: the predicted states after each action, normalised, flat: (N, H * F)."""
-        future = self.rollout(start, actions)[:, 1:]
-        return ((self.features(future) - self.feature_mean) / self.feature_std).flatten(1)
+        return self.normalized_features(self.rollout(start, actions)[:, 1:]).flatten(1)
+
+
+@dataclass
+class FoldedLayers:
+    """`ForwardModel.folded()`: raw-unit weights, so that s_{t+1} = s_t + out(silu(... first(s_t, a_t))) directly."""
+
+    features: torch.Tensor  # (hidden, F): on ForwardModel.features(s), unnormalised
+    actions: torch.Tensor  # (hidden, A): on a, unnormalised
+    bias: torch.Tensor  # (hidden,)
+    middle: list[tuple[torch.Tensor, torch.Tensor]]
+    out: torch.Tensor  # (B, hidden): gives the increment in the state's units
+    out_bias: torch.Tensor  # (B,)
 
 
 @dataclass

@@ -247,8 +247,7 @@ class BatchedGroup:
         for j, i in enumerate(with_model):
             model = self.dynamics[i]
             future = rollouts[j, :, : self.shapes[i][1], : model.config.body_dim]
-            feats = (model.features(future) - model.feature_mean) / model.feature_std
-            out[i, :, : self.rollout_widths[i]] = feats.flatten(1)
+            out[i, :, : self.rollout_widths[i]] = model.normalized_features(future).flatten(1)
         return out
 
 
@@ -257,9 +256,9 @@ class _StackedDynamics:
     """The group's dynamics models (`iail_models.dynamics.ForwardModel`) as one stack, so that a rollout step costs one
     batched matmul per layer for every learner at once instead of one small op chain per learner.
 
-    Bodies and actions are zero-padded to the widest; the features (plain columns, sin and cos of the angles) are
-    folded into the first layer as weights on [s, sin s, cos s] that are zero where a column is not of that kind, and
-    every normalisation is folded into the first and last layers, as `ForwardModel.rollout` does for one robot."""
+    Each model's layers come folded (`ForwardModel.folded`); bodies and actions are zero-padded to the widest, and the
+    features (plain columns, sin and cos of the angles) become weights on [s, sin s, cos s] that are zero where a
+    column is not of that kind."""
 
     first: torch.Tensor  # (M, hidden, 3 B): weights on [s, sin s, cos s]
     action_weight: torch.Tensor  # (M, hidden, A)
@@ -293,26 +292,23 @@ class _StackedDynamics:
         angle = torch.zeros(n, 1, b, dtype=torch.bool)
         low, high = torch.full((n, 1, b), -torch.inf), torch.full((n, 1, b), torch.inf)
         middle = [(torch.zeros(n, hidden, hidden), torch.zeros(n, 1, hidden)) for _ in linears[0][1:-1]]
-        for i, ((m, _), ls) in enumerate(zip(used, linears, strict=True)):
-            cfg = m.config
+        for i, (m, _) in enumerate(used):
+            cfg, layers = m.config, m.folded()
             angles = list(cfg.angles)
             plain = [c for c in range(cfg.body_dim) if c not in cfg.angles]
-            fdim = cfg.feature_dim
-            w_f = ls[0].weight[:, :fdim] / m.feature_std
-            w_a = ls[0].weight[:, fdim:] / m.action_std
-            bias[i, 0] = ls[0].bias - w_f @ m.feature_mean - w_a @ m.action_mean
-            action_weight[i, :, : cfg.action_dim] = w_a
+            bias[i, 0] = layers.bias
+            action_weight[i, :, : cfg.action_dim] = layers.actions
             # Feature order in ForwardModel.features: plain columns, then sin of the angles, then their cos.
-            first[i][:, plain] = w_f[:, : len(plain)]
-            first[i][:, [b + c for c in angles]] = w_f[:, len(plain) : len(plain) + len(angles)]
-            first[i][:, [2 * b + c for c in angles]] = w_f[:, len(plain) + len(angles) :]
-            for (w, bb), lin in zip(middle, ls[1:-1], strict=True):
-                w[i], bb[i, 0] = lin.weight, lin.bias
-            out_weight[i, : cfg.body_dim] = ls[-1].weight * m.delta_std[:, None]
-            out_bias[i, 0, : cfg.body_dim] = ls[-1].bias * m.delta_std + m.delta_mean
+            w_f, n_plain, n_angles = layers.features, len(plain), len(angles)
+            first[i][:, plain] = w_f[:, :n_plain]
+            first[i][:, [b + c for c in angles]] = w_f[:, n_plain : n_plain + n_angles]
+            first[i][:, [2 * b + c for c in angles]] = w_f[:, n_plain + n_angles :]
+            for (w, bb), (lw, lb) in zip(middle, layers.middle, strict=True):
+                w[i], bb[i, 0] = lw, lb
+            out_weight[i, : cfg.body_dim] = layers.out
+            out_bias[i, 0, : cfg.body_dim] = layers.out_bias
             angle[i, 0, angles] = True
-            span = m.high - m.low
-            low[i, 0, : cfg.body_dim], high[i, 0, : cfg.body_dim] = m.low - 0.1 * span, m.high + 0.1 * span
+            low[i, 0, : cfg.body_dim], high[i, 0, : cfg.body_dim] = m.bounds()
         shapes_used = [(h, a_) for _, (_, h, a_) in used]
         return cls(first, action_weight, bias, middle, out_weight, out_bias, angle, low, high, shapes_used)
 
