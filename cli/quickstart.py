@@ -8,11 +8,20 @@ from typing import Annotated
 import typer
 
 from cli.common import JsonFlag, console, print_json, progress_bar
+from iail_data.errors import IailError
 
 
 def quickstart(
     out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/quickstart).")] = None,
-    fast: Annotated[bool, typer.Option("--fast", help="Small sizes: a smoke test of every stage.")] = False,
+    size: Annotated[
+        str,
+        typer.Option(
+            "--size",
+            help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (4x the data, rollout "
+            "encoders; ~25 min on 2 cores).",
+        ),
+    ] = "default",
+    fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Redo every stage instead of reusing what exists.")] = False,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
@@ -22,7 +31,9 @@ def quickstart(
     metrics, write the report and a Rerun recording of one team rollout. Re-running reuses what is there."""
     from iail_models.quickstart import QuickstartSettings, run_quickstart
 
-    settings = QuickstartSettings.fast() if fast else QuickstartSettings()
+    if fast and size not in ("default", "fast"):
+        raise IailError(f"--fast and --size {size} ask for two sizes: give one")
+    settings = QuickstartSettings.named("fast" if fast else size)
 
     def stage(description: str, total: int):
         return progress_bar(description, total, enabled=not as_json)

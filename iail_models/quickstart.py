@@ -19,6 +19,7 @@ from typing import Any
 from iail_data.annotation.auto import auto_annotate
 from iail_data.annotation.sim_executor import WorldExecutor
 from iail_data.annotation.unknown import draw_unknown_samples
+from iail_data.errors import IailError
 from iail_data.paths import iail_home
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
@@ -38,7 +39,7 @@ WORLD = "team"
 
 @dataclass(frozen=True)
 class QuickstartSettings:
-    """Sizes of every stage; `fast()` is the smoke-test variant."""
+    """Sizes of every stage; `fast()` is the smoke-test variant, `large()` the scale the team protocol needs."""
 
     episodes_per_robot: int = 600  # 300 -> 600: held-out posterior decodes that achieve the task 0.57 -> 0.88 (Tello)
     heldout_per_robot: int = 40
@@ -48,6 +49,7 @@ class QuickstartSettings:
     scenarios: int = 30
     candidates: int = 256
     seed: int = 0
+    rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
 
     @classmethod
     def fast(cls) -> QuickstartSettings:
@@ -60,6 +62,32 @@ class QuickstartSettings:
             scenarios=4,
             candidates=128,
         )
+
+    @classmethod
+    def large(cls) -> QuickstartSettings:
+        """Four times the data and twice the generator steps, 4,000 executed "unknown" samples per robot and
+        rollout encoders. Against the default, measured on the same 30 scenarios: held-out selection AUC Diablo
+        0.62 -> 0.73, Dual-Arm 0.58 -> 0.96, Single-Arm 0.84 -> 0.98; monitoring imitated 27% -> 68%, picking
+        5% -> 32% (README, "Scale")."""
+        return cls(
+            episodes_per_robot=2400, generator_steps=6000, unknown_per_robot=4000, intention_steps=3000, rollout=True
+        )
+
+    @classmethod
+    def named(cls, size: str) -> QuickstartSettings:
+        """The preset called `size` (one of SIZES); one line naming the bad value otherwise."""
+        presets = {"fast": cls.fast, "default": cls, "large": cls.large}
+        if size not in presets:
+            raise IailError(f"quickstart size {size!r} is not one of {', '.join(SIZES)}")
+        return presets[size]()
+
+    def matches(self, stored: dict[str, Any]) -> bool:
+        """Whether a run recorded with `stored` settings used these; a field added since then counts as its
+        default, which is what that run did (so an upgrade does not start a finished quickstart over)."""
+        return {**asdict(QuickstartSettings()), **stored} == asdict(self)
+
+
+SIZES = ("fast", "default", "large")
 
 
 @dataclass
@@ -118,7 +146,7 @@ def run_quickstart(
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     state = {} if force else _load_state(out)
-    if state.get("settings") and state["settings"] != {"value": asdict(settings)}:
+    if state.get("settings") and not settings.matches(state["settings"].get("value", {})):
         log("settings changed since the last run: starting over")
         shutil.rmtree(out)
         out.mkdir(parents=True)
@@ -195,7 +223,9 @@ def run_quickstart(
         done("unknown", datasets=[str(d) for d in unknown_dirs])
 
     def train_intention_space(loss: str, aliases: list[str], run_dir: Path, bar):
-        config = IntentionTrainConfig(steps=settings.intention_steps, seed=settings.seed, loss=loss)
+        config = IntentionTrainConfig(
+            steps=settings.intention_steps, seed=settings.seed, loss=loss, rollout=settings.rollout
+        )
         expert = [data_dir / r for r in robots]
         return run_intention_training(
             expert, config, unknown=unknown_dirs, registry_uri=registry_uri, aliases=aliases, run_dir=run_dir,

@@ -4,7 +4,12 @@ part, `production` points at the calibrated bundle, and a second run reuses ever
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 
+import pytest
+
+from iail_data.errors import IailError
+from iail_models.quickstart import QuickstartSettings
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
 from tests.cli_runner import run_iail
@@ -43,7 +48,33 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert registry.version_info(stages["paper_loss"]["ref"]).version != production.version
     assert (out / "team-rollout.rrd").stat().st_size > 0
 
-    again = run_iail("quickstart", "--fast", "--out", str(out), "--registry-uri", uri, "--json")
+    # `--size fast` is the same run as `--fast`: everything is reused.
+    again = run_iail("quickstart", "--size", "fast", "--out", str(out), "--registry-uri", uri, "--json")
     assert again.exit_code == 0, again.stderr
     reused = json.loads(again.stdout)["stages"]
     assert all(reused[s]["finished"] == stages[s]["finished"] for s in STAGES)  # nothing was redone
+
+
+def test_size_presets_and_settings_recorded_before_a_field_existed():
+    large = QuickstartSettings.named("large")
+    default = QuickstartSettings.named("default")
+    assert large.rollout and not default.rollout
+    assert large.episodes_per_robot == 4 * default.episodes_per_robot
+    assert QuickstartSettings.named("fast") == QuickstartSettings.fast()
+    with pytest.raises(IailError, match="'huge' is not one of fast, default, large"):
+        QuickstartSettings.named("huge")
+    # A quickstart recorded before `rollout` existed ran without rollouts: it matches the default, not `large`.
+    older = {k: v for k, v in asdict(default).items() if k != "rollout"}
+    assert default.matches(older) and not large.matches(older)
+    assert not default.matches({**older, "episodes_per_robot": 60})
+
+
+def test_bad_size_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "qs"
+    bad = run_iail("quickstart", "--size", "huge", "--out", str(out))
+    assert bad.exit_code != 0 and bad.stderr.strip().splitlines() == [
+        "error: quickstart size 'huge' is not one of fast, default, large"
+    ]
+    both = run_iail("quickstart", "--fast", "--size", "large", "--out", str(out))
+    assert both.exit_code != 0 and "--fast and --size large" in both.stderr
+    assert not out.exists()
