@@ -9,11 +9,24 @@ import torch
 from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
+from iail_data.sim.scenarios import learner_chain, sample_scenarios
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import task_key
-from iail_models.evaluation.protocols import held_out_latent_set, run_team_protocol, step_result
-from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, StepOutcome, team_tables
+from iail_models.evaluation.protocols import (
+    held_out_latent_set,
+    run_team_protocol,
+    run_team_step_protocol,
+    step_result,
+)
+from iail_models.evaluation.team_metrics import (
+    STEP_RESULTS,
+    Assignment,
+    ScenarioOutcome,
+    StepOutcome,
+    step_table,
+    team_tables,
+)
 from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.thresholds import Thresholds
@@ -159,6 +172,29 @@ def test_reduced_team_protocol_and_latent_set():
         key = (robot, task_key(intent, "item"))
         counts[key] = counts.get(key, 0) + 1
     assert all(intent.is_task for intent in latent.intents) and max(counts.values()) <= 2
+
+
+def test_each_step_on_its_own_follows_the_learners_chain():
+    world = load_world("team")
+    gens, encs, annotation = _untrained_models(world)
+    # Thresholds every candidate passes: each counted step is acted on, so its result comes from an execution.
+    imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-10.0, aligned=0.0))
+    alone = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8)
+    chains = [learner_chain(world, s) for s in sample_scenarios(world, 4, 0)]
+    chains = [c for c in chains if c]
+    # One row per feasible scenario; a demonstrated step is counted where the learners' chain has that phase.
+    assert [tuple(step.phase for step in row) for row in alone] == [
+        tuple(p for p in ("monitoring", "picking", "prepare_handover", "complete_handover", "delivery")
+              if p in {c.phase for c in chain})
+        for chain in chains
+    ]  # fmt: skip
+    assert all(step.result in STEP_RESULTS and step.result != "inactive" for row in alone for step in row)
+    assert run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8) == alone  # seeded
+    table = step_table(alone, order=("delivery", "monitoring"))
+    assert list(table)[:2] == ["delivery", "monitoring"]  # the order asked for, then the rest as met
+    assert step_table([], order=("delivery",)) == {}  # a phase with no steps has no row
+    assert sum(row["steps"] for row in table.values()) == sum(len(row) for row in alone)
+    assert all(sum(row[r] for r in STEP_RESULTS) == pytest.approx(1.0) for row in table.values())
 
 
 def test_ablations_change_one_thing_each_against_the_reference():

@@ -35,7 +35,13 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert set(STAGES) <= set(stages)
 
     text = (out / "report" / "report.md").read_text()
-    for section in ("## Team world (Tables 1 and 2)", "## Latent", "## Ablations (team world)", "## Goals (issue 6)"):
+    for section in (
+        "## Team world (Tables 1 and 2)",
+        "### Each step on its own",
+        "## Latent",
+        "## Ablations (team world)",
+        "## Goals (issue 6)",
+    ):
         assert section in text
     results = json.loads((out / "report" / "results.json").read_text())
     assert [r["name"] for r in results["ablations"]][:3] == ["reference", "fixed thresholds", "paper loss"]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from iail_data.sim import CATEGORIES, demonstration, load_scenarios, load_world, sample_scenarios, save_scenarios
-from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, ScenarioError, categorise
+from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, ScenarioError, categorise, learner_chain
+from iail_data.sim.state import CARRIED, HELD, PLACED
 from tests.cli_runner import run_iail
 
 
@@ -63,6 +64,41 @@ def test_removing_the_only_capable_robot_makes_it_infeasible(world, scenarios):
     holder = "pepper" if s.demo_item in s.items["I1"] else "single_arm"
     without = categorise(world, type(s)(**{**s.to_dict(), "removed": holder, "category": ""}))
     assert s.demo_item not in without.deliverable
+
+
+def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, scenarios):
+    quiet = world.with_noise(sensor=0.0, actuator=0.0)
+    for s in scenarios[:12]:
+        chain = learner_chain(world, s)
+        if s.category == INFEASIBLE:
+            assert chain == []
+            continue
+        learners = set(world.file.teams["learner"]) - {s.removed}
+        phases = [c.phase for c in chain]
+        assert phases[-2:] == ["picking", "delivery"] or phases[-4:] == [
+            "picking",
+            "prepare_handover",
+            "complete_handover",
+            "delivery",
+        ]
+        assert phases[0] == "monitoring" or s.user_location in ("M3", "M4")  # only Diablo reaches those (see reach)
+        picked = next(c for c in chain if c.phase == "picking").intent.item
+        assert world.catalogue.same_class(picked.instance, s.demo_item) and picked.instance in s.deliverable
+        if SAME_ITEM == s.category:
+            assert picked.instance == s.demo_item
+        delivery = chain[-1]
+        assert delivery.intent.place == s.destination
+        # The delivery starts from a world where the item is already in the deliverer's hand or basket.
+        carried = [it for it in delivery.before.items if it.instance == picked.instance and it.status != PLACED]
+        assert carried and carried[0].status in (HELD, CARRIED) and carried[0].holder.startswith(delivery.robot)
+        for c in chain:
+            assert c.robot in learners
+            # The step's expert achieves it from the world the chain hands it (within the categoriser's two tries).
+            done = [
+                quiet.expert_episode(c.robot, c.before, np.random.default_rng([s.seed, k]), c.intent)[1].intent
+                for k in range(2)
+            ]
+            assert any(d.to_dict() == c.intent.to_dict() for d in done), (s.id, c.phase)
 
 
 def test_save_and_load_round_trip(tmp_path, scenarios):

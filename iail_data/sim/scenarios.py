@@ -133,31 +133,77 @@ def _try(world: TeamWorld, robot: str, ws: WorldState, intent: Intent, seed: int
     return None
 
 
-def _deliverable(world: TeamWorld, ws: WorldState, uid: str, destination: str, seed: int) -> bool:
-    """Can the team in `ws` pick this item and get it to the destination, by any chain of expert steps?"""
+@dataclass(frozen=True)
+class ChainStep:
+    """One step of a chain the learner team's experts can run: who does what, from which world state."""
+
+    phase: str
+    robot: str
+    intent: Intent
+    before: WorldState
+
+
+def _delivery_chain(world: TeamWorld, ws: WorldState, uid: str, destination: str, seed: int) -> list[ChainStep] | None:
+    """A chain of expert steps in `ws` that picks this item and gets it to the destination (the picker delivering
+    it, or a handover to a basket robot that does), or None when there is none."""
     item = ws.item(uid)
     ref = world.catalogue.get(item.instance).ref()
+
+    def step(robot: str, before: WorldState, intent: Intent) -> tuple[ChainStep, WorldState] | None:
+        done = _try(world, robot, before, intent, seed)
+        return None if done is None else (ChainStep(intent.phase, robot, intent, before), done.world_state)
+
     for picker in ws.robots:
         if not world.hands[picker]:
             continue
-        picked = _try(world, picker, ws, Intent(phase="picking", place=item.place, item=ref), seed)
+        picked = step(picker, ws, Intent(phase="picking", place=item.place, item=ref))
         if picked is None:
             continue
-        after = picked.world_state
-        if _try(world, picker, after, Intent(phase="delivery", place=destination, item=ref), seed):
-            return True
+        after = picked[1]
+        delivered = step(picker, after, Intent(phase="delivery", place=destination, item=ref))
+        if delivered:
+            return [picked[0], delivered[0]]
         for carrier in world.basket_robots:
             if carrier not in after.robots:
                 continue
-            prepared = _try(world, carrier, after, Intent(phase="prepare_handover", item=ref), seed)
+            prepared = step(carrier, after, Intent(phase="prepare_handover", item=ref))
             if prepared is None:
                 continue
-            handed = _try(world, picker, prepared.world_state, Intent(phase="complete_handover", item=ref), seed)
+            handed = step(picker, prepared[1], Intent(phase="complete_handover", item=ref))
             if handed is None:
                 continue
-            if _try(world, carrier, handed.world_state, Intent(phase="delivery", place=destination, item=ref), seed):
-                return True
-    return False
+            delivered = step(carrier, handed[1], Intent(phase="delivery", place=destination, item=ref))
+            if delivered:
+                return [picked[0], prepared[0], handed[0], delivered[0]]
+    return None
+
+
+def _deliverable(world: TeamWorld, ws: WorldState, uid: str, destination: str, seed: int) -> bool:
+    """Can the team in `ws` pick this item and get it to the destination, by any chain of expert steps?"""
+    return _delivery_chain(world, ws, uid, destination, seed) is not None
+
+
+def learner_chain(world: World, scenario: Scenario) -> list[ChainStep]:
+    """What the learner team's experts can do with a feasible scenario, step by step from the scenario's start:
+    monitor the user's location, then pick the demonstrated item (or, when it cannot be delivered, a deliverable
+    item of its class) and deliver it, with or without a handover. Empty for an infeasible scenario. Each step's
+    `before` is the world its expert starts from, so any step can be imitated on its own with the chain intact."""
+    world = _require_team(world).with_noise(sensor=0.0, actuator=0.0)
+    if scenario.category == INFEASIBLE or not scenario.deliverable:
+        return []
+    ws = scenario_world_state(world, scenario, np.random.default_rng(scenario.seed), "learner")
+    steps = []
+    watch = Intent(phase="monitoring", place=scenario.user_location)
+    monitor = next((r for r in ws.robots if _try(world, r, ws, watch, scenario.seed) is not None), None)
+    if monitor is not None:
+        steps.append(ChainStep("monitoring", monitor, watch, ws))
+    wanted = scenario.demo_item if scenario.demo_item in scenario.deliverable else scenario.deliverable[0]
+    for it in ws.items:
+        if it.instance == wanted and it.status == PLACED and world.item_areas[it.place].count is not None:
+            chain = _delivery_chain(world, ws, it.uid, scenario.destination, scenario.seed)
+            if chain:
+                return steps + chain
+    return steps
 
 
 def demonstration(world: World, scenario: Scenario, rng: np.random.Generator) -> list[DemoStep]:

@@ -408,6 +408,49 @@ def run_team_protocol(
     return outcomes
 
 
+def run_team_step_protocol(
+    world: World,
+    imitators: dict[int, Imitator],
+    scenarios: int = 30,
+    world_seed: int = 0,
+    candidates: int = 256,
+) -> list[tuple[StepOutcome, ...]]:
+    """Each demonstrated step of every feasible scenario imitated on its own, from the world the learner team's
+    experts reach before that step (`learner_chain`), under every training seed's imitator: how good each phase is
+    with the chain intact, where the full protocol's later steps inherit the earlier ones' failures. A demonstrated
+    step the learners' chain does without (the handover, when the picker delivers itself) is not counted."""
+    from iail_data.sim.scenarios import demonstration, learner_chain, sample_scenarios
+    from iail_models.imitation.team import demonstration_of, observe_learners
+
+    if not imitators:
+        raise IailError("team step protocol: no imitators (one per training seed)")
+    out = []
+    for scenario in sample_scenarios(world, scenarios, world_seed):
+        chain = {step.phase: step for step in learner_chain(world, scenario)}
+        if not chain:
+            continue
+        demo = demonstration(world, scenario, np.random.default_rng(stable_seed("team-demo", world_seed, scenario.id)))
+        learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
+        for seed, imitator in imitators.items():
+            rng = np.random.default_rng(stable_seed("team-step", seed, scenario.id))
+            steps = []
+            for k, shown in enumerate(demo):
+                intact = chain.get(shown.intent.phase)
+                if intact is None:
+                    continue
+                states = observe_learners(world, intact.before, learners, rng)
+                target = demonstration_of(shown, world.spec(shown.robot).horizon)
+                result = imitator.step(
+                    target, states, candidates=candidates, seed=stable_seed("team-step", seed, scenario.id, k)
+                )
+                achieved = None
+                if not result.decision.inactive:
+                    achieved = world.execute(result.decision.robot, intact.before, result.actions, rng).intent
+                steps.append(StepOutcome(shown.intent.phase, step_result(shown.intent, achieved)))
+            out.append(tuple(steps))
+    return out
+
+
 # -- the latent space (Tables 3-5) --------------------------------------------------------------------------------
 def held_out_latent_set(
     world: World,

@@ -306,19 +306,36 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "step after a failed one may have no right answer.",
             "",
         ]
-        lines += _table(
-            ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive"],
-            [
-                [
-                    phase,
-                    str(int(row["steps"])),
-                    *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
-                ]
-                for phase, row in team.steps.items()
-            ],
-        )
+        lines += _step_rows(team.steps)
         results["team"]["steps"] = team.steps
+    if team.steps_alone:
+        lines += [
+            "",
+            "### Each step on its own",
+            "",
+            "Each demonstrated step imitated from the world the learner team's own experts reach before it (the "
+            "chain intact: the item already picked for a handover, handed over for a delivery), so that a phase is "
+            "not charged with an earlier one's failure. Steps the learners' chain does without (the handover, when "
+            "the picker delivers itself) are not counted. Task success needs every counted step at once.",
+            "",
+        ]
+        lines += _step_rows(team.steps_alone)
+        results["team"]["steps_alone"] = team.steps_alone
     return lines
+
+
+def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
+    return _table(
+        ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive"],
+        [
+            [
+                phase,
+                str(int(row["steps"])),
+                *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
+            ]
+            for phase, row in steps.items()
+        ],
+    )
 
 
 def _latent_section(

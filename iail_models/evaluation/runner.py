@@ -23,11 +23,17 @@ from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
-from iail_models.evaluation.protocols import ProtocolConfig, held_out_latent_set, run_team_protocol, run_world_protocol
+from iail_models.evaluation.protocols import (
+    ProtocolConfig,
+    held_out_latent_set,
+    run_team_protocol,
+    run_team_step_protocol,
+    run_world_protocol,
+)
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
-from iail_models.evaluation.team_metrics import team_tables
+from iail_models.evaluation.team_metrics import step_table, team_tables
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.loading import load_bundle
 
@@ -197,6 +203,10 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 on_scenario=lambda _k: bar.advance(1),
             )
         inputs.team = team_tables(outcomes, learners)
+        with stage(f"team: each step on its own, {request.scenarios} scenarios", 1) as bar:
+            alone = run_team_step_protocol(world, imitators, request.scenarios, request.world_seed, request.candidates)
+            inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
+            bar.advance(1)
     if "latent" in parts:
         world = load_world("team")
         per_seed, tsne = [], None

@@ -17,7 +17,7 @@ Definitions (Results, "Task success rate", "Adaptation accuracy", "Flexibility i
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,6 +90,9 @@ class TeamTables:
     # Over the feasible scenarios: per demonstrated phase (in the order first demonstrated), the number of steps and
     # the share of each STEP_RESULTS. Where the team's chain breaks; a step after a failed one may have no right answer.
     steps: dict[str, dict[str, float]] = field(default_factory=dict)
+    # The same, each step imitated on its own from the world the learners' experts reach before it (the chain intact):
+    # how good each phase is by itself. Filled by the runner from `run_team_step_protocol`.
+    steps_alone: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
@@ -139,19 +142,21 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
         seeds=seeds,
         every_learner_used=set(learners) <= used,
         feasible_assignment_rate=sum(a.feasible for a in every) / len(every) if every else 1.0,
-        steps=step_table([o for o in outcomes if feasible(o)]),
+        steps=step_table([o.steps for o in outcomes if feasible(o)]),
     )
 
 
-def step_table(outcomes: Sequence[ScenarioOutcome]) -> dict[str, dict[str, float]]:
-    """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}."""
-    by_phase: dict[str, list[str]] = {}
-    for o in outcomes:
-        for step in o.steps:
+def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str] = ()) -> dict[str, dict[str, float]]:
+    """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}, over every scenario's steps;
+    the phases named in `order` first, in that order, then the rest as first met."""
+    by_phase: dict[str, list[str]] = {phase: [] for phase in order}
+    for steps in step_lists:
+        for step in steps:
             by_phase.setdefault(step.phase, []).append(step.result)
     return {
         phase: {"steps": len(results), **{r: results.count(r) / len(results) for r in STEP_RESULTS}}
         for phase, results in by_phase.items()
+        if results
     }
 
 
