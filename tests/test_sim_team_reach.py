@@ -163,3 +163,29 @@ def test_without_an_intent_the_expert_picks_one_its_repertoire_allows_here(world
     assert execution.intent.place == "I2"
     options = world.intents_in("diablo", execution.world_state)
     assert any(i.phase == "prepare_handover" and i.item == execution.intent.item for i, _ in options)
+
+
+def test_episode_worlds_leave_out_robots_the_task_does_not_need(world):
+    """The evaluation's worlds hold one team only, so training worlds leave bystanders out; a task's partner stays."""
+    absent, sizes = Counter(), Counter()
+    for k in range(120):
+        robot = ("diablo", "spark", "single_arm", "pepper")[k % 4]
+        ws, intent = world.sample_task(robot, np.random.default_rng(k))
+        assert robot in ws.robots
+        sizes[len(ws.robots)] += 1
+        absent.update(set(world.robots) - set(ws.robots))
+        held = [it for it in ws.items if it.holder and not it.holder.startswith(robot)]
+        if intent.phase == "prepare_handover":  # an arm holds the item to hand over: it is there
+            assert held and held[0].holder.split(":")[0] in ws.robots
+        if intent.phase == "complete_handover":  # a basket robot is parked at this arm's spot
+            assert any(b in ws.robots for b in world.basket_robots)
+        # The same seed rebuilds the same world (the unknown samples' executor relies on it).
+        again, _ = world.sample_task(robot, np.random.default_rng(k))
+        assert set(again.robots) == set(ws.robots)
+    assert min(sizes) < len(world.robots) and sizes[len(world.robots)] < 30  # all seven together is rare
+    assert set(absent) == set(world.robots)  # every robot is sometimes a missing bystander
+    # A basket robot's context says whether each arm's handover spot is staffed: zeros when that arm is absent.
+    full = world.initial_state(np.random.default_rng(0))
+    for w in (full, full.without_robot("dual_arm")):
+        _, context = world.observe("diablo", w, np.random.default_rng(0))
+        assert np.any(context[3:6] != 0) == ("dual_arm" in w.robots)

@@ -56,8 +56,26 @@ def _park_at_spot(world: TeamWorld, ws: WorldState, robot: str, arm: str, rng: n
     return ws.with_robot(robot, state)
 
 
+# Each robot other than the one acting (and any partner its task needs) is left out of an episode's world with this
+# probability. The evaluation's worlds hold one team only (the learners, or the demonstrators, maybe minus one), and a
+# robot's context reports whether the arms it hands over with are there (`_perceive_spots`): trained only on worlds
+# with every robot present, Diablo saw an absent Dual-Arm for the first time in every team scenario (its generator's
+# deliveries from the handover spot were nearly all collisions there, against 7% at the same poses in training).
+ABSENT_RATE = 0.5
+
+
 def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent]:
-    """A task line from the robot's repertoire (weighted by `share`) and a world state where it can be done."""
+    """A task line from the robot's repertoire (weighted by `share`), a world state where it can be done, and the
+    robots that are not needed each left out with probability ABSENT_RATE."""
+    ws, intent, needed = _task_and_world(world, robot, rng)
+    absent = [r for r in world.robots if r != robot and r not in needed and rng.random() < ABSENT_RATE]
+    for other in absent:
+        ws = ws.without_robot(other)
+    return ws, intent
+
+
+def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent, set[str]]:
+    """The task, its start world with every robot, and the other robots the task needs."""
     tasks = world.entry(robot).tasks
     shares = np.array([t.share for t in tasks], dtype=float)
     task = tasks[int(rng.choice(len(tasks), p=shares / shares.sum()))]
@@ -65,33 +83,33 @@ def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> 
     catalogue = world.catalogue
     match task.phase:
         case "monitoring":
-            return ws, Intent(phase="monitoring", place=str(rng.choice(task.places)))
+            return ws, Intent(phase="monitoring", place=str(rng.choice(task.places))), set()
         case "picking":
             item = _random_item(ws, rng, task.places)
-            return ws, Intent(phase="picking", place=item.place, item=catalogue.get(item.instance).ref())
+            return ws, Intent(phase="picking", place=item.place, item=catalogue.get(item.instance).ref()), set()
         case "prepare_handover":
             arm = world.arms[int(rng.integers(len(world.arms)))]
             ws, item = _arm_holding(world, ws, arm, rng)
-            return ws, Intent(phase="prepare_handover", item=catalogue.get(item.instance).ref())
+            return ws, Intent(phase="prepare_handover", item=catalogue.get(item.instance).ref()), {arm}
         case "complete_handover":
             ws, item = _arm_holding(world, ws, robot, rng)
             partner = world.basket_robots[int(rng.integers(len(world.basket_robots)))]
             ws = _park_at_spot(world, ws, partner, robot, rng)
-            return ws, Intent(phase="complete_handover", item=catalogue.get(item.instance).ref())
+            return ws, Intent(phase="complete_handover", item=catalogue.get(item.instance).ref()), {partner}
         case "delivery":
             place = str(rng.choice(task.places))
             entry = world.entry(robot)
             if entry.carrier == "basket" and rng.random() < 0.5:
                 ws = _park_at_spot(world, ws, robot, world.arms[int(rng.integers(len(world.arms)))], rng)
             if rng.random() < 0.2:
-                return ws, Intent(phase="delivery", place=place)
+                return ws, Intent(phase="delivery", place=place), set()
             if entry.carrier == "basket":
                 item = _random_item(ws, rng, list(world.item_areas))
                 ws = put_in_basket(world, ws, robot, item.uid)
             else:
                 item = _random_item(ws, rng, entry.sees)
                 ws = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
-            return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref())
+            return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref()), set()
     raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")
 
 
