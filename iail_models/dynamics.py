@@ -51,12 +51,19 @@ class DynamicsConfig:
         return {**asdict(self), "angles": list(self.angles)}
 
 
+# How far past +-pi a recorded angle may lie: sensor noise is added after the recorder wraps (3.1445 was seen).
+ANGLE_SLACK = 0.05
+
+
 def angle_columns(states: np.ndarray) -> tuple[int, ...]:
-    """Columns of recorded state sequences (E, T, B) that stay within [-pi, pi] and jump by more than pi between two
-    frames: headings and joint angles wrapped by the recorder."""
+    """Columns of recorded state sequences (E, T, B) that stay within [-pi, pi] and either jump by more than pi between
+    two frames or cover nearly the whole circle: headings and joint angles wrapped by the recorder. (A wrap alone is
+    not enough: a few hundred short episodes may never cross +-pi although their headings start anywhere.)"""
     flat = states.reshape(-1, states.shape[-1])
     jumps = np.abs(np.diff(states, axis=1)).reshape(-1, states.shape[-1])
-    wraps = (jumps > math.pi).any(axis=0) & (np.abs(flat) <= math.pi + 1e-6).all(axis=0)
+    within = (np.abs(flat) <= math.pi + ANGLE_SLACK).all(axis=0)
+    circle = (flat.min(axis=0) < -0.9 * math.pi) & (flat.max(axis=0) > 0.9 * math.pi)
+    wraps = ((jumps > math.pi).any(axis=0) | circle) & within
     return tuple(int(i) for i in np.flatnonzero(wraps))
 
 

@@ -27,6 +27,17 @@ def diablo(tmp_path_factory):
     return load_trajectories(root / "train" / "diablo"), load_trajectories(root / "heldout" / "diablo")
 
 
+def test_angle_columns_are_found_by_a_wrap_or_by_covering_the_circle():
+    rng = np.random.default_rng(0)
+    e, t = 50, 10
+    heading = np.repeat(rng.uniform(-np.pi, np.pi, (e, 1)), t, axis=1)  # starts anywhere, never crosses +-pi
+    joint = np.linspace(-2.0, 2.0, e)[:, None] + rng.normal(0, 0.05, (e, t))  # inside [-pi, pi], not a whole turn
+    wrapped = np.tile(np.array([3.0, -3.16] * (t // 2)), (e, 1))  # jumps across +-pi (and a noisy frame past it)
+    distance = rng.uniform(-4.0, 4.0, (e, t))  # covers the circle's range and more: not an angle
+    states = np.stack([heading, joint, wrapped, distance], axis=-1)
+    assert angle_columns(states) == (0, 2)
+
+
 def test_dynamics_predicts_held_out_episodes_from_their_commands(diablo):
     train, held = diablo
     assert train.state_frames.shape == (len(train), train.horizon, 5)  # x, y, theta, height, basket load
