@@ -66,9 +66,9 @@ class QuickstartSettings:
     @classmethod
     def large(cls) -> QuickstartSettings:
         """Four times the data and twice the generator steps, 4,000 executed "unknown" samples per robot and
-        rollout encoders. Against the default, measured on the same 30 scenarios: held-out selection AUC Diablo
-        0.62 -> 0.73, Dual-Arm 0.58 -> 0.96, Single-Arm 0.84 -> 0.98; monitoring imitated 27% -> 68%, picking
-        5% -> 32% (README, "Scale")."""
+        rollout encoders; about 17 min on 2 cores. Against the default, measured on the same 30 scenarios: held-out
+        selection AUC of V Diablo 0.58 -> 0.91, Dual-Arm 0.51 -> 0.96; monitoring imitated 32% -> 91%, picking
+        14% -> 27%, task success 0% -> 5%; embodiment alignment ratio 2.10 -> 3.20 (README, "Scale")."""
         return cls(
             episodes_per_robot=2400, generator_steps=6000, unknown_per_robot=4000, intention_steps=3000, rollout=True
         )
