@@ -75,19 +75,16 @@ class QuickstartSettings:
 
     @classmethod
     def named(cls, size: str) -> QuickstartSettings:
-        """The preset called `size` (one of SIZES); one line naming the bad value otherwise."""
+        """The preset called `size` (fast, default or large); one line naming the bad value otherwise."""
         presets = {"fast": cls.fast, "default": cls, "large": cls.large}
         if size not in presets:
-            raise IailError(f"quickstart size {size!r} is not one of {', '.join(SIZES)}")
+            raise IailError(f"quickstart size {size!r} is not one of {', '.join(presets)}")
         return presets[size]()
 
     def matches(self, stored: dict[str, Any]) -> bool:
         """Whether a run recorded with `stored` settings used these; a field added since then counts as its
         default, which is what that run did (so an upgrade does not start a finished quickstart over)."""
         return {**asdict(QuickstartSettings()), **stored} == asdict(self)
-
-
-SIZES = ("fast", "default", "large")
 
 
 @dataclass
