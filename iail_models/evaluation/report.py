@@ -297,30 +297,28 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "feasible_assignment_rate": team.feasible_assignment_rate,
         "seeds": team.seeds,
     }
-    if team.steps:
-        lines += [
-            "### Steps by demonstrated phase",
-            "",
+    sections = (
+        (
+            "steps",
+            "Steps by demonstrated phase",
             "Over the feasible scenarios: what the team did with each demonstrated step. Imitated means what "
             "imitation accepts of the demonstrated intent (the place; the item's class). Where the chain breaks; a "
             "step after a failed one may have no right answer.",
-            "",
-        ]
-        lines += _step_rows(team.steps)
-        results["team"]["steps"] = team.steps
-    if team.steps_alone:
-        lines += [
-            "",
-            "### Each step on its own",
-            "",
+        ),
+        (
+            "steps_alone",
+            "Each step on its own",
             "Each demonstrated step imitated from the world the learner team's own experts reach before it (the "
             "chain intact: the item already picked for a handover, handed over for a delivery), so that a phase is "
             "not charged with an earlier one's failure. Steps the learners' chain does without (the handover, when "
             "the picker delivers itself) are not counted. Task success needs every counted step at once.",
-            "",
-        ]
-        lines += _step_rows(team.steps_alone)
-        results["team"]["steps_alone"] = team.steps_alone
+        ),
+    )
+    for key, title, text in sections:
+        steps = getattr(team, key)
+        if steps:
+            lines += [f"### {title}", "", text, "", *_step_rows(steps)]
+            results["team"][key] = steps
     return lines
 
 
