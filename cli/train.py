@@ -88,6 +88,13 @@ def generator(
     neighbours: Annotated[
         int | None, typer.Option("--neighbours", help="The exemplar prior's bandwidth, in nearest start states.")
     ] = None,
+    angle_features: Annotated[
+        bool | None,
+        typer.Option(
+            "--angle-features/--raw-angles",
+            help="Read the state's angle columns (found from the data) as sin and cos too (default), or raw only.",
+        ),
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -102,7 +109,8 @@ def generator(
     from iail_models.training.runs import run_generator_training
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
-                     prior=prior, neighbours=neighbours, checkpoint_every=checkpoint_every)  # fmt: skip
+                     prior=prior, neighbours=neighbours, angle_features=angle_features,
+                     checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
     with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_generator_training(
@@ -133,6 +141,13 @@ def intention(
             help="Fit each robot's dynamics on its recorded frames; its encoder also reads the predicted states.",
         ),
     ] = None,
+    angle_features: Annotated[
+        bool | None,
+        typer.Option(
+            "--angle-features/--raw-angles",
+            help="Read the state's angle columns (found from the data) as sin and cos too (default), or raw only.",
+        ),
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -148,7 +163,7 @@ def intention(
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
-                     rollout=rollout)  # fmt: skip
+                     rollout=rollout, angle_features=angle_features)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_intention_training(

@@ -55,14 +55,25 @@ class DynamicsConfig:
 ANGLE_SLACK = 0.05
 
 
+# A column's start values "cover the circle" when no arc between them is wider than CIRCLE_GAP and the arc across
+# +-pi is no wider than twice the widest other one: a heading that starts anywhere continues across +-pi at the
+# density it has elsewhere. Only start values count: a position sweeping [-3.0, 3.16] m on the way to goals at +-3
+# covers the circle's range as densely as a heading does.
+CIRCLE_GAP = math.pi / 4
+
+
 def angle_columns(states: np.ndarray) -> tuple[int, ...]:
     """Columns of recorded state sequences (E, T, B) that stay within [-pi, pi] and either jump by more than pi between
-    two frames or cover nearly the whole circle: headings and joint angles wrapped by the recorder. (A wrap alone is
-    not enough: a few hundred short episodes may never cross +-pi although their headings start anywhere.)"""
+    two frames or start anywhere on the circle: headings and joint angles wrapped by the recorder. (A wrap alone is not
+    enough: a few hundred short episodes may never cross +-pi although their headings start anywhere.) Positions
+    whose start values spread evenly over [-pi, pi] would pass too; telling them apart would need names or units."""
     flat = states.reshape(-1, states.shape[-1])
     jumps = np.abs(np.diff(states, axis=1)).reshape(-1, states.shape[-1])
     within = (np.abs(flat) <= math.pi + ANGLE_SLACK).all(axis=0)
-    circle = (flat.min(axis=0) < -0.9 * math.pi) & (flat.max(axis=0) > 0.9 * math.pi)
+    starts = np.sort(states[:, 0], axis=0)
+    inner_gap = np.diff(starts, axis=0).max(axis=0, initial=0.0)
+    wrap_gap = 2 * math.pi - (starts[-1] - starts[0])
+    circle = (np.maximum(inner_gap, wrap_gap) < CIRCLE_GAP) & (wrap_gap <= 2 * inner_gap)
     wraps = ((jumps > math.pi).any(axis=0) | circle) & within
     return tuple(int(i) for i in np.flatnonzero(wraps))
 

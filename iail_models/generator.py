@@ -23,6 +23,7 @@ from safetensors.torch import save_file
 from torch import nn
 
 from iail_data.trajectory import Normalizer
+from iail_models.angle_features import with_angle_features
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, ModelFileError, load_weights, read_model_config
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor, like_input, torch_generator
@@ -57,14 +58,28 @@ class GeneratorConfig:
     prior: str = "standard"  # a file without the key was written before the exemplar prior existed
     exemplars: int = 0  # training episodes stored for the exemplar prior
     neighbours: int = 4  # the exemplar prior's bandwidth: the distance to this many nearest start states
+    # State columns that are angles, read as sin and cos as well (`iail_models.angle_features`); a file without the
+    # key was written before they were.
+    angles: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         check_prior(self.prior, f"generator for {self.robot!r}")
+        bad = [c for c in self.angles if not 0 <= c < self.state_dim]
+        if bad:
+            raise ModelFileError(
+                f"generator for {self.robot!r}: angle columns {bad} outside its {self.state_dim} states"
+            )
+
+    @property
+    def state_feature_dim(self) -> int:
+        return self.state_dim + 2 * len(self.angles)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorConfig:
         known = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in data.items() if k in known})
+        values = {k: v for k, v in data.items() if k in known}
+        values["angles"] = tuple(values.get("angles", ()))
+        return cls(**values)
 
 
 class Generator(nn.Module):
@@ -77,8 +92,9 @@ class Generator(nn.Module):
         super().__init__()
         self.config = config
         s, h, a, z = config.state_dim, config.horizon, config.action_dim, config.latent_dim
-        self.encoder = mlp(s + h * a, 2 * z, config.width, config.layers)
-        self.decoder = mlp(s + z, h * a, config.width, config.layers)
+        f = config.state_feature_dim
+        self.encoder = mlp(f + h * a, 2 * z, config.width, config.layers)
+        self.decoder = mlp(f + z, h * a, config.width, config.layers)
         norm = normalizer or Normalizer(np.zeros(s), np.ones(s), np.zeros(a), np.ones(a))
         self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(s))
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
@@ -97,15 +113,20 @@ class Generator(nn.Module):
             return s
         return s, (actions - self.action_mean) / self.action_std
 
+    def state_features(self, s_n: torch.Tensor) -> torch.Tensor:
+        """What both networks read of a normalised state: itself, then sin and cos of its angles."""
+        angles = list(self.config.angles)
+        return with_angle_features(s_n, s_n[:, angles] * self.state_std[angles] + self.state_mean[angles])
+
     def posterior(self, s_n: torch.Tensor, a_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log-variance of q(z | s, a)."""
-        out = self.encoder(torch.cat([s_n, a_n.flatten(1)], dim=1))
+        out = self.encoder(torch.cat([self.state_features(s_n), a_n.flatten(1)], dim=1))
         mu, logvar = out.chunk(2, dim=1)
         return mu, logvar.clamp(-10.0, 10.0)
 
     def decode(self, s_n: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """The mean of p(a | s, z) in normalised units, shaped (N, H, A)."""
-        out = self.decoder(torch.cat([s_n, z], dim=1))
+        out = self.decoder(torch.cat([self.state_features(s_n), z], dim=1))
         return out.reshape(-1, self.config.horizon, self.config.action_dim)
 
     def elbo_terms(self, states: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_data.trajectory import Normalizer
+from iail_models.angle_features import with_angle_features
 from iail_models.dynamics import DynamicsConfig, ForwardModel
 from iail_models.model_files import ModelFileError
 from iail_models.nets import mlp
@@ -31,6 +32,9 @@ class MotionEncoderConfig:
     # With a learned dynamics model the encoder also reads the states it predicts for the actions (rollout
     # features, `iail_models.dynamics`); None: start state and actions only, as in the paper.
     dynamics: DynamicsConfig | None = None
+    # State columns that are angles, read as sin and cos as well (`iail_models.angle_features`); a file without the
+    # key was written before they were.
+    angles: tuple[int, ...] = ()
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MotionEncoderConfig:
@@ -38,7 +42,12 @@ class MotionEncoderConfig:
         values = {k: v for k, v in data.items() if k in known}
         if isinstance(values.get("dynamics"), dict):
             values["dynamics"] = DynamicsConfig.from_dict(values["dynamics"])
+        values["angles"] = tuple(values.get("angles", ()))
         return cls(**values)
+
+    @property
+    def state_feature_dim(self) -> int:
+        return self.state_dim + 2 * len(self.angles)
 
     @property
     def rollout_dim(self) -> int:
@@ -47,7 +56,26 @@ class MotionEncoderConfig:
 
     @property
     def input_dim(self) -> int:
-        return self.state_dim + self.horizon * self.action_dim + self.rollout_dim
+        return self.state_feature_dim + self.horizon * self.action_dim + self.rollout_dim
+
+
+def encoder_inputs(
+    config: MotionEncoderConfig,
+    stats: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor],
+    dynamics: ForwardModel | None,
+    states: torch.Tensor,
+    actions: torch.Tensor,
+) -> torch.Tensor:
+    """A motion encoder's input (N, input_dim) from states (N, S) and actions (N, H, A) in the dataset's units:
+    normalised s, sin and cos of its angles, flat normalised a, and the dynamics model's predicted states (no
+    gradient: the model is fitted before the encoder and stays fixed). `stats`: state mean, std, action mean, std."""
+    state_mean, state_std, action_mean, action_std = stats
+    s_n = with_angle_features((states - state_mean) / state_std, states[:, list(config.angles)])
+    parts = [s_n, ((actions - action_mean) / action_std).flatten(1)]
+    if dynamics is not None:
+        with torch.no_grad():
+            parts.append(dynamics.rollout_features(states[:, : dynamics.config.body_dim], actions))
+    return torch.cat(parts, dim=1)
 
 
 class MotionEncoder(nn.Module):
@@ -74,20 +102,9 @@ class MotionEncoder(nn.Module):
         return F.normalize(self.net(self.inputs(states, actions)), dim=-1)
 
     def inputs(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """The network's input (N, input_dim): normalised s, flat normalised a, and the rollout features if any."""
-        s_n = (states - self.state_mean) / self.state_std
-        a_n = (actions - self.action_mean) / self.action_std
-        parts = [s_n, a_n.flatten(1)]
-        if self.dynamics is not None:
-            parts.append(self.rollout_features(states, actions))
-        return torch.cat(parts, dim=1)
-
-    def rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(N, rollout_dim): the dynamics model's predicted states from the body part of s (no gradient: the model
-        is fitted before the encoder and stays fixed)."""
-        assert self.dynamics is not None
-        with torch.no_grad():
-            return self.dynamics.rollout_features(states[:, : self.dynamics.config.body_dim], actions)
+        """The network's input (N, input_dim); see `encoder_inputs`."""
+        stats = (self.state_mean, self.state_std, self.action_mean, self.action_std)
+        return encoder_inputs(self.config, stats, self.dynamics, states, actions)
 
     @torch.no_grad()
     def encode(self, states: torch.Tensor | np.ndarray, actions: torch.Tensor | np.ndarray):

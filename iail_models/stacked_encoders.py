@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_data.trajectory import Normalizer
-from iail_models.motion_encoder import MotionEncoder
+from iail_models.motion_encoder import MotionEncoder, encoder_inputs
 
 
 class StackedMotionEncoders(nn.Module):
@@ -46,16 +46,11 @@ class StackedMotionEncoders(nn.Module):
         self.dynamics = nn.ModuleDict({r: encoders[r].dynamics for r in self.robots if encoders[r].dynamics})
 
     def normalized_inputs(self, robot: str, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(N, in_max): the robot's encoder input (normalised s, flat a, rollout features if it reads them),
-        zero-padded to the widest robot's input."""
-        s = (states - getattr(self, f"state_mean_{robot}")) / getattr(self, f"state_std_{robot}")
-        a = (actions - getattr(self, f"action_mean_{robot}")) / getattr(self, f"action_std_{robot}")
-        parts = [s, a.flatten(1)]
-        if robot in self.dynamics:
-            model = self.dynamics[robot]
-            with torch.no_grad():
-                parts.append(model.rollout_features(states[:, : model.config.body_dim], actions))
-        x = torch.cat(parts, dim=1)
+        """(N, in_max): the robot's encoder input (`iail_models.motion_encoder.encoder_inputs`), zero-padded to the
+        widest robot's input."""
+        stats = tuple(getattr(self, f"{n}_{robot}") for n in ("state_mean", "state_std", "action_mean", "action_std"))
+        dynamics = self.dynamics[robot] if robot in self.dynamics else None
+        x = encoder_inputs(self.configs[robot], stats, dynamics, states, actions)
         return F.pad(x, (0, self.in_max - x.shape[1]))
 
     def forward(self, inputs: torch.Tensor, robot_of: torch.Tensor) -> torch.Tensor:

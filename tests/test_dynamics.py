@@ -34,7 +34,10 @@ def test_angle_columns_are_found_by_a_wrap_or_by_covering_the_circle():
     joint = np.linspace(-2.0, 2.0, e)[:, None] + rng.normal(0, 0.05, (e, t))  # inside [-pi, pi], not a whole turn
     wrapped = np.tile(np.array([3.0, -3.16] * (t // 2)), (e, 1))  # jumps across +-pi (and a noisy frame past it)
     distance = rng.uniform(-4.0, 4.0, (e, t))  # covers the circle's range and more: not an angle
-    states = np.stack([heading, joint, wrapped, distance], axis=-1)
+    # A position sweeping from near 0 to goals at +-3.1 m: as dense across [-pi, pi] as a heading, but it starts
+    # near 0 and never jumps, so not an angle either.
+    sweep = np.linspace(0.0, 1.0, t)[None, :] * rng.choice([-3.1, 3.1], (e, 1)) + rng.uniform(-0.5, 0.5, (e, 1))
+    states = np.stack([heading, joint, wrapped, distance, np.clip(sweep, -3.14, 3.14)], axis=-1)
     assert angle_columns(states) == (0, 2)
 
 
@@ -64,7 +67,9 @@ def test_intention_training_with_rollout_features(diablo, tmp_path):
     run = train_intention(corpus, IntentionTrainConfig(steps=30, batch_size=64, rollout=True, dynamics_steps=200))
     enc = run.model.stack.encoder("diablo")
     assert enc.config.dynamics is not None and enc.config.dynamics.angles == (2,)
-    assert enc.config.input_dim == enc.config.state_dim + 20 * 3 + 20 * 6  # heading as sin and cos: 6 features
+    assert enc.config.angles == (2,)  # the start state's heading is read as sin and cos as well
+    # state and its heading's sin/cos, 20 actions, 20 predicted states (heading as sin and cos: 6 features each)
+    assert enc.config.input_dim == enc.config.state_dim + 2 + 20 * 3 + 20 * 6
     states, actions = torch.as_tensor(train.states[:8]), torch.as_tensor(train.actions[:8])
     # The stack used in training and the encoder it hands back compute the same embeddings.
     stacked = run.model.stack(
@@ -72,9 +77,35 @@ def test_intention_training_with_rollout_features(diablo, tmp_path):
     )
     torch.testing.assert_close(stacked.detach(), enc.encode(states, actions), rtol=1e-5, atol=1e-5)
     # The rollout matters: other commands from the same start give other rollout features.
-    assert not torch.allclose(enc.rollout_features(states, actions), enc.rollout_features(states, actions.flip(1)))
+    assert not torch.allclose(enc.inputs(states, actions), enc.inputs(states, actions.flip(1)))
     # The config survives a round trip through the dict a bundle stores.
     assert MotionEncoderConfig.from_dict(asdict(enc.config)) == enc.config
+
+
+def test_generators_read_the_heading_as_sin_and_cos(diablo, tmp_path):
+    from iail_models.generator import Generator
+    from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
+
+    train, _ = diablo
+    run = train_generator(train, GeneratorTrainConfig(steps=20, batch_size=32))
+    gen = run.model
+    assert gen.config.angles == (2,)  # theta; x, y and the context are not angles
+    assert gen.decoder[0].in_features == train.state_dim + 2 + gen.config.latent_dim
+    # Headings a whole turn apart differ only in the raw (normalised) input; sin and cos agree.
+    s_n = gen.normalize(torch.as_tensor(train.states[:4]))
+    turned = s_n.clone()
+    turned[:, 2] += 2 * np.pi / gen.state_std[2]
+    features, turned_features = gen.state_features(s_n), gen.state_features(turned)
+    torch.testing.assert_close(features[:, -2:], turned_features[:, -2:], rtol=1e-4, atol=1e-4)
+    assert not torch.allclose(features[:, 2], turned_features[:, 2])
+    # The angles travel with the model file; without them the network would not even load.
+    loaded = Generator.load(gen.save(tmp_path / "gen"))
+    assert loaded.config.angles == (2,)
+    torch.testing.assert_close(
+        loaded.reconstruct(train.states[:4], train.actions[:4]), gen.reconstruct(train.states[:4], train.actions[:4])
+    )
+    plain = train_generator(train, GeneratorTrainConfig(steps=1, batch_size=32, angle_features=False)).model
+    assert plain.config.angles == () and plain.decoder[0].in_features == train.state_dim + plain.config.latent_dim
 
 
 def test_a_bundle_with_rollout_encoders_saves_and_loads(diablo, tmp_path):

@@ -166,22 +166,29 @@ class BatchedGroup:
         self.action_width = max(h * a for _, h, a in self.shapes)
         sw, aw, zd = self.state_width, self.action_width, self.latent_dim
 
-        def columns(first: int, second_start: int, second: int) -> torch.Tensor:
-            return torch.cat([torch.arange(first), second_start + torch.arange(second)])
+        # A first layer's padded input starts with the state's features [s | sin s | cos s] (3 x state_width); a
+        # robot's weights on sin and cos sit in its angle columns (`iail_models.angle_features`), zeros elsewhere.
+        def state_columns(s: int, angles: tuple[int, ...]) -> torch.Tensor:
+            picked = torch.tensor(angles, dtype=torch.long)
+            return torch.cat([torch.arange(s), sw + picked, 2 * sw + picked])
 
-        dec_cols = [columns(s, sw, zd) for s, _, _ in self.shapes]  # [state | z]
-        # [state | flat actions | rollout features]: the last block only for encoders with a dynamics model.
+        fw = 3 * sw
+        dec_cols = [
+            torch.cat([state_columns(s, g.config.angles), fw + torch.arange(zd)])
+            for g, (s, _, _) in zip(generators, self.shapes, strict=True)
+        ]  # [state features | z]
+        # [state features | flat actions | rollout features]: the last block only for encoders with a dynamics model.
         self.dynamics = [e.dynamics for e in encoders]
         self.rollout_widths = [e.config.rollout_dim for e in encoders]
         self._stacked_dynamics: _StackedDynamics | None = None  # built on the first rollout
         rw = max(self.rollout_widths)
         enc_cols = [
-            torch.cat([columns(s, sw, h * a), sw + aw + torch.arange(r)])
-            for (s, h, a), r in zip(self.shapes, self.rollout_widths, strict=True)
+            torch.cat([state_columns(s, e.config.angles), fw + torch.arange(h * a), fw + aw + torch.arange(r)])
+            for e, (s, h, a), r in zip(encoders, self.shapes, self.rollout_widths, strict=True)
         ]
-        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, sw + zd, aw)
+        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, fw + zd, aw)
         embed = _linears(encoders[0].net)[-1].weight.shape[0]
-        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, sw + aw + rw, embed)
+        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, fw + aw + rw, embed)
 
         def tiled(models, name: str) -> list[torch.Tensor]:  # per-step action stats repeated over the horizon
             return [getattr(m, name).detach().repeat(h) for m, (_, h, _) in zip(models, self.shapes, strict=True)]
@@ -191,9 +198,13 @@ class BatchedGroup:
             stds = tiled(models, std) if per_step else [getattr(m, std) for m in models]
             return _padded(means, width, 0.0), _padded(stds, width, 1.0)
 
-        g_state = pair(generators, "state_mean", "state_std", sw)
+        def state_pair(models):  # sin and cos enter unnormalised
+            mean, std = pair(models, "state_mean", "state_std", sw)
+            return F.pad(mean, (0, 2 * sw)), F.pad(std, (0, 2 * sw), value=1.0)
+
+        g_state = state_pair(generators)
         g_action = pair(generators, "action_mean", "action_std", aw, per_step=True)
-        e_state = pair(encoders, "state_mean", "state_std", sw)
+        e_state = state_pair(encoders)
         e_action = pair(encoders, "action_mean", "action_std", aw, per_step=True)
         if rw:  # rollout features come normalised already
             e_action = (F.pad(e_action[0], (0, rw)), F.pad(e_action[1], (0, rw), value=1.0))
@@ -201,8 +212,8 @@ class BatchedGroup:
         # decoder's un-normalising output a = out * sd + m scales its last rows), and the state's share of each
         # first layer is computed once per robot rather than once per candidate: a step is then matmuls and SiLUs.
         _fold_output(self.decoder, *g_action)
-        self.dec_state, self.dec_rest_input = _split_first_layer(self.decoder, sw, g_state)
-        self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, sw, e_state, e_action)
+        self.dec_state, self.dec_rest_input = _split_first_layer(self.decoder, fw, g_state)
+        self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, fw, e_state, e_action)
         self.prior = _StackedPrior.from_generators(generators, sw)
 
     def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
@@ -222,7 +233,7 @@ class BatchedGroup:
     def sample(self, states: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """states (R, state_width), z (R, K, Z) from the prior -> flat actions (R, K, action_width) in dataset units
         (the decoder's mean); padded entries hold zeros."""
-        return self.decoder.rest(_first_layer(self.dec_state, self.dec_rest_input, states, z))
+        return self.decoder.rest(_first_layer(self.dec_state, self.dec_rest_input, _state_features(states), z))
 
     @torch.no_grad()
     def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -231,7 +242,7 @@ class BatchedGroup:
         rest = actions
         if max(self.rollout_widths):
             rest = torch.cat([actions, self._rollout_features(states, actions)], dim=2)
-        h = _first_layer(self.enc_state, self.enc_rest_input, states, rest)
+        h = _first_layer(self.enc_state, self.enc_rest_input, _state_features(states), rest)
         return F.normalize(self.encoder.rest(h), dim=-1)
 
     def _rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -359,6 +370,11 @@ def _split_first_layer(mlp: _StackedMLP, state_width: int, state_norm, rest_norm
     return (w_state, b), w_rest
 
 
+def _state_features(states: torch.Tensor) -> torch.Tensor:
+    """(R, S) -> (R, 3 S): [s | sin s | cos s], once per robot and step (the weights pick the angle columns)."""
+    return torch.cat([states, torch.sin(states), torch.cos(states)], dim=1)
+
+
 def _first_layer(state_part, rest_weight: torch.Tensor, states: torch.Tensor, rest: torch.Tensor) -> torch.Tensor:
     """(R, K, H): W_state s (once per robot, as a bias) + W_rest x (per candidate)."""
     w_state, b = state_part
@@ -367,12 +383,10 @@ def _first_layer(state_part, rest_weight: torch.Tensor, states: torch.Tensor, re
 
 
 def shape_signature(generator: nn.Module, encoder: nn.Module) -> tuple:
-    """Robots with equal signatures have identical networks and share a group at any fleet size."""
-
-    def shapes(net: nn.Sequential) -> tuple:
-        return tuple(tuple(m.weight.shape) for m in net if isinstance(m, nn.Linear))
-
-    return shapes(generator.decoder), shapes(encoder.net), generator.config.latent_dim
+    """Robots with equal signatures have networks of the same body sizes and hidden layers and share a group at any
+    fleet size without padding a candidate's inputs (angle features differ freely: they are computed per robot)."""
+    g = generator.config
+    return (g.state_dim, g.horizon, g.action_dim, encoder.config.rollout_dim, *hidden_signature(generator, encoder))
 
 
 def hidden_signature(generator: nn.Module, encoder: nn.Module) -> tuple:

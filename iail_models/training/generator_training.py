@@ -11,6 +11,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
+from iail_models.angle_features import state_angle_columns
 from iail_models.generator import Generator, GeneratorConfig, check_prior
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
@@ -30,6 +31,9 @@ class GeneratorTrainConfig:
     beta_kl: float = 1.0
     prior: str = "exemplar"  # or "standard", the paper's N(0, I); see iail_models.generator
     neighbours: int = 4
+    # Give the networks sin and cos of the state's angle columns (`iail_models.angle_features`); False: the raw
+    # state only, as in the paper.
+    angle_features: bool = True
     checkpoint_every: int = 500
     log_every: int = 1
 
@@ -63,6 +67,7 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         layers=config.layers,
         beta_kl=config.beta_kl,
         neighbours=config.neighbours,
+        angles=state_angle_columns(traj.states, traj.state_frames) if config.angle_features else (),
     )
     return Generator(gcfg, traj.normalizer)
 

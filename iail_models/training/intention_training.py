@@ -10,6 +10,7 @@ from typing import Any
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
+from iail_models.angle_features import state_angle_columns
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.data import IntentionCorpus, RobotTrajectories, TrainingDataError
 from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fit_forward_model
@@ -46,6 +47,9 @@ class IntentionTrainConfig:
     # motion encoder read the states predicted for the actions (`iail_models.dynamics`).
     rollout: bool = False
     dynamics_steps: int = 3000
+    # Give the encoders sin and cos of the state's angle columns (`iail_models.angle_features`); False: the paper's
+    # raw state only.
+    angle_features: bool = True
 
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
@@ -114,6 +118,7 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
             embed_dim=config.embed_dim,
             width=config.width,
             layers=config.layers,
+            angles=_angles(rows) if config.angle_features else (),
         )
         dynamics = _fit_dynamics(rows, config) if config.rollout else None
         if dynamics is not None:
@@ -131,6 +136,11 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
     annotation.cache_texts(corpus.vocabulary)  # once per vocabulary; also what the bundle ships
     vocab = None if config.finetune_backbone else annotation.cached_embeddings(corpus.vocabulary)
     return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab)
+
+
+def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
+    frames = None if rows.state_frames is None else rows.state_frames.numpy()
+    return state_angle_columns(rows.states.numpy(), frames)
 
 
 def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:

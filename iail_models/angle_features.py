@@ -1,0 +1,32 @@
+"""Angles in a state vector given to a network as sin and cos besides their normalised value.
+
+A heading that wraps at +-pi is a discontinuous input for an MLP: two nearly equal headings either side of the wrap
+sit at opposite ends of the normalised range, and the turn a robot must make to face a goal is a sine of the heading,
+not a line. Measured on Pepper (team world, 2,400 episodes, 6,000 generator steps): its own posterior decodes achieved
+a held-out picking 5% of the time with the raw heading alone and 19% with sin/cos added; its prior's task rate went
+0.25 -> 0.30. The dynamics model reads angles the same way (`iail_models.dynamics.ForwardModel.features`); there the
+raw angle is replaced, here it is kept, so a model without angles is the same network as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from iail_models.dynamics import angle_columns
+
+
+def state_angle_columns(states: np.ndarray, frames: np.ndarray | None = None) -> tuple[int, ...]:
+    """Angle columns of start states (N, S) (by covering the circle) and, where recorded, of the body's frames
+    (N, T, B) (also by wrapping); body columns come first in a state, so both index the same vector."""
+    found = set(angle_columns(np.asarray(states)[:, None, :]))
+    if frames is not None:
+        found |= set(angle_columns(np.asarray(frames)))
+    return tuple(sorted(found))
+
+
+def with_angle_features(normalized: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """(N, S) normalised states and (N, k) of their angles in radians -> (N, S + 2k): [normalised s, sin, cos]."""
+    if angles.shape[1] == 0:
+        return normalized
+    return torch.cat([normalized, torch.sin(angles), torch.cos(angles)], dim=1)
