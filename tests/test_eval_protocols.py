@@ -163,7 +163,7 @@ def test_report_statistics_equal_scipy(monitoring_scores, tmp_path):
         "average over highlighted pairs",
         "iail eval monitoring --runs 4",
         "figures/monitoring_scores.png",
-        "## Goals (issue 6)",
+        "## Goals (issues 6 and 8)",
         "monitoring: P < 0.001 against density on all highlighted pairs",
     ):
         assert needle in text

@@ -24,6 +24,7 @@ from iail_models.evaluation.team_metrics import (
     Assignment,
     ScenarioOutcome,
     StepOutcome,
+    instruction_agreement,
     step_table,
     team_tables,
 )
@@ -195,6 +196,20 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     assert step_table([], order=("delivery",)) == {}  # a phase with no steps has no row
     assert sum(row["steps"] for row in table.values()) == sum(len(row) for row in alone)
     assert all(sum(row[r] for r in STEP_RESULTS) == pytest.approx(1.0) for row in table.values())
+    # Each step also imitated from its intent's label as an instruction: agreeing means the same robot and intent,
+    # so the same result; the table and the overall share are counted from the steps.
+    steps = [step for row in alone for step in row]
+    assert all(step.instruction in STEP_RESULTS and isinstance(step.agrees, bool) for step in steps)
+    assert all(step.instruction == step.result for step in steps if step.agrees)
+    assert instruction_agreement(alone) == pytest.approx(sum(step.agrees for step in steps) / len(steps))
+    for phase, row in table.items():
+        mine = [step for step in steps if step.phase == phase]
+        assert row["instruction_agrees"] == pytest.approx(sum(step.agrees for step in mine) / len(mine))
+    plain = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8, instructions=False)
+    assert [[(s.phase, s.result) for s in row] for row in plain] == [
+        [(s.phase, s.result) for s in row] for row in alone
+    ]
+    assert instruction_agreement(plain) is None and "instruction_agrees" not in step_table(plain)["monitoring"]
 
 
 def test_ablations_change_one_thing_each_against_the_reference():

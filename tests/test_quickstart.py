@@ -40,13 +40,16 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         "### Each step on its own",
         "## Latent",
         "## Ablations (team world)",
-        "## Goals (issue 6)",
+        "## Goals (issues 6 and 8)",
     ):
         assert section in text
     results = json.loads((out / "report" / "results.json").read_text())
     assert [r["name"] for r in results["ablations"]][:3] == ["reference", "fixed thresholds", "paper loss"]
     summary = stages["evaluate"]["summary"]
     assert 0.0 <= summary["team.task_success"] <= 1.0 and "latent.separation_ratio" in summary
+    # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
+    assert summary["team.instruction_agreement"] == pytest.approx(results["team"]["instruction_agreement"], abs=1e-4)
+    assert "instruction agrees" in text and any("(issue 8)" in g["goal"] for g in results["goals"])
 
     registry = ModelRegistry(uri=uri)
     production = registry.version_info(f"models:/{INTENTION_MODEL}@production")

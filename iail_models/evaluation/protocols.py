@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -32,7 +32,7 @@ from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_a
 from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, StepOutcome
 from iail_models.imitation.association import associate_rows
 from iail_models.imitation.calibration import acceptance_key
-from iail_models.imitation.imitator import Imitator
+from iail_models.imitation.imitator import Demonstration, Imitator
 
 MAX_EXPERT_TRIES = 20
 
@@ -414,16 +414,24 @@ def run_team_step_protocol(
     scenarios: int = 30,
     world_seed: int = 0,
     candidates: int = 256,
+    instructions: bool = True,
 ) -> list[tuple[StepOutcome, ...]]:
     """Each demonstrated step of every feasible scenario imitated on its own, from the world the learner team's
     experts reach before that step (`learner_chain`), under every training seed's imitator: how good each phase is
     with the chain intact, where the full protocol's later steps inherit the earlier ones' failures. A demonstrated
-    step the learners' chain does without (the handover, when the picker delivers itself) is not counted."""
+    step the learners' chain does without (the handover, when the picker delivers itself) is not counted.
+
+    With `instructions`, each step is imitated a second time from the same learner states and candidate draws with
+    the demonstrated intent's most detailed label as a text instruction (the paper's Discussion; issue 8), executed
+    with the same noise, and the step records whether it chose the same robot and achieved the same intent."""
+    from iail_data.annotation.labels import LabelGenerator
+    from iail_data.annotation.vocabulary import load_vocabulary
     from iail_data.sim.scenarios import demonstration, learner_chain, sample_scenarios
     from iail_models.imitation.team import demonstration_of, observe_learners
 
     if not imitators:
         raise IailError("team step protocol: no imitators (one per training seed)")
+    labels = LabelGenerator(load_vocabulary(), variants=0) if instructions else None
     out = []
     for scenario in sample_scenarios(world, scenarios, world_seed):
         chain = {step.phase: step for step in learner_chain(world, scenario)}
@@ -439,16 +447,47 @@ def run_team_step_protocol(
                 if intact is None:
                     continue
                 states = observe_learners(world, intact.before, learners, rng)
-                target = demonstration_of(shown, world.spec(shown.robot).horizon)
-                result = imitator.step(
-                    target, states, candidates=candidates, seed=stable_seed("team-step", seed, scenario.id, k)
+                args = (
+                    world,
+                    imitator,
+                    states,
+                    intact.before,
+                    candidates,
+                    stable_seed("team-step", seed, scenario.id, k),
                 )
-                achieved = None
-                if not result.decision.inactive:
-                    achieved = world.execute(result.decision.robot, intact.before, result.actions, rng).intent
-                steps.append(StepOutcome(shown.intent.phase, step_result(shown.intent, achieved)))
+                robot, achieved = _imitate_once(demonstration_of(shown, world.spec(shown.robot).horizon), *args)
+                outcome = StepOutcome(shown.intent.phase, step_result(shown.intent, achieved))
+                if labels is not None:
+                    told_robot, told = _imitate_once(Demonstration(instruction=labels.levels(shown.intent)[0]), *args)
+                    same = told_robot == robot and _same_intent(told, achieved)
+                    outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)
+                steps.append(outcome)
             out.append(tuple(steps))
     return out
+
+
+def _imitate_once(
+    target: Demonstration,
+    world: World,
+    imitator: Imitator,
+    states: dict[str, np.ndarray],
+    before: WorldState,
+    candidates: int,
+    seed: int,
+) -> tuple[str | None, Intent | None]:
+    """One team step from `before`: the chosen robot and what executing its candidate achieved (None, None when the
+    team stays inactive). The execution's noise comes from `seed`, so two demonstrations are executed alike."""
+    result = imitator.step(target, states, candidates=candidates, seed=seed)
+    if result.decision.inactive:
+        return None, None
+    noise = np.random.default_rng(seed)
+    return result.decision.robot, world.execute(result.decision.robot, before, result.actions, noise).intent
+
+
+def _same_intent(a: Intent | None, b: Intent | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a.key() == b.key()
 
 
 # -- the latent space (Tables 3-5) --------------------------------------------------------------------------------

@@ -295,6 +295,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "table2": team.table2,
         "every_learner_used": team.every_learner_used,
         "feasible_assignment_rate": team.feasible_assignment_rate,
+        "instruction_agreement": team.instruction_agreement,
         "seeds": team.seeds,
     }
     sections = (
@@ -311,7 +312,10 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "Each demonstrated step imitated from the world the learner team's own experts reach before it (the "
             "chain intact: the item already picked for a handover, handed over for a delivery), so that a phase is "
             "not charged with an earlier one's failure. Steps the learners' chain does without (the handover, when "
-            "the picker delivers itself) are not counted. Task success needs every counted step at once.",
+            "the picker delivers itself) are not counted. Task success needs every counted step at once. "
+            "Instruction: the same step imitated from the demonstrated intent's most detailed label as a text "
+            "instruction, from the same states and candidate draws; it agrees when it chose the demonstration's "
+            "robot and achieved the same intent (or both stayed inactive).",
         ),
     )
     for key, title, text in sections:
@@ -323,13 +327,16 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
 
 
 def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
+    told = all("instruction_agrees" in row for row in steps.values())
+    extra = ["instruction imitated", "instruction agrees"] if told else []
     return _table(
-        ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive"],
+        ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive", *extra],
         [
             [
                 phase,
                 str(int(row["steps"])),
                 *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
+                *((f"{row['instruction_imitated']:.0%}", f"{row['instruction_agrees']:.0%}") if told else ()),
             ]
             for phase, row in steps.items()
         ],
@@ -399,7 +406,7 @@ def _latent_section(
 
 
 def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
-    """The issue's goals (issue 6, "How it is checked") that these results can decide, each with pass/fail."""
+    """The issues' goals (6 and 8, "How it is checked") that these results can decide, each with pass/fail."""
     checks: list[tuple[str, bool]] = []
     for scores in (inputs.monitoring, inputs.picking):
         if scores is None or "iail" not in scores.methods:
@@ -445,6 +452,15 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
             )
         )
         checks.append(("team: every learner used in some scenario", inputs.team.every_learner_used))
+        agreement = inputs.team.instruction_agreement
+        if agreement is not None:
+            checks.append(
+                (
+                    f"team: an instruction chooses the demonstration's robot and outcome in {agreement:.0%} of steps "
+                    ">= 90% (issue 8)",
+                    agreement >= 0.9,
+                )
+            )
     if inputs.latent is not None:
         sep, ali = inputs.latent.separation_ratio.mean, inputs.latent.alignment_ratio.mean
         checks.append(
@@ -571,7 +587,7 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
         raise IailError("report: nothing to report (no monitoring, picking, team or latent results)")
     checks = goal_checks(inputs)
     if checks:
-        lines += ["## Goals (issue 6)", ""] + [f"- [{'x' if ok else ' '}] {text}" for text, ok in checks] + [""]
+        lines += ["## Goals (issues 6 and 8)", ""] + [f"- [{'x' if ok else ' '}] {text}" for text, ok in checks] + [""]
         results["goals"] = [{"goal": text, "met": ok} for text, ok in checks]
     return "\n".join(lines).rstrip() + "\n", results, files
 

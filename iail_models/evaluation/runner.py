@@ -33,7 +33,7 @@ from iail_models.evaluation.protocols import (
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
-from iail_models.evaluation.team_metrics import step_table, team_tables
+from iail_models.evaluation.team_metrics import instruction_agreement, step_table, team_tables
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.loading import load_bundle
 
@@ -206,6 +206,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         with stage(f"team: each step on its own, {request.scenarios} scenarios", 1) as bar:
             alone = run_team_step_protocol(world, imitators, request.scenarios, request.world_seed, request.candidates)
             inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
+            inputs.team.instruction_agreement = instruction_agreement(alone)
             bar.advance(1)
     if "latent" in parts:
         world = load_world("team")
@@ -294,6 +295,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.task_success"] = round(rows["Task success"].rate, 4)
         out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
+        if inputs.team.instruction_agreement is not None:
+            out["team.instruction_agreement"] = round(inputs.team.instruction_agreement, 4)
     for g in inputs.generators or []:
         out[f"generator.{g.robot}.task_rate"] = round(g.task_rate, 4)
     for row in inputs.ablations or []:

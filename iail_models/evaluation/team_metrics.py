@@ -46,10 +46,15 @@ class StepOutcome:
 
     phase: str  # the demonstrated phase
     result: str  # one of STEP_RESULTS
+    # The same step imitated from the demonstrated intent's label as a text instruction (None: not tried): its
+    # result, and whether it chose the demonstration's robot and achieved the same intent (or both stayed inactive).
+    instruction: str | None = None
+    agrees: bool | None = None
 
     def __post_init__(self) -> None:
-        if self.result not in STEP_RESULTS:
-            raise IailError(f"step result {self.result!r} is not one of {STEP_RESULTS}")
+        for result in (self.result, self.instruction):
+            if result is not None and result not in STEP_RESULTS:
+                raise IailError(f"step result {result!r} is not one of {STEP_RESULTS}")
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,9 @@ class TeamTables:
     # The same, each step imitated on its own from the world the learners' experts reach before it (the chain intact):
     # how good each phase is by itself. Filled by the runner from `run_team_step_protocol`.
     steps_alone: dict[str, dict[str, float]] = field(default_factory=dict)
+    # Over those steps: the share where the demonstrated intent's label, given as an instruction, chose the same robot
+    # and outcome as the demonstration (None: not measured).
+    instruction_agreement: float | None = None
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
@@ -148,16 +156,31 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
 
 def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str] = ()) -> dict[str, dict[str, float]]:
     """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}, over every scenario's steps;
-    the phases named in `order` first, in that order, then the rest as first met."""
-    by_phase: dict[str, list[str]] = {phase: [] for phase in order}
+    the phases named in `order` first, in that order, then the rest as first met. Steps imitated from an instruction
+    as well add "instruction_imitated" and "instruction_agrees" (shares of those steps)."""
+    by_phase: dict[str, list[StepOutcome]] = {phase: [] for phase in order}
     for steps in step_lists:
         for step in steps:
-            by_phase.setdefault(step.phase, []).append(step.result)
-    return {
-        phase: {"steps": len(results), **{r: results.count(r) / len(results) for r in STEP_RESULTS}}
-        for phase, results in by_phase.items()
-        if results
-    }
+            by_phase.setdefault(step.phase, []).append(step)
+    table = {}
+    for phase, found in by_phase.items():
+        if not found:
+            continue
+        results = [s.result for s in found]
+        row = {"steps": len(results), **{r: results.count(r) / len(results) for r in STEP_RESULTS}}
+        told = [s for s in found if s.instruction is not None]
+        if told:
+            row["instruction_imitated"] = sum(s.instruction == "imitated" for s in told) / len(told)
+            row["instruction_agrees"] = sum(bool(s.agrees) for s in told) / len(told)
+        table[phase] = row
+    return table
+
+
+def instruction_agreement(step_lists: Iterable[Sequence[StepOutcome]]) -> float | None:
+    """Over all steps imitated from an instruction too: the share where it chose the demonstration's robot and
+    outcome (issue 8's >= 90%); None when no step was."""
+    told = [s for steps in step_lists for s in steps if s.instruction is not None]
+    return sum(bool(s.agrees) for s in told) / len(told) if told else None
 
 
 def _did(outcome: ScenarioOutcome, robot: str, column: str) -> bool:
