@@ -24,6 +24,15 @@ def quickstart(
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Redo every stage instead of reusing what exists.")] = False,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers",
+            min=1,
+            help="Processes for the per-robot stages (data, generators, unknown samples); "
+            "default one per core. Changes the time taken, not the results.",
+        ),
+    ] = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Generate the team world's datasets, annotate them, train the generators, draw "unknown" samples, train the
@@ -39,8 +48,9 @@ def quickstart(
         return progress_bar(description, total, enabled=not as_json)
 
     result = run_quickstart(
-        out, settings, force=force, registry_uri=registry_uri, stage=stage, log=lambda m: console.print(m)
-    )
+        out, settings, force=force, registry_uri=registry_uri, stage=stage, log=lambda m: console.print(m),
+        workers=workers,
+    )  # fmt: skip
     if as_json:
         print_json(result.to_dict())
         return

@@ -25,12 +25,19 @@ from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
 from iail_models.evaluation.runner import EvalRequest, run_evaluation
+from iail_models.generator import Generator
 from iail_models.imitation.calibrated_bundle import register_calibrated_bundle
-from iail_models.loading import GeneratorSampler
+from iail_models.loading import GeneratorSampler, model_folder
+from iail_models.parallel import default_workers, run_per_robot
 from iail_models.registry.refs import INTENTION_MODEL, generator_model_name
 from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
-from iail_models.training.runs import run_generator_training, run_intention_training
+from iail_models.training.runs import (
+    TrainingOutcome,
+    register_trained_generator,
+    run_generator_training,
+    run_intention_training,
+)
 from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
@@ -136,7 +143,11 @@ def run_quickstart(
     registry_uri: str | None = None,
     stage: Stage = _no_progress,
     log: Callable[[str], None] = lambda _m: None,
+    workers: int | None = None,
 ) -> QuickstartResult:
+    """Run (or continue) every stage. `workers`: processes for the per-robot stages (data, generators, "unknown"
+    samples); one per core by default. It changes how long a run takes, not what it produces (each robot's data and
+    generator come from its own seeds; torch on one thread or two may differ in the last bits)."""
     settings = settings or QuickstartSettings()
     out = Path(out or default_out())
     if force and out.exists():
@@ -151,6 +162,7 @@ def run_quickstart(
     state["settings"] = {"value": asdict(settings)}
     world = load_world(WORLD)
     robots = list(world.robots)
+    workers = workers or default_workers(len(robots))
     data_dir, heldout_dir = out / "datasets", out / "heldout"
 
     def done(name: str, **outputs: Any) -> None:
@@ -167,10 +179,13 @@ def run_quickstart(
                 shutil.rmtree(d)
         total = len(robots) * (settings.episodes_per_robot + settings.heldout_per_robot)
         with stage("generate team-world datasets", total) as bar:
-            generate_datasets(world, settings.episodes_per_robot, settings.seed, data_dir, progress=bar.advance)
             generate_datasets(
-                world, settings.heldout_per_robot, settings.seed + 7919, heldout_dir, progress=bar.advance
+                world, settings.episodes_per_robot, settings.seed, data_dir, progress=bar.advance, workers=workers
             )
+            generate_datasets(
+                world, settings.heldout_per_robot, settings.seed + 7919, heldout_dir, progress=bar.advance,
+                workers=workers,
+            )  # fmt: skip
         done("generate", datasets=str(data_dir), heldout=str(heldout_dir))
 
     # 2. labels
@@ -182,41 +197,26 @@ def run_quickstart(
                 bar.advance(1)
         done("annotate", versions=versions)
 
-    # 3. generators, one per robot
+    # 3. generators, one per robot: trained side by side, registered here as each finishes
     if not have("generators"):
         refs = {}
         config = GeneratorTrainConfig(steps=settings.generator_steps, seed=settings.seed)
-        with stage("train generators", len(robots) * settings.generator_steps) as bar:
-            for robot in robots:
-                outcome = run_generator_training(
-                    robot,
-                    data_dir / robot,
-                    config,
-                    registry_uri=registry_uri,
-                    aliases=["production"],
-                    run_dir=out / "runs" / f"generator-{robot}",
-                    on_step=lambda _s, _l: bar.advance(1),
-                )
-                refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
+        jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}") for r in robots]
+        with stage(f"train generators ({workers} at a time)", len(robots)) as bar:
+            outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
+        for robot, outcome in zip(robots, outcomes, strict=True):
+            register_trained_generator(robot, outcome, config, registry_uri, aliases=["production"])
+            refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
         done("generators", refs=refs)
     generator_refs: dict[str, str] = state["generators"]["refs"]
 
     # 4. "unknown" samples, labelled by what they do when executed in the world
     unknown_dirs = [data_dir / f"{r}-unknown" for r in robots]
     if not have("unknown", *unknown_dirs):
-        with stage("draw 'unknown' samples (executed labelling)", len(robots)) as bar:
-            for robot in robots:
-                sampler = GeneratorSampler.from_ref(generator_refs[robot], registry_uri)
-                draw_unknown_samples(
-                    data_dir / robot,
-                    sampler,
-                    settings.unknown_per_robot,
-                    seed=settings.seed,
-                    mode="executed",
-                    executor=WorldExecutor(world, robot),
-                    replace=True,
-                )
-                bar.advance(1)
+        folders = {r: model_folder(generator_refs[r], registry_uri) for r in robots}  # the registry read here only
+        jobs = [(r, data_dir / r, *folders[r], settings.unknown_per_robot, settings.seed) for r in robots]
+        with stage(f"draw 'unknown' samples (executed labelling, {workers} at a time)", len(robots)) as bar:
+            run_per_robot(_draw_unknown, jobs, workers, on_done=lambda _i: bar.advance(1))
         done("unknown", datasets=[str(d) for d in unknown_dirs])
 
     def train_intention_space(loss: str, aliases: list[str], run_dir: Path, bar):
@@ -298,3 +298,14 @@ def run_quickstart(
         done("rollout", recording=str(recording), scenarios=str(scenario_file))
 
     return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"})
+
+
+# -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
+def _train_generator(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
+    return run_generator_training(robot, data, config, run_dir=run_dir, register=False)
+
+
+def _draw_unknown(robot: str, data: Path, folder: Path, provenance: dict[str, Any], count: int, seed: int) -> None:
+    sampler = GeneratorSampler(Generator.load(folder), provenance)
+    executor = WorldExecutor(load_world(WORLD), robot)
+    draw_unknown_samples(data, sampler, count, seed=seed, mode="executed", executor=executor, replace=True)

@@ -132,14 +132,51 @@ def run_generator_training(
     }
     outcome.model_dir = _save_model(run_dir, run.model.save, lineage)
     if registry is not None and isinstance(tracker, MlflowTracker):
-        tracker.set_tags({"iail.kind": "generator", "iail.robot": robot})
-        tracker.finish()
-        info = ModelRegistry(registry).register(
-            generator_model_name(robot), outcome.model_dir, tracker.run_id,
-            tags=_lineage_tags(lineage) | {"iail.robot": robot}, aliases=list(aliases),
-            description=f"state-conditioned VAE generator for robot {robot}",
-        )  # fmt: skip
-        outcome.model_name, outcome.version = info.name, info.version
+        _register_generator(registry, tracker, robot, outcome, lineage, aliases)
+    return outcome
+
+
+def _register_generator(
+    registry: Registry,
+    tracker: MlflowTracker,
+    robot: str,
+    outcome: TrainingOutcome,
+    lineage: dict[str, Any],
+    aliases: Sequence[str],
+) -> None:
+    tracker.set_tags({"iail.kind": "generator", "iail.robot": robot})
+    tracker.finish()
+    info = ModelRegistry(registry).register(
+        generator_model_name(robot), outcome.model_dir, tracker.run_id,
+        tags=_lineage_tags(lineage) | {"iail.robot": robot}, aliases=list(aliases),
+        description=f"state-conditioned VAE generator for robot {robot}",
+    )  # fmt: skip
+    outcome.model_name, outcome.version = info.name, info.version
+    outcome.run_id = tracker.run_id
+
+
+def register_trained_generator(
+    robot: str,
+    outcome: TrainingOutcome,
+    config: GeneratorTrainConfig,
+    registry_uri: str | None = None,
+    aliases: Sequence[str] = (),
+) -> TrainingOutcome:
+    """Register a generator trained without the registry (`register=False`, in another process: the registry's
+    sqlite store takes one writer at a time): an MLflow run with the training's params, every step's loss and the
+    final metrics, as `run_generator_training` logs them live, then the model version with its lineage."""
+    if outcome.model_dir is None or not outcome.complete:
+        raise TrainingDataError(f"generator for {robot!r}: training did not finish, nothing to register")
+    lineage = json.loads((outcome.model_dir / LINEAGE_FILE).read_text())
+    registry = Registry(registry_uri)
+    tracker = MlflowTracker(registry, GENERATOR_EXPERIMENT, run_name=f"generator-{robot}")
+    tracker.log_params({f"train.{k}": v for k, v in asdict(config).items()} | {"robot": robot})
+    for step, loss in enumerate(outcome.losses, start=1):
+        if step % config.log_every == 0:
+            tracker.log_metrics({"loss": loss}, step)
+    if outcome.metrics:
+        tracker.log_metrics(outcome.metrics, outcome.steps_done)
+    _register_generator(registry, tracker, robot, outcome, lineage, aliases)
     return outcome
 
 

@@ -1,0 +1,69 @@
+"""Per-robot stages in worker processes, and a generator trained in one registered afterwards by the caller."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from iail_models.generator import Generator
+from iail_models.loading import load_generator
+from iail_models.parallel import default_workers, run_per_robot
+from iail_models.registry.models import ModelRegistry
+from iail_models.registry.store import Registry
+from iail_models.training.generator_training import GeneratorTrainConfig
+from iail_models.training.runs import TrainingDataError, register_trained_generator, run_generator_training
+from tests.goal_datasets import write_goal_dataset
+
+
+def _where(i: int, scale: float) -> tuple[float, int, int]:
+    return i * scale, os.getpid(), torch.get_num_threads()
+
+
+def _fails_on_two(i: int) -> int:
+    if i == 2:
+        raise ValueError(f"job {i} failed")
+    return i
+
+
+def test_jobs_run_in_other_processes_and_come_back_in_order():
+    jobs = [(i, 0.5) for i in range(4)]
+    finished = []
+    results = run_per_robot(_where, jobs, workers=2, on_done=finished.append)
+    assert [r[0] for r in results] == [0.0, 0.5, 1.0, 1.5]
+    assert os.getpid() not in {r[1] for r in results} and {r[2] for r in results} == {1}  # one torch thread each
+    assert sorted(finished) == [0, 1, 2, 3]
+    sequential = run_per_robot(_where, jobs, workers=1)
+    assert [r[0] for r in sequential] == [r[0] for r in results] and {r[1] for r in sequential} == {os.getpid()}
+    assert default_workers(1) == 1 and 1 <= default_workers(64) <= (os.cpu_count() or 1)
+
+
+def test_a_failing_job_raises_in_the_caller():
+    with pytest.raises(ValueError, match="job 2 failed"):
+        run_per_robot(_fails_on_two, [(i,) for i in range(4)], workers=2)
+
+
+def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    data = write_goal_dataset(tmp_path / "cuboat-goals", "cuboat", 6, seed=3)
+    config = GeneratorTrainConfig(steps=30, batch_size=16)
+    outcome = run_generator_training("cuboat", data, config, run_dir=tmp_path / "run", register=False)
+    assert outcome.version is None and outcome.model_dir is not None
+    register_trained_generator("cuboat", outcome, config, uri, aliases=["production"])
+    assert outcome.model_ref == "models:/iail-generator-cuboat/1"
+    registry = ModelRegistry(uri=uri)
+    info = registry.version_info("models:/iail-generator-cuboat@production")
+    assert info.params["train.steps"] == "30" and info.params["robot"] == "cuboat"
+    assert info.metrics["final.recon"] == pytest.approx(outcome.metrics["final.recon"])
+    history = Registry(uri).client.get_metric_history(outcome.run_id, "loss")
+    assert [m.step for m in history] == list(range(1, 31))
+    np.testing.assert_allclose([m.value for m in history], outcome.losses, rtol=1e-6)
+    assert registry.lineage(info.ref)["datasets"][0]["robot"] == "cuboat"
+    registered, trained = load_generator(info.ref, registry_uri=uri), Generator.load(outcome.model_dir)
+    states = np.zeros((2, trained.config.state_dim), np.float32)
+    np.testing.assert_array_equal(registered.sample(states, 3, seed=0), trained.sample(states, 3, seed=0))
+    unfinished = run_generator_training("cuboat", data, config, run_dir=tmp_path / "cut", register=False, stop_after=5)
+    with pytest.raises(TrainingDataError, match="did not finish"):
+        register_trained_generator("cuboat", unfinished, config, uri)
