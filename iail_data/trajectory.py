@@ -163,7 +163,7 @@ def _open_meta(root: Path, repo_id: str | None) -> LeRobotDatasetMetadata:
 
 def _read_frames(root: Path, meta: LeRobotDatasetMetadata, columns: list[str]) -> dict[str, np.ndarray]:
     """Read the needed columns of every data file directly with pyarrow (the same values LeRobotDataset returns)."""
-    episodes = meta.episodes
+    episodes = _episode_columns(meta, ["data/chunk_index", "data/file_index"])
     locations = zip(episodes["data/chunk_index"], episodes["data/file_index"], strict=True)
     files = sorted({(int(c), int(f)) for c, f in locations})
     parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
@@ -181,9 +181,16 @@ def _read_frames(root: Path, meta: LeRobotDatasetMetadata, columns: list[str]) -
     return {c: v[order] for c, v in out.items()}
 
 
+def _episode_columns(meta: LeRobotDatasetMetadata, names: list[str]) -> dict[str, list]:
+    """Columns of lerobot's episodes table as Python lists, read through Arrow: indexing the `datasets.Dataset` by
+    column formats every row one at a time (4 s of a 31 s load of fourteen 2,400-episode datasets)."""
+    table = meta.episodes.with_format("arrow")
+    return {name: table[name].to_pylist() for name in names}
+
+
 def _episode_tasks(meta: LeRobotDatasetMetadata) -> dict[int, str]:
-    eps = meta.episodes
-    return {int(i): (list(t)[0] if len(t) else "") for i, t in zip(eps["episode_index"], eps["tasks"], strict=True)}
+    eps = _episode_columns(meta, ["episode_index", "tasks"])
+    return {int(i): (t[0] if t else "") for i, t in zip(eps["episode_index"], eps["tasks"], strict=True)}
 
 
 def _normalizer(meta: LeRobotDatasetMetadata, has_context: bool) -> Normalizer:

@@ -34,7 +34,7 @@ from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
 from iail_models.training.runs import (
     TrainingOutcome,
-    register_trained_generator,
+    register_trained,
     run_generator_training,
     run_intention_training,
 )
@@ -205,7 +205,7 @@ def run_quickstart(
         with stage(f"train generators ({workers} at a time)", len(robots)) as bar:
             outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
         for robot, outcome in zip(robots, outcomes, strict=True):
-            register_trained_generator(robot, outcome, config, registry_uri, aliases=["production"])
+            register_trained(outcome, registry_uri, aliases=["production"])
             refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
         done("generators", refs=refs)
     generator_refs: dict[str, str] = state["generators"]["refs"]
@@ -219,15 +219,11 @@ def run_quickstart(
             run_per_robot(_draw_unknown, jobs, workers, on_done=lambda _i: bar.advance(1))
         done("unknown", datasets=[str(d) for d in unknown_dirs])
 
-    def train_intention_space(loss: str, aliases: list[str], run_dir: Path, bar):
+    def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
         config = IntentionTrainConfig(
             steps=settings.intention_steps, seed=settings.seed, loss=loss, rollout=settings.rollout
         )
-        expert = [data_dir / r for r in robots]
-        return run_intention_training(
-            expert, config, unknown=unknown_dirs, registry_uri=registry_uri, aliases=aliases, run_dir=run_dir,
-            on_step=lambda _s, _l: bar.advance(1),
-        )  # fmt: skip
+        return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / run_name)
 
     def calibrate(ref: str, aliases: list[str]):
         heldout = [heldout_dir / r for r in robots]
@@ -235,11 +231,23 @@ def run_quickstart(
             ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=settings.seed
         )
 
-    # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples
+    # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by side
+    # with the ablation's: the same data and steps under the paper's loss
+    jobs = {}
     if not have("intention"):
-        with stage("train the intention space", settings.intention_steps) as bar:
-            outcome = train_intention_space("improved", ["candidate"], out / "runs" / "intention", bar)
-        done("intention", ref=f"models:/{INTENTION_MODEL}/{outcome.version}", loss=outcome.final_loss)
+        jobs["intention"] = intention_job("improved", "intention")
+    if not have("paper_loss"):
+        jobs["paper_loss"] = intention_job("paper", "intention-paper-loss")
+    if jobs:
+        names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
+        with stage(f"train the intention space{names}", len(jobs)) as bar:
+            trained = run_per_robot(_train_intention, list(jobs.values()), workers, on_done=lambda _i: bar.advance(1))
+        outcomes = dict(zip(jobs, trained, strict=True))
+        if "intention" in outcomes:
+            outcome = register_trained(outcomes["intention"], registry_uri, aliases=["candidate"])
+            done("intention", ref=outcome.model_ref, loss=outcome.final_loss)
+        if "paper_loss" in outcomes:
+            paper_ref = register_trained(outcomes["paper_loss"], registry_uri).model_ref
 
     # 6. per-robot thresholds calibrated on the held-out datasets; that version becomes `production`
     if not have("calibrate"):
@@ -253,11 +261,11 @@ def run_quickstart(
         )
     bundle_ref = state["calibrate"]["ref"]
 
-    # 6b. the ablation's intention space: the same data and steps under the paper's loss, calibrated the same way
+    # 6b. the ablation's intention space, calibrated the same way
     if not have("paper_loss"):
-        with stage("train the intention space with the paper's loss (ablation)", settings.intention_steps) as bar:
-            outcome = train_intention_space("paper", [], out / "runs" / "intention-paper-loss", bar)
-            calibrated = calibrate(f"models:/{INTENTION_MODEL}/{outcome.version}", ["ablation-paper-loss"])
+        with stage("calibrate the paper's-loss intention space (ablation)", 1) as bar:
+            calibrated = calibrate(paper_ref, ["ablation-paper-loss"])
+            bar.advance(1)
         done("paper_loss", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
 
     # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
@@ -303,6 +311,10 @@ def run_quickstart(
 # -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
 def _train_generator(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
     return run_generator_training(robot, data, config, run_dir=run_dir, register=False)
+
+
+def _train_intention(data: list[Path], config: IntentionTrainConfig, unknown: list[Path], run_dir: Path):
+    return run_intention_training(data, config, unknown=unknown, run_dir=run_dir, register=False)
 
 
 def _draw_unknown(robot: str, data: Path, folder: Path, provenance: dict[str, Any], count: int, seed: int) -> None:

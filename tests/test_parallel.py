@@ -14,7 +14,7 @@ from iail_models.parallel import default_workers, run_per_robot
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.store import Registry
 from iail_models.training.generator_training import GeneratorTrainConfig
-from iail_models.training.runs import TrainingDataError, register_trained_generator, run_generator_training
+from iail_models.training.runs import TrainingDataError, register_trained, run_generator_training
 from tests.goal_datasets import write_goal_dataset
 
 
@@ -51,7 +51,7 @@ def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(
     config = GeneratorTrainConfig(steps=30, batch_size=16)
     outcome = run_generator_training("cuboat", data, config, run_dir=tmp_path / "run", register=False)
     assert outcome.version is None and outcome.model_dir is not None
-    register_trained_generator("cuboat", outcome, config, uri, aliases=["production"])
+    register_trained(outcome, uri, aliases=["production"])
     assert outcome.model_ref == "models:/iail-generator-cuboat/1"
     registry = ModelRegistry(uri=uri)
     info = registry.version_info("models:/iail-generator-cuboat@production")
@@ -66,4 +66,4 @@ def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(
     np.testing.assert_array_equal(registered.sample(states, 3, seed=0), trained.sample(states, 3, seed=0))
     unfinished = run_generator_training("cuboat", data, config, run_dir=tmp_path / "cut", register=False, stop_after=5)
     with pytest.raises(TrainingDataError, match="did not finish"):
-        register_trained_generator("cuboat", unfinished, config, uri)
+        register_trained(unfinished, uri)

@@ -55,6 +55,11 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     production = registry.version_info(f"models:/{INTENTION_MODEL}@production")
     assert production.ref == stages["calibrate"]["ref"] and "production" in production.aliases
     assert registry.version_info(stages["paper_loss"]["ref"]).version != production.version
+    # Trained in worker processes, registered here: each run carries what a live run logs.
+    intention = registry.version_info(stages["intention"]["ref"])
+    assert {"loss", "logit_scale"} <= set(intention.metrics) and intention.params["train.loss"] == "improved"
+    pepper = registry.version_info(stages["generators"]["refs"]["pepper"])
+    assert "loss" in pepper.metrics and pepper.params["robot"] == "pepper"
     assert (out / "team-rollout.rrd").stat().st_size > 0
 
     # `--size fast` is the same run as `--fast`: everything is reused.

@@ -46,6 +46,9 @@ class TrainingOutcome:
     version: int | None = None
     run_id: str | None = None
     losses: list[float] = field(default_factory=list)
+    # Trained without the registry: the params and metric history a live run would have logged, kept so that
+    # `register_trained` can log them when it registers the model (a plain dict: it crosses process boundaries).
+    recorded: dict[str, Any] | None = None
 
     @property
     def complete(self) -> bool:
@@ -118,7 +121,7 @@ def run_generator_training(
     run = train_generator(traj, config, run_dir / "checkpoints", resume, tracker, dist, on_step, stop_after)
     outcome = TrainingOutcome(
         "generator", run.steps_done, config.steps, run.losses[-1] if run.losses else None, run.final_metrics,
-        run_dir, run_id=tracker.run_id, losses=run.losses,
+        run_dir, run_id=tracker.run_id, losses=run.losses, recorded=_recorded(tracker),
     )  # fmt: skip
     if not outcome.complete or not dist.is_main:
         return outcome
@@ -132,18 +135,18 @@ def run_generator_training(
     }
     outcome.model_dir = _save_model(run_dir, run.model.save, lineage)
     if registry is not None and isinstance(tracker, MlflowTracker):
-        _register_generator(registry, tracker, robot, outcome, lineage, aliases)
+        _register_generator(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
 def _register_generator(
     registry: Registry,
     tracker: MlflowTracker,
-    robot: str,
     outcome: TrainingOutcome,
     lineage: dict[str, Any],
     aliases: Sequence[str],
 ) -> None:
+    robot = lineage["robot"]
     tracker.set_tags({"iail.kind": "generator", "iail.robot": robot})
     tracker.finish()
     info = ModelRegistry(registry).register(
@@ -151,32 +154,57 @@ def _register_generator(
         tags=_lineage_tags(lineage) | {"iail.robot": robot}, aliases=list(aliases),
         description=f"state-conditioned VAE generator for robot {robot}",
     )  # fmt: skip
-    outcome.model_name, outcome.version = info.name, info.version
-    outcome.run_id = tracker.run_id
+    outcome.model_name, outcome.version, outcome.run_id = info.name, info.version, tracker.run_id
 
 
-def register_trained_generator(
-    robot: str,
+def _register_intention(
+    registry: Registry,
+    tracker: MlflowTracker,
     outcome: TrainingOutcome,
-    config: GeneratorTrainConfig,
-    registry_uri: str | None = None,
-    aliases: Sequence[str] = (),
+    lineage: dict[str, Any],
+    aliases: Sequence[str],
+) -> None:
+    robots = ",".join(lineage["robots"])
+    tracker.set_tags({"iail.kind": "intention", "iail.robots": robots})
+    tracker.finish()
+    info = ModelRegistry(registry).register(
+        INTENTION_MODEL, outcome.model_dir, tracker.run_id,
+        tags=_lineage_tags(lineage) | {"iail.robots": robots, "iail.loss": lineage["config"]["loss"]},
+        aliases=list(aliases), description=f"intention space for {', '.join(lineage['robots'])}",
+    )  # fmt: skip
+    outcome.model_name, outcome.version, outcome.run_id = info.name, info.version, tracker.run_id
+
+
+def _recorded(tracker: Tracker) -> dict[str, Any] | None:
+    if not isinstance(tracker, MemoryTracker):
+        return None
+    return {"params": dict(tracker.params), "history": {k: list(v) for k, v in tracker.history.items()}}
+
+
+def register_trained(
+    outcome: TrainingOutcome, registry_uri: str | None = None, aliases: Sequence[str] = ()
 ) -> TrainingOutcome:
-    """Register a generator trained without the registry (`register=False`, in another process: the registry's
-    sqlite store takes one writer at a time): an MLflow run with the training's params, every step's loss and the
-    final metrics, as `run_generator_training` logs them live, then the model version with its lineage."""
-    if outcome.model_dir is None or not outcome.complete:
-        raise TrainingDataError(f"generator for {robot!r}: training did not finish, nothing to register")
+    """Register a model trained without the registry (`register=False`, say in another process: the registry's
+    sqlite store takes one writer at a time): an MLflow run with the params and every metric the training recorded,
+    as a live run would have logged them, then the model version with its lineage and tags."""
+    if outcome.model_dir is None or not outcome.complete or outcome.recorded is None:
+        raise TrainingDataError(f"{outcome.run_dir}: {outcome.kind} training did not finish, nothing to register")
     lineage = json.loads((outcome.model_dir / LINEAGE_FILE).read_text())
     registry = Registry(registry_uri)
-    tracker = MlflowTracker(registry, GENERATOR_EXPERIMENT, run_name=f"generator-{robot}")
-    tracker.log_params({f"train.{k}": v for k, v in asdict(config).items()} | {"robot": robot})
-    for step, loss in enumerate(outcome.losses, start=1):
-        if step % config.log_every == 0:
-            tracker.log_metrics({"loss": loss}, step)
-    if outcome.metrics:
-        tracker.log_metrics(outcome.metrics, outcome.steps_done)
-    _register_generator(registry, tracker, robot, outcome, lineage, aliases)
+    experiment, name = {
+        "generator": (GENERATOR_EXPERIMENT, f"generator-{lineage.get('robot')}"),
+        "intention": (INTENTION_EXPERIMENT, "intention"),
+    }[outcome.kind]
+    tracker = MlflowTracker(registry, experiment, run_name=name)
+    tracker.log_params(outcome.recorded["params"])
+    by_step: dict[int, dict[str, float]] = {}
+    for key, points in outcome.recorded["history"].items():
+        for step, value in points:
+            by_step.setdefault(int(step), {})[key] = value
+    for step in sorted(by_step):
+        tracker.log_metrics(by_step[step], step)
+    register = _register_generator if outcome.kind == "generator" else _register_intention
+    register(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
@@ -201,7 +229,7 @@ def run_intention_training(
     run = train_intention(corpus, config, run_dir / "checkpoints", resume, tracker, dist, on_step, stop_after)
     outcome = TrainingOutcome(
         "intention", run.steps_done, config.steps, run.losses[-1] if run.losses else None, run.final_metrics,
-        run_dir, run_id=tracker.run_id, losses=run.losses,
+        run_dir, run_id=tracker.run_id, losses=run.losses, recorded=_recorded(tracker),
     )  # fmt: skip
     if not outcome.complete or not dist.is_main:
         return outcome
@@ -218,14 +246,7 @@ def run_intention_training(
     }
     outcome.model_dir = _save_model(run_dir, bundle.save, lineage)
     if registry is not None and isinstance(tracker, MlflowTracker):
-        tracker.set_tags({"iail.kind": "intention", "iail.robots": ",".join(corpus.robots)})
-        tracker.finish()
-        info = ModelRegistry(registry).register(
-            INTENTION_MODEL, outcome.model_dir, tracker.run_id,
-            tags=_lineage_tags(lineage) | {"iail.robots": ",".join(corpus.robots), "iail.loss": config.loss},
-            aliases=list(aliases), description=f"intention space for {', '.join(corpus.robots)}",
-        )  # fmt: skip
-        outcome.model_name, outcome.version = info.name, info.version
+        _register_intention(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
