@@ -6,6 +6,9 @@ Why processes and one torch thread each: a generator is a small MLP whose steps 
 plain Python; two robots side by side on one thread each finish in about the time of one. Workers are spawned, not
 forked, so that no torch thread pool of the parent is copied into them. Workers must not write to the model
 registry (a sqlite store takes one writer at a time): the caller registers what they return.
+
+Spawned workers import the caller's main module again, so a script that calls this (or `run_quickstart`) needs the
+usual `if __name__ == "__main__":` guard, or `workers=1`; without it the pool breaks, and the error says so.
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
+
+from iail_data.errors import IailError
 
 
 def default_workers(jobs: int) -> int:
@@ -53,6 +59,11 @@ def run_per_robot[T](
                 out[futures[future]] = future.result()
                 if on_done is not None:
                     on_done(futures[future])
+        except BrokenProcessPool:
+            raise IailError(
+                "worker processes died before finishing (out of memory, or a script without "
+                '`if __name__ == "__main__":` around its call; workers=1 runs everything in this process)'
+            ) from None
         except BaseException:
             for future in futures:  # jobs not started yet are dropped; running ones finish before the pool closes
                 future.cancel()

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import torch
 
+from iail_data.paths import PROJECT_ROOT
 from iail_models.generator import Generator
 from iail_models.loading import load_generator
 from iail_models.parallel import default_workers, run_per_robot
@@ -67,3 +70,16 @@ def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(
     unfinished = run_generator_training("cuboat", data, config, run_dir=tmp_path / "cut", register=False, stop_after=5)
     with pytest.raises(TrainingDataError, match="did not finish"):
         register_trained(unfinished, uri)
+
+
+def test_a_script_without_a_main_guard_gets_one_clear_line(tmp_path):
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from iail_models.parallel import run_per_robot\n"
+        "from tests.test_parallel import _where\n"
+        "run_per_robot(_where, [(1, 1.0), (2, 1.0)], workers=2)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode != 0
+    assert 'if __name__ == "__main__":' in done.stderr.strip().splitlines()[-1]
