@@ -73,9 +73,10 @@ class QuickstartSettings:
     @classmethod
     def large(cls) -> QuickstartSettings:
         """Four times the data and twice the generator steps, 4,000 executed "unknown" samples per robot and
-        rollout encoders; about 17 min on 2 cores. Against the default, measured on the same 30 scenarios: held-out
-        selection AUC of V Diablo 0.58 -> 0.91, Dual-Arm 0.51 -> 0.96; monitoring imitated 32% -> 91%, picking
-        14% -> 27%, task success 0% -> 5%; embodiment alignment ratio 2.10 -> 3.20 (README, "Scale")."""
+        rollout encoders; about 12 min on 2 cores. Against the default, measured on the same 30 scenarios: task
+        success 0% -> 18%, feasible assignments 28% -> 59%, monitoring on its own 57% -> 86%, delivery 5% -> 55%;
+        held-out selection AUC of V Diablo 0.55 -> 0.87, Spark 0.54 -> 0.94; embodiment alignment ratio 2.21 -> 3.22
+        (README, "Scale")."""
         return cls(
             episodes_per_robot=2400, generator_steps=6000, unknown_per_robot=4000, intention_steps=3000, rollout=True
         )
