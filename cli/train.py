@@ -33,6 +33,13 @@ UriOpt = Annotated[
 ]  # noqa: E501
 AliasOpt = Annotated[list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.")]
 NoRegOpt = Annotated[bool, typer.Option("--no-register", help="Train and save only; log nothing to the registry.")]
+AnglesOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--angle-features/--raw-angles",
+        help="Read the state's angle columns (found from the data) as sin and cos too (default), or raw only.",
+    ),
+]
 
 
 def _is_main_rank() -> bool:
@@ -88,13 +95,7 @@ def generator(
     neighbours: Annotated[
         int | None, typer.Option("--neighbours", help="The exemplar prior's bandwidth, in nearest start states.")
     ] = None,
-    angle_features: Annotated[
-        bool | None,
-        typer.Option(
-            "--angle-features/--raw-angles",
-            help="Read the state's angle columns (found from the data) as sin and cos too (default), or raw only.",
-        ),
-    ] = None,
+    angle_features: AnglesOpt = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -141,13 +142,7 @@ def intention(
             help="Fit each robot's dynamics on its recorded frames; its encoder also reads the predicted states.",
         ),
     ] = None,
-    angle_features: Annotated[
-        bool | None,
-        typer.Option(
-            "--angle-features/--raw-angles",
-            help="Read the state's angle columns (found from the data) as sin and cos too (default), or raw only.",
-        ),
-    ] = None,
+    angle_features: AnglesOpt = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,

@@ -29,7 +29,7 @@ from iail_models.generator import Generator
 from iail_models.imitation.calibrated_bundle import register_calibrated_bundle
 from iail_models.loading import GeneratorSampler, model_folder
 from iail_models.parallel import default_workers, run_per_robot
-from iail_models.registry.refs import INTENTION_MODEL, generator_model_name
+from iail_models.registry.refs import INTENTION_MODEL
 from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
 from iail_models.training.runs import (
@@ -198,7 +198,7 @@ def run_quickstart(
                 bar.advance(1)
         done("annotate", versions=versions)
 
-    # 3. generators, one per robot: trained side by side, registered here as each finishes
+    # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
     if not have("generators"):
         refs = {}
         config = GeneratorTrainConfig(steps=settings.generator_steps, seed=settings.seed)
@@ -206,8 +206,7 @@ def run_quickstart(
         with stage(f"train generators ({workers} at a time)", len(robots)) as bar:
             outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
         for robot, outcome in zip(robots, outcomes, strict=True):
-            register_trained(outcome, registry_uri, aliases=["production"])
-            refs[robot] = f"models:/{generator_model_name(robot)}/{outcome.version}"
+            refs[robot] = register_trained(outcome, registry_uri, aliases=["production"]).model_ref
         done("generators", refs=refs)
     generator_refs: dict[str, str] = state["generators"]["refs"]
 

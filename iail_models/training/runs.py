@@ -135,42 +135,33 @@ def run_generator_training(
     }
     outcome.model_dir = _save_model(run_dir, run.model.save, lineage)
     if registry is not None and isinstance(tracker, MlflowTracker):
-        _register_generator(registry, tracker, outcome, lineage, aliases)
+        _register(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
-def _register_generator(
+def _register(
     registry: Registry,
     tracker: MlflowTracker,
     outcome: TrainingOutcome,
     lineage: dict[str, Any],
     aliases: Sequence[str],
 ) -> None:
-    robot = lineage["robot"]
-    tracker.set_tags({"iail.kind": "generator", "iail.robot": robot})
+    """Close the training's run and register its model folder, named, tagged and described by kind."""
+    if outcome.kind == "generator":
+        robot = lineage["robot"]
+        name, identity, extra = generator_model_name(robot), {"iail.robot": robot}, {}
+        description = f"state-conditioned VAE generator for robot {robot}"
+    else:
+        name, identity = INTENTION_MODEL, {"iail.robots": ",".join(lineage["robots"])}
+        extra, description = (
+            {"iail.loss": lineage["config"]["loss"]},
+            f"intention space for {', '.join(lineage['robots'])}",
+        )
+    tracker.set_tags({"iail.kind": outcome.kind} | identity)
     tracker.finish()
     info = ModelRegistry(registry).register(
-        generator_model_name(robot), outcome.model_dir, tracker.run_id,
-        tags=_lineage_tags(lineage) | {"iail.robot": robot}, aliases=list(aliases),
-        description=f"state-conditioned VAE generator for robot {robot}",
-    )  # fmt: skip
-    outcome.model_name, outcome.version, outcome.run_id = info.name, info.version, tracker.run_id
-
-
-def _register_intention(
-    registry: Registry,
-    tracker: MlflowTracker,
-    outcome: TrainingOutcome,
-    lineage: dict[str, Any],
-    aliases: Sequence[str],
-) -> None:
-    robots = ",".join(lineage["robots"])
-    tracker.set_tags({"iail.kind": "intention", "iail.robots": robots})
-    tracker.finish()
-    info = ModelRegistry(registry).register(
-        INTENTION_MODEL, outcome.model_dir, tracker.run_id,
-        tags=_lineage_tags(lineage) | {"iail.robots": robots, "iail.loss": lineage["config"]["loss"]},
-        aliases=list(aliases), description=f"intention space for {', '.join(lineage['robots'])}",
+        name, outcome.model_dir, tracker.run_id, tags=_lineage_tags(lineage) | identity | extra,
+        aliases=list(aliases), description=description,
     )  # fmt: skip
     outcome.model_name, outcome.version, outcome.run_id = info.name, info.version, tracker.run_id
 
@@ -203,8 +194,7 @@ def register_trained(
             by_step.setdefault(int(step), {})[key] = value
     for step in sorted(by_step):
         tracker.log_metrics(by_step[step], step)
-    register = _register_generator if outcome.kind == "generator" else _register_intention
-    register(registry, tracker, outcome, lineage, aliases)
+    _register(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
@@ -246,7 +236,7 @@ def run_intention_training(
     }
     outcome.model_dir = _save_model(run_dir, bundle.save, lineage)
     if registry is not None and isinstance(tracker, MlflowTracker):
-        _register_intention(registry, tracker, outcome, lineage, aliases)
+        _register(registry, tracker, outcome, lineage, aliases)
     return outcome
 
 
