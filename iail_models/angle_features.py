@@ -2,10 +2,12 @@
 
 A heading that wraps at +-pi is a discontinuous input for an MLP: two nearly equal headings either side of the wrap
 sit at opposite ends of the normalised range, and the turn a robot must make to face a goal is a sine of the heading,
-not a line. Measured on Pepper (team world, 2,400 episodes, 6,000 generator steps): its own posterior decodes achieved
-a held-out picking 5% of the time with the raw heading alone and 19% with sin/cos added; its prior's task rate went
-0.25 -> 0.30. The dynamics model reads angles the same way (`iail_models.dynamics.ForwardModel.features`); there the
-raw angle is replaced, here it is kept, so a model without angles is the same network as before.
+not a line. Measured with `iail quickstart --size large` (same data and seeds, raw heading -> sin/cos added): team
+task success 1/22 -> 4/22, delivery imitated on its own 23% -> 41%, feasible assignments 49% -> 59%; the generators'
+held-out task rates moved by a point or two (Pepper 0.28 -> 0.29), and Pepper's own posterior decodes still achieve
+a held-out picking only 5% of the time (an earlier throwaway run had read 19%). The dynamics model reads angles the
+same way (`iail_models.dynamics.ForwardModel.features`); there the raw angle is replaced, here it is kept, so a model
+without angles is the same network as before.
 """
 
 from __future__ import annotations
