@@ -69,6 +69,17 @@ def _decision_rows(decision: Decision) -> list[dict]:
     return rows
 
 
+def _reading_row(reading) -> dict | None:
+    if reading is None:
+        return None
+    return {
+        "intent": reading.intent.to_dict(),
+        "label": reading.label,
+        "cosine": reading.cosine,
+        "margin": reading.margin,
+    }
+
+
 def _print_decision(title: str, decision: Decision, achieved: str | None) -> None:
     table = Table(title=title, title_justify="left")
     for col in ("robot", "cand.", "V_valid", "V_aligned", "V", "passes", ""):
@@ -156,6 +167,7 @@ def _run(
                             "demo_intent": s.demo_intent.to_dict(),
                             "decision": _decision_rows(s.decision),
                             "reason": s.decision.reason,
+                            "read_as": _reading_row(s.reading),
                             "achieved": None if s.achieved is None else s.achieved.to_dict(),
                         }
                         for s in rollout.steps
@@ -165,6 +177,12 @@ def _run(
             return
         for k, step in enumerate(rollout.steps):
             achieved = step.achieved.key() if step.achieved else None
+            if step.reading is not None:
+                r = step.reading
+                console.print(
+                    f"demonstration read as {r.intent.key()}: {r.label!r} (cos {r.cosine:.2f}, "
+                    f"{r.margin:+.2f} over the next intent)" + ("" if r.names(step.demo_intent) else " - read wrong")
+                )
             _print_decision(
                 f"step {k + 1}: {step.demo_robot} demonstrated {step.demo_intent.key()}", step.decision, achieved
             )

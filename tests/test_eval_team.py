@@ -205,6 +205,11 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["instruction_agrees"] == pytest.approx(sum(step.agrees for step in mine) / len(mine))
+    # Every step's demonstration was read, and the table's share is counted from the steps.
+    assert all(isinstance(step.read_right, bool) for step in steps)
+    for phase, row in table.items():
+        mine = [step for step in steps if step.phase == phase]
+        assert row["read_right"] == pytest.approx(sum(step.read_right for step in mine) / len(mine))
     plain = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8, instructions=False)
     assert [[(s.phase, s.result) for s in row] for row in plain] == [
         [(s.phase, s.result) for s in row] for row in alone

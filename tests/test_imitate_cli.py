@@ -69,6 +69,11 @@ def test_scenario_rollout_is_decided_step_by_step_and_reproducible(team_models):
         chosen = [row for row in step["decision"] if row["chosen"]]
         assert len(chosen) == 1 and chosen[0]["passed"]  # pass-everything thresholds: always a choice
         assert step["achieved"] is not None  # ... executed in the world
+        # ... and what the demonstration was read as: one of the demonstrator's options, through one of its labels.
+        read = step["read_as"]
+        assert read["intent"]["phase"] and read["label"] and -1.0 <= read["cosine"] <= 1.0 and read["margin"] >= 0
+    text = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0")
+    assert text.exit_code == 0 and text.stdout.count("demonstration read as") == 5
     again = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--json")
     assert json.loads(again.stdout) == out
 

@@ -362,7 +362,14 @@ def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
         success=verdict["success"],
         best=verdict["best_adaptation"],
         assignments=tuple(assignments),
-        steps=tuple(StepOutcome(s.demo_intent.phase, step_result(s.demo_intent, s.achieved)) for s in rollout.steps),
+        steps=tuple(
+            StepOutcome(
+                s.demo_intent.phase,
+                step_result(s.demo_intent, s.achieved),
+                read_right=None if s.reading is None else s.reading.names(s.demo_intent),
+            )
+            for s in rollout.steps
+        ),
     )
 
 
@@ -423,15 +430,19 @@ def run_team_step_protocol(
 
     With `instructions`, each step is imitated a second time from the same learner states and candidate draws with
     the demonstrated intent's most detailed label as a text instruction (the paper's Discussion; issue 8), executed
-    with the same noise, and the step records whether it chose the same robot and achieved the same intent."""
+    with the same noise, and the step records whether it chose the same robot and achieved the same intent.
+
+    Every step also records whether its demonstration was read right (`read_demonstration`): whether the
+    demonstrator's embedding lies nearest a label of the demonstrated intent (at imitation's acceptance level) among
+    the intents the demonstrator could have meant from where it stood; a step lost on that side no learner can win."""
     from iail_data.annotation.labels import LabelGenerator
     from iail_data.annotation.vocabulary import load_vocabulary
     from iail_data.sim.scenarios import demonstration, learner_chain, sample_scenarios
-    from iail_models.imitation.team import demonstration_of, observe_learners
+    from iail_models.imitation.team import demonstration_of, observe_learners, read_demo_step
 
     if not imitators:
         raise IailError("team step protocol: no imitators (one per training seed)")
-    labels = LabelGenerator(load_vocabulary(), variants=0) if instructions else None
+    labels = LabelGenerator(load_vocabulary(), variants=0)
     out = []
     for scenario in sample_scenarios(world, scenarios, world_seed):
         chain = {step.phase: step for step in learner_chain(world, scenario)}
@@ -455,9 +466,13 @@ def run_team_step_protocol(
                     candidates,
                     stable_seed("team-step", seed, scenario.id, k),
                 )
-                robot, achieved = _imitate_once(demonstration_of(shown, world.spec(shown.robot).horizon), *args)
-                outcome = StepOutcome(shown.intent.phase, step_result(shown.intent, achieved))
-                if labels is not None:
+                target = demonstration_of(shown, world.spec(shown.robot).horizon)
+                robot, achieved = _imitate_once(target, *args)
+                reading = read_demo_step(imitator, world, shown, target, labels)
+                outcome = StepOutcome(
+                    shown.intent.phase, step_result(shown.intent, achieved), read_right=reading.names(shown.intent)
+                )
+                if instructions:
                     told_robot, told = _imitate_once(Demonstration(instruction=labels.levels(shown.intent)[0]), *args)
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)

@@ -315,7 +315,9 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "the picker delivers itself) are not counted. Task success needs every counted step at once. "
             "Instruction: the same step imitated from the demonstrated intent's most detailed label as a text "
             "instruction, from the same states and candidate draws; it agrees when it chose the demonstration's "
-            "robot and achieved the same intent (or both stayed inactive).",
+            "robot and achieved the same intent (or both stayed inactive). Read right: the demonstrator's embedding "
+            "lies nearest a label of the demonstrated intent (the place; the item's class) among the intents it "
+            "could have meant; a step whose demonstration is read wrong is lost before any learner is asked.",
         ),
     )
     for key, title, text in sections:
@@ -328,7 +330,8 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
 
 def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
     told = all("instruction_agrees" in row for row in steps.values())
-    extra = ["instruction imitated", "instruction agrees"] if told else []
+    read = all("read_right" in row for row in steps.values())
+    extra = (["read right"] if read else []) + (["instruction imitated", "instruction agrees"] if told else [])
     return _table(
         ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive", *extra],
         [
@@ -336,6 +339,7 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
                 phase,
                 str(int(row["steps"])),
                 *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
+                *((f"{row['read_right']:.0%}",) if read else ()),
                 *((f"{row['instruction_imitated']:.0%}", f"{row['instruction_agrees']:.0%}") if told else ()),
             ]
             for phase, row in steps.items()

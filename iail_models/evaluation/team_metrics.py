@@ -50,6 +50,9 @@ class StepOutcome:
     # result, and whether it chose the demonstration's robot and achieved the same intent (or both stayed inactive).
     instruction: str | None = None
     agrees: bool | None = None
+    # Whether the demonstrator's embedding lies nearest a label of what imitation accepts of the demonstrated intent,
+    # among the intents the demonstrator could have meant (`iail_models/imitation/reading.py`; None: not read).
+    read_right: bool | None = None
 
     def __post_init__(self) -> None:
         for result in (self.result, self.instruction):
@@ -157,7 +160,8 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
 def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str] = ()) -> dict[str, dict[str, float]]:
     """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}, over every scenario's steps;
     the phases named in `order` first, in that order, then the rest as first met. Steps imitated from an instruction
-    as well add "instruction_imitated" and "instruction_agrees" (shares of those steps)."""
+    as well add "instruction_imitated" and "instruction_agrees" (shares of those steps), steps whose demonstration
+    was read add "read_right"."""
     by_phase: dict[str, list[StepOutcome]] = {phase: [] for phase in order}
     for steps in step_lists:
         for step in steps:
@@ -172,6 +176,9 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
         if told:
             row["instruction_imitated"] = sum(s.instruction == "imitated" for s in told) / len(told)
             row["instruction_agrees"] = sum(bool(s.agrees) for s in told) / len(told)
+        read = [s for s in found if s.read_right is not None]
+        if read:
+            row["read_right"] = sum(bool(s.read_right) for s in read) / len(read)
         table[phase] = row
     return table
 

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from iail_data.annotation.labels import LabelGenerator
+from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import Intent
 from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, Scenario, demonstration
 from iail_data.sim.state import DELIVERED, WorldState
@@ -16,6 +18,7 @@ from iail_data.sim.world import Execution
 from iail_data.trajectory import resample_sequence
 from iail_models.imitation.association import Decision
 from iail_models.imitation.imitator import Demonstration, Imitator
+from iail_models.imitation.reading import Reading, read_demonstration
 from iail_models.imitation.thresholds import Thresholds
 
 
@@ -28,6 +31,7 @@ class TeamStep:
     decision: Decision
     execution: Execution | None  # None when the team stayed inactive
     learner_states: dict[str, np.ndarray] = field(default_factory=dict)
+    reading: Reading | None = None  # what the demonstration was read as (None: an instruction, or not read)
 
     @property
     def achieved(self) -> Intent | None:
@@ -95,6 +99,16 @@ def demonstration_of(step: Any, horizon: int) -> Demonstration:
     )
 
 
+def read_demo_step(imitator: Imitator, world: TeamWorld, step: Any, target: Demonstration, labels=None) -> Reading:
+    """What the demonstrator's embedding of `target` (its recorded step) reads as, among the intents the demonstrator
+    could have meant from where it stood: its repertoire's options before the step, the demonstrated one included."""
+    options = [intent for intent, _ in world.intents_in(step.robot, step.before)]
+    if all(o.key() != step.intent.key() for o in options):
+        options.append(step.intent)
+    labels = labels or LabelGenerator(load_vocabulary(), variants=0)
+    return read_demonstration(imitator.embed_demonstration(target), options, imitator.encode_texts, labels)
+
+
 def observe_learners(
     world: TeamWorld, ws: WorldState, learners: list[str], rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
@@ -120,14 +134,16 @@ def imitate_scenario(
     demo = demo_steps if demo_steps is not None else demonstration(world, scenario, rng)
     ws = scenario_world_state(world, scenario, rng, "learner")
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
+    labels = LabelGenerator(load_vocabulary(), variants=0)
     steps: list[TeamStep] = []
     for k, demo_step in enumerate(demo):
         target = demonstration_of(demo_step, world.spec(demo_step.robot).horizon)
+        reading = read_demo_step(imitator, world, demo_step, target, labels)
         states = observe_learners(world, ws, learners, rng)
         result = imitator.step(target, states, candidates=candidates, seed=seed * 101 + k, thresholds=thresholds)
         execution = None
         if not result.decision.inactive:
             execution = world.execute(result.decision.robot, ws, result.actions, rng)
             ws = execution.world_state
-        steps.append(TeamStep(demo_step.robot, demo_step.intent, result.decision, execution, states))
+        steps.append(TeamStep(demo_step.robot, demo_step.intent, result.decision, execution, states, reading))
     return TeamRollout(scenario, learners, demo, steps, ws)
