@@ -133,6 +133,7 @@ def _run(
     from iail_data.sim.scenarios import load_scenarios
     from iail_data.sim.team_world import scenario_world_state
     from iail_models.imitation.from_registry import build_imitator
+    from iail_models.imitation.reading import nearest_labels
     from iail_models.imitation.team import imitate_scenario, observe_learners
 
     demos = _demonstrations(demo, instruction)
@@ -151,7 +152,7 @@ def _run(
         if sim is None:
             raise ImitateArgumentError("--learners is required outside a world")
         team = [r for r in sim.file.teams.get("learner", []) if scen is None or r != scen.removed]
-    imitator, _ = build_imitator(model, team, registry_uri=registry_uri, threshold_mode=threshold_mode)
+    imitator, bundle = build_imitator(model, team, registry_uri=registry_uri, threshold_mode=threshold_mode)
 
     if scen is not None and not demos:
         rollout = imitate_scenario(sim, imitator, scen, seed=seed, candidates=candidates)
@@ -198,8 +199,12 @@ def _run(
         raise ImitateArgumentError("learner states come from a world: add --world (team, monitoring or picking)")
     rng = np.random.default_rng(seed)
     ws = sim.initial_state(rng) if scen is None else scenario_world_state(sim, scen, rng, "learner")
+    vocabulary = bundle.vocabulary or list(bundle.annotation_encoder.cache)  # the texts the bundle was trained with
     results = []
     for k, d in enumerate(demos):
+        read_as = None
+        if d.instruction is None:
+            read_as = nearest_labels(imitator.embed_demonstration(d), vocabulary, imitator.encode_texts)
         states = observe_learners(sim, ws, team, rng)
         step = imitator.step(d, states, candidates=candidates, seed=seed * 101 + k)
         achieved = None
@@ -207,7 +212,7 @@ def _run(
             execution = sim.execute(step.decision.robot, ws, step.actions, rng)
             ws = execution.world_state
             achieved = execution.intent.key()
-        results.append((d, step.decision, achieved))
+        results.append((d, step.decision, achieved, read_as))
     if as_json:
         print_json(
             [
@@ -217,10 +222,13 @@ def _run(
                     "reason": dec.reason,
                     "chosen_robot": dec.robot,
                     "achieved": ach,
+                    "read_as": None if read is None else [{"label": t, "cosine": c} for t, c in read],
                 }
-                for d, dec, ach in results
+                for d, dec, ach, read in results
             ]
         )
         return
-    for k, (d, dec, ach) in enumerate(results):
+    for k, (d, dec, ach, read) in enumerate(results):
+        if read:
+            console.print("demonstration read as: " + "; ".join(f"{t!r} ({c:.2f})" for t, c in read))
         _print_decision(f"step {k + 1}: {d.label}", dec, ach)

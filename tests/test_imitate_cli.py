@@ -89,7 +89,14 @@ def test_instruction_and_demonstrations_as_the_demo(team_models):
     demos = f"{tmp / 'data' / 'tello'}:0,{tmp / 'data' / 'tello'}:1"
     by_demo = _imitate(team_models, "--world", "team", "--learners", "cuboat", "--demo", demos, "--json")
     assert by_demo.exit_code == 0, by_demo.stderr
-    assert [s["demonstration"] for s in json.loads(by_demo.stdout)] == ["demonstration by tello"] * 2
+    steps = json.loads(by_demo.stdout)
+    assert [s["demonstration"] for s in steps] == ["demonstration by tello"] * 2
+    # Each demonstration is also read in words: the nearest texts of the bundle's training vocabulary, nearest first.
+    for s in steps:
+        cosines = [row["cosine"] for row in s["read_as"]]
+        assert len(cosines) == 3 and cosines == sorted(cosines, reverse=True)
+        assert {row["label"] for row in s["read_as"]} == set(TEXTS)  # the bundle's vocabulary has three
+    assert step["read_as"] is None  # an instruction is already words
 
 
 def test_bad_input_is_one_line_and_exit_2(team_models):

@@ -10,7 +10,7 @@ from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
-from iail_models.imitation.reading import read_demonstration
+from iail_models.imitation.reading import nearest_labels, read_demonstration
 
 
 def _intents():
@@ -60,3 +60,19 @@ def test_every_level_counts_and_one_option_has_no_runner_up():
     assert alone.margin == float("inf")
     with pytest.raises(ValueError, match="no intents"):
         read_demonstration(one_hot([concise])[0], [], one_hot, labels)
+
+
+def test_nearest_labels_are_ordered_and_cut_at_top():
+    texts = ["monitor M1", "monitor M2", "pick up a cup", "unknown"]
+    vectors = torch.tensor([[1.0, 0.0], [0.8, 0.6], [0.0, 1.0], [-1.0, 0.0]])
+
+    def encode(batch):
+        return torch.stack([vectors[texts.index(t)] for t in batch])
+
+    near = nearest_labels(torch.tensor([1.0, 0.0]), texts, encode, top=2)
+    assert [t for t, _ in near] == ["monitor M1", "monitor M2"] and near[1][1] == pytest.approx(0.8)
+    assert [t for t, _ in nearest_labels(torch.tensor([0.0, 1.0]), texts, encode, top=10)][:2] == [
+        "pick up a cup",
+        "monitor M2",
+    ]
+    assert nearest_labels(torch.tensor([1.0, 0.0]), [], encode) == []

@@ -58,3 +58,15 @@ def read_demonstration(
     k, (c, text) = ranked[0]
     margin = c - ranked[1][1][0] if len(ranked) > 1 else float("inf")
     return Reading(intents[k], text, float(c), float(margin))
+
+
+def nearest_labels(
+    embedding: torch.Tensor, texts: Sequence[str], encode_texts: Callable[[Sequence[str]], torch.Tensor], top: int = 3
+) -> list[tuple[str, float]]:
+    """The `top` texts of `texts` nearest `embedding` (D,), nearest first, with their cosines."""
+    if not texts:
+        return []
+    with torch.no_grad():
+        cos = encode_texts(list(texts)).float() @ embedding.float()
+    best = torch.argsort(cos, descending=True)[:top].tolist()
+    return [(texts[i], float(cos[i])) for i in best]
