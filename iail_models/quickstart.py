@@ -72,16 +72,17 @@ class QuickstartSettings:
 
     @classmethod
     def large(cls) -> QuickstartSettings:
-        """Four times the data and twice the generator steps, 4,000 executed "unknown" samples per robot and
-        rollout encoders; about 12 min on 2 cores. Against the default, measured on the same 30 scenarios: task
-        success 0% -> 18%, feasible assignments 28% -> 59%, monitoring on its own 57% -> 86%, delivery 5% -> 55%;
-        held-out selection AUC of V Diablo 0.55 -> 0.87, Spark 0.54 -> 0.94; embodiment alignment ratio 2.21 -> 3.22
-        (README, "Scale")."""
+        """Four times the data, twice the generator steps, six times the intention steps, 4,000 executed "unknown"
+        samples per robot and rollout encoders; about 14 min on 2 cores. Against the default, measured on the same
+        30 scenarios: task success 0% -> 5%, feasible assignments 28% -> 65%, picking on its own 5% -> 45%, its
+        demonstrations read right 18% -> 82%, instruction agreement 49% -> 56%, embodiment alignment ratio 2.21 ->
+        3.74 (README, "Scale")."""
         # 12,000 intention steps, not 3,000: at 2,400 episodes and 4,000 unknown samples per robot the space is
         # still underfitted at 3,000 (Dual-Arm names a held-out pick's item class 71% of the time, its training
-        # picks' 94%); on the same data and generators, picking on its own 9% -> 59%, its demonstrations read right
-        # 68% -> 86%, instructions agreeing 40% -> 65% (30,000 steps: no better). At the default size more steps
-        # do not help (2,000 -> 8,000: picking read right 18% -> 27%, imitated 5% -> 0%): there the data is short.
+        # picks' 94%); on the same data and generators, over three trainings at 12,000 or 30,000 steps, picking on
+        # its own 9% -> 45-59%, its demonstrations read right 68% -> 82-91%, instructions agreeing 40% -> 56-65%;
+        # the five-step task success did not follow (4 of 22 -> 1, 3, 5). At the default size more steps do not
+        # help (2,000 -> 8,000: picking read right 18% -> 27%, imitated 5% -> 0%): there the data is short.
         return cls(
             episodes_per_robot=2400, generator_steps=6000, unknown_per_robot=4000, intention_steps=12000, rollout=True
         )
