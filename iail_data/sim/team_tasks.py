@@ -64,6 +64,14 @@ def _park_at_spot(world: TeamWorld, ws: WorldState, robot: str, arm: str, rng: n
 ABSENT_RATE = 0.5
 
 
+# A robot that monitors and also does other tasks (Diablo) starts one of those from where a monitoring episode left
+# it with this probability, and from its home pose otherwise. In a team task it monitors first and then prepares the
+# handover from the monitoring place; trained only from home poses, its prepare-handover candidates from there
+# mostly achieved nothing (the team's chain prepared the handover 18% of the time where, started from where its own
+# expert would stand, the same step succeeds 90%).
+AFTER_MONITORING_RATE = 0.5
+
+
 def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent]:
     """A task line from the robot's repertoire (weighted by `share`), a world state where it can be done, and the
     robots that are not needed each left out with probability ABSENT_RATE."""
@@ -80,6 +88,9 @@ def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> t
     shares = np.array([t.share for t in tasks], dtype=float)
     task = tasks[int(rng.choice(len(tasks), p=shares / shares.sum()))]
     ws = world.initial_state(rng)
+    monitoring = next((t for t in tasks if t.phase == "monitoring"), None)
+    if monitoring is not None and task.phase != "monitoring" and rng.random() < AFTER_MONITORING_RATE:
+        ws = _after_monitoring(world, ws, robot, monitoring, rng)
     catalogue = world.catalogue
     match task.phase:
         case "monitoring":
@@ -111,6 +122,16 @@ def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> t
                 ws = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
             return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref()), set()
     raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")
+
+
+def _after_monitoring(world: TeamWorld, ws: WorldState, robot: str, monitoring, rng: np.random.Generator) -> WorldState:
+    """The world with the robot where its expert ends a monitoring episode from `ws` (monitoring moves nothing but
+    the robot, so the next task's preconditions are set on top as usual); `ws` unchanged when that episode failed."""
+    intent = Intent(phase="monitoring", place=str(rng.choice(monitoring.places)))
+    _, execution = world.expert_episode(robot, ws, rng, intent)
+    if execution.intent.to_dict() != intent.to_dict():
+        return ws
+    return ws.with_robot(robot, execution.world_state.robot_state(robot))
 
 
 def team_intents_in(world: TeamWorld, robot: str, ws: WorldState) -> list[tuple[Intent, float]]:
