@@ -189,3 +189,27 @@ def test_episode_worlds_leave_out_robots_the_task_does_not_need(world):
     for w in (full, full.without_robot("dual_arm")):
         _, context = world.observe("diablo", w, np.random.default_rng(0))
         assert np.any(context[3:6] != 0) == ("dual_arm" in w.robots)
+
+
+def test_diablo_starts_some_tasks_where_its_monitoring_left_it(world):
+    """In a team task Diablo monitors and then prepares the handover from the monitoring place: its training episodes
+    start half of its other tasks from where its own monitoring expert ends, the rest from home."""
+    home = world.entry("diablo").home
+    starts = Counter()
+    for k in range(80):
+        ws, intent = world.sample_task("diablo", np.random.default_rng(k))
+        x, y = ws.robot_state("diablo")[:2]
+        at_home = home["x"][0] <= x <= home["x"][1] and home["y"][0] <= y <= home["y"][1]
+        starts[intent.phase, at_home] += 1
+        if intent.phase == "prepare_handover":
+            assert ws.robot_state("diablo")[-1] == 0.0  # monitoring moved nothing: the basket is still empty
+    assert starts["monitoring", False] == 0  # monitoring itself always starts at home
+    assert starts["prepare_handover", False] > 5 and starts["prepare_handover", True] > 5
+    # Robots that do not monitor, or only monitor, start at home as before.
+    for k in range(20):
+        ws, _ = world.sample_task("spark", np.random.default_rng(k))
+        spark_home = world.entry("spark").home
+        x, y = ws.robot_state("spark")[:2]
+        parked = any(np.hypot(x - sx, y - sy) < 0.1 for sx, sy in (world.entry(a).handover_spot for a in world.arms))
+        at_home = spark_home["x"][0] <= x <= spark_home["x"][1] and spark_home["y"][0] <= y <= spark_home["y"][1]
+        assert parked or at_home
