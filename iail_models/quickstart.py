@@ -73,10 +73,10 @@ class QuickstartSettings:
     @classmethod
     def large(cls) -> QuickstartSettings:
         """Four times the data, twice the generator steps, six times the intention steps, 4,000 executed "unknown"
-        samples per robot and rollout encoders; about 14 min on 2 cores. Against the default, measured on the same
-        30 scenarios: task success 0% -> 5%, feasible assignments 28% -> 65%, picking on its own 5% -> 45%, its
-        demonstrations read right 18% -> 82%, instruction agreement 49% -> 56%, embodiment alignment ratio 2.21 ->
-        3.74 (README, "Scale")."""
+        samples per robot and rollout encoders; about 15 min on 2 cores. Against the default, measured on the same
+        30 scenarios: task success 0% -> 23%, best adaptation 23% -> 37%, feasible assignments 27% -> 69%, picking
+        on its own 0% -> 59%, its demonstrations read right 27% -> 86%, embodiment alignment ratio 2.61 -> 3.52
+        (README, "Scale")."""
         # 12,000 intention steps, not 3,000: at 2,400 episodes and 4,000 unknown samples per robot the space is
         # still underfitted at 3,000 (Dual-Arm names a held-out pick's item class 71% of the time, its training
         # picks' 94%); on the same data and generators, over three trainings at 12,000 or 30,000 steps, picking on
