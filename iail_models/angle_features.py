@@ -20,10 +20,15 @@ from iail_models.dynamics import angle_columns
 
 def state_angle_columns(states: np.ndarray, frames: np.ndarray | None = None) -> tuple[int, ...]:
     """Angle columns of start states (N, S) (by covering the circle) and, where recorded, of the body's frames
-    (N, T, B) (also by wrapping); body columns come first in a state, so both index the same vector."""
+    (N, T, B) (also by wrapping); body columns come first in a state, so both index the same vector.
+
+    With the frames, only body columns count: a robot's angles are its own (headings, joints), and a perceived
+    position can spread over [-pi, pi] as evenly as a heading (Diablo's view of the Dual-Arm's handover spot in 120
+    episodes, once it also started where its monitoring ended)."""
     found = set(angle_columns(np.asarray(states)[:, None, :]))
     if frames is not None:
-        found |= set(angle_columns(np.asarray(frames)))
+        body = np.asarray(frames).shape[-1]
+        found = {c for c in found if c < body} | set(angle_columns(np.asarray(frames)))
     return tuple(sorted(found))
 
 

@@ -11,6 +11,7 @@ import torch
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
+from iail_models.angle_features import state_angle_columns
 from iail_models.data import build_corpus, load_labelled_dataset
 from iail_models.dynamics import DynamicsConfig, angle_columns, fit_forward_model
 from iail_models.motion_encoder import MotionEncoderConfig
@@ -39,6 +40,11 @@ def test_angle_columns_are_found_by_a_wrap_or_by_covering_the_circle():
     sweep = np.linspace(0.0, 1.0, t)[None, :] * rng.choice([-3.1, 3.1], (e, 1)) + rng.uniform(-0.5, 0.5, (e, 1))
     states = np.stack([heading, joint, wrapped, distance, np.clip(sweep, -3.14, 3.14)], axis=-1)
     assert angle_columns(states) == (0, 2)
+    # In a state (body, then context) a perceived position spread as evenly over [-pi, pi] passes the circle test
+    # on start values alone; once the body's frames say where the body ends, only body columns can be angles.
+    start = np.stack([heading[:, 0], joint[:, 0], np.linspace(-3.1, 3.1, e)], axis=-1)  # 2 body columns + 1 context
+    assert angle_columns(start[:, None, :]) == (0, 2)
+    assert state_angle_columns(start, np.stack([heading, joint], axis=-1)) == (0,)
 
 
 def test_dynamics_predicts_held_out_episodes_from_their_commands(diablo):
