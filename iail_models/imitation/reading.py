@@ -3,8 +3,10 @@
 Imitation never decodes a demonstration to text (Eqs. 6-10 compare embeddings directly), but when it goes wrong the
 first question is which half lost it: the demonstrator's motion encoder, which may have put a Dual-Arm picking a wood
 block next to "pick up a paint can", or the learners' side, which may have offered no candidate for a demonstration
-read right. The demonstration's embedding is compared with every label (all detail levels, as `LabelGenerator.levels`
-writes them) of the intents the demonstrator could have meant, and it is read as the intent of the nearest label.
+read right. In a world, the demonstration's embedding is compared with every label (all detail levels, as
+`LabelGenerator.levels` writes them) of the intents the demonstrator could have meant, and it is read as the intent
+of the nearest label (`read_demonstration`). Without one (a recorded episode of a real robot), the nearest texts of
+the bundle's training vocabulary say the same in words (`nearest_labels`).
 """
 
 from __future__ import annotations
