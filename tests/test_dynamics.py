@@ -74,8 +74,9 @@ def test_intention_training_with_rollout_features(diablo, tmp_path):
     enc = run.model.stack.encoder("diablo")
     assert enc.config.dynamics is not None and enc.config.dynamics.angles == (2,)
     assert enc.config.angles == (2,)  # the start state's heading is read as sin and cos as well
-    # state and its heading's sin/cos, 20 actions, 20 predicted states (heading as sin and cos: 6 features each)
-    assert enc.config.input_dim == enc.config.state_dim + 2 + 20 * 3 + 20 * 6
+    # state and its heading's sin/cos, H actions, H predicted states (heading as sin and cos: 6 features each)
+    h = train.horizon
+    assert enc.config.input_dim == enc.config.state_dim + 2 + h * 3 + h * 6
     states, actions = torch.as_tensor(train.states[:8]), torch.as_tensor(train.actions[:8])
     # The stack used in training and the encoder it hands back compute the same embeddings.
     stacked = run.model.stack(

@@ -79,7 +79,8 @@ def test_imitator_step_is_deterministic_and_explained():
     b = imitator.step(demo, states, candidates=64, seed=3)
     assert a.decision.robot == b.decision.robot and a.decision.candidate == b.decision.candidate
     np.testing.assert_array_equal(a.actions, b.actions)
-    assert set(a.candidates) == {"cuboat", "diablo"} and a.candidates["diablo"].shape == (64, 20, 3)
+    assert set(a.candidates) == {"cuboat", "diablo"}
+    assert a.candidates["diablo"].shape == (64, get_robot_spec("diablo").horizon, 3)
     assert a.decision.passing == {"cuboat": 64, "diablo": 64}  # thresholds that pass everything
     best = max((c for cs in a.decision.top.values() for c in cs), key=lambda c: c.v)
     assert (best.robot, best.index) == (a.decision.robot, a.decision.candidate)
