@@ -130,8 +130,7 @@ def _run(
     as_json,
 ) -> None:
     from iail_data.sim.loader import load_world
-    from iail_data.sim.scenarios import load_scenarios
-    from iail_data.sim.team_world import scenario_world_state
+    from iail_data.sim.scenarios import learner_start, load_scenarios
     from iail_models.imitation.from_registry import build_imitator
     from iail_models.imitation.reading import nearest_labels
     from iail_models.imitation.team import imitate_scenario, observe_learners
@@ -198,7 +197,7 @@ def _run(
     if sim is None:
         raise ImitateArgumentError("learner states come from a world: add --world (team, monitoring or picking)")
     rng = np.random.default_rng(seed)
-    ws = sim.initial_state(rng) if scen is None else scenario_world_state(sim, scen, rng, "learner")
+    ws = sim.initial_state(rng) if scen is None else learner_start(sim, scen)
     vocabulary = bundle.vocabulary or list(bundle.annotation_encoder.cache)  # the texts the bundle was trained with
     results = []
     for k, d in enumerate(demos):

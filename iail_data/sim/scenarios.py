@@ -96,10 +96,16 @@ def sample_scenarios(world: World, count: int, seed: int) -> list[Scenario]:
     return out
 
 
+def learner_start(world: World, scenario: Scenario) -> WorldState:
+    """The world the learner team starts a scenario in: its robots where the scenario's own seed puts them, its items.
+    Feasibility is judged from this world, and the scenario is imitated from it, so a category holds for both."""
+    return scenario_world_state(_require_team(world), scenario, np.random.default_rng(scenario.seed), "learner")
+
+
 def categorise(world: World, scenario: Scenario) -> Scenario:
     """The scenario with its category and deliverable items, found by running the learners' experts noise-free."""
     world = _require_team(world).with_noise(sensor=0.0, actuator=0.0)
-    ws = scenario_world_state(world, scenario, np.random.default_rng(scenario.seed), "learner")
+    ws = learner_start(world, scenario)
     demo_class = world.catalogue.get(scenario.demo_item).item_class
     # Only same-class items decide the category; each is checked by executing a whole pick-to-delivery chain.
     candidates = [
@@ -191,7 +197,7 @@ def learner_chain(world: World, scenario: Scenario) -> list[ChainStep]:
     world = _require_team(world).with_noise(sensor=0.0, actuator=0.0)
     if scenario.category == INFEASIBLE or not scenario.deliverable:
         return []
-    ws = scenario_world_state(world, scenario, np.random.default_rng(scenario.seed), "learner")
+    ws = learner_start(world, scenario)
     steps = []
     watch = Intent(phase="monitoring", place=scenario.user_location)
     monitor = next((r for r in ws.robots if _try(world, r, ws, watch, scenario.seed) is not None), None)

@@ -11,9 +11,9 @@ import numpy as np
 from iail_data.annotation.labels import LabelGenerator
 from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import Intent
-from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, Scenario, demonstration
+from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, Scenario, demonstration, learner_start
 from iail_data.sim.state import DELIVERED, WorldState
-from iail_data.sim.team_world import TeamWorld, scenario_world_state
+from iail_data.sim.team_world import TeamWorld
 from iail_data.sim.world import Execution
 from iail_data.trajectory import resample_sequence
 from iail_models.imitation.association import Decision
@@ -132,7 +132,9 @@ def imitate_scenario(
     """Demonstrate the scenario with the demonstrator team, then imitate it with the learner team, step by step."""
     rng = np.random.default_rng(seed)
     demo = demo_steps if demo_steps is not None else demonstration(world, scenario, rng)
-    ws = scenario_world_state(world, scenario, rng, "learner")
+    # The learners start where the scenario puts them, the world its category was judged in; `seed` drives the rest:
+    # the demonstration, sensing, candidates, execution noise.
+    ws = learner_start(world, scenario)
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
     labels = LabelGenerator(load_vocabulary(), variants=0)
     steps: list[TeamStep] = []
