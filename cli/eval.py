@@ -30,6 +30,9 @@ RunsOpt = Annotated[int, typer.Option("--runs", help="Runs per pair and seed (th
 ScenOpt = Annotated[int, typer.Option("--scenarios", help="Team-world scenarios (the paper: 30).")]
 CandOpt = Annotated[int, typer.Option("--candidates", help="Generator samples per decision.")]
 WorldSeedOpt = Annotated[int, typer.Option("--world-seed", help="Seeds demonstrations, start states, scenarios.")]
+SituationRunsOpt = Annotated[
+    int, typer.Option("--situation-runs", help="Rollouts of each of Fig. 3D's situations per seed (team world).")
+]
 StepsOpt = Annotated[int | None, typer.Option("--baseline-steps", help="Training steps of each baseline model.")]
 UriOpt = Annotated[str | None, typer.Option("--registry-uri", help="Model registry (default: IAIL_HOME's).")]
 PaperLossOpt = Annotated[
@@ -72,6 +75,7 @@ def _run(what: str, options: dict) -> None:
         scenarios=o["scenarios"],
         candidates=o["candidates"],
         world_seed=o["world_seed"],
+        situation_runs=o["situation_runs"],
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -103,6 +107,7 @@ def _command(what: str, doc: str):
         scenarios: ScenOpt = 30,
         candidates: CandOpt = 256,
         world_seed: WorldSeedOpt = 0,
+        situation_runs: SituationRunsOpt = 10,
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,

@@ -57,6 +57,7 @@ class QuickstartSettings:
     candidates: int = 256
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
+    situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
 
     @classmethod
     def fast(cls) -> QuickstartSettings:
@@ -68,6 +69,7 @@ class QuickstartSettings:
             intention_steps=300,
             scenarios=4,
             candidates=128,
+            situation_runs=2,
         )
 
     @classmethod
@@ -286,6 +288,7 @@ def run_quickstart(
             candidates=settings.candidates,
             registry_uri=registry_uri,
             world_seed=settings.seed,
+            situation_runs=settings.situation_runs,
             paper_loss_models=[state["paper_loss"]["ref"]],
             heldout=[heldout_dir / r for r in robots],
         )

@@ -54,6 +54,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
         (["--methods", "density"], "must include iail"),
         (["--generator", "oops"], "use ROBOT=REF"),
         (["--runs", "1"], "--runs must be >= 2"),
+        (["--situation-runs", "0"], "--situation-runs must be >= 1"),
         (["--paper-loss-model", "a", "--paper-loss-model", "b"], "2 --paper-loss-model references for 1"),
     ):
         result = run_iail(

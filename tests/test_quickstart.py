@@ -38,6 +38,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     for section in (
         "## Team world (Tables 1 and 2)",
         "### Each step on its own",
+        "### Fig. 3D's situations",
         "## Latent",
         "## Ablations (team world)",
         "## Goals (issues 6 and 8)",
@@ -50,6 +51,10 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
     assert summary["team.instruction_agreement"] == pytest.approx(results["team"]["instruction_agreement"], abs=1e-4)
     assert "instruction agrees" in text and any("(issue 8)" in g["goal"] for g in results["goals"])
+    # Fig. 3D's four situations, rolled out twice each at this size; the summary carries each one's rate.
+    situations = results["team"]["situations"]
+    assert [s["id"] for s in situations] == ["same-item", "pepper-substitute", "no-item-of-class", "cuboat-removed"]
+    assert all(s["runs"] == 2 and summary[f"team.situation.{s['id']}"] == s["rate"] for s in situations)
 
     registry = ModelRegistry(uri=uri)
     production = registry.version_info(f"models:/{INTENTION_MODEL}@production")

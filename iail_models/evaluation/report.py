@@ -325,6 +325,32 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         if steps:
             lines += [f"### {title}", "", text, "", *_step_rows(steps)]
             results["team"][key] = steps
+    if team.situations:
+        lines += [
+            "### Fig. 3D's situations",
+            "",
+            "Each situation is one fixed world (`datasets/worlds/team-situations.json`; roll one out with `iail "
+            "imitate --world team --scenario datasets/worlds/team-situations.json:N`), imitated afresh each run: "
+            "new demonstration, sensing, candidates and execution noise. Reproduced: the team did what the figure "
+            "shows; task success: Table 1's verdict. Chain: the robots chosen step by step (- inactive), the most "
+            "common one and how often.",
+            "",
+            *_table(
+                ["situation", "the paper (Fig. 3D)", "reproduced when", "reproduced", "task success", "chain"],
+                [
+                    [
+                        r.id,
+                        r.paper,
+                        r.criterion,
+                        f"{r.reproduced}/{r.runs}",
+                        f"{r.task_success}/{r.runs}",
+                        f"{r.chain} ({r.chain_count}/{r.runs})",
+                    ]
+                    for r in team.situations
+                ],
+            ),
+        ]
+        results["team"]["situations"] = [asdict(r) | {"rate": r.rate} for r in team.situations]
     return lines
 
 
@@ -464,6 +490,11 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
                     ">= 90% (issue 8)",
                     agreement >= 0.9,
                 )
+            )
+        for r in inputs.team.situations:
+            # The issue asks for each situation reproduced; "reliably" is read as 9 runs in 10.
+            checks.append(
+                (f"team: Fig. 3D's {r.id} reproduced in {r.reproduced}/{r.runs} runs >= 90% (issue 8)", r.rate >= 0.9)
             )
     if inputs.latent is not None:
         sep, ali = inputs.latent.separation_ratio.mean, inputs.latent.alignment_ratio.mean

@@ -18,6 +18,7 @@ import numpy as np
 from iail_data.errors import IailError
 from iail_data.robot_spec import get_robot_spec
 from iail_data.sim.loader import load_world
+from iail_data.sim.situations import load_situations
 from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import run_team_ablations
@@ -33,6 +34,7 @@ from iail_models.evaluation.protocols import (
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
+from iail_models.evaluation.situations import run_situations
 from iail_models.evaluation.team_metrics import instruction_agreement, step_table, team_tables
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.loading import load_bundle
@@ -70,6 +72,7 @@ class EvalRequest:
     attach: bool = True
     paper_loss_models: list[str] = field(default_factory=list)  # the ablation's bundles, one per seed
     heldout: list[Path] = field(default_factory=list)  # held-out simulated datasets: the generators' check
+    situation_runs: int = 10  # rollouts of each Fig. 3D situation per seed
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -95,6 +98,8 @@ class EvalRequest:
             str(self.candidates),
             "--world-seed",
             str(self.world_seed),
+            "--situation-runs",
+            str(self.situation_runs),
         ]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
@@ -116,6 +121,8 @@ class EvalRequest:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or "iail" not in self.methods:
             raise IailError(f"--methods {','.join(self.methods)}: must include iail, from {', '.join(METHODS)}")
+        if self.situation_runs < 1:
+            raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
         if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
@@ -208,6 +215,13 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
             inputs.team.instruction_agreement = instruction_agreement(alone)
             bar.advance(1)
+        situations = load_situations()
+        with stage(f"team: Fig. 3D's situations x {request.situation_runs} runs", len(situations)) as bar:
+            for scenario in situations:
+                inputs.team.situations += run_situations(
+                    world, imitators, [scenario], request.situation_runs, request.candidates
+                )
+                bar.advance(1)
     if "latent" in parts:
         world = load_world("team")
         per_seed, tsne = [], None
@@ -297,6 +311,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
         if inputs.team.instruction_agreement is not None:
             out["team.instruction_agreement"] = round(inputs.team.instruction_agreement, 4)
+        for result in inputs.team.situations:
+            out[f"team.situation.{result.id}"] = round(result.rate, 4)
     for g in inputs.generators or []:
         out[f"generator.{g.robot}.task_rate"] = round(g.task_rate, 4)
     for row in inputs.ablations or []:

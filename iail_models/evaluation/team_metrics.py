@@ -104,6 +104,8 @@ class TeamTables:
     # Over those steps: the share where the demonstrated intent's label, given as an instruction, chose the same robot
     # and outcome as the demonstration (None: not measured).
     instruction_agreement: float | None = None
+    # Fig. 3D's situations, each rolled out many times (`iail_models.evaluation.situations`; empty: not run).
+    situations: list = field(default_factory=list)
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
