@@ -22,7 +22,11 @@ DataOpt = Annotated[
 ]
 GenOpt = Annotated[
     list[str] | None,
-    typer.Option("--generator", help="ROBOT=REF: a generator other than the registry's production one (repeat)."),
+    typer.Option(
+        "--generator",
+        help="ROBOT=REF: a generator other than the registry's production one; SEED:ROBOT=REF: one training seed's "
+        "own (repeat).",
+    ),
 ]
 SeedOpt = Annotated[list[int] | None, typer.Option("--seed", help="Training seed of each --model, in order.")]
 MethodsOpt = Annotated[str, typer.Option("--methods", help="Comma-separated: iail,density,description.")]
@@ -48,14 +52,20 @@ HeldoutOpt = Annotated[
 AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
 
 
-def _generators(values: list[str] | None) -> dict[str, str]:
-    out = {}
+def _generators(values: list[str] | None) -> tuple[dict[str, str], dict[int, dict[str, str]]]:
+    """`ROBOT=REF` for every seed, `SEED:ROBOT=REF` for one training seed's own generator."""
+    shared: dict[str, str] = {}
+    per_seed: dict[int, dict[str, str]] = {}
     for value in values or []:
-        robot, sep, ref = value.partition("=")
-        if not sep or not robot or not ref:
-            raise IailError(f"--generator {value!r}: use ROBOT=REF")
-        out[robot] = ref
-    return out
+        target, sep, ref = value.partition("=")
+        seed, colon, robot = target.rpartition(":")
+        if not sep or not robot or not ref or (colon and not seed.isdigit()):
+            raise IailError(f"--generator {value!r}: use ROBOT=REF, or SEED:ROBOT=REF for one seed")
+        if colon:
+            per_seed.setdefault(int(seed), {})[robot] = ref
+        else:
+            shared[robot] = ref
+    return shared, per_seed
 
 
 def _run(what: str, options: dict) -> None:
@@ -63,13 +73,15 @@ def _run(what: str, options: dict) -> None:
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
 
     o = options
+    generators, seed_generators = _generators(o["generator"])
     request = EvalRequest(
         what=what,
         models=list(o["model"]),
         out=o["out"],
         seeds=list(o["seed"] or []),
         data=list(o["data"] or []),
-        generators=_generators(o["generator"]),
+        generators=generators,
+        seed_generators=seed_generators,
         methods=[m.strip() for m in o["methods"].split(",") if m.strip()],
         runs=o["runs"],
         scenarios=o["scenarios"],

@@ -55,6 +55,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
         (["--generator", "oops"], "use ROBOT=REF"),
         (["--runs", "1"], "--runs must be >= 2"),
         (["--situation-runs", "0"], "--situation-runs must be >= 1"),
+        (["--generator", "x:monitor_drone=g"], "SEED:ROBOT=REF for one seed"),
+        (["--generator", "3:monitor_drone=g"], "seed 3 is not the seed of any --model"),
         (["--paper-loss-model", "a", "--paper-loss-model", "b"], "2 --paper-loss-model references for 1"),
     ):
         result = run_iail(
@@ -94,6 +96,32 @@ def test_reduced_monitoring_run_writes_the_report(tmp_path):
     assert "## Monitoring world" in text and "--methods iail" in text
     scores = json.loads((out / "monitoring_scores.json").read_text())
     assert len(scores["runs"]) == 16 and all(len(r["scores"]) == 2 for r in scores["runs"])
+
+
+def test_each_seed_can_bring_its_own_generators(tmp_path):
+    bundle, gen_args = _folders(tmp_path)
+    torch.manual_seed(1)
+    spec = load_world("monitoring").spec("monitor_drone")
+    own = tmp_path / "gen-drone-seed-1"
+    Generator(
+        GeneratorConfig(
+            robot="monitor_drone", state_dim=spec.state_dim + spec.context_dim, horizon=spec.horizon,
+            action_dim=spec.action_dim, width=32, layers=2,
+        )
+    ).save(own)  # fmt: skip
+    out = tmp_path / "report"
+    result = run_iail(
+        "eval", "monitoring", "--model", str(bundle), "--model", str(bundle), "--seed", "0", "--seed", "1",
+        *gen_args, "--generator", f"1:monitor_drone={own}", "--methods", "iail", "--runs", "2", "--candidates", "8",
+        "--out", str(out), "--no-attach", "--json",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert results["models"]["seed 1 generator monitor_drone"] == str(own)
+    assert results["models"]["seed 0 generator monitor_drone"] == str(tmp_path / "gen-monitor_drone")
+    shared = str(tmp_path / "gen-monitor_carter")
+    assert results["models"]["seed 1 generator monitor_carter"] == shared  # the one given for every seed
+    assert f"--generator 1:monitor_drone={own}" in results["command"]  # the report says how to ask for it again
 
 
 def test_reduced_ablations_write_one_row_per_variant(tmp_path):

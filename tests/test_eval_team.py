@@ -224,16 +224,17 @@ def test_ablations_change_one_thing_each_against_the_reference():
     stored = Thresholds(valid=-10.0, aligned=0.0)
     calls = []
 
-    def build(ref, mode):
-        calls.append((ref, mode))
+    def build(seed, ref, mode):
+        calls.append((seed, ref, mode))
         thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
         return Imitator(gens, encs, annotation.encode, "unknown", thresholds)
 
     rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
     assert [r.name for r in rows] == ["reference", "fixed thresholds", "paper loss", "noise x0"]
-    assert calls == [("ours", "stored"), ("ours", "fixed"), ("paper", "stored"), ("ours", "stored")]
+    assert calls == [(0, "ours", "stored"), (0, "ours", "fixed"), (0, "paper", "stored"), (0, "ours", "stored")]
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
-    reference = team_tables(run_team_protocol(world, {0: build("ours", "stored")}, scenarios=2, candidates=8), LEARNERS)
+    ours = {0: build(0, "ours", "stored")}
+    reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
     assert rows[0].task_success == table1["Task success"].rate
     assert rows[0].best_adaptation == table1["Best adaptation"].rate

@@ -17,7 +17,7 @@ from iail_models.evaluation.team_metrics import team_tables
 from iail_models.imitation.imitator import Imitator
 
 # (reference, threshold mode) -> that seed's imitator; the runner builds them from the registry.
-BuildImitator = Callable[[str, str], Imitator]
+BuildImitator = Callable[[int, str, str], Imitator]  # (training seed, bundle reference, threshold mode)
 DEFAULT_NOISE_FACTORS = (0.0, 2.0)
 
 
@@ -63,7 +63,7 @@ def run_team_ablations(
     learners = list(world.file.teams["learner"])
 
     def protocol(refs: Sequence[str], mode: str, in_world: World):
-        imitators = {seed: build(ref, mode) for seed, ref in zip(seeds, refs, strict=True)}
+        imitators = {seed: build(seed, ref, mode) for seed, ref in zip(seeds, refs, strict=True)}
         return run_team_protocol(in_world, imitators, scenarios, world_seed, candidates)
 
     variants: list[tuple[str, str, Sequence[str], str, World]] = [

@@ -61,7 +61,10 @@ class EvalRequest:
     command: str = ""  # how to reproduce the report; built from the fields below when empty
     seeds: list[int] = field(default_factory=list)  # defaults to 0..len(models)-1
     data: list[Path] = field(default_factory=list)
-    generators: dict[str, str] = field(default_factory=dict)
+    generators: dict[str, str] = field(default_factory=dict)  # robot -> generator, for every seed
+    # seed -> robot -> generator: each training seed's own generators (over `generators`, then the registry's
+    # production ones), so that seeds differ in everything they trained, not only the intention space
+    seed_generators: dict[int, dict[str, str]] = field(default_factory=dict)
     methods: list[str] = field(default_factory=lambda: list(METHODS))
     runs: int = paper.RUNS_PER_PAIR
     scenarios: int = paper.TEAM_SCENARIOS
@@ -87,6 +90,8 @@ class EvalRequest:
             args += ["--data", str(root)]
         for robot, ref in sorted(self.generators.items()):
             args += ["--generator", f"{robot}={ref}"]
+        for seed, refs in sorted(self.seed_generators.items()):
+            args += [x for robot, ref in sorted(refs.items()) for x in ("--generator", f"{seed}:{robot}={ref}")]
         args += [
             "--methods",
             ",".join(self.methods),
@@ -111,6 +116,10 @@ class EvalRequest:
             args += ["--registry-uri", self.registry_uri]
         return shlex.join(args + ["--out", str(self.out)])
 
+    def generators_for(self, seed: int) -> dict[str, str]:
+        """The generators named for one training seed: its own, then those given for every seed."""
+        return {**self.generators, **self.seed_generators.get(seed, {})}
+
     def check(self) -> None:
         if self.what not in WHATS:
             raise IailError(f"evaluation {self.what!r}: use one of {', '.join(WHATS)}")
@@ -121,6 +130,9 @@ class EvalRequest:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or "iail" not in self.methods:
             raise IailError(f"--methods {','.join(self.methods)}: must include iail, from {', '.join(METHODS)}")
+        stray = sorted(set(self.seed_generators) - set(self.seeds or range(len(self.models))))
+        if stray:
+            raise IailError(f"--generator {stray[0]}:ROBOT=REF: seed {stray[0]} is not the seed of any --model")
         if self.situation_runs < 1:
             raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
         if self.runs < 2 or self.scenarios < 1:
@@ -175,7 +187,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     pairs,
                     request.methods,
                     datasets,
-                    request.generators,
+                    request.generators_for(seed),
                     request.registry_uri,
                     settings,
                 )
@@ -198,8 +210,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         learners = list(world.file.teams["learner"])
         imitators = {}
         for seed, ref in zip(seeds, request.models, strict=True):
-            imitators[seed], _ = build_imitator(ref, learners, request.generators, request.registry_uri)
+            generators = request.generators_for(seed)
+            imitators[seed], _ = build_imitator(ref, learners, generators, request.registry_uri)
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
+            for robot in learners:
+                inputs.models[f"seed {seed} generator {robot}"] = str(generators.get(robot, f"iail-generator-{robot}"))
         with stage(f"team: {request.scenarios} scenarios x {len(seeds)} seeds", request.scenarios) as bar:
             outcomes = run_team_protocol(
                 world,
@@ -245,8 +260,9 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(ref: str, mode: str):
-            return build_imitator(ref, learners, request.generators, request.registry_uri, threshold_mode=mode)[0]
+        def build(seed: int, ref: str, mode: str):
+            generators = request.generators_for(seed)
+            return build_imitator(ref, learners, generators, request.registry_uri, threshold_mode=mode)[0]
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
@@ -285,7 +301,9 @@ def check_generators(request: EvalRequest, stage: Stage, bundle=None) -> list[Ge
             if world_name is None:
                 raise IailError(f"--heldout {root}: robot {robot!r} belongs to no simulated world to execute in")
             world = load_world(world_name)
-            generator = load_learner_generators([robot], request.generators, request.registry_uri)[robot]
+            first_seed = (request.seeds or [0])[0]  # the seed whose bundle `bundle` is
+            generators = request.generators_for(first_seed)
+            generator = load_learner_generators([robot], generators, request.registry_uri)[robot]
             knows = bundle is not None and robot in bundle.robots
             out.append(
                 generator_quality(generator, root, world, seed=request.world_seed, bundle=bundle if knows else None)
