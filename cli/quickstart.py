@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -33,6 +34,16 @@ def quickstart(
             "default one per core. Changes the time taken, not the results.",
         ),
     ] = None,
+    seeds: Annotated[
+        int,
+        typer.Option(
+            "--seeds",
+            min=1,
+            help="Training seeds (the paper: 3). Each trains its own generators, 'unknown' samples and intention "
+            "spaces on the same data; the report pools them (mean ± SD). Each extra seed adds about 2.5 min at the "
+            "default size.",
+        ),
+    ] = 1,
     as_json: JsonFlag = False,
 ) -> None:
     """Generate the team world's datasets, annotate them, train the generators, draw "unknown" samples, train the
@@ -42,7 +53,7 @@ def quickstart(
 
     if fast and size not in ("default", "fast"):
         raise IailError(f"--fast and --size {size} ask for two sizes: give one")
-    settings = QuickstartSettings.named("fast" if fast else size)
+    settings = replace(QuickstartSettings.named("fast" if fast else size), seeds=seeds)
 
     def stage(description: str, total: int):
         return progress_bar(description, total, enabled=not as_json)
@@ -61,6 +72,8 @@ def quickstart(
     console.print(f"  unknown samples {len(st['unknown']['datasets'])} companion datasets")
     console.print(f"  intention       {st['intention']['ref']} -> calibrated {st['calibrate']['ref']} (production)")
     console.print(f"  paper's loss    {st['paper_loss']['ref']} (the ablation's intention space)")
+    for k in range(1, seeds):
+        console.print(f"  seed {k}          {st[f'calibrate@seed{k}']['ref']} (alias seed{k}), its own generators")
     console.print(f"  report          {st['evaluate']['report']}")
     summary = st["evaluate"].get("summary", {})
     for key, value in sorted(summary.items()):

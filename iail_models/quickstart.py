@@ -41,6 +41,8 @@ from iail_models.training.runs import (
 from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
+# Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
+EVALUATION_ONLY = ("seeds", "situation_runs")
 WORLD = "team"
 
 
@@ -58,6 +60,7 @@ class QuickstartSettings:
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
+    seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
 
     @classmethod
     def fast(cls) -> QuickstartSettings:
@@ -100,7 +103,15 @@ class QuickstartSettings:
     def matches(self, stored: dict[str, Any]) -> bool:
         """Whether a run recorded with `stored` settings used these; a field added since then counts as its
         default, which is what that run did (so an upgrade does not start a finished quickstart over)."""
-        return {**asdict(QuickstartSettings()), **stored} == asdict(self)
+
+        def stages(d: dict[str, Any]) -> dict[str, Any]:
+            return {k: v for k, v in d.items() if k not in EVALUATION_ONLY}
+
+        return stages({**asdict(QuickstartSettings()), **stored}) == stages(asdict(self))
+
+    def evaluation(self) -> dict[str, Any]:
+        """The fields only the evaluation depends on: a change re-runs it, not the training before it."""
+        return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
 
 
 @dataclass
@@ -206,94 +217,112 @@ def run_quickstart(
                 bar.advance(1)
         done("annotate", versions=versions)
 
-    # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
-    if not have("generators"):
-        refs = {}
-        config = GeneratorTrainConfig(steps=settings.generator_steps, seed=settings.seed)
-        jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}") for r in robots]
-        with stage(f"train generators ({workers} at a time)", len(robots)) as bar:
-            outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
-        for robot, outcome in zip(robots, outcomes, strict=True):
-            refs[robot] = register_trained(outcome, registry_uri, aliases=["production"]).model_ref
-        done("generators", refs=refs)
-    generator_refs: dict[str, str] = state["generators"]["refs"]
+    def train_seed(k: int) -> tuple[dict[str, str], str, str]:
+        """Stages 3-6 for training seed k (settings.seed + k): generators, "unknown" samples, both intention spaces
+        and their calibration. Seed 0's stages keep their names and aliases (`production`); seed k's carry `@seedk`,
+        so one folder and one registry hold every seed. Returns (generator refs, bundle ref, paper-loss bundle ref)."""
+        tag, seed = ("" if k == 0 else f"@seed{k}"), settings.seed + k
+        suffix = "" if k == 0 else f"-seed{k}"
 
-    # 4. "unknown" samples, labelled by what they do when executed in the world
-    unknown_dirs = [data_dir / f"{r}-unknown" for r in robots]
-    if not have("unknown", *unknown_dirs):
-        folders = {r: model_folder(generator_refs[r], registry_uri) for r in robots}  # the registry read here only
-        jobs = [(r, data_dir / r, *folders[r], settings.unknown_per_robot, settings.seed) for r in robots]
-        with stage(f"draw 'unknown' samples (executed labelling, {workers} at a time)", len(robots)) as bar:
-            run_per_robot(_draw_unknown, jobs, workers, on_done=lambda _i: bar.advance(1))
-        done("unknown", datasets=[str(d) for d in unknown_dirs])
+        # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
+        if not have(f"generators{tag}"):
+            refs = {}
+            config = GeneratorTrainConfig(steps=settings.generator_steps, seed=seed)
+            jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
+            with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
+                outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
+            aliases = ["production"] if k == 0 else [f"seed{k}"]
+            for robot, outcome in zip(robots, outcomes, strict=True):
+                refs[robot] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
+            done(f"generators{tag}", refs=refs)
+        generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
 
-    def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
-        config = IntentionTrainConfig(
-            steps=settings.intention_steps, seed=settings.seed, loss=loss, rollout=settings.rollout
-        )
-        return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / run_name)
+        # 4. "unknown" samples, labelled by what they do when executed in the world
+        unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
+        if not have(f"unknown{tag}", *unknown_dirs):
+            folders = {r: model_folder(generator_refs[r], registry_uri) for r in robots}  # the registry read here only
+            jobs = [
+                (r, data_dir / r, *folders[r], settings.unknown_per_robot, seed, d)
+                for r, d in zip(robots, unknown_dirs, strict=True)
+            ]
+            with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
+                run_per_robot(_draw_unknown, jobs, workers, on_done=lambda _i: bar.advance(1))
+            done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
-    def calibrate(ref: str, aliases: list[str]):
-        heldout = [heldout_dir / r for r in robots]
-        return register_calibrated_bundle(
-            ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=settings.seed
-        )
+        def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
+            steps, rollout = settings.intention_steps, settings.rollout
+            config = IntentionTrainConfig(steps=steps, seed=seed, loss=loss, rollout=rollout)
+            return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
-    # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by side
-    # with the ablation's: the same data and steps under the paper's loss
-    jobs = {}
-    if not have("intention"):
-        jobs["intention"] = intention_job("improved", "intention")
-    if not have("paper_loss"):
-        jobs["paper_loss"] = intention_job("paper", "intention-paper-loss")
-    if jobs:
-        names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
-        with stage(f"train the intention space{names}", len(jobs)) as bar:
-            trained = run_per_robot(_train_intention, list(jobs.values()), workers, on_done=lambda _i: bar.advance(1))
-        outcomes = dict(zip(jobs, trained, strict=True))
-        if "intention" in outcomes:
-            outcome = register_trained(outcomes["intention"], registry_uri, aliases=["candidate"])
-            done("intention", ref=outcome.model_ref, loss=outcome.final_loss)
-        if "paper_loss" in outcomes:
-            paper_ref = register_trained(outcomes["paper_loss"], registry_uri).model_ref
+        def calibrate(ref: str, aliases: list[str]):
+            heldout = [heldout_dir / r for r in robots]
+            return register_calibrated_bundle(
+                ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=seed
+            )
 
-    # 6. per-robot thresholds calibrated on the held-out datasets; that version becomes `production`
-    if not have("calibrate"):
-        with stage("calibrate thresholds on held-out data", 1) as bar:
-            calibrated = calibrate(state["intention"]["ref"], ["production"])
-            bar.advance(1)
-        done(
-            "calibrate",
-            ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
-            thresholds=calibrated.thresholds.to_dict(),
-        )
-    bundle_ref = state["calibrate"]["ref"]
+        # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by
+        # side with the ablation's: the same data and steps under the paper's loss
+        jobs = {}
+        if not have(f"intention{tag}"):
+            jobs["intention"] = intention_job("improved", "intention")
+        if not have(f"paper_loss{tag}"):
+            jobs["paper_loss"] = intention_job("paper", "intention-paper-loss")
+        paper_ref = None
+        if jobs:
+            names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
+            with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
+                trained = run_per_robot(
+                    _train_intention, list(jobs.values()), workers, on_done=lambda _i: bar.advance(1)
+                )
+            outcomes = dict(zip(jobs, trained, strict=True))
+            if "intention" in outcomes:
+                outcome = register_trained(outcomes["intention"], registry_uri, aliases=[f"candidate{suffix}"])
+                done(f"intention{tag}", ref=outcome.model_ref, loss=outcome.final_loss)
+            if "paper_loss" in outcomes:
+                paper_ref = register_trained(outcomes["paper_loss"], registry_uri).model_ref
 
-    # 6b. the ablation's intention space, calibrated the same way
-    if not have("paper_loss"):
-        with stage("calibrate the paper's-loss intention space (ablation)", 1) as bar:
-            calibrated = calibrate(paper_ref, ["ablation-paper-loss"])
-            bar.advance(1)
-        done("paper_loss", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
+        # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`
+        if not have(f"calibrate{tag}"):
+            with stage(f"calibrate thresholds on held-out data{tag}", 1) as bar:
+                calibrated = calibrate(state[f"intention{tag}"]["ref"], ["production" if k == 0 else f"seed{k}"])
+                bar.advance(1)
+            done(
+                f"calibrate{tag}",
+                ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
+                thresholds=calibrated.thresholds.to_dict(),
+            )
+
+        # 6b. the ablation's intention space, calibrated the same way
+        if not have(f"paper_loss{tag}"):
+            with stage(f"calibrate the paper's-loss intention space{tag} (ablation)", 1) as bar:
+                calibrated = calibrate(paper_ref, [f"ablation-paper-loss{suffix}"])
+                bar.advance(1)
+            done(f"paper_loss{tag}", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
+        return generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
+
+    trained_seeds = [train_seed(k) for k in range(settings.seeds)]
+    generator_refs, bundle_ref, _ = trained_seeds[0]
 
     # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
     report_dir = out / "report"
-    if not have("evaluate", report_dir / "report.md"):
+    evaluated_as = state.get("evaluate", {}).get("settings", QuickstartSettings().evaluation())
+    if not have("evaluate", report_dir / "report.md") or evaluated_as != settings.evaluation():
         request = EvalRequest(
             what="all",
-            models=[bundle_ref],
+            models=[bundle for _, bundle, _ in trained_seeds],
+            seeds=list(range(settings.seeds)),
             out=report_dir,
-            generators=generator_refs,
+            seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
             scenarios=settings.scenarios,
             candidates=settings.candidates,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
-            paper_loss_models=[state["paper_loss"]["ref"]],
+            paper_loss_models=[paper for _, _, paper in trained_seeds],
             heldout=[heldout_dir / r for r in robots],
         )
         _, summary = run_evaluation(request, stage)
-        done("evaluate", report=str(report_dir / "report.md"), summary=summary)
+        done("evaluate", report=str(report_dir / "report.md"), summary=summary, settings=settings.evaluation())
 
     # 8. a Rerun recording of one team rollout
     recording = out / "team-rollout.rrd"
@@ -326,7 +355,9 @@ def _train_intention(data: list[Path], config: IntentionTrainConfig, unknown: li
     return run_intention_training(data, config, unknown=unknown, run_dir=run_dir, register=False)
 
 
-def _draw_unknown(robot: str, data: Path, folder: Path, provenance: dict[str, Any], count: int, seed: int) -> None:
+def _draw_unknown(
+    robot: str, data: Path, folder: Path, provenance: dict[str, Any], count: int, seed: int, out: Path
+) -> None:
     sampler = GeneratorSampler(Generator.load(folder), provenance)
     executor = WorldExecutor(load_world(WORLD), robot)
-    draw_unknown_samples(data, sampler, count, seed=seed, mode="executed", executor=executor, replace=True)
+    draw_unknown_samples(data, sampler, count, seed=seed, mode="executed", executor=executor, out=out, replace=True)

@@ -73,6 +73,23 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     reused = json.loads(again.stdout)["stages"]
     assert all(reused[s]["finished"] == stages[s]["finished"] for s in STAGES)  # nothing was redone
 
+    # A second training seed: its own generators, "unknown" samples and intention spaces, seed 0's stages kept; the
+    # report pools both seeds, each with its own generators.
+    two = run_iail("quickstart", "--fast", "--seeds", "2", "--out", str(out), "--registry-uri", uri, "--json")
+    assert two.exit_code == 0, two.stderr
+    grown = json.loads(two.stdout)["stages"]
+    assert all(grown[s]["finished"] == stages[s]["finished"] for s in STAGES if s != "evaluate")
+    for name in ("generators", "unknown", "intention", "calibrate", "paper_loss"):
+        assert f"{name}@seed1" in grown
+    assert set(grown["generators@seed1"]["refs"].values()).isdisjoint(grown["generators"]["refs"].values())
+    assert grown["calibrate@seed1"]["ref"] != production.ref
+    pooled = json.loads((out / "report" / "results.json").read_text())
+    assert pooled["seeds"] == [0, 1] and pooled["team"]["seeds"] == [0, 1]
+    assert pooled["models"]["seed 1 generator pepper"] == grown["generators@seed1"]["refs"]["pepper"]
+    assert pooled["models"]["seed 1 intention bundle"] == grown["calibrate@seed1"]["ref"]
+    assert all(s["runs"] == 4 for s in pooled["team"]["situations"])  # 2 runs x 2 seeds
+    assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
+
 
 def test_size_presets_and_settings_recorded_before_a_field_existed():
     large = QuickstartSettings.named("large")
