@@ -82,6 +82,9 @@ def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, sc
             "delivery",
         ]
         assert phases[0] == "monitoring" or s.user_location in ("M3", "M4")  # only Diablo reaches those (see reach)
+        if phases[0] == "monitoring":  # the next step starts where the monitoring robot went, not where it started
+            mover = chain[0].robot
+            assert not np.allclose(chain[1].before.robots[mover], chain[0].before.robots[mover])
         picked = next(c for c in chain if c.phase == "picking").intent.item
         assert world.catalogue.same_class(picked.instance, s.demo_item) and picked.instance in s.deliverable
         if SAME_ITEM == s.category:

@@ -198,18 +198,33 @@ def learner_chain(world: World, scenario: Scenario) -> list[ChainStep]:
     if scenario.category == INFEASIBLE or not scenario.deliverable:
         return []
     ws = learner_start(world, scenario)
-    steps = []
     watch = Intent(phase="monitoring", place=scenario.user_location)
-    monitor = next((r for r in ws.robots if _try(world, r, ws, watch, scenario.seed) is not None), None)
-    if monitor is not None:
-        steps.append(ChainStep("monitoring", monitor, watch, ws))
     wanted = scenario.demo_item if scenario.demo_item in scenario.deliverable else scenario.deliverable[0]
-    for it in ws.items:
-        if it.instance == wanted and it.status == PLACED and world.item_areas[it.place].count is not None:
-            chain = _delivery_chain(world, ws, it.uid, scenario.destination, scenario.seed)
+    uids = [
+        it.uid
+        for it in ws.items
+        if it.instance == wanted and it.status == PLACED and world.item_areas[it.place].count is not None
+    ]
+    # The rest of the chain starts where the monitoring left the team (Diablo prepares a handover from the user's
+    # place, not from home); of the robots that can monitor, the first whose monitoring leaves a delivery possible.
+    first: list[ChainStep] = []
+    for robot in ws.robots:
+        watched = _try(world, robot, ws, watch, scenario.seed)
+        if watched is None:
+            continue
+        steps = [ChainStep("monitoring", robot, watch, ws)]
+        first = first or steps
+        for uid in uids:
+            chain = _delivery_chain(world, watched.world_state, uid, scenario.destination, scenario.seed)
             if chain:
                 return steps + chain
-    return steps
+    if first:
+        return first
+    for uid in uids:  # nobody can monitor: the delivery alone
+        chain = _delivery_chain(world, ws, uid, scenario.destination, scenario.seed)
+        if chain:
+            return chain
+    return []
 
 
 def demonstration(world: World, scenario: Scenario, rng: np.random.Generator) -> list[DemoStep]:
