@@ -19,7 +19,7 @@ def quickstart(
         typer.Option(
             "--size",
             help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (4x the data, rollout "
-            "encoders, 6x the intention steps; ~15 min on 2 cores).",
+            "encoders, 6x the intention steps, 16x the candidates; ~10-15 min on 2 cores).",
         ),
     ] = "default",
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,

@@ -42,7 +42,7 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs")
+EVALUATION_ONLY = ("seeds", "situation_runs", "candidates")
 WORLD = "team"
 
 
@@ -78,18 +78,26 @@ class QuickstartSettings:
     @classmethod
     def large(cls) -> QuickstartSettings:
         """Four times the data, twice the generator steps, six times the intention steps, 4,000 executed "unknown"
-        samples per robot and rollout encoders; about 15 min on 2 cores. Against the default, measured on the same
-        30 scenarios: task success 0% -> 23%, best adaptation 23% -> 37%, feasible assignments 27% -> 69%, picking
-        on its own 0% -> 59%, its demonstrations read right 27% -> 86%, embodiment alignment ratio 2.61 -> 3.52
-        (README, "Scale")."""
+        samples per robot, rollout encoders and 4,096 candidates; about 10 min on 2 cores. Against the default,
+        measured on the same 30 scenarios: task success 0% -> 36%, best adaptation 27% -> 40%, feasible assignments
+        22% -> 69%, picking on its own 0% -> 43%, its demonstrations read right 29% -> 86%, embodiment alignment
+        ratio 2.61 -> 3.80 (README, "Scale")."""
         # 12,000 intention steps, not 3,000: at 2,400 episodes and 4,000 unknown samples per robot the space is
         # still underfitted at 3,000 (Dual-Arm names a held-out pick's item class 71% of the time, its training
         # picks' 94%); on the same data and generators, over three trainings at 12,000 or 30,000 steps, picking on
         # its own 9% -> 45-59%, its demonstrations read right 68% -> 82-91%, instructions agreeing 40% -> 56-65%;
         # the five-step task success did not follow (4 of 22 -> 1, 3, 5). At the default size more steps do not
         # help (2,000 -> 8,000: picking read right 18% -> 27%, imitated 5% -> 0%): there the data is short.
+        # 4,096 candidates per learner and step, not 256: on the same large models, over three trainings of Pepper's
+        # and Diablo's generators, task success 4, 1, 5 -> 8, 3, 6 of 22 and best adaptation up in each; weak
+        # generators need more draws to offer one good motion. At the default size it changes nothing.
         return cls(
-            episodes_per_robot=2400, generator_steps=6000, unknown_per_robot=4000, intention_steps=12000, rollout=True
+            episodes_per_robot=2400,
+            generator_steps=6000,
+            unknown_per_robot=4000,
+            intention_steps=12000,
+            rollout=True,
+            candidates=4096,
         )
 
     @classmethod

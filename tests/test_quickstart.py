@@ -103,6 +103,10 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     older = {k: v for k, v in asdict(default).items() if k != "rollout"}
     assert default.matches(older) and not large.matches(older)
     assert not default.matches({**older, "episodes_per_robot": 60})
+    # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
+    assert large.candidates == 4096 and default.candidates == 256
+    assert default.matches({**older, "candidates": 4096, "seeds": 3, "situation_runs": 1})
+    assert default.evaluation() == {"seeds": 1, "situation_runs": 10, "candidates": 256}
 
 
 def test_bad_size_is_one_line_and_writes_nothing(tmp_path):
