@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import learner_chain, sample_scenarios
-from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import task_key
 from iail_models.evaluation.protocols import (
@@ -28,10 +26,9 @@ from iail_models.evaluation.team_metrics import (
     step_table,
     team_tables,
 )
-from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.thresholds import Thresholds
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from tests.untrained_models import untrained_models
 
 LEARNERS = ("cuboat", "single_arm", "pepper", "diablo")
 
@@ -133,28 +130,9 @@ def test_infeasible_assignments_are_counted():
         ScenarioOutcome(0, 0, "maybe", True, True)
 
 
-def _untrained_models(world):
-    torch.manual_seed(0)
-    gens, encs = {}, {}
-    for r in world.robots:
-        spec = world.spec(r)
-        s = spec.state_dim + spec.context_dim
-        gens[r] = Generator(
-            GeneratorConfig(robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, width=32, layers=2)
-        ).eval()
-        encs[r] = MotionEncoder(
-            MotionEncoderConfig(
-                robot=r, state_dim=s, horizon=spec.horizon, action_dim=spec.action_dim, embed_dim=16, width=32, layers=2
-            )
-        ).eval()
-    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
-    annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
-    return gens, encs, annotation
-
-
 def test_reduced_team_protocol_and_latent_set():
     world = load_world("team")
-    gens, encs, annotation = _untrained_models(world)
+    gens, encs, annotation = untrained_models(world)
     imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-2.0, aligned=1.1))
     outcomes = run_team_protocol(world, {0: imitator, 1: imitator}, scenarios=2, candidates=16)
     assert len(outcomes) == 4 and {o.seed for o in outcomes} == {0, 1}
@@ -177,7 +155,7 @@ def test_reduced_team_protocol_and_latent_set():
 
 def test_each_step_on_its_own_follows_the_learners_chain():
     world = load_world("team")
-    gens, encs, annotation = _untrained_models(world)
+    gens, encs, annotation = untrained_models(world)
     # Thresholds every candidate passes: each counted step is acted on, so its result comes from an execution.
     imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-10.0, aligned=0.0))
     alone = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8)
@@ -219,7 +197,7 @@ def test_each_step_on_its_own_follows_the_learners_chain():
 
 def test_ablations_change_one_thing_each_against_the_reference():
     world = load_world("team")
-    gens, encs, annotation = _untrained_models(world)
+    gens, encs, annotation = untrained_models(world)
     # "stored" thresholds let every candidate pass; the paper's fixed pair is far stricter for untrained encoders.
     stored = Thresholds(valid=-10.0, aligned=0.0)
     calls = []

@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from iail_data.errors import IailError
 from iail_data.intent import Intent
@@ -19,14 +18,12 @@ from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, learner_s
 from iail_data.sim.situations import SITUATIONS, build_situations, load_situations, situations_path
 from iail_data.sim.state import DELIVERED, PLACED, ItemState, WorldState
 from iail_data.sim.world import Execution
-from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.evaluation.situations import CRITERIA, run_situations
-from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.association import Decision
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.team import TeamRollout, TeamStep, imitate_scenario
 from iail_models.imitation.thresholds import Thresholds
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from tests.untrained_models import untrained_models
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +69,7 @@ def test_each_situation_is_the_one_the_figure_shows(world, shipped):
 
 
 def test_a_rollout_starts_where_its_scenario_was_judged(world, shipped):
-    gens, encs, annotation = _untrained(world)
+    gens, encs, annotation = untrained_models(world)
     # Thresholds nothing passes: the team stays inactive, so the world it ends in is the one it started in.
     still = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=10.0, aligned=10.0))
     scenario = shipped["pepper-substitute"]
@@ -85,19 +82,6 @@ def test_a_rollout_starts_where_its_scenario_was_judged(world, shipped):
             np.testing.assert_array_equal(rollout.final_state.robots[robot], state)
     placed = [(it.instance, it.place) for it in start.items if it.status == PLACED]
     assert ("red_plastic_cup", "I1") in placed
-
-
-def _untrained(world):
-    torch.manual_seed(0)
-    gens, encs = {}, {}
-    for r in world.robots:
-        spec = world.spec(r)
-        s = spec.state_dim + spec.context_dim
-        gens[r] = Generator(GeneratorConfig(r, s, spec.horizon, spec.action_dim, width=32, layers=2)).eval()
-        encs[r] = MotionEncoder(MotionEncoderConfig(r, s, spec.horizon, spec.action_dim, embed_dim=16, width=32)).eval()
-    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
-    annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
-    return gens, encs, annotation
 
 
 def _step(phase, robot, achieved, ws=None):
@@ -149,7 +133,7 @@ def test_the_checks_count_what_they_say(world, shipped):
 
 
 def test_situations_run_under_every_seed_and_are_seeded(world, shipped):
-    gens, encs, annotation = _untrained(world)
+    gens, encs, annotation = untrained_models(world)
     imitator = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-10.0, aligned=0.0))
     scenarios = list(shipped.values())
     results = run_situations(world, {0: imitator, 1: imitator}, scenarios, runs=2, candidates=4)
