@@ -79,9 +79,9 @@ class QuickstartSettings:
     def large(cls) -> QuickstartSettings:
         """Four times the data, twice the generator steps, six times the intention steps, 4,000 executed "unknown"
         samples per robot, rollout encoders and 4,096 candidates; about 10 min on 2 cores. Against the default,
-        measured on the same 30 scenarios: task success 0% -> 36%, best adaptation 27% -> 40%, feasible assignments
-        22% -> 69%, picking on its own 0% -> 43%, its demonstrations read right 29% -> 86%, embodiment alignment
-        ratio 2.61 -> 3.80 (README, "Scale")."""
+        measured on the same 30 scenarios: task success 0% -> 36% (one seed; 23%, 5.0 ± 3.0 of 22, over three),
+        best adaptation 27% -> 40%, feasible assignments 22% -> 69%, picking on its own 0% -> 43%, its
+        demonstrations read right 29% -> 86%, embodiment alignment ratio 2.61 -> 3.80 (README, "Scale")."""
         # 12,000 intention steps, not 3,000: at 2,400 episodes and 4,000 unknown samples per robot the space is
         # still underfitted at 3,000 (Dual-Arm names a held-out pick's item class 71% of the time, its training
         # picks' 94%); on the same data and generators, over three trainings at 12,000 or 30,000 steps, picking on
