@@ -11,33 +11,19 @@ import subprocess
 import sys
 from pathlib import Path
 
-import torch
 from rerun.experimental import RrdReader
 
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
-from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.bundle import IntentionBundle
-from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.thresholds import Thresholds
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 from tests.cli_runner import run_iail
+from tests.untrained_models import untrained_models
 
 
 def _models(tmp_path: Path) -> tuple[Path, dict[str, str]]:
-    world = load_world("team")
-    torch.manual_seed(0)
-    encoders, generators = {}, {}
-    for robot in world.robots:
-        spec = world.spec(robot)
-        s = spec.state_dim + spec.context_dim
-        encoders[robot] = MotionEncoder(
-            MotionEncoderConfig(robot, s, spec.horizon, spec.action_dim, embed_dim=16, width=32, layers=2)
-        ).eval()
-        gen = Generator(GeneratorConfig(robot, s, spec.horizon, spec.action_dim, width=32, layers=2)).eval()
-        generators[robot] = str(gen.save(tmp_path / f"gen-{robot}"))
-    annotation = AnnotationEncoder(AnnotationEncoderConfig(embed_dim=16, width=32))
-    annotation.load_cache(["unknown"], torch.randn(1, 384, generator=torch.Generator().manual_seed(0)))
+    gens, encoders, annotation = untrained_models(load_world("team"))
+    generators = {robot: str(gen.save(tmp_path / f"gen-{robot}")) for robot, gen in gens.items()}
     # Thresholds that let every candidate pass, so that the rollout has executed steps to draw.
     bundle = IntentionBundle(
         encoders,
