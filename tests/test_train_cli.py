@@ -39,6 +39,14 @@ def test_generator_config_file_and_resume(tmp_path):
                      "--run-dir", tmp_path / "paper", "--no-register", "--json")  # fmt: skip
     assert paper.exit_code == 0, paper.stderr
     assert load_generator(tmp_path / "paper" / "model").config.prior == "standard"
+    wide = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--width", "32",
+                    "--lr-schedule", "cosine", "--run-dir", tmp_path / "wide", "--no-register", "--json")  # fmt: skip
+    assert wide.exit_code == 0, wide.stderr
+    assert load_generator(tmp_path / "wide" / "model").config.width == 32
+    bad_schedule = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--lr-schedule", "linear",
+                            "--run-dir", tmp_path / "linear", "--no-register")  # fmt: skip
+    assert bad_schedule.exit_code == 2 and "lr_schedule must be one of" in bad_schedule.stderr
+    assert bad_schedule.stderr.count("\n") == 1 and not (tmp_path / "linear").exists()
     bad_prior = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--prior",
                          "flow", "--run-dir", tmp_path / "flow", "--no-register")  # fmt: skip
     assert bad_prior.exit_code == 2 and "prior must be one of" in bad_prior.stderr

@@ -8,7 +8,12 @@ import torch
 from iail_data.trajectory import load_trajectories
 from iail_models.data import build_corpus, load_labelled_dataset
 from iail_models.training.checkpoint import CheckpointError
-from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
+from iail_models.training.generator_training import (
+    LR_FLOOR,
+    GeneratorTrainConfig,
+    learning_rate_schedule,
+    train_generator,
+)
 from iail_models.training.intention_training import IntentionTrainConfig, train_intention
 from tests.goal_datasets import write_goal_dataset
 
@@ -26,9 +31,11 @@ def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
     return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_generator_resume_equals_uninterrupted(roots, tmp_path):
+@pytest.mark.parametrize("lr_schedule", ["constant", "cosine"])
+def test_generator_resume_equals_uninterrupted(roots, tmp_path, lr_schedule):
     traj = load_trajectories(roots[0])
-    cfg = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=3)
+    # The cosine run also checks that the learning-rate schedule resumes where it stopped, not from its start.
+    cfg = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=3, lr_schedule=lr_schedule)
     full = train_generator(traj, cfg, checkpoint_dir=tmp_path / "full")
     part = train_generator(traj, cfg, checkpoint_dir=tmp_path / "cut", stop_after=47)  # killed after step 47
     assert part.steps_done == 47 and sorted(p.name for p in (tmp_path / "cut").iterdir())[-1] == "step-00000040.pt"
@@ -38,9 +45,25 @@ def test_generator_resume_equals_uninterrupted(roots, tmp_path):
     assert full.losses == part.losses[:40] + rest.losses
     assert full.final_metrics == rest.final_metrics
 
-    other = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=4)
+    other = GeneratorTrainConfig(steps=60, batch_size=24, checkpoint_every=20, seed=4, lr_schedule=lr_schedule)
     with pytest.raises(CheckpointError, match="seed=3"):
         train_generator(traj, other, checkpoint_dir=tmp_path / "cut", resume=True)
+
+
+def test_cosine_schedule_anneals_to_its_floor_and_bad_names_are_refused():
+    net = torch.nn.Linear(2, 1)
+    cfg = GeneratorTrainConfig(steps=10, lr=0.5, lr_schedule="cosine")
+    optimizer = torch.optim.SGD(net.parameters(), lr=cfg.lr)
+    schedule = learning_rate_schedule(optimizer, cfg)
+    rates = []
+    for _ in range(cfg.steps):
+        rates.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        schedule.step()
+    assert rates[0] == 0.5 and all(a > b for a, b in zip(rates, rates[1:], strict=False))
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(LR_FLOOR * 0.5)
+    with pytest.raises(ValueError, match="lr_schedule must be one of .*'linear'"):
+        GeneratorTrainConfig(lr_schedule="linear")
 
 
 def test_intention_resume_equals_uninterrupted(roots, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,12 +19,18 @@ from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
 from iail_models.training.tracker import MemoryTracker, Tracker
 
+LR_SCHEDULES = ("constant", "cosine")
+LR_FLOOR = 0.01  # the cosine schedule's last learning rate, as a share of the first
+
 
 @dataclass
 class GeneratorTrainConfig:
     steps: int = 3000
     batch_size: int = 128
     lr: float = 2e-3
+    # `constant`, or `cosine`: annealed to LR_FLOOR x lr over the run, so that a long run ends with small steps
+    # (the large quickstart's wider decoders use it; README, "Scale").
+    lr_schedule: str = "constant"
     seed: int = 0
     latent_dim: int = 8
     width: int = 128
@@ -39,6 +46,8 @@ class GeneratorTrainConfig:
 
     def __post_init__(self) -> None:
         check_prior(self.prior, "generator training")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"generator training: lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorTrainConfig:
@@ -72,6 +81,21 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
     return Generator(gcfg, traj.normalizer)
 
 
+def learning_rate_schedule(optimizer: torch.optim.Optimizer, config: GeneratorTrainConfig):
+    """A factor on the learning rate per step, as torch's LambdaLR. The cosine is written in closed form over
+    `config.steps` rather than as CosineAnnealingLR, whose restored period would stay the old run's when a resumed
+    run asks for more steps (and whose rate rises again past its period); `constant` is a factor of 1, so that every
+    run steps and checkpoints one schedule."""
+    if config.lr_schedule == "cosine":
+
+        def factor(step: int) -> float:
+            done = min(step, config.steps) / max(config.steps, 1)
+            return LR_FLOOR + (1.0 - LR_FLOOR) * 0.5 * (1.0 + math.cos(math.pi * done))
+
+        return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda _step: 1.0)
+
+
 def train_generator(
     traj: Trajectories,
     config: GeneratorTrainConfig,
@@ -90,12 +114,15 @@ def train_generator(
     tracker = tracker or MemoryTracker()
     model = build_generator(traj, config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)
+    schedule = learning_rate_schedule(optimizer, config)
     noise_rng = torch.Generator().manual_seed(config.seed + 1)
     start = 0
     if resume and checkpoint_dir is not None:
         state = load_checkpoint(checkpoint_dir, asdict(config))
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
+        if "schedule" in state:
+            schedule.load_state_dict(state["schedule"])
         noise_rng.set_state(state["noise_rng"])
         start = int(state["step"])
     else:
@@ -117,6 +144,7 @@ def train_generator(
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        schedule.step()
         value = dist.mean(loss)
         losses.append(value)
         if dist.is_main and (step + 1) % config.log_every == 0:
@@ -130,6 +158,7 @@ def train_generator(
                 {
                     "model": model.state_dict(),
                     "optimizer": optimizer.state_dict(),
+                    "schedule": schedule.state_dict(),
                     "noise_rng": noise_rng.get_state(),
                     "config": asdict(config),
                     "run_id": tracker.run_id or "",
