@@ -63,6 +63,17 @@ class LabelGenerator:
         """The canonical labels of one intent, detailed -> concise."""
         return list(self._plan(intent).texts)
 
+    def level_naming_only(self, intent: Intent, slots: set[str] | frozenset[str]) -> str:
+        """The most detailed canonical label that a template naming nothing outside `slots` (the verb always may)
+        also says; the most concise one when none does. Texts, not templates, are compared: "pick up a wood block"
+        is the level of "{verb} a {material} {class}" (the material is the class's first word) and also what
+        "{verb} a {class}" says."""
+        plan = self._plan(intent)
+        allowed = set(slots) | {"verb"}
+        words = self._canonical_words(intent)
+        sayable = {_fill(t, words) for t in self._templates(intent) if set(_SLOT_RE.findall(t)) <= allowed}
+        return next((text for text in plan.texts if text in sayable), plan.texts[-1])
+
     def labels(
         self,
         intent: Intent,

@@ -33,6 +33,7 @@ from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, Ste
 from iail_models.imitation.association import associate_rows
 from iail_models.imitation.calibration import acceptance_key
 from iail_models.imitation.imitator import Demonstration, Imitator
+from iail_models.imitation.instructions import equivalent_instruction
 
 MAX_EXPERT_TRIES = 20
 
@@ -429,8 +430,9 @@ def run_team_step_protocol(
     step the learners' chain does without (the handover, when the picker delivers itself) is not counted.
 
     With `instructions`, each step is imitated a second time from the same learner states and candidate draws with
-    the demonstrated intent's most detailed label as a text instruction (the paper's Discussion; issue 8), executed
-    with the same noise, and the step records whether it chose the same robot and achieved the same intent.
+    the equivalent text instruction (`equivalent_instruction`: the label naming what imitation accepts of the
+    demonstrated intent; the paper's Discussion, issue 8), executed with the same noise, and the step records whether
+    it chose the same robot and achieved the same thing at imitation's acceptance level.
 
     Every step also records whether its demonstration was read right (`read_demonstration`): whether the
     demonstrator's embedding lies nearest a label of the demonstrated intent (at imitation's acceptance level) among
@@ -473,7 +475,8 @@ def run_team_step_protocol(
                     shown.intent.phase, step_result(shown.intent, achieved), read_right=reading.names(shown.intent)
                 )
                 if instructions:
-                    told_robot, told = _imitate_once(Demonstration(instruction=labels.levels(shown.intent)[0]), *args)
+                    told = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
+                    told_robot, told = _imitate_once(told, *args)
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)
                 steps.append(outcome)
@@ -500,9 +503,13 @@ def _imitate_once(
 
 
 def _same_intent(a: Intent | None, b: Intent | None) -> bool:
+    """Both inactive, or both achieved the same thing as imitation judges it (`acceptance_key`): the instruction
+    names a class, so two picks of different cups agree; achieving nothing twice agrees too."""
     if a is None or b is None:
         return a is b
-    return a.key() == b.key()
+    if a.is_task != b.is_task:
+        return False
+    return acceptance_key(a) == acceptance_key(b) if a.is_task else a.phase == b.phase
 
 
 # -- the latent space (Tables 3-5) --------------------------------------------------------------------------------

@@ -313,9 +313,10 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "chain intact: the item already picked for a handover, handed over for a delivery), so that a phase is "
             "not charged with an earlier one's failure. Steps the learners' chain does without (the handover, when "
             "the picker delivers itself) are not counted. Task success needs every counted step at once. "
-            "Instruction: the same step imitated from the demonstrated intent's most detailed label as a text "
-            "instruction, from the same states and candidate draws; it agrees when it chose the demonstration's "
-            "robot and achieved the same intent (or both stayed inactive). Read right: the demonstrator's embedding "
+            "Instruction: the same step imitated from the equivalent text instruction, the demonstrated intent's "
+            'label that names what imitation accepts of it ("pick up a cup", "deliver a cup to D2"), from the '
+            "same states and candidate draws; it agrees when it chose the demonstration's robot and achieved the "
+            "same thing at that level (or both stayed inactive). Read right: the demonstrator's embedding "
             "lies nearest a label of the demonstrated intent (the place; the item's class) among the intents it "
             "could have meant; a step whose demonstration is read wrong is lost before any learner is asked.",
         ),
