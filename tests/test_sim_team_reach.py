@@ -125,6 +125,10 @@ def test_world_state_follows_pick_handover_delivery(world):
     assert delivered.intent == Intent("delivery", place="D2", item=ref)
     assert delivered.world_state.item(item.uid).status == "delivered"
     assert delivered.world_state.item(item.uid).place == "D2"
+    # The same trip with an empty basket delivers nothing, and the world says so.
+    _, empty = quiet.expert_episode("diablo", ws, rng, Intent("delivery", place="D2", item=ref))
+    assert empty.intent.phase == "none" and empty.reason == "reached D2 carrying nothing"
+    assert empty.world_state.robot_state("diablo")[4] == 0.0
 
 
 def test_recorded_expert_actions_replay_open_loop_to_the_same_outcome(world):

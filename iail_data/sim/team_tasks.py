@@ -112,8 +112,6 @@ def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> t
             entry = world.entry(robot)
             if entry.carrier == "basket" and rng.random() < 0.5:
                 ws = _park_at_spot(world, ws, robot, world.arms[int(rng.integers(len(world.arms)))], rng)
-            if rng.random() < 0.2:
-                return ws, Intent(phase="delivery", place=place), set()
             if entry.carrier == "basket":
                 item = _random_item(ws, rng, list(world.item_areas))
                 ws = put_in_basket(world, ws, robot, item.uid)

@@ -309,15 +309,18 @@ class TeamWorld(World):
             place = self._delivery_area(final[:2])
             if place is not None and self._delivery_area(states[0][:2]) != place:
                 carried = ws.held_by(robot) if entry.carrier == "basket" else ws.held_by(f"{robot}:hand")
-                item = None
-                if carried is not None:
-                    item = self.catalogue.get(carried.instance).ref()
-                    ws = ws.with_item(
-                        ItemState(carried.uid, carried.instance, place, carried.position, carried.yaw, DELIVERED, None)
-                    )
-                    cleared = ws.robot_state(robot)
-                    cleared[-1] = 0.0  # basket_load or holding
-                    ws = ws.with_robot(robot, cleared)
+                # Arriving with nothing delivers nothing: counted as a delivery to the place, an empty-handed trip
+                # was labelled "deliver the item to D2", lay beside real deliveries in the intention space, and won
+                # the team's delivery step for a robot that held nothing (Fig. 3D: Diablo, while Pepper held the cup).
+                if carried is None:
+                    return none_intent(), ws, f"reached {place} carrying nothing"
+                item = self.catalogue.get(carried.instance).ref()
+                ws = ws.with_item(
+                    ItemState(carried.uid, carried.instance, place, carried.position, carried.yaw, DELIVERED, None)
+                )
+                cleared = ws.robot_state(robot)
+                cleared[-1] = 0.0  # basket_load or holding
+                ws = ws.with_robot(robot, cleared)
                 return Intent(phase="delivery", place=place, item=item), ws, ""
         for uid in reversed(grasped):
             it = ws.item(uid)
