@@ -180,6 +180,10 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     assert all(step.instruction in STEP_RESULTS and isinstance(step.agrees, bool) for step in steps)
     assert all(step.instruction == step.result for step in steps if step.agrees)
     assert instruction_agreement(alone) == pytest.approx(sum(step.agrees for step in steps) / len(steps))
+    # ...and over the steps the demonstration imitated only (two failures alike do not count there).
+    good = [step for step in steps if step.result == "imitated"]
+    expected = sum(step.agrees for step in good) / len(good) if good else None
+    assert instruction_agreement(alone, imitated_only=True) == (pytest.approx(expected) if good else None)
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["instruction_agrees"] == pytest.approx(sum(step.agrees for step in mine) / len(mine))

@@ -296,6 +296,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "every_learner_used": team.every_learner_used,
         "feasible_assignment_rate": team.feasible_assignment_rate,
         "instruction_agreement": team.instruction_agreement,
+        "instruction_agreement_imitated": team.instruction_agreement_imitated,
         "seeds": team.seeds,
     }
     sections = (
@@ -485,10 +486,12 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
         checks.append(("team: every learner used in some scenario", inputs.team.every_learner_used))
         agreement = inputs.team.instruction_agreement
         if agreement is not None:
+            imitated = inputs.team.instruction_agreement_imitated
+            where = "" if imitated is None else f" ({imitated:.0%} of those the demonstration imitated)"
             checks.append(
                 (
-                    f"team: an instruction chooses the demonstration's robot and outcome in {agreement:.0%} of steps "
-                    ">= 90% (issue 8)",
+                    f"team: an instruction chooses the demonstration's robot and outcome in {agreement:.0%} of steps"
+                    f"{where} >= 90% (issue 8)",
                     agreement >= 0.9,
                 )
             )

@@ -229,6 +229,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             alone = run_team_step_protocol(world, imitators, request.scenarios, request.world_seed, request.candidates)
             inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
             inputs.team.instruction_agreement = instruction_agreement(alone)
+            inputs.team.instruction_agreement_imitated = instruction_agreement(alone, imitated_only=True)
             bar.advance(1)
         situations = load_situations()
         with stage(f"team: Fig. 3D's situations x {request.situation_runs} runs", len(situations)) as bar:
@@ -329,6 +330,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
         if inputs.team.instruction_agreement is not None:
             out["team.instruction_agreement"] = round(inputs.team.instruction_agreement, 4)
+        if inputs.team.instruction_agreement_imitated is not None:
+            out["team.instruction_agreement_imitated"] = round(inputs.team.instruction_agreement_imitated, 4)
         for result in inputs.team.situations:
             out[f"team.situation.{result.id}"] = round(result.rate, 4)
     for g in inputs.generators or []:

@@ -104,6 +104,8 @@ class TeamTables:
     # Over those steps: the share where the demonstrated intent's label, given as an instruction, chose the same robot
     # and outcome as the demonstration (None: not measured).
     instruction_agreement: float | None = None
+    # The same over the steps whose demonstration was imitated: two failures alike count above, not here.
+    instruction_agreement_imitated: float | None = None
     # Fig. 3D's situations, each rolled out many times (`iail_models.evaluation.situations`; empty: not run).
     situations: list = field(default_factory=list)
 
@@ -185,10 +187,16 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
     return table
 
 
-def instruction_agreement(step_lists: Iterable[Sequence[StepOutcome]]) -> float | None:
+def instruction_agreement(step_lists: Iterable[Sequence[StepOutcome]], imitated_only: bool = False) -> float | None:
     """Over all steps imitated from an instruction too: the share where it chose the demonstration's robot and
-    outcome (issue 8's >= 90%); None when no step was."""
-    told = [s for steps in step_lists for s in steps if s.instruction is not None]
+    outcome (issue 8's >= 90%); with `imitated_only`, over those whose demonstration was imitated, where agreeing
+    means succeeding alike rather than perhaps failing alike. None when no step counts."""
+    told = [
+        s
+        for steps in step_lists
+        for s in steps
+        if s.instruction is not None and (not imitated_only or s.result == "imitated")
+    ]
     return sum(bool(s.agrees) for s in told) / len(told) if told else None
 
 
