@@ -475,8 +475,8 @@ def run_team_step_protocol(
                     shown.intent.phase, step_result(shown.intent, achieved), read_right=reading.names(shown.intent)
                 )
                 if instructions:
-                    told = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
-                    told_robot, told = _imitate_once(told, *args)
+                    instruction = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
+                    told_robot, told = _imitate_once(instruction, *args)
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)
                 steps.append(outcome)
