@@ -53,6 +53,8 @@ class QuickstartSettings:
     episodes_per_robot: int = 600  # 300 -> 600: held-out posterior decodes that achieve the task 0.57 -> 0.88 (Tello)
     heldout_per_robot: int = 40
     generator_steps: int = 3000
+    generator_width: int = 128
+    generator_lr_schedule: str = "constant"
     unknown_per_robot: int = 300
     intention_steps: int = 2000
     scenarios: int = 30
@@ -77,11 +79,18 @@ class QuickstartSettings:
 
     @classmethod
     def large(cls) -> QuickstartSettings:
-        """Four times the data, twice the generator steps, six times the intention steps, 4,000 executed "unknown"
-        samples per robot, rollout encoders and 4,096 candidates; about 10 min on 2 cores. Against the default,
-        measured on the same 30 scenarios: task success 0% -> 36% (one seed; 23%, 5.0 ± 3.0 of 22, over three),
-        best adaptation 27% -> 40%, feasible assignments 22% -> 69%, picking on its own 0% -> 43%, its
-        demonstrations read right 29% -> 86%, embodiment alignment ratio 2.61 -> 3.80 (README, "Scale")."""
+        """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
+        six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
+        candidates; about 20 min on 2 cores. Over three training seeds against the default's: task success 0% ->
+        29%, best adaptation 21% -> 38%, separation ratio 1.73 -> 3.60, alignment ratio 2.55 -> 4.03 (README,
+        "Scale")."""
+        # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
+        # steps, constant rate): the VAE's decodes were what lost Pepper's and Diablo's steps. Even the posterior
+        # mean of Pepper's own training picks missed the item 28 of 32 times (the hand passes the item, the grip
+        # closes two frames late); a wider net alone memorised (training picks right, held-out ones 0%), more data
+        # alone helped a little, both together: held-out prior samples achieving a task Pepper 29% -> 45%, Diablo
+        # 38% -> 55%, and over three seeds task success 23% -> 33%, best adaptation 27% -> 43%, separation ratio
+        # 2.71 -> 3.38 (the intention space gains from the data too).
         # 12,000 intention steps, not 3,000: at 2,400 episodes and 4,000 unknown samples per robot the space is
         # still underfitted at 3,000 (Dual-Arm names a held-out pick's item class 71% of the time, its training
         # picks' 94%); on the same data and generators, over three trainings at 12,000 or 30,000 steps, picking on
@@ -92,8 +101,10 @@ class QuickstartSettings:
         # and Diablo's generators, task success 4, 1, 5 -> 8, 3, 6 of 22 and best adaptation up in each; weak
         # generators need more draws to offer one good motion. At the default size it changes nothing.
         return cls(
-            episodes_per_robot=2400,
-            generator_steps=6000,
+            episodes_per_robot=9600,
+            generator_steps=12000,
+            generator_width=256,
+            generator_lr_schedule="cosine",
             unknown_per_robot=4000,
             intention_steps=12000,
             rollout=True,
@@ -235,7 +246,12 @@ def run_quickstart(
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
         if not have(f"generators{tag}"):
             refs = {}
-            config = GeneratorTrainConfig(steps=settings.generator_steps, seed=seed)
+            config = GeneratorTrainConfig(
+                steps=settings.generator_steps,
+                seed=seed,
+                width=settings.generator_width,
+                lr_schedule=settings.generator_lr_schedule,
+            )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
                 outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
