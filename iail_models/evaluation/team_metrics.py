@@ -46,8 +46,8 @@ class StepOutcome:
 
     phase: str  # the demonstrated phase
     result: str  # one of STEP_RESULTS
-    # The same step imitated from the demonstrated intent's label as a text instruction (None: not tried): its
-    # result, and whether it chose the demonstration's robot and achieved the same intent (or both stayed inactive).
+    # The same step imitated from the equivalent text instruction (None: not tried): its result, and whether it chose
+    # the demonstration's robot and achieved the same thing at imitation's acceptance level (or both stayed inactive).
     instruction: str | None = None
     agrees: bool | None = None
     # Whether the demonstrator's embedding lies nearest a label of what imitation accepts of the demonstrated intent,
@@ -101,8 +101,8 @@ class TeamTables:
     # The same, each step imitated on its own from the world the learners' experts reach before it (the chain intact):
     # how good each phase is by itself. Filled by the runner from `run_team_step_protocol`.
     steps_alone: dict[str, dict[str, float]] = field(default_factory=dict)
-    # Over those steps: the share where the demonstrated intent's label, given as an instruction, chose the same robot
-    # and outcome as the demonstration (None: not measured).
+    # Over those steps: the share where the equivalent instruction chose the same robot and outcome as the
+    # demonstration (None: not measured).
     instruction_agreement: float | None = None
     # The same over the steps whose demonstration was imitated: two failures alike count above, not here.
     instruction_agreement_imitated: float | None = None
