@@ -95,13 +95,20 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     large = QuickstartSettings.named("large")
     default = QuickstartSettings.named("default")
     assert large.rollout and not default.rollout
-    assert large.episodes_per_robot == 4 * default.episodes_per_robot
+    assert large.episodes_per_robot == 16 * default.episodes_per_robot
+    assert (large.generator_width, large.generator_lr_schedule) == (256, "cosine")
+    assert (default.generator_width, default.generator_lr_schedule) == (128, "constant")
     assert QuickstartSettings.named("fast") == QuickstartSettings.fast()
     with pytest.raises(IailError, match="'huge' is not one of fast, default, large"):
         QuickstartSettings.named("huge")
     # A quickstart recorded before `rollout` existed ran without rollouts: it matches the default, not `large`.
     older = {k: v for k, v in asdict(default).items() if k != "rollout"}
     assert default.matches(older) and not large.matches(older)
+    # ...and one recorded before the generators' width and schedule were settings trained them at 128, constant.
+    narrow = {k: v for k, v in asdict(large).items() if k not in ("generator_width", "generator_lr_schedule")}
+    assert not large.matches(narrow) and large.matches(
+        {**narrow, "generator_width": 256, "generator_lr_schedule": "cosine"}
+    )
     assert not default.matches({**older, "episodes_per_robot": 60})
     # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
     assert large.candidates == 4096 and default.candidates == 256
