@@ -22,7 +22,9 @@ class IntentionBatch:
     robot_of: torch.Tensor  # (rows,) robot index, non-decreasing
     text_ids: torch.Tensor  # (rows,)
     texts: list[str] | None = None  # every text of the vocabulary, when the backbone is fine-tuned
-    label_sets: torch.Tensor | None = None  # (rows, V) bool: every label of each row, for multi-positive losses
+    row_labels: torch.Tensor | None = (
+        None  # (rows, L) every label id of each row (-1 padded), for multi-positive losses
+    )
 
 
 class IntentionModel(nn.Module):
@@ -64,5 +66,5 @@ class IntentionModel(nn.Module):
         motion, text = self.encode_batch(batch)
         motion, text = gather_rows(dist, motion), gather_rows(dist, text)
         ids = gather_rows(dist, batch.text_ids, with_grad=False)
-        sets = None if batch.label_sets is None else gather_rows(dist, batch.label_sets, with_grad=False)
+        sets = None if batch.row_labels is None else gather_rows(dist, batch.row_labels, with_grad=False)
         return self.loss_fn(motion, text, ids, sets)

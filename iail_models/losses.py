@@ -27,9 +27,9 @@ class PaperLoss(nn.Module):
         motion: torch.Tensor,
         text: torch.Tensor,
         text_ids: torch.Tensor,
-        label_sets: torch.Tensor | None = None,
+        row_labels: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """`label_sets` is accepted for a common signature and ignored: the paper has one positive per row."""
+        """`row_labels` is accepted for a common signature and ignored: the paper has one positive per row."""
         logits = motion @ text.T
         target = torch.arange(motion.shape[0], device=motion.device)
         return F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)
@@ -46,9 +46,9 @@ class ImprovedLoss(nn.Module):
     negative of itself. Text -> motion: each distinct text scores every row, and all rows carrying it are positives
     (-log of the softmax mass on the positive set).
 
-    With `label_sets` (N, V) -- which vocabulary texts are labels of each row -- a column is a positive of every row
-    that has it among its labels, not only of the rows that drew it this step. A trajectory's 3-5 labels run from
-    detailed to concise ("pick up the blue glue gun from the main table" ... "pick up a glue gun"), and another
+    With `row_labels` (N, L) -- the vocabulary ids of each row's labels, padded with -1 -- a column is a positive of
+    every row that has it among its labels, not only of the rows that drew it this step. A trajectory's 3-5 labels
+    run from detailed to concise ("pick up the blue glue gun from the main table" ... "pick up a glue gun"), and another
     row's draw of the concise label must not be pushed away from this row: without this, the hierarchy of labels
     fights itself and the detailed distinctions are lost.
     """
@@ -67,7 +67,7 @@ class ImprovedLoss(nn.Module):
         motion: torch.Tensor,
         text: torch.Tensor,
         text_ids: torch.Tensor,
-        label_sets: torch.Tensor | None = None,
+        row_labels: torch.Tensor | None = None,
     ) -> torch.Tensor:
         unique_ids, column = torch.unique(text_ids, sorted=True, return_inverse=True)
         # One representative encoding per distinct text: the first row carrying it (all rows hold the same vector).
@@ -77,8 +77,21 @@ class ImprovedLoss(nn.Module):
         scale = self.logit_scale.clamp(max=self.max_log_scale).exp()
         logits = scale * motion @ columns.T  # (N, U)
         drawn = F.one_hot(column, unique_ids.shape[0]).bool()  # (N, U)
-        positives = drawn if label_sets is None else drawn | label_sets[:, unique_ids].bool()
+        positives = drawn if row_labels is None else drawn | _label_columns(row_labels, unique_ids)
         return _positive_set_nll(logits, positives) + _positive_set_nll(logits.T, positives.T)
+
+
+def _label_columns(row_labels: torch.Tensor, unique_ids: torch.Tensor) -> torch.Tensor:
+    """(N, U) bool: which of the batch's distinct texts are among each row's labels (-1 padded ids (N, L)).
+
+    Each label id is looked up in a vocabulary-sized table of columns and scattered: O(N L) work per step, where a
+    rows x vocabulary mask cost a gather of megabytes and comparing every label with every column O(N L U)."""
+    vocabulary = int(max(int(row_labels.max()), int(unique_ids.max()))) + 1
+    column_of = torch.full((vocabulary + 1,), unique_ids.shape[0], dtype=torch.long, device=row_labels.device)
+    column_of[unique_ids] = torch.arange(unique_ids.shape[0], device=row_labels.device)
+    columns = column_of[row_labels]  # -1 (padding) reads the table's last entry: the spare column below
+    hits = torch.zeros(row_labels.shape[0], unique_ids.shape[0] + 1, dtype=torch.bool, device=row_labels.device)
+    return hits.scatter_(1, columns, True)[:, :-1]
 
 
 def _positive_set_nll(logits: torch.Tensor, positives: torch.Tensor) -> torch.Tensor:

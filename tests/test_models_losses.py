@@ -7,7 +7,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from iail_models.losses import ImprovedLoss, PaperLoss, make_loss
+from iail_models.losses import ImprovedLoss, PaperLoss, _label_columns, make_loss
 
 
 def _unit(x: torch.Tensor) -> torch.Tensor:
@@ -56,7 +56,7 @@ def test_improved_loss_counts_every_label_of_a_row_as_its_positive():
     ids = torch.tensor([0, 1])
     m = _unit(torch.tensor([[1.0, 1.0], [1.0, 1.0]]))
     loss = ImprovedLoss(init_temperature=0.05)
-    sets = torch.tensor([[True, True], [False, True]])
+    sets = torch.tensor([[0, 1], [1, -1]])  # row 0 is labelled with texts 0 and 1, row 1 with text 1
     alone = float(loss(m, text[ids], ids).detach())
     with_sets = float(loss(m, text[ids], ids, sets).detach())
     # Row 0's similarity to its other label is no longer a negative: its motion -> text term drops to zero.
@@ -66,9 +66,23 @@ def test_improved_loss_counts_every_label_of_a_row_as_its_positive():
     assert math.isclose(with_sets, sum(per_row) / 2 + sum(per_text) / 2, rel_tol=1e-4)
 
 
-def test_paper_loss_ignores_label_sets():
+def test_paper_loss_ignores_row_labels():
     g = torch.Generator().manual_seed(3)
     m, t = _unit(torch.randn(4, 8, generator=g)), _unit(torch.randn(4, 8, generator=g))
     ids = torch.arange(4)
-    sets = torch.ones(4, 4, dtype=torch.bool)
+    sets = torch.arange(4).repeat(4, 1)
     assert float(PaperLoss()(m, t, ids, sets)) == float(PaperLoss()(m, t, ids))
+
+
+def test_label_columns_equal_a_rows_by_vocabulary_mask():
+    g = torch.Generator().manual_seed(5)
+    rows, vocabulary, most = 64, 40, 5
+    counts = torch.randint(1, most + 1, (rows,), generator=g)
+    row_labels = torch.full((rows, most), -1)
+    mask = torch.zeros(rows, vocabulary, dtype=torch.bool)
+    for i, n in enumerate(counts.tolist()):
+        ids = torch.randperm(vocabulary, generator=g)[:n]
+        row_labels[i, :n] = ids
+        mask[i, ids] = True
+    unique_ids = torch.unique(torch.randint(0, vocabulary, (30,), generator=g))
+    assert torch.equal(_label_columns(row_labels, unique_ids), mask[:, unique_ids])

@@ -77,7 +77,7 @@ class JointBatcher:
     Motion inputs are normalised once here (the normalisers are fixed), so a step only gathers rows.
     """
 
-    def __init__(self, rows: dict[str, RobotTrajectories], stack: StackedMotionEncoders, vocabulary_size: int):
+    def __init__(self, rows: dict[str, RobotTrajectories], stack: StackedMotionEncoders):
         self.robots = sorted(rows)
         parts = [rows[r] for r in self.robots]
         with torch.no_grad():
@@ -87,9 +87,13 @@ class JointBatcher:
         self.label_count = torch.tensor([len(x) for x in ids])
         self.label_start = torch.cat([torch.zeros(1, dtype=torch.long), self.label_count.cumsum(0)[:-1]])
         self.label_flat = torch.tensor([i for x in ids for i in x], dtype=torch.long)
-        # Which vocabulary texts label each row (rows x V, a few MB at most): the loss's positive sets.
-        self.label_sets = torch.zeros(self.size, vocabulary_size, dtype=torch.bool)
-        self.label_sets[torch.repeat_interleave(torch.arange(self.size), self.label_count), self.label_flat] = True
+        # Every label id of each row, padded with -1 (rows x the most labels of a row): the loss's positive sets. A
+        # rows x vocabulary mask was 560 MB at the large quickstart's 86,000 training rows and 6,500 texts, and its
+        # per-step gather a tenth of the step.
+        owner = torch.repeat_interleave(torch.arange(self.size), self.label_count)
+        slot = torch.arange(len(self.label_flat)) - self.label_start[owner]
+        self.row_labels = torch.full((self.size, int(self.label_count.max())), -1, dtype=torch.long)
+        self.row_labels[owner, slot] = self.label_flat
 
     @property
     def size(self) -> int:
@@ -102,7 +106,7 @@ class JointBatcher:
         return rows, self.label_flat[self.label_start[rows] + pick]
 
     def batch(self, rows: torch.Tensor, text_ids: torch.Tensor, texts: list[str] | None) -> IntentionBatch:
-        return IntentionBatch(self.inputs[rows], self.robot_of[rows], text_ids, texts, self.label_sets[rows])
+        return IntentionBatch(self.inputs[rows], self.robot_of[rows], text_ids, texts, self.row_labels[rows])
 
 
 def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig) -> IntentionModel:
@@ -196,7 +200,7 @@ def train_intention(
             | {"robots": ",".join(corpus.robots), "vocabulary_size": len(corpus.vocabulary)}
         )
     net = DistributedDataParallel(model) if dist.enabled else model
-    batcher = JointBatcher(corpus.train, model.stack, len(corpus.vocabulary))
+    batcher = JointBatcher(corpus.train, model.stack)
     texts = corpus.vocabulary if config.finetune_backbone else None
     losses: list[float] = []
     end = config.steps if stop_after is None else min(config.steps, stop_after)
