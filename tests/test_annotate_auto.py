@@ -47,12 +47,14 @@ def test_sim_intents_become_3_to_5_levels_plus_variants(tmp_path, vocab):
 def test_rules_label_ingested_episodes_by_where_they_end(tmp_path, vocab):
     root = spark_dataset(
         tmp_path / "spark",
-        [None, None, None, Intent("monitoring", "M1")],
-        ends=[(3.0, 0.0), (3.0, 2.0), (9.0, 9.0), (0.0, 0.0)],
+        [None, None, None, Intent("monitoring", "M1"), None],
+        ends=[(3.0, 0.0), (3.0, 2.0), (9.0, 9.0), (0.0, 0.0), (3.0, 0.0)],
+        loads=[1.0, 1.0, 1.0, 0.0, 0.0],
     )
     rules = load_rules(descriptions_dir() / "rules" / "spark_delivery.yaml", vocab)
     result = auto_annotate(root, vocab, rules=rules, variants=0)
-    assert result.by_source == {"rule": 2, "sim": 1} and result.unlabelled == [2]
+    # Episode 4 ends in D1 with an empty basket: it delivered nothing, and no rule calls it a delivery.
+    assert result.by_source == {"rule": 2, "sim": 1} and result.unlabelled == [2, 4]
     labels = read_episode_labels(root)
     assert [lb.text for lb in labels[0]] == [
         "deliver the item to the first drop-off at D1",
@@ -83,6 +85,9 @@ def test_rule_files_are_checked_on_load(tmp_path, vocab):
     no_area = _rule_file(tmp_path, "  - {name: r, when: {end_in: D7}, label: deliver to D1}\n")
     with pytest.raises(RuleError, match=r"field rules.0.when.end_in: no area 'D7'"):
         load_rules(no_area, vocab)
+    no_area_in_list = _rule_file(tmp_path, "  - {name: r, when: {start_in: [D1, full]}, label: deliver to D1}\n")
+    with pytest.raises(RuleError, match=r"field rules.0.when.start_in: no area 'full'"):
+        load_rules(no_area_in_list, vocab)
     both = _rule_file(tmp_path, "  - {name: r, label: deliver to D1, intent: {phase: delivery}}\n")
     with pytest.raises(RuleError, match=r"field rules.0: .*exactly one of label or intent"):
         load_rules(both, vocab)

@@ -18,11 +18,12 @@ def spark_dataset(
     root: Path,
     intents: list[Intent | None],
     ends: list[tuple[float, float]] | None = None,
+    loads: list[float] | None = None,
     length: int = 8,
     seed: int = 0,
 ) -> Path:
     """A spark dataset whose episode i carries intents[i] in its metadata (None: no intent) and drives from the arm
-    bay to ends[i] (default the origin)."""
+    bay to ends[i] (default the origin) with basket load loads[i] throughout (default empty)."""
     spec = get_robot_spec("spark")
     rng = np.random.default_rng(seed)
     episodes = []
@@ -30,7 +31,8 @@ def spark_dataset(
         end = ends[i] if ends else (0.0, 0.0)
         t = np.linspace(0.0, 1.0, length)[:, None]
         xy = t * np.asarray(end)[None, :]
-        state = np.concatenate([xy, rng.normal(size=(length, 1)) * 0.1, np.zeros((length, 1))], axis=1)
+        load = np.full((length, 1), loads[i] if loads else 0.0)
+        state = np.concatenate([xy, rng.normal(size=(length, 1)) * 0.1, load], axis=1)
         action = rng.normal(size=(length, spec.action_dim))
         metadata = {"intent": intent.to_dict()} if intent is not None else {"source": "bag"}
         context = np.zeros((length, spec.context_dim)) if spec.context_dim else None

@@ -6,11 +6,16 @@ parses (every word must be known: a rule is checked when it is loaded, not when 
 
     areas:
       D1: {x: [2.5, 3.5], y: [-0.5, 0.5]}
+      loaded: {basket_load: [0.5, 1.5]}
     rules:
       - name: deliveries to D1
         robot: spark
-        when: {end_in: D1}
+        when: {start_in: loaded, end_in: D1}
         label: deliver to D1
+
+`start_in` and `end_in` take one area or a list that must all hold. An area can bound any state feature, not only
+positions: a robot that arrives at a drop-off carrying nothing has delivered nothing, and says so only through its
+load.
 """
 
 from __future__ import annotations
@@ -38,8 +43,9 @@ class _Strict(BaseModel):
 
 
 class Conditions(_Strict):
-    end_in: str | None = None
-    start_in: str | None = None
+    # An area's name, or several that must all hold (a place and a load: "ends in D1", "starts carrying").
+    end_in: str | list[str] | None = None
+    start_in: str | list[str] | None = None
     metadata: dict[str, Any] = Field(default_factory=dict)  # dotted key -> required value
     min_duration_s: float | None = None
     max_duration_s: float | None = None
@@ -94,9 +100,7 @@ class RuleSet:
         for rule in self.rules:
             if rule.robot not in (None, robot):
                 continue
-            for area in (rule.when.end_in, rule.when.start_in):
-                if area is None:
-                    continue
+            for area in [*_names(rule.when.end_in), *_names(rule.when.start_in)]:
                 missing = [n for n in self.areas[area] if n not in state_names]
                 if missing:
                     raise RuleError(
@@ -106,9 +110,9 @@ class RuleSet:
 
     def _holds(self, rule: Rule, ep: EpisodeSummary) -> bool:
         when = rule.when
-        if when.end_in is not None and not self._inside(when.end_in, ep, ep.end):
+        if not all(self._inside(area, ep, ep.end) for area in _names(when.end_in)):
             return False
-        if when.start_in is not None and not self._inside(when.start_in, ep, ep.start):
+        if not all(self._inside(area, ep, ep.start) for area in _names(when.start_in)):
             return False
         if when.min_duration_s is not None and ep.duration_s < when.min_duration_s:
             return False
@@ -128,6 +132,10 @@ class RuleSet:
 
 
 _MISSING = object()
+
+
+def _names(areas: str | list[str] | None) -> list[str]:
+    return [] if areas is None else [areas] if isinstance(areas, str) else list(areas)
 
 
 def _dotted(data: dict[str, Any], key: str) -> Any:
@@ -159,9 +167,10 @@ def load_rules(path: Path | str, vocab: Vocabulary) -> RuleSet:
                 raise RuleError(f"{path}: field areas.{area}.{name}: lower bound {lo} is above upper bound {hi}")
     rules = []
     for k, entry in enumerate(model.rules):
-        for field_name, area in (("end_in", entry.when.end_in), ("start_in", entry.when.start_in)):
-            if area is not None and area not in model.areas:
-                raise RuleError(f"{path}: field rules.{k}.when.{field_name}: no area {area!r} in areas")
+        for field_name in ("end_in", "start_in"):
+            for area in _names(getattr(entry.when, field_name)):
+                if area not in model.areas:
+                    raise RuleError(f"{path}: field rules.{k}.when.{field_name}: no area {area!r} in areas")
         rules.append(Rule(entry.name, entry.robot, entry.when, _rule_intent(path, k, entry, vocab)))
     return RuleSet(path, model.areas, tuple(rules))
 
