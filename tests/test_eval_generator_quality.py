@@ -32,6 +32,11 @@ def test_expert_replay_reaches_the_ceiling_and_an_untrained_generator_does_not(t
     ceiling = generator_quality(ReplayExpert(root), root, world, samples_per_state=2, limit=None)
     assert ceiling.states == 10 and ceiling.samples_per_state == 2
     assert ceiling.expert_intent_rate == 1.0 and ceiling.expert_phase_rate == 1.0 and ceiling.task_rate == 1.0
+    # The recorded actions replayed open loop: the arm's picks need no correction on the way, so all succeed; under
+    # thirty times the world's actuator noise they no longer do.
+    assert ceiling.replay_rate == 1.0 and ceiling.replay_noisy_rate == 1.0
+    shaken = generator_quality(ReplayExpert(root), root, world.with_noise(actuator=30.0), samples_per_state=1)
+    assert shaken.replay_rate == 1.0 and shaken.replay_noisy_rate < 0.8
 
     spec = world.spec("single_arm")
     torch.manual_seed(0)

@@ -7,7 +7,13 @@ With an intention bundle it also measures the other half: whether association pi
 one. Each held-out expert trajectory is demonstrated to its own robot (the easiest case, no embodiment gap) and the
 candidate with the highest V = V_aligned + V_valid (Eqs. 6-10, thresholds aside) is compared with the oracle that
 knows every candidate's outcome. A large gap between "some candidate does it" and "the chosen one does" says the
-intention space, not the generator, is what loses the task."""
+intention space, not the generator, is what loses the task.
+
+It also replays each held-out expert's own recorded actions open loop from the same start, without and with the
+world's actuator noise: what a generator that reproduced the expert exactly would achieve. The recorded actions came
+from a closed-loop expert that corrected its own noise on the way, so even they can fail open loop (Pepper's picks:
+the hand must meet the item within 6 cm after a drive whose heading noise grows with distance); that share of the
+failures is the open-loop execution's, not the generator's."""
 
 from __future__ import annotations
 
@@ -39,6 +45,10 @@ class GeneratorQuality:
     oracle_rate: float | None = None  # some sample achieves what imitation accepts (acceptance_key) of the expert's
     chosen_rate: float | None = None  # the sample with the highest V does
     selection_auc: float | None = None  # P(V of an accepted sample > V of a rejected one), states with both
+    # The held-out expert's recorded actions replayed open loop achieve its exact intent: noise-free as the samples
+    # above, and under the world's actuator noise as the team protocol executes (a file before these: None).
+    replay_rate: float | None = None
+    replay_noisy_rate: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,7 +81,8 @@ def generator_quality(
     k = samples_per_state
     flat = actions.reshape(len(idx) * k, traj.horizon, traj.action_dim)
     metadata = [traj.metadata[int(i)] for i in idx for _ in range(k)]
-    outcomes = WorldExecutor(world, traj.robot)(metadata, np.repeat(traj.states[idx], k, axis=0), flat)
+    executor = WorldExecutor(world, traj.robot)
+    outcomes = executor(metadata, np.repeat(traj.states[idx], k, axis=0), flat)
     wanted = [e for e in expert for _ in range(k)]
     selection = {}
     if bundle is not None:
@@ -88,7 +99,20 @@ def generator_quality(
         expert_phase_rate=float(np.mean([o.phase == e.phase for o, e in zip(outcomes, wanted, strict=True)])),
         expert_intent_rate=float(np.mean([o.to_dict() == e.to_dict() for o, e in zip(outcomes, wanted, strict=True)])),
         **selection,
+        **_replay(executor, traj, idx, expert, seed),
     )
+
+
+def _replay(executor: WorldExecutor, traj, idx: np.ndarray, expert: list[Intent], seed: int) -> dict[str, float]:
+    """Each held-out episode's recorded actions executed open loop from its rebuilt start, without and with noise."""
+    rng = np.random.default_rng(seed)
+    clean, noisy = [], []
+    for i, intent in zip(idx, expert, strict=True):
+        ws = executor.start_state(traj.metadata[int(i)], traj.states[int(i)])
+        actions = traj.actions[int(i)].astype(float)
+        clean.append(executor.world.outcome(traj.robot, ws, actions).to_dict() == intent.to_dict())
+        noisy.append(executor.world.outcome(traj.robot, ws, actions, rng).to_dict() == intent.to_dict())
+    return {"replay_rate": float(np.mean(clean)), "replay_noisy_rate": float(np.mean(noisy))}
 
 
 def _selection(bundle, traj, idx: np.ndarray, flat: np.ndarray, accepted: np.ndarray) -> dict[str, float | None]:

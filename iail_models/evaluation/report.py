@@ -526,7 +526,10 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
         "of each held-out trajectory among the same samples (no embodiment gap): how often some sample does what "
         "imitation accepts (the oracle), how often the one with the highest V does, and the AUC of V between the "
         "samples that do and those that do not (0.5 is chance). A chosen rate far below the oracle's points at the "
-        "intention space, not the generator.",
+        "intention space, not the generator. Expert replayed: the held-out expert's own recorded actions executed "
+        "open loop from the same start, without and with the world's actuator noise (as the team protocol executes): "
+        "what a generator reproducing the expert exactly would achieve; below 100% the open-loop execution, not the "
+        "generator, loses the task.",
         "",
     ]
     lines += _table(
@@ -536,6 +539,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
             "achieves a task",
             "the expert's phase",
             "the expert's exact intent",
+            "expert replayed (no noise / noise)",
             "oracle",
             "chosen by V",
             "AUC of V",
@@ -547,6 +551,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
                 f"{g.task_rate:.0%}",
                 f"{g.expert_phase_rate:.0%}",
                 f"{g.expert_intent_rate:.0%}",
+                "-" if g.replay_rate is None else f"{g.replay_rate:.0%} / {g.replay_noisy_rate:.0%}",
                 "-" if g.oracle_rate is None else f"{g.oracle_rate:.0%}",
                 "-" if g.chosen_rate is None else f"{g.chosen_rate:.0%}",
                 "-" if g.selection_auc is None else f"{g.selection_auc:.2f}",
