@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from cli.common import JsonFlag, console, print_json
+from iail_data.errors import IailError
 
 
 def calibrate(
@@ -20,6 +21,19 @@ def calibrate(
     ] = None,
     alias: Annotated[list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seeds the choice of held-out trajectories.")] = 0,
+    world: Annotated[
+        str | None,
+        typer.Option(
+            "--world",
+            help="Also calibrate each robot's aligned threshold on decisions in this simulated world (team, ...): "
+            "the best of K of its generator's candidates, executed.",
+        ),
+    ] = None,
+    generator: Annotated[
+        list[str] | None,
+        typer.Option("--generator", help="ROBOT=REF for --world (repeat); default each robot's production one."),
+    ] = None,
+    candidates: Annotated[int, typer.Option("--candidates", min=1, help="K per start state, with --world.")] = 256,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
 ) -> None:
@@ -28,9 +42,15 @@ def calibrate(
     paper's fixed pair stays available to `iail imitate --thresholds fixed`."""
     from iail_models.imitation.calibrated_bundle import register_calibrated_bundle
 
+    decisions = None
+    if world is not None:
+        decisions = _decision_settings(world, heldout, generator or [], candidates, registry_uri)
+    elif generator:
+        raise IailError("--generator is for calibrating on decisions: give --world too")
     outcome = register_calibrated_bundle(
-        model, list(heldout), list(unknown or []), registry_uri=registry_uri, aliases=list(alias or []), seed=seed
-    )
+        model, list(heldout), list(unknown or []), registry_uri=registry_uri, aliases=list(alias or []), seed=seed,
+        decisions=decisions,
+    )  # fmt: skip
     ref = outcome.version.ref
     if as_json:
         print_json({"model": ref, "aliases": outcome.version.aliases, "thresholds": outcome.thresholds.to_dict()})
@@ -39,3 +59,23 @@ def calibrate(
     for robot, th in sorted(outcome.thresholds.per_robot.items()):
         parts = ", ".join(f"{k} {v:.3f}" for k, v in sorted(th.items()))
         console.print(f"  {robot:14s} {parts}")
+
+
+def _decision_settings(
+    world: str, heldout: list[Path], generator: list[str], candidates: int, registry_uri: str | None
+):
+    from iail_data.sim.loader import load_world
+    from iail_data.trajectory import load_trajectories
+    from iail_models.imitation.calibrated_bundle import DecisionSettings
+    from iail_models.imitation.from_registry import generator_ref, load_learner_generators
+
+    refs: dict[str, str] = {}
+    for item in generator:
+        robot, sep, ref = item.partition("=")
+        if not sep or not robot or not ref:
+            raise IailError(f"--generator {item!r}: write ROBOT=REF")
+        refs[robot] = ref
+    robots = [load_trajectories(p).robot for p in heldout]
+    generators = load_learner_generators(robots, refs, registry_uri)
+    named = {r: refs.get(r, generator_ref(r)) for r in robots}
+    return DecisionSettings(load_world(world), generators, named, candidates=candidates)

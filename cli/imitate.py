@@ -106,7 +106,13 @@ def imitate(
     world: Annotated[str | None, typer.Option("--world", help="Execute in a simulated world (team, ...).")] = None,
     scenario: Annotated[str | None, typer.Option("--scenario", help="FILE:N, a team-world scenario.")] = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1, help="Candidates K per learner.")] = 256,
-    thresholds: Annotated[str, typer.Option("--thresholds", help="stored (calibrated if so) or fixed.")] = "stored",
+    thresholds: Annotated[
+        str,
+        typer.Option(
+            "--thresholds",
+            help="stored (calibrated if so), pairs (aligned thresholds calibrated on expert pairs) or fixed.",
+        ),
+    ] = "stored",
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,

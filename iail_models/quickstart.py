@@ -26,7 +26,7 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
 from iail_models.evaluation.runner import EvalRequest, run_evaluation
 from iail_models.generator import Generator
-from iail_models.imitation.calibrated_bundle import register_calibrated_bundle
+from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
 from iail_models.loading import GeneratorSampler, model_folder
 from iail_models.parallel import default_workers, run_per_robot
 from iail_models.registry.refs import INTENTION_MODEL
@@ -278,11 +278,19 @@ def run_quickstart(
             config = IntentionTrainConfig(steps=steps, seed=seed, loss=loss, rollout=rollout)
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
+        decision_settings: list[DecisionSettings] = []  # this seed's generators, loaded once for both spaces
+
         def calibrate(ref: str, aliases: list[str]):
+            """Pair calibration, then each robot's aligned threshold on decisions in the team world (the best of K
+            of its own generator's candidates, executed: `decision_calibration`)."""
+            if not decision_settings:
+                loaded = {r: Generator.load(model_folder(generator_refs[r], registry_uri)[0]) for r in robots}
+                decision_settings.append(DecisionSettings(world, loaded, dict(generator_refs)))
             heldout = [heldout_dir / r for r in robots]
             return register_calibrated_bundle(
-                ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=seed
-            )
+                ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=seed,
+                decisions=decision_settings[0],
+            )  # fmt: skip
 
         # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by
         # side with the ablation's: the same data and steps under the paper's loss
@@ -307,7 +315,7 @@ def run_quickstart(
 
         # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`
         if not have(f"calibrate{tag}"):
-            with stage(f"calibrate thresholds on held-out data{tag}", 1) as bar:
+            with stage(f"calibrate thresholds on held-out data and decisions{tag}", 1) as bar:
                 calibrated = calibrate(state[f"intention{tag}"]["ref"], ["production" if k == 0 else f"seed{k}"])
                 bar.advance(1)
             done(

@@ -148,7 +148,14 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
     summary = json.loads(result.stdout)
     results = json.loads((out / "results.json").read_text())
     names = [row["name"] for row in results["ablations"]]
-    assert names == ["reference", "fixed thresholds", "paper loss", "noise x0", "noise x2"]
+    assert names == [
+        "reference",
+        "fixed thresholds",
+        "pair-calibrated thresholds",
+        "paper loss",
+        "noise x0",
+        "noise x2",
+    ]
     for name in names:
         key = name.replace(" ", "_")
         assert 0.0 <= summary[f"ablation.{key}.task_success"] <= 1.0

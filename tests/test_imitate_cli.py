@@ -115,7 +115,7 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
 
 def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
     from iail_models.imitation.from_registry import bundle_thresholds
-    from iail_models.loading import load_bundle
+    from iail_models.loading import load_bundle, model_folder
 
     tmp, registry, _ = team_models
     data = tmp / "data"
@@ -133,6 +133,24 @@ def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
     assert set(th["per_robot"]["tello"]) == {"aligned"}  # no unknown samples: the default valid threshold stays
     stored = bundle_thresholds(load_bundle("models:/iail-intention@calibrated", registry_uri=registry))
     assert stored.to_dict() == th
+
+    on_decisions = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(data / "tello"),
+                            "--heldout", str(data / "cuboat"), "--world", "team", "--candidates", "8",
+                            "--alias", "decisions", "--registry-uri", registry, "--json")  # fmt: skip
+    assert on_decisions.exit_code == 0, on_decisions.stderr
+    decided = json.loads(on_decisions.stdout)["thresholds"]
+    assert decided["source"] == "calibrated on decisions"
+    folder, _ = model_folder("models:/iail-intention@decisions", registry)
+    lineage = json.loads((folder / "lineage.json").read_text())["calibrated_on_decisions"]
+    assert lineage["world"] == "team" and lineage["candidates"] == 8
+    assert lineage["generators"] == {r: f"models:/iail-generator-{r}@production" for r in ("tello", "cuboat")}
+    for args, needle in (
+        (["--generator", "tello=x"], "--generator is for calibrating on decisions: give --world too"),
+        (["--world", "team", "--generator", "tello"], "--generator 'tello': write ROBOT=REF"),
+    ):
+        bad = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(data / "tello"),
+                       "--registry-uri", registry, *args)  # fmt: skip
+        assert bad.exit_code == 2 and needle in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
 
     missing = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(tmp / "nowhere"),
                        "--registry-uri", registry)  # fmt: skip

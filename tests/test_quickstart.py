@@ -45,7 +45,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     ):
         assert section in text
     results = json.loads((out / "report" / "results.json").read_text())
-    assert [r["name"] for r in results["ablations"]][:3] == ["reference", "fixed thresholds", "paper loss"]
+    names = [r["name"] for r in results["ablations"]][:4]
+    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "paper loss"]
     summary = stages["evaluate"]["summary"]
     assert 0.0 <= summary["team.task_success"] <= 1.0 and "latent.separation_ratio" in summary
     # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
@@ -59,6 +60,10 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     registry = ModelRegistry(uri=uri)
     production = registry.version_info(f"models:/{INTENTION_MODEL}@production")
     assert production.ref == stages["calibrate"]["ref"] and "production" in production.aliases
+    # Aligned thresholds calibrated on decisions in the team world, the pair-calibrated ones kept for the ablation.
+    calibrated = stages["calibrate"]["thresholds"]
+    assert calibrated["source"] == "calibrated on decisions"
+    assert any("aligned_pairs" in entry for entry in calibrated["per_robot"].values())
     assert registry.version_info(stages["paper_loss"]["ref"]).version != production.version
     # Trained in worker processes, registered here: each run carries what a live run logs.
     intention = registry.version_info(stages["intention"]["ref"])

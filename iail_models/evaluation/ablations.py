@@ -2,7 +2,8 @@
 
 Every variant runs the same team protocol (the same scenarios, demonstrations and seeds) and changes one thing
 against the reference setting (our bundle as stored -- improved loss, calibrated thresholds -- in the world's own
-noise): the paper's one fixed threshold pair for every robot; a bundle trained with the paper's loss (Eqs. 2-5),
+noise): the paper's one fixed threshold pair for every robot; aligned thresholds calibrated on expert pairs instead of
+on decisions (`decision_calibration`); a bundle trained with the paper's loss (Eqs. 2-5),
 when one is given; and the world's sensor and actuator noise scaled by each factor.
 """
 
@@ -75,6 +76,13 @@ def run_team_ablations(
             world,
         ),
         ("fixed thresholds", "the paper's one fixed threshold pair for every robot", models, "fixed", world),
+        (
+            "pair-calibrated thresholds",
+            "aligned thresholds calibrated on expert pairs, not on decisions (where the bundle has both)",
+            models,
+            "pairs",
+            world,
+        ),
     ]
     if paper_loss_models:
         variants.append(

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from iail_data.paths import home_subdir
 from iail_models.bundle import IntentionBundle
-from iail_models.imitation.calibration import calibrate_bundle
+from iail_models.imitation.calibration import calibrate_bundle, embed_dataset
+from iail_models.imitation.decision_calibration import DECISION_CANDIDATES, DECISION_STATES, calibrate_on_decisions
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.loading import model_folder
 from iail_models.registry.lineage import LINEAGE_FILE, dataset_lineage
@@ -19,6 +21,18 @@ from iail_models.registry.models import ModelRegistry, VersionInfo, stage_folder
 from iail_models.registry.refs import INTENTION_MODEL
 from iail_models.registry.tracking import MlflowTracker
 from iail_models.training.runs import INTENTION_EXPERIMENT
+
+
+@dataclass(frozen=True)
+class DecisionSettings:
+    """What calibrating the aligned thresholds on decisions needs (`decision_calibration`): a world to execute in,
+    each robot's generator (any object with `sample`), and how many candidates at how many start states."""
+
+    world: Any
+    generators: Mapping[str, Any]
+    generator_refs: Mapping[str, str] = field(default_factory=dict)  # recorded in the lineage
+    candidates: int = DECISION_CANDIDATES
+    states: int = DECISION_STATES
 
 
 @dataclass
@@ -35,11 +49,19 @@ def register_calibrated_bundle(
     registry_uri: str | None = None,
     aliases: Sequence[str] = ("production",),
     seed: int = 0,
+    decisions: DecisionSettings | None = None,
 ) -> CalibrationOutcome:
-    """Calibrate `ref`'s thresholds on held-out data and register the result as the next `iail-intention` version."""
+    """Calibrate `ref`'s thresholds on held-out data and register the result as the next `iail-intention` version;
+    with `decisions`, each robot's aligned threshold is then calibrated on decisions in that world."""
     folder, provenance = model_folder(ref, registry_uri)
     bundle = IntentionBundle.load(folder)
     thresholds = calibrate_bundle(bundle, expert, unknown, seed=seed)
+    if decisions is not None:
+        demonstrations = [embed_dataset(bundle, p, limit=200, seed=seed) for p in expert]
+        thresholds = calibrate_on_decisions(
+            bundle, thresholds, decisions.generators, expert, decisions.world, demonstrations, decisions.candidates,
+            decisions.states, seed,
+        )  # fmt: skip
     bundle.thresholds = thresholds
     bundle.extra.pop("provenance", None)
 
@@ -51,6 +73,13 @@ def register_calibrated_bundle(
         lineage = json.loads((folder / LINEAGE_FILE).read_text()) if (folder / LINEAGE_FILE).exists() else {}
         lineage["calibrated_from"] = provenance
         lineage["calibration_datasets"] = [dataset_lineage(p, "calibration", None) for p in [*expert, *unknown]]
+        if decisions is not None:
+            lineage["calibrated_on_decisions"] = {
+                "world": getattr(decisions.world, "name", str(decisions.world)),
+                "candidates": decisions.candidates,
+                "states": decisions.states,
+                "generators": dict(decisions.generator_refs),
+            }
         (out / LINEAGE_FILE).write_text(json.dumps(lineage, indent=2, sort_keys=True))
         tracker = MlflowTracker(
             registry.registry, INTENTION_EXPERIMENT, run_name="calibration", tags={"iail.kind": "calibration"}
@@ -60,7 +89,7 @@ def register_calibrated_bundle(
         parent = f"{provenance.get('name', 'folder')}/{provenance.get('version', provenance.get('path', ''))}"
         info = registry.register(
             INTENTION_MODEL, out, tracker.run_id, aliases=list(aliases),
-            tags={"iail.thresholds": "calibrated", "iail.calibrated_from": parent},
+            tags={"iail.thresholds": thresholds.source, "iail.calibrated_from": parent},
             description=f"{parent} with per-robot thresholds calibrated on held-out data",
         )  # fmt: skip
     finally:

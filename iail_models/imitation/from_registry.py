@@ -54,7 +54,8 @@ def build_imitator(
     registry_uri: str | None = None,
     threshold_mode: str = "stored",
 ) -> tuple[Imitator, IntentionBundle]:
-    """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), or `fixed` (the paper's)."""
+    """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
+    thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's)."""
     bundle = load_bundle(bundle_ref, registry_uri=registry_uri)
     for robot in learners:
         bundle.encoder(robot)  # one clear line when the bundle does not know a learner
@@ -74,7 +75,9 @@ def build_imitator(
     thresholds = bundle_thresholds(bundle)
     if threshold_mode == "fixed":
         thresholds = thresholds.fixed()
+    elif threshold_mode == "pairs":
+        thresholds = thresholds.on_pairs()
     elif threshold_mode != "stored":
-        raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored' or 'fixed'")
+        raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored', 'pairs' or 'fixed'")
     imitator = Imitator(gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds)
     return imitator, bundle

@@ -13,6 +13,8 @@ import numpy as np
 # than cos 0.5: the midpoint of the cosine range on both scores, expressed in the paper's exp(cos) units.
 DEFAULT_ALIGNED = math.exp(0.5)
 DEFAULT_VALID = -math.exp(0.5)
+# Where a robot's pair-calibrated aligned threshold stays when calibration on decisions replaced it (for the ablation).
+ALIGNED_ON_PAIRS = "aligned_pairs"
 
 
 @dataclass
@@ -33,6 +35,17 @@ class Thresholds:
     def fixed(self) -> Thresholds:
         """The same default pair with every per-robot value dropped (the paper's setting)."""
         return Thresholds(self.valid, self.aligned, {}, "fixed")
+
+    def on_pairs(self) -> Thresholds:
+        """The pair-calibrated aligned thresholds where calibration on decisions replaced them; else unchanged."""
+        per_robot = {
+            r: {
+                **{k: v for k, v in t.items() if k != ALIGNED_ON_PAIRS},
+                "aligned": t.get(ALIGNED_ON_PAIRS, t.get("aligned", self.aligned)),
+            }
+            for r, t in self.per_robot.items()
+        }
+        return Thresholds(self.valid, self.aligned, per_robot, "calibrated on pairs")
 
     def to_dict(self) -> dict[str, Any]:
         return {"valid": self.valid, "aligned": self.aligned, "per_robot": self.per_robot, "source": self.source}

@@ -1,0 +1,134 @@
+"""Aligned thresholds calibrated on the decision itself: the best of K generated candidates, executed in a world.
+
+Pair calibration (`calibration.py`) sets each robot's epsilon_aligned between the cosines of same-intent and
+different-intent pairs of expert trajectories. Association does not compare one pair: it takes the best of K
+candidates (Eqs. 9-10), and the best of K wrong candidates is far more aligned than a typical wrong pair. In the
+team world's Fig. 3D situation with no item of the demonstrated class, the best wrong-class pick of Single-Arm,
+Pepper and Diablo passed their pair-calibrated thresholds, so the team never stayed inactive.
+
+Here each robot's threshold is chosen on decisions: at held-out start states its generator draws K candidates, each
+is executed in the simulated world (what it achieves is known), and every held-out expert trajectory of every robot is
+demonstrated. The candidate association would choose (the highest V among those passing epsilon_valid) either
+achieves what imitation accepts of the demonstration (acting is right) or not (staying inactive is better); the
+threshold is the cut of the chosen candidate's V_aligned with the best balanced accuracy between the two. Only
+demonstrations of a phase some candidate of the robot achieves count as "should stay inactive" cases: an arm's
+candidates against a drone's monitoring are no test of where its threshold should be.
+
+It needs an executor, so it is for simulated worlds; real data keeps the pair calibration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from iail_data.annotation.sim_executor import WorldExecutor
+from iail_data.sim.world import World
+from iail_data.trajectory import load_trajectories
+from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
+from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, Thresholds, best_split
+
+DECISION_CANDIDATES = 256  # K per start state; the max over K grows slowly with K (the team protocol may use more)
+DECISION_STATES = 40  # held-out start states per robot
+
+
+@dataclass(frozen=True)
+class DecisionCases:
+    """One robot's calibration decisions: for each (start state, demonstration), the chosen candidate's V_aligned,
+    whether it achieves what imitation accepts of the demonstration, and whether the demonstration's phase is one
+    the robot's candidates achieve at all."""
+
+    robot: str
+    chosen_aligned: np.ndarray  # (states, demonstrations) V_aligned of the candidate association would choose
+    correct: np.ndarray  # (states, demonstrations) bool
+    relevant: np.ndarray  # (demonstrations,) bool
+
+    def threshold(self) -> float | None:
+        """The balanced-accuracy cut between right and wrong chosen candidates; None without both kinds."""
+        right = self.chosen_aligned[self.correct]
+        wrong = self.chosen_aligned[~self.correct & self.relevant[None, :]]
+        if right.size == 0 or wrong.size == 0:
+            return None
+        return best_split(right, wrong)
+
+
+def decision_cases(
+    bundle,
+    generator,
+    heldout: Path | str,
+    world: World,
+    demonstrations: Sequence[EmbeddedSet],
+    valid_threshold: float,
+    candidates: int = DECISION_CANDIDATES,
+    states: int = DECISION_STATES,
+    seed: int = 0,
+) -> DecisionCases:
+    """Draw, execute and score `candidates` at up to `states` held-out start states of `heldout`'s robot against
+    every demonstration (held-out experts embedded with their own robots' encoders)."""
+    traj = load_trajectories(heldout)
+    robot = traj.robot
+    idx = np.arange(len(traj))
+    if len(idx) > states:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, states, replace=False))
+    actions = np.asarray(generator.sample(traj.states[idx], candidates, seed=seed), dtype=np.float32)  # (n, K, H, A)
+    executor = WorldExecutor(world, robot)
+    achieved: list[list[tuple | None]] = []
+    for row, i in enumerate(idx):
+        start = executor.start_state(traj.metadata[int(i)], traj.states[int(i)])
+        outcomes = world.execute_batch(robot, start, actions[row].astype(float)).intents
+        achieved.append([acceptance_key(o) if o.is_task else None for o in outcomes])
+    demos = torch.cat([d.embeddings for d in demonstrations]).float()  # (M, D)
+    keys = [k for d in demonstrations for k in d.keys]
+    n, k = actions.shape[:2]
+    with torch.no_grad():
+        s = torch.as_tensor(traj.states[idx])
+        emb = bundle.encode_motion(robot, s.repeat_interleave(k, 0), torch.as_tensor(actions).flatten(0, 1))
+        emb = emb.float().reshape(n, k, -1)
+        valid = -torch.exp(emb @ bundle.unknown_encoding().float())  # (n, K)
+        aligned = torch.exp(torch.einsum("nkd,md->nmk", emb, demos))  # (n, M, K)
+        # Eq. 10 among the candidates passing epsilon_valid: the one association would choose if it passed aligned
+        total = torch.where((valid > valid_threshold)[:, None, :], aligned + valid[:, None, :], -torch.inf)
+        chosen = total.argmax(dim=2)  # (n, M)
+        chosen_aligned = torch.gather(aligned, 2, chosen[..., None])[..., 0].numpy()
+    chosen_np = chosen.numpy()
+    correct = np.array([[achieved[r][chosen_np[r, m]] == keys[m] for m in range(len(keys))] for r in range(n)])
+    none_valid = ~(valid > valid_threshold).any(dim=1).numpy()
+    correct[none_valid] = False  # no candidate passes epsilon_valid: association stays inactive whatever the cut
+    phases = {key[0] for row in achieved for key in row if key is not None}
+    relevant = np.array([key is not None and key[0] in phases for key in keys])
+    return DecisionCases(robot, chosen_aligned, correct, relevant)
+
+
+def calibrate_on_decisions(
+    bundle,
+    thresholds: Thresholds,
+    generators: Mapping[str, object],
+    heldout: Sequence[Path | str],
+    world: World,
+    demonstrations: Sequence[EmbeddedSet],
+    candidates: int = DECISION_CANDIDATES,
+    states: int = DECISION_STATES,
+    seed: int = 0,
+) -> Thresholds:
+    """`thresholds` with each robot's epsilon_aligned replaced by its decision-calibrated one (robots with a
+    generator and a held-out dataset; the others, and a robot without both kinds of decision, keep theirs). The
+    replaced value stays under `aligned_pairs`, for `Thresholds.on_pairs` (the ablation)."""
+    per_robot = {r: dict(v) for r, v in thresholds.per_robot.items()}
+    for root in heldout:
+        robot = load_trajectories(root).robot
+        if robot not in generators:
+            continue
+        cases = decision_cases(
+            bundle, generators[robot], root, world, demonstrations, thresholds.valid_for(robot), candidates, states,
+            seed,
+        )  # fmt: skip
+        cut = cases.threshold()
+        if cut is not None:
+            entry = per_robot.setdefault(robot, {})
+            entry[ALIGNED_ON_PAIRS] = thresholds.aligned_for(robot)
+            entry["aligned"] = cut
+    return Thresholds(thresholds.valid, thresholds.aligned, per_robot, "calibrated on decisions")
