@@ -44,7 +44,7 @@ def calibrate(
 
     decisions = None
     if world is not None:
-        decisions = _decision_settings(world, heldout, generator or [], candidates, registry_uri)
+        decisions = _decision_settings(world, heldout, generator or [], candidates, seed, registry_uri)
     elif generator:
         raise IailError("--generator is for calibrating on decisions: give --world too")
     outcome = register_calibrated_bundle(
@@ -62,7 +62,7 @@ def calibrate(
 
 
 def _decision_settings(
-    world: str, heldout: list[Path], generator: list[str], candidates: int, registry_uri: str | None
+    world: str, heldout: list[Path], generator: list[str], candidates: int, seed: int, registry_uri: str | None
 ):
     from iail_data.sim.loader import load_world
     from iail_data.trajectory import load_trajectories
@@ -78,4 +78,4 @@ def _decision_settings(
     robots = [load_trajectories(p).robot for p in heldout]
     generators = load_learner_generators(robots, refs, registry_uri)
     named = {r: refs.get(r, generator_ref(r)) for r in robots}
-    return DecisionSettings(load_world(world), generators, named, candidates=candidates)
+    return DecisionSettings(load_world(world), generators, named, candidates=candidates, seed=seed)

@@ -7,6 +7,7 @@ output is still there (unless `force`), so an interrupted quickstart continues w
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -278,18 +279,18 @@ def run_quickstart(
             config = IntentionTrainConfig(steps=steps, seed=seed, loss=loss, rollout=rollout)
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
-        decision_settings: list[DecisionSettings] = []  # this seed's generators, loaded once for both spaces
+        @functools.cache
+        def decision_settings() -> DecisionSettings:  # this seed's generators, loaded once for both spaces
+            loaded = {r: Generator.load(model_folder(generator_refs[r], registry_uri)[0]) for r in robots}
+            return DecisionSettings(world, loaded, dict(generator_refs), seed=seed)
 
         def calibrate(ref: str, aliases: list[str]):
             """Pair calibration, then each robot's aligned threshold on decisions in the team world (the best of K
             of its own generator's candidates, executed: `decision_calibration`)."""
-            if not decision_settings:
-                loaded = {r: Generator.load(model_folder(generator_refs[r], registry_uri)[0]) for r in robots}
-                decision_settings.append(DecisionSettings(world, loaded, dict(generator_refs)))
             heldout = [heldout_dir / r for r in robots]
             return register_calibrated_bundle(
                 ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=seed,
-                decisions=decision_settings[0],
+                decisions=decision_settings(),
             )  # fmt: skip
 
         # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by

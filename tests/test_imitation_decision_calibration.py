@@ -11,7 +11,12 @@ from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
 from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
-from iail_models.imitation.decision_calibration import DecisionCases, calibrate_on_decisions, decision_cases
+from iail_models.imitation.decision_calibration import (
+    DecisionCases,
+    calibrate_on_decisions,
+    decision_cases,
+    execute_candidates,
+)
 from iail_models.imitation.thresholds import Thresholds
 from tests.test_eval_generator_quality import ActionBundle, HalfIdle
 
@@ -38,7 +43,9 @@ def test_decisions_on_the_team_world_with_replayed_experts(tmp_path):
         demos = bundle.encode_motion("single_arm", torch.as_tensor(traj.states), torch.as_tensor(traj.actions))
     demonstrations = [EmbeddedSet("single_arm", demos, keys)]
     # Half the candidates stand still (embedded as "unknown" itself), half replay the state's expert exactly.
-    cases = decision_cases(bundle, HalfIdle(root), root, world, demonstrations, valid_threshold=-2.0, candidates=4)
+    executed = execute_candidates(HalfIdle(root), root, world, candidates=4)
+    assert executed.actions.shape[:2] == (8, 4) and all(row[:2] == [None, None] for row in executed.achieved)
+    cases = decision_cases(bundle, executed, demonstrations, valid_threshold=-2.0)
     assert cases.chosen_aligned.shape == (8, 8)
     # Demonstrated its own episode, the chosen candidate is that episode's replay: cosine 1, and it does the task.
     assert np.allclose(np.diag(cases.chosen_aligned), np.e) and np.diag(cases.correct).all()
@@ -47,11 +54,20 @@ def test_decisions_on_the_team_world_with_replayed_experts(tmp_path):
     assert cases.relevant.all()  # every demonstration is a pick or a handover, phases the arm's replays achieve
 
     stored = Thresholds(per_robot={"single_arm": {"aligned": 1.1, "valid": -2.0}}, source="calibrated")
-    calibrated = calibrate_on_decisions(
-        bundle, stored, {"single_arm": HalfIdle(root)}, [root], world, demonstrations, candidates=4
-    )
+    calibrated = calibrate_on_decisions(bundle, stored, [executed], demonstrations)
     entry = calibrated.per_robot["single_arm"]
     assert calibrated.source == "calibrated on decisions" and entry["aligned_pairs"] == 1.1
     assert (~same_key).any()  # picks of several classes and handovers: wrong choices exist to cut against
     assert entry["aligned"] == cases.threshold()
     assert calibrated.on_pairs().aligned_for("single_arm") == 1.1 and calibrated.valid_for("single_arm") == -2.0
+
+
+def test_settings_execute_each_robots_candidates_once_for_every_bundle(tmp_path):
+    from iail_models.imitation.calibrated_bundle import DecisionSettings
+
+    world = load_world("team")
+    generate_datasets(world, 3, 5, tmp_path, robots=["single_arm", "cuboat"])
+    settings = DecisionSettings(world, {"single_arm": HalfIdle(tmp_path / "single_arm")}, candidates=2)
+    first = settings.executed([tmp_path / "single_arm", tmp_path / "cuboat"])  # cuboat: no generator, left out
+    assert [e.robot for e in first] == ["single_arm"]
+    assert settings.executed([tmp_path / "single_arm"])[0] is first[0]  # the paper-loss space reuses the draws

@@ -11,9 +11,16 @@ from pathlib import Path
 from typing import Any
 
 from iail_data.paths import home_subdir
+from iail_data.trajectory import load_trajectories
 from iail_models.bundle import IntentionBundle
 from iail_models.imitation.calibration import calibrate_bundle, embed_dataset
-from iail_models.imitation.decision_calibration import DECISION_CANDIDATES, DECISION_STATES, calibrate_on_decisions
+from iail_models.imitation.decision_calibration import (
+    DECISION_CANDIDATES,
+    DECISION_STATES,
+    ExecutedCandidates,
+    calibrate_on_decisions,
+    execute_candidates,
+)
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.loading import model_folder
 from iail_models.registry.lineage import LINEAGE_FILE, dataset_lineage
@@ -23,16 +30,34 @@ from iail_models.registry.tracking import MlflowTracker
 from iail_models.training.runs import INTENTION_EXPERIMENT
 
 
-@dataclass(frozen=True)
+@dataclass
 class DecisionSettings:
     """What calibrating the aligned thresholds on decisions needs (`decision_calibration`): a world to execute in,
-    each robot's generator (any object with `sample`), and how many candidates at how many start states."""
+    each robot's generator (any object with `sample`), and how many candidates at how many start states. The executed
+    candidates are kept, so that calibrating a second bundle on the same held-out data draws nothing again."""
 
     world: Any
     generators: Mapping[str, Any]
     generator_refs: Mapping[str, str] = field(default_factory=dict)  # recorded in the lineage
     candidates: int = DECISION_CANDIDATES
     states: int = DECISION_STATES
+    seed: int = 0
+    _executed: dict[str, ExecutedCandidates] = field(default_factory=dict, repr=False)
+
+    def executed(self, heldout: Sequence[Path | str]) -> list[ExecutedCandidates]:
+        """The executed candidates of every held-out dataset whose robot has a generator."""
+        out = []
+        for root in heldout:
+            key = str(Path(root).resolve())
+            if key not in self._executed:
+                robot = load_trajectories(root).robot
+                if robot not in self.generators:
+                    continue
+                self._executed[key] = execute_candidates(
+                    self.generators[robot], root, self.world, self.candidates, self.states, self.seed
+                )
+            out.append(self._executed[key])
+        return out
 
 
 @dataclass
@@ -58,10 +83,7 @@ def register_calibrated_bundle(
     thresholds = calibrate_bundle(bundle, expert, unknown, seed=seed)
     if decisions is not None:
         demonstrations = [embed_dataset(bundle, p, limit=200, seed=seed) for p in expert]
-        thresholds = calibrate_on_decisions(
-            bundle, thresholds, decisions.generators, expert, decisions.world, demonstrations, decisions.candidates,
-            decisions.states, seed,
-        )  # fmt: skip
+        thresholds = calibrate_on_decisions(bundle, thresholds, decisions.executed(expert), demonstrations)
     bundle.thresholds = thresholds
     bundle.extra.pop("provenance", None)
 

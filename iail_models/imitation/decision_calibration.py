@@ -19,7 +19,7 @@ It needs an executor, so it is for simulated worlds; real data keeps the pair ca
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,36 +56,51 @@ class DecisionCases:
         return best_split(right, wrong)
 
 
-def decision_cases(
-    bundle,
+@dataclass(frozen=True)
+class ExecutedCandidates:
+    """K generated candidates at held-out start states and what each achieved when executed: they depend on the
+    generator and the world only, so two intention spaces (the ablation's) are calibrated on the same draws."""
+
+    robot: str
+    states: np.ndarray  # (n, S) the start states, in dataset units
+    actions: np.ndarray  # (n, K, H, A)
+    achieved: list[list[tuple | None]]  # (n, K) acceptance key of what each candidate achieved, None for no task
+
+
+def execute_candidates(
     generator,
     heldout: Path | str,
     world: World,
-    demonstrations: Sequence[EmbeddedSet],
-    valid_threshold: float,
     candidates: int = DECISION_CANDIDATES,
     states: int = DECISION_STATES,
     seed: int = 0,
-) -> DecisionCases:
-    """Draw, execute and score `candidates` at up to `states` held-out start states of `heldout`'s robot against
-    every demonstration (held-out experts embedded with their own robots' encoders)."""
+) -> ExecutedCandidates:
+    """Draw `candidates` at up to `states` held-out start states of `heldout`'s robot and execute them all."""
     traj = load_trajectories(heldout)
-    robot = traj.robot
     idx = np.arange(len(traj))
     if len(idx) > states:
         idx = np.sort(np.random.default_rng(seed).choice(idx, states, replace=False))
     actions = np.asarray(generator.sample(traj.states[idx], candidates, seed=seed), dtype=np.float32)  # (n, K, H, A)
-    executor = WorldExecutor(world, robot)
+    executor = WorldExecutor(world, traj.robot)
     achieved: list[list[tuple | None]] = []
     for row, i in enumerate(idx):
         start = executor.start_state(traj.metadata[int(i)], traj.states[int(i)])
-        outcomes = world.execute_batch(robot, start, actions[row].astype(float)).intents
+        outcomes = world.execute_batch(traj.robot, start, actions[row].astype(float)).intents
         achieved.append([acceptance_key(o) if o.is_task else None for o in outcomes])
+    return ExecutedCandidates(traj.robot, traj.states[idx], actions, achieved)
+
+
+def decision_cases(
+    bundle, executed: ExecutedCandidates, demonstrations: Sequence[EmbeddedSet], valid_threshold: float
+) -> DecisionCases:
+    """Score the executed candidates against every demonstration (held-out experts embedded with their own robots'
+    encoders) and take the one association would choose for each."""
+    robot, actions, achieved = executed.robot, executed.actions, executed.achieved
     demos = torch.cat([d.embeddings for d in demonstrations]).float()  # (M, D)
     keys = [k for d in demonstrations for k in d.keys]
     n, k = actions.shape[:2]
     with torch.no_grad():
-        s = torch.as_tensor(traj.states[idx])
+        s = torch.as_tensor(executed.states)
         emb = bundle.encode_motion(robot, s.repeat_interleave(k, 0), torch.as_tensor(actions).flatten(0, 1))
         emb = emb.float().reshape(n, k, -1)
         valid = -torch.exp(emb @ bundle.unknown_encoding().float())  # (n, K)
@@ -106,27 +121,16 @@ def decision_cases(
 def calibrate_on_decisions(
     bundle,
     thresholds: Thresholds,
-    generators: Mapping[str, object],
-    heldout: Sequence[Path | str],
-    world: World,
+    executed: Sequence[ExecutedCandidates],
     demonstrations: Sequence[EmbeddedSet],
-    candidates: int = DECISION_CANDIDATES,
-    states: int = DECISION_STATES,
-    seed: int = 0,
 ) -> Thresholds:
-    """`thresholds` with each robot's epsilon_aligned replaced by its decision-calibrated one (robots with a
-    generator and a held-out dataset; the others, and a robot without both kinds of decision, keep theirs). The
-    replaced value stays under `aligned_pairs`, for `Thresholds.on_pairs` (the ablation)."""
+    """`thresholds` with each executed robot's epsilon_aligned replaced by its decision-calibrated one (the others,
+    and a robot without both right and wrong decisions, keep theirs). The replaced value stays under
+    `aligned_pairs`, for `Thresholds.on_pairs` (the ablation)."""
     per_robot = {r: dict(v) for r, v in thresholds.per_robot.items()}
-    for root in heldout:
-        robot = load_trajectories(root).robot
-        if robot not in generators:
-            continue
-        cases = decision_cases(
-            bundle, generators[robot], root, world, demonstrations, thresholds.valid_for(robot), candidates, states,
-            seed,
-        )  # fmt: skip
-        cut = cases.threshold()
+    for candidates in executed:
+        robot = candidates.robot
+        cut = decision_cases(bundle, candidates, demonstrations, thresholds.valid_for(robot)).threshold()
         if cut is not None:
             entry = per_robot.setdefault(robot, {})
             entry[ALIGNED_ON_PAIRS] = thresholds.aligned_for(robot)
