@@ -212,8 +212,15 @@ def test_ablations_change_one_thing_each_against_the_reference():
         return Imitator(gens, encs, annotation.encode, "unknown", thresholds)
 
     rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
-    assert [r.name for r in rows] == ["reference", "fixed thresholds", "paper loss", "noise x0"]
-    assert calls == [(0, "ours", "stored"), (0, "ours", "fixed"), (0, "paper", "stored"), (0, "ours", "stored")]
+    names = [r.name for r in rows]
+    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "paper loss", "noise x0"]
+    assert calls == [
+        (0, "ours", "stored"),
+        (0, "ours", "fixed"),
+        (0, "ours", "pairs"),
+        (0, "paper", "stored"),
+        (0, "ours", "stored"),
+    ]
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
     ours = {0: build(0, "ours", "stored")}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
