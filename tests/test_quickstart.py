@@ -45,6 +45,15 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     ):
         assert section in text
     results = json.loads((out / "report" / "results.json").read_text())
+    # The thresholds the team used, per seed and learner, beside the models.
+    assert "Association thresholds used for the team" in text
+    used = results["thresholds"]["0"]
+    assert used["source"] == "calibrated on decisions" and used["learners"] == [
+        "cuboat",
+        "single_arm",
+        "pepper",
+        "diablo",
+    ]
     names = [r["name"] for r in results["ablations"]][:4]
     assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "paper loss"]
     summary = stages["evaluate"]["summary"]

@@ -32,6 +32,7 @@ from iail_models.evaluation.statistics import (
     format_p,
 )
 from iail_models.evaluation.team_metrics import TeamTables
+from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS
 
 SUPPLEMENT_TABLES = {
     ("monitoring", "density"): "S3",
@@ -78,6 +79,8 @@ class ReportInputs:
     tsne: TsneMap | None = None
     ablations: list[AblationRow] | None = None
     generators: list[GeneratorQuality] | None = None
+    # training seed -> the team's thresholds as used (`Thresholds.to_dict()` plus the learners they were used for)
+    thresholds: dict[int, dict] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
 
@@ -563,6 +566,33 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
     return lines
 
 
+def _thresholds_section(thresholds: dict[int, dict], results: dict) -> list[str]:
+    lines = [
+        "Association thresholds used for the team (Eq. 8, in V's units: V_valid = -exp cos to 'unknown', V_aligned = "
+        "exp cos to the demonstration); 'on pairs' is the aligned threshold calibrated on expert pairs where "
+        "calibration on decisions replaced it.",
+        "",
+    ]
+    rows = []
+    for seed, th in sorted(thresholds.items()):
+        for robot in th["learners"]:
+            entry = th.get("per_robot", {}).get(robot, {})
+            pairs = entry.get(ALIGNED_ON_PAIRS)
+            rows.append(
+                [
+                    str(seed),
+                    paper.PAPER_NAMES.get(robot, robot),
+                    f"{entry.get('valid', th['valid']):.3f}",
+                    f"{entry.get('aligned', th['aligned']):.3f}",
+                    "-" if pairs is None else f"{pairs:.3f}",
+                    th.get("source", "fixed"),
+                ]
+            )
+    lines += _table(["seed", "robot", "epsilon_valid", "epsilon_aligned", "aligned on pairs", "source"], rows)
+    results["thresholds"] = {str(k): v for k, v in thresholds.items()}
+    return lines
+
+
 def _ablation_section(rows: list[AblationRow], results: dict) -> list[str]:
     lines = [
         "## Ablations (team world)",
@@ -604,13 +634,15 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
         f"Training seeds: {inputs.seeds}.",
         "",
     ]
+    results: dict = {"command": inputs.command, "seeds": inputs.seeds, "models": inputs.models}
     if inputs.models:
         lines += _table(["role", "model version"], [[k, v] for k, v in inputs.models.items()])
+    if inputs.thresholds:
+        lines += _thresholds_section(inputs.thresholds, results)
     for note in inputs.notes:
         lines += [f"- {note}"]
     if inputs.notes:
         lines.append("")
-    results: dict = {"command": inputs.command, "seeds": inputs.seeds, "models": inputs.models}
     files: list[Path] = []
     for scores in (inputs.monitoring, inputs.picking):
         if scores is not None:

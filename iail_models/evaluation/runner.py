@@ -212,6 +212,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         for seed, ref in zip(seeds, request.models, strict=True):
             generators = request.generators_for(seed)
             imitators[seed], _ = build_imitator(ref, learners, generators, request.registry_uri)
+            inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
             for robot in learners:
                 inputs.models[f"seed {seed} generator {robot}"] = str(generators.get(robot, f"iail-generator-{robot}"))
