@@ -13,7 +13,7 @@ from typing import Any
 from iail_data.paths import home_subdir
 from iail_data.trajectory import load_trajectories
 from iail_models.bundle import IntentionBundle
-from iail_models.imitation.calibration import calibrate_bundle, embed_dataset
+from iail_models.imitation.calibration import calibrate_bundle, embed_experts
 from iail_models.imitation.decision_calibration import (
     DECISION_CANDIDATES,
     DECISION_STATES,
@@ -80,10 +80,10 @@ def register_calibrated_bundle(
     with `decisions`, each robot's aligned threshold is then calibrated on decisions in that world."""
     folder, provenance = model_folder(ref, registry_uri)
     bundle = IntentionBundle.load(folder)
-    thresholds = calibrate_bundle(bundle, expert, unknown, seed=seed)
+    experts = embed_experts(bundle, expert, seed=seed)  # embedded once: pair calibration, then the demonstrations
+    thresholds = calibrate_bundle(bundle, experts, unknown, seed=seed)
     if decisions is not None:
-        demonstrations = [embed_dataset(bundle, p, limit=200, seed=seed) for p in expert]
-        thresholds = calibrate_on_decisions(bundle, thresholds, decisions.executed(expert), demonstrations)
+        thresholds = calibrate_on_decisions(bundle, thresholds, decisions.executed(expert), experts)
     bundle.thresholds = thresholds
     bundle.extra.pop("provenance", None)
 

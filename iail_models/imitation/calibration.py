@@ -91,15 +91,24 @@ def calibration_data(
 
 
 def calibrate_bundle(
-    bundle, expert: Sequence[Path | str], unknown: Sequence[Path | str] = (), limit: int | None = 200, seed: int = 0
+    bundle,
+    expert: Sequence[EmbeddedSet],
+    unknown: Sequence[Path | str] = (),
+    limit: int | None = 200,
+    seed: int = 0,
 ) -> Thresholds:
-    """Calibrated per-robot thresholds for a bundle from held-out expert datasets and "unknown" companion datasets.
+    """Calibrated per-robot thresholds for a bundle from its embedded held-out expert sets (`embed_experts`; the
+    calibration on decisions reuses them as demonstrations) and "unknown" companion datasets.
 
     A robot without unknown samples keeps the default valid threshold; a robot alone (no other robot's data to pair
     with) keeps the default aligned threshold.
     """
-    expert_sets = [embed_dataset(bundle, p, limit=limit, seed=seed) for p in expert]
     unknown_sets = [embed_dataset(bundle, p, unknown=True, limit=limit, seed=seed) for p in unknown]
     with torch.no_grad():
         u = bundle.unknown_encoding().float()
-    return calibrate(calibration_data(expert_sets, unknown_sets, u))
+    return calibrate(calibration_data(expert, unknown_sets, u))
+
+
+def embed_experts(bundle, expert: Sequence[Path | str], limit: int | None = 200, seed: int = 0) -> list[EmbeddedSet]:
+    """Each held-out expert dataset embedded with its robot's encoder, keyed by the stored intents."""
+    return [embed_dataset(bundle, p, limit=limit, seed=seed) for p in expert]
