@@ -32,7 +32,7 @@ from iail_models.evaluation.statistics import (
     format_p,
 )
 from iail_models.evaluation.team_metrics import TeamTables
-from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS
+from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, Thresholds
 
 SUPPLEMENT_TABLES = {
     ("monitoring", "density"): "S3",
@@ -574,18 +574,18 @@ def _thresholds_section(thresholds: dict[int, dict], results: dict) -> list[str]
         "",
     ]
     rows = []
-    for seed, th in sorted(thresholds.items()):
-        for robot in th["learners"]:
-            entry = th.get("per_robot", {}).get(robot, {})
-            pairs = entry.get(ALIGNED_ON_PAIRS)
+    for seed, stored in sorted(thresholds.items()):
+        th = Thresholds.from_dict(stored)  # its per-robot fallbacks to the shared pair, as association reads them
+        for robot in stored["learners"]:
+            pairs = th.per_robot.get(robot, {}).get(ALIGNED_ON_PAIRS)
             rows.append(
                 [
                     str(seed),
                     paper.PAPER_NAMES.get(robot, robot),
-                    f"{entry.get('valid', th['valid']):.3f}",
-                    f"{entry.get('aligned', th['aligned']):.3f}",
+                    f"{th.valid_for(robot):.3f}",
+                    f"{th.aligned_for(robot):.3f}",
                     "-" if pairs is None else f"{pairs:.3f}",
-                    th.get("source", "fixed"),
+                    th.source,
                 ]
             )
     lines += _table(["seed", "robot", "epsilon_valid", "epsilon_aligned", "aligned on pairs", "source"], rows)
