@@ -84,6 +84,14 @@ def generator(
     seed: SeedOpt = None,
     beta_kl: Annotated[float | None, typer.Option("--beta-kl", help="Weight of the KL term (Eq. 1).")] = None,
     latent_dim: Annotated[int | None, typer.Option("--latent-dim", help="Size of z.")] = None,
+    path_weight: Annotated[
+        float | None,
+        typer.Option(
+            "--path-weight",
+            help="Weight of the reconstruction's path term: the squared error of the commands' running sums "
+            "(0: per-step error only, as in the paper).",
+        ),
+    ] = None,
     width: Annotated[int | None, typer.Option("--width", help="Hidden units per layer of both networks.")] = None,
     lr_schedule: Annotated[
         str | None, typer.Option("--lr-schedule", help="constant (default) or cosine (annealed over the run).")
@@ -114,7 +122,7 @@ def generator(
     from iail_models.training.runs import run_generator_training
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
-                     width=width, lr_schedule=lr_schedule, prior=prior, neighbours=neighbours,
+                     path_weight=path_weight, width=width, lr_schedule=lr_schedule, prior=prior, neighbours=neighbours,
                      angle_features=angle_features, checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
     with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:

@@ -56,6 +56,7 @@ class QuickstartSettings:
     generator_steps: int = 3000
     generator_width: int = 128
     generator_lr_schedule: str = "constant"
+    generator_path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator`)
     unknown_per_robot: int = 300
     intention_steps: int = 2000
     scenarios: int = 30
@@ -252,6 +253,7 @@ def run_quickstart(
                 seed=seed,
                 width=settings.generator_width,
                 lr_schedule=settings.generator_lr_schedule,
+                path_weight=settings.generator_path_weight,
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:

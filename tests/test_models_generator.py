@@ -113,3 +113,33 @@ def test_exemplars_survive_save_and_load_and_old_files_mean_the_standard_prior(t
     assert config.prior == "standard" and config.exemplars == 0
     with pytest.raises(ModelFileError, match="prior must be one of"):
         GeneratorConfig(robot="r", state_dim=2, horizon=4, action_dim=2, prior="gaussian-mixture")
+
+
+def test_path_term_adds_the_running_sums_error_and_old_files_have_none(tmp_path):
+    """The reconstruction with `path_weight` w is the per-step squared error plus w / H times the squared error of
+    the running sums, computed here by hand; w = 0 (and a file written before the key existed) is the paper's."""
+    torch.manual_seed(0)
+    h, a = 5, 3
+    plain = Generator(GeneratorConfig(robot="r", state_dim=2, horizon=h, action_dim=a))
+    weighted = Generator(GeneratorConfig(robot="r", state_dim=2, horizon=h, action_dim=a, path_weight=2.0))
+    weighted.load_state_dict(plain.state_dict())
+    states, actions = torch.randn(7, 2), torch.randn(7, h, a)
+    noise = torch.randn(7, plain.config.latent_dim)
+
+    mu, logvar = plain.posterior(states, actions)  # unit normaliser: normalised units are the dataset's
+    error = (plain.decode(states, mu + noise * torch.exp(0.5 * logvar)) - actions).detach().numpy()
+    per_step = (error**2).sum(axis=(1, 2)).mean()
+    running = (np.cumsum(error, axis=1) ** 2).sum(axis=(1, 2)).mean() / h
+
+    base, with_path = plain.elbo_terms(states, actions, noise), weighted.elbo_terms(states, actions, noise)
+    assert float(base["recon"]) == pytest.approx(per_step, rel=1e-5)
+    assert float(with_path["recon"]) == pytest.approx(per_step + 2.0 * running, rel=1e-5)
+    assert float(with_path["kl"]) == pytest.approx(float(base["kl"]), rel=1e-6)
+
+    loaded = Generator.load(weighted.save(tmp_path / "gen"))
+    assert loaded.config.path_weight == 2.0
+    assert GeneratorConfig.from_dict({"robot": "r", "state_dim": 2, "horizon": 4, "action_dim": 2}).path_weight == 0
+    with pytest.raises(ModelFileError, match="path_weight must be a number >= 0, got -1"):
+        GeneratorConfig(robot="r", state_dim=2, horizon=4, action_dim=2, path_weight=-1)
+    with pytest.raises(ModelFileError, match="generator training: path_weight must be"):
+        GeneratorTrainConfig(path_weight=float("nan"))

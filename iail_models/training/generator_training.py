@@ -13,7 +13,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
 from iail_models.angle_features import state_angle_columns
-from iail_models.generator import Generator, GeneratorConfig, check_prior
+from iail_models.generator import Generator, GeneratorConfig, check_path_weight, check_prior
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
@@ -36,6 +36,7 @@ class GeneratorTrainConfig:
     width: int = 128
     layers: int = 3
     beta_kl: float = 1.0
+    path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator.Generator.elbo_terms`)
     prior: str = "exemplar"  # or "standard", the paper's N(0, I); see iail_models.generator
     neighbours: int = 4
     # Give the networks sin and cos of the state's angle columns (`iail_models.angle_features`); False: the raw
@@ -46,6 +47,7 @@ class GeneratorTrainConfig:
 
     def __post_init__(self) -> None:
         check_prior(self.prior, "generator training")
+        check_path_weight(self.path_weight, "generator training")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"generator training: lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
 
@@ -75,6 +77,7 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         width=config.width,
         layers=config.layers,
         beta_kl=config.beta_kl,
+        path_weight=config.path_weight,
         neighbours=config.neighbours,
         angles=state_angle_columns(traj.states, traj.state_frames) if config.angle_features else (),
     )
