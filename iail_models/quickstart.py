@@ -57,6 +57,7 @@ class QuickstartSettings:
     generator_width: int = 128
     generator_lr_schedule: str = "constant"
     generator_path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator`)
+    generator_beta_kl: float = 1.0
     unknown_per_robot: int = 300
     intention_steps: int = 2000
     scenarios: int = 30
@@ -254,6 +255,7 @@ def run_quickstart(
                 width=settings.generator_width,
                 lr_schedule=settings.generator_lr_schedule,
                 path_weight=settings.generator_path_weight,
+                beta_kl=settings.generator_beta_kl,
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
