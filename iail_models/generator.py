@@ -147,9 +147,11 @@ class Generator(nn.Module):
         `path_weight` times the summed squared error of the commands' running sums (over the horizon's length, so
         that both terms weigh alike). That is still Eq. 1, with a decoder whose precision matrix is I + w C^T C / H
         (C the running-sum operator) instead of I. Why: the commands are velocities, and where a body ends up is
-        their integral; per-step errors that each cost little add up to a miss. Measured on Pepper's picks (team
-        world, 9,600 episodes, width 256, 12,000 steps): the posterior mean of held-out picks reached within 8.4 cm
-        of the expert's hand at the grasp with weight 1, 11.1 cm without; same item picked 40% against 23%.
+        their integral; per-step errors that each cost little add up to a miss. Measured on Pepper's held-out picks
+        (team world, 9,600 episodes, width 256, 12,000 steps): at the grasp, the posterior mean's hand lay a median
+        7.9 cm from the expert's with weight 3, 11.1 cm without, and picked the same item 44% against 23% of the
+        time. The prior's samples gain little (`bench/bench_generator_path.py`; README, "Scale"), so it is off by
+        default.
         """
         s_n, a_n = self.normalize(states, actions)
         mu, logvar = self.posterior(s_n, a_n)
