@@ -93,6 +93,13 @@ def generator(
         ),
     ] = None,
     width: Annotated[int | None, typer.Option("--width", help="Hidden units per layer of both networks.")] = None,
+    select_items: Annotated[
+        bool | None,
+        typer.Option(
+            "--select-items/--plain-decoder",
+            help="A decoder that selects one perceived item (the state's items_* slots) by attention from z.",
+        ),
+    ] = None,
     lr_schedule: Annotated[
         str | None, typer.Option("--lr-schedule", help="constant (default) or cosine (annealed over the run).")
     ] = None,
@@ -122,8 +129,9 @@ def generator(
     from iail_models.training.runs import run_generator_training
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
-                     path_weight=path_weight, width=width, lr_schedule=lr_schedule, prior=prior, neighbours=neighbours,
-                     angle_features=angle_features, checkpoint_every=checkpoint_every)  # fmt: skip
+                     path_weight=path_weight, width=width, select_items=select_items, lr_schedule=lr_schedule,
+                     prior=prior, neighbours=neighbours, angle_features=angle_features,
+                     checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
     with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_generator_training(

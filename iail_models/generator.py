@@ -25,6 +25,7 @@ from torch import nn
 
 from iail_data.trajectory import Normalizer
 from iail_models.angle_features import with_angle_features
+from iail_models.item_selection import ItemSelector
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, ModelFileError, load_weights, read_model_config
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor, like_input, torch_generator
@@ -70,9 +71,21 @@ class GeneratorConfig:
     # State columns that are angles, read as sin and cos as well (`iail_models.angle_features`); a file without the
     # key was written before they were.
     angles: tuple[int, ...] = ()
+    # (first column, slots, slot width) of the state's item block for a decoder that selects one item
+    # (`iail_models.item_selection`); empty: the plain MLP decoder (and a file written before the option existed).
+    item_slots: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         check_prior(self.prior, f"generator for {self.robot!r}")
+        if self.item_slots and (
+            len(self.item_slots) != 3
+            or min(self.item_slots) < 0
+            or self.item_slots[0] + self.item_slots[1] * self.item_slots[2] > self.state_dim
+        ):
+            raise ModelFileError(
+                f"generator for {self.robot!r}: item_slots {list(self.item_slots)} is not (first column, slots, "
+                f"width) within its {self.state_dim} states"
+            )
         check_path_weight(self.path_weight, f"generator for {self.robot!r}")
         bad = [c for c in self.angles if not 0 <= c < self.state_dim]
         if bad:
@@ -89,6 +102,7 @@ class GeneratorConfig:
         known = set(cls.__dataclass_fields__)
         values = {k: v for k, v in data.items() if k in known}
         values["angles"] = tuple(values.get("angles", ()))
+        values["item_slots"] = tuple(values.get("item_slots", ()))
         return cls(**values)
 
 
@@ -104,7 +118,9 @@ class Generator(nn.Module):
         s, h, a, z = config.state_dim, config.horizon, config.action_dim, config.latent_dim
         f = config.state_feature_dim
         self.encoder = mlp(f + h * a, 2 * z, config.width, config.layers)
-        self.decoder = mlp(f + z, h * a, config.width, config.layers)
+        self.selector = ItemSelector(z, *config.item_slots) if config.item_slots else None
+        chosen = config.item_slots[2] if config.item_slots else 0
+        self.decoder = mlp(f + chosen + z, h * a, config.width, config.layers)
         norm = normalizer or Normalizer(np.zeros(s), np.ones(s), np.zeros(a), np.ones(a))
         self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(s))
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
@@ -136,7 +152,10 @@ class Generator(nn.Module):
 
     def decode(self, s_n: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """The mean of p(a | s, z) in normalised units, shaped (N, H, A)."""
-        out = self.decoder(torch.cat([self.state_features(s_n), z], dim=1))
+        inputs = [self.state_features(s_n), z]
+        if self.selector is not None:
+            inputs.insert(1, self.selector(s_n, z))
+        out = self.decoder(torch.cat(inputs, dim=1))
         return out.reshape(-1, self.config.horizon, self.config.action_dim)
 
     def elbo_terms(self, states: torch.Tensor, actions: torch.Tensor, noise: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -8,8 +8,12 @@ import torch
 
 from iail_data.dataset_writer import write_episodes
 from iail_data.robot_spec import get_robot_spec
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_data.sim.perception import ITEM_SLOT_WIDTH
 from iail_data.trajectory import load_trajectories
 from iail_models.generator import Generator, GeneratorConfig
+from iail_models.item_selection import item_slot_columns
 from iail_models.model_files import ModelFileError
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
 from tests.goal_datasets import goal_episode, nearest_goal, write_split_dataset
@@ -143,3 +147,45 @@ def test_path_term_adds_the_running_sums_error_and_old_files_have_none(tmp_path)
         GeneratorConfig(robot="r", state_dim=2, horizon=4, action_dim=2, path_weight=-1)
     with pytest.raises(ModelFileError, match="generator training: path_weight must be"):
         GeneratorTrainConfig(path_weight=float("nan"))
+
+
+def test_item_slot_columns_read_the_simulated_item_block():
+    body = ["q0", "q1", "grip"]
+    assert item_slot_columns(body + [f"items_{i}" for i in range(2 * ITEM_SLOT_WIDTH)] + ["held_item_0"]) == (
+        3,
+        2,
+        ITEM_SLOT_WIDTH,
+    )
+    assert item_slot_columns(body) is None
+    assert item_slot_columns(body + [f"items_{i}" for i in range(ITEM_SLOT_WIDTH + 1)]) is None  # not whole slots
+    assert item_slot_columns(["items_0", "q0"] + [f"items_{i}" for i in range(1, ITEM_SLOT_WIDTH)]) is None
+
+
+def test_item_selecting_decoder_reads_the_weighted_slots_and_survives_save_and_load(tmp_path):
+    """On a small picking-world dataset: the decoder's extra input is the attention-weighted sum of the state's item
+    slots, the file keeps the block, and a dataset without items is refused with one line naming it."""
+    torch.set_num_threads(1)
+    generate_datasets(load_world("picking"), 12, 0, tmp_path / "data", robots=["ur5_left"])
+    traj = load_trajectories(tmp_path / "data" / "ur5_left")
+    run = train_generator(traj, GeneratorTrainConfig(steps=20, select_items=True, prior="standard"))
+    gen = run.model
+    first, slots, width = gen.config.item_slots
+    assert (first, width) == (7, ITEM_SLOT_WIDTH) and traj.state_names[first] == "items_0"
+
+    s_n = gen.normalize(torch.as_tensor(traj.states[:5]))
+    z = torch.randn(5, gen.config.latent_dim)
+    with torch.no_grad():
+        weights = gen.selector.weights(s_n, z)
+        block = s_n[:, first : first + slots * width].reshape(5, slots, width)
+        assert torch.allclose(weights.sum(1), torch.ones(5))
+        assert torch.allclose(gen.selector(s_n, z), (weights[..., None] * block).sum(1), atol=1e-6)
+
+    loaded = Generator.load(gen.save(tmp_path / "gen"))
+    assert loaded.config.item_slots == gen.config.item_slots
+    assert np.array_equal(loaded.sample(traj.states[:3], 4, seed=2), gen.sample(traj.states[:3], 4, seed=2))
+    with pytest.raises(ModelFileError, match="item_slots .* is not"):
+        GeneratorConfig(robot="r", state_dim=20, horizon=4, action_dim=2, item_slots=(7, 4, ITEM_SLOT_WIDTH))
+
+    drone = load_trajectories(write_split_dataset(tmp_path / "drone", "monitor_drone", 20, "north", "east", 0.1))
+    with pytest.raises(ModelFileError, match=r"drone: select_items needs an item block in the state"):
+        train_generator(drone, GeneratorTrainConfig(steps=1, select_items=True))

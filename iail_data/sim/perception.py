@@ -63,6 +63,10 @@ ITEM_SLOT_XY_YAW = 3 + APPEARANCE_DIM + 1  # (x, y, yaw, appearance, present)
 HELD_ITEM = APPEARANCE_DIM + 1  # (appearance, present)
 
 
+# One slot of `item_slots_block`: position (3), appearance, present.
+ITEM_SLOT_WIDTH = 3 + APPEARANCE_DIM + 1
+
+
 def item_slots_block(
     camera: CameraModel,
     local_xyz: np.ndarray,

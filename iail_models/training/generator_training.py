@@ -14,6 +14,8 @@ from torch.nn.parallel import DistributedDataParallel
 from iail_data.trajectory import Trajectories
 from iail_models.angle_features import state_angle_columns
 from iail_models.generator import Generator, GeneratorConfig, check_path_weight, check_prior
+from iail_models.item_selection import ITEM_SLOT_WIDTH, item_slot_columns
+from iail_models.model_files import ModelFileError
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices
@@ -42,6 +44,9 @@ class GeneratorTrainConfig:
     # Give the networks sin and cos of the state's angle columns (`iail_models.angle_features`); False: the raw
     # state only, as in the paper.
     angle_features: bool = True
+    # A decoder that selects one of the state's perceived items by attention from z (`iail_models.item_selection`);
+    # needs an item block in the state (the simulated worlds' items_0, items_1, ... columns).
+    select_items: bool = False
     checkpoint_every: int = 500
     log_every: int = 1
 
@@ -67,6 +72,15 @@ class GeneratorRun:
 
 
 def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generator:
+    item_slots: tuple[int, ...] = ()
+    if config.select_items:
+        found = item_slot_columns(traj.state_names)
+        if found is None:
+            raise ModelFileError(
+                f"{traj.root}: select_items needs an item block in the state (columns items_0, items_1, ... in slots "
+                f"of {ITEM_SLOT_WIDTH}); {traj.robot}'s state has none"
+            )
+        item_slots = found
     torch.manual_seed(config.seed)  # the initial weights
     gcfg = GeneratorConfig(
         robot=traj.robot,
@@ -80,6 +94,7 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         path_weight=config.path_weight,
         neighbours=config.neighbours,
         angles=state_angle_columns(traj.states, traj.state_frames) if config.angle_features else (),
+        item_slots=item_slots,
     )
     return Generator(gcfg, traj.normalizer)
 
