@@ -6,7 +6,8 @@ reads them from z more easily than it learns to pick one item's out of the state
 names a point where no item lies: on a UR5 of the picking world, the posterior decodes of held-out picks were right
 99% of the time and the prior samples picked anything 1% of the time (`bench/bench_item_selecting_decoder.py`). With
 this selection the decoder also reads the chosen slot's features, so z can name the choice: prior samples picking
-16% (beta_KL 10) and 29% (beta_KL 30) of the time in the same study.
+20% (beta_KL 10) and 29% (beta_KL 30) of the time in the same study. It needs a beta_KL high enough that z can
+carry little more than the choice: at 1 the selecting decoder picks 1% too.
 
 The slots are the simulated worlds' item block (`iail_data.sim.perception.item_slots_block`): state columns named
 items_0, items_1, ... in slots of ITEM_SLOT_WIDTH values each.
