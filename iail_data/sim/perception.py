@@ -61,10 +61,8 @@ class CameraModel:
 ITEM_SLOT_XYZ = 3 + APPEARANCE_DIM + 1  # (x, y, z, appearance, present)
 ITEM_SLOT_XY_YAW = 3 + APPEARANCE_DIM + 1  # (x, y, yaw, appearance, present)
 HELD_ITEM = APPEARANCE_DIM + 1  # (appearance, present)
-
-
-# One slot of `item_slots_block`: position (3), appearance, present.
-ITEM_SLOT_WIDTH = 3 + APPEARANCE_DIM + 1
+# Both layouts are one slot's width in an `items` block (what `iail_models.item_selection` reads).
+ITEM_SLOT_WIDTH = ITEM_SLOT_XYZ
 
 
 def item_slots_block(
