@@ -22,11 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from iail_data.annotation.sim_executor import WorldExecutor
-from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
@@ -41,14 +38,6 @@ SETTINGS = {
 }
 
 
-def posterior_intent_rate(generator, heldout, world, robot: str) -> float:
-    """Share of held-out expert trajectories whose decoded posterior mean, executed, achieves the expert's intent."""
-    decoded = np.asarray(generator.reconstruct(heldout.states, heldout.actions), dtype=float)
-    achieved = WorldExecutor(world, robot)(heldout.metadata, heldout.states, decoded)
-    wanted = [Intent.from_dict(md[INTENT_METADATA_KEY]) for md in heldout.metadata]
-    return float(np.mean([a == w for a, w in zip(achieved, wanted, strict=True)]))
-
-
 def main(robots: list[str] | None = None, episodes: int = 2400, steps: int = 6000) -> None:
     torch.set_num_threads(1)
     robots = robots or ["pepper", "diablo"]
@@ -60,14 +49,14 @@ def main(robots: list[str] | None = None, episodes: int = 2400, steps: int = 600
         print(f"{episodes} episodes per robot, {steps} steps, width {WIDTH}; {HELD_OUT} held-out starts")
         print(f"{'robot':10s} {'setting':16s} {'posterior':>9s} {'prior task':>10s} {'prior intent':>12s} train s")
         for robot in robots:
-            traj, heldout = load_trajectories(data / robot), load_trajectories(held / robot)
+            traj = load_trajectories(data / robot)
             for name, extra in SETTINGS.items():
                 config = GeneratorTrainConfig(steps=steps, seed=0, width=WIDTH, lr_schedule="cosine", **extra)
                 start = time.perf_counter()
                 generator = train_generator(traj, config).model
                 seconds = time.perf_counter() - start
                 q = generator_quality(generator, held / robot, world, SAMPLES_PER_STATE, limit=HELD_OUT)
-                posterior = posterior_intent_rate(generator, heldout, world, robot)
+                posterior = q.posterior_rate
                 print(
                     f"{robot:10s} {name:16s} {posterior:9.0%} {q.task_rate:10.0%} {q.expert_intent_rate:12.0%} "
                     f"{seconds:8.0f}",

@@ -22,11 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from iail_data.annotation.sim_executor import WorldExecutor
-from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
@@ -36,13 +33,6 @@ from iail_models.training.generator_training import GeneratorTrainConfig, train_
 ROBOT, HELD_OUT, SAMPLES_PER_STATE = "ur5_left", 100, 16
 
 
-def posterior_intent_rate(generator, heldout, world) -> float:
-    decoded = np.asarray(generator.reconstruct(heldout.states, heldout.actions), dtype=float)
-    achieved = WorldExecutor(world, ROBOT)(heldout.metadata, heldout.states, decoded)
-    wanted = [Intent.from_dict(md[INTENT_METADATA_KEY]) for md in heldout.metadata]
-    return float(np.mean([a == w for a, w in zip(achieved, wanted, strict=True)]))
-
-
 def main(episodes: int = 3000, steps: int = 3000) -> None:
     torch.set_num_threads(1)
     world = load_world("picking")
@@ -50,7 +40,7 @@ def main(episodes: int = 3000, steps: int = 3000) -> None:
         data, held = Path(tmp) / "data", Path(tmp) / "heldout"
         generate_datasets(world, episodes, 0, data, robots=[ROBOT])
         generate_datasets(world, HELD_OUT, 777, held, robots=[ROBOT])
-        traj, heldout = load_trajectories(data / ROBOT), load_trajectories(held / ROBOT)
+        traj = load_trajectories(data / ROBOT)
         print(f"{ROBOT}: {episodes} episodes, {steps} steps, path weight 3, N(0, I) prior; {HELD_OUT} held-out starts")
         print(f"{'decoder':16s} {'beta_KL':>7s} {'KL':>6s} {'posterior':>9s} {'prior: a pick':>13s} {'the item':>8s} s")
         for selecting in (False, True):
@@ -68,7 +58,7 @@ def main(episodes: int = 3000, steps: int = 3000) -> None:
                 q = generator_quality(generator, held / ROBOT, world, SAMPLES_PER_STATE, limit=HELD_OUT)
                 print(
                     f"{'item-selecting' if selecting else 'MLP (product)':16s} {beta:7.0f} {kl:6.1f} "
-                    f"{posterior_intent_rate(generator, heldout, world):9.0%} {q.task_rate:13.0%} "
+                    f"{q.posterior_rate:9.0%} {q.task_rate:13.0%} "
                     f"{q.expert_intent_rate:8.0%} {seconds:.0f}",
                     flush=True,
                 )

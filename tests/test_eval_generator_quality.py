@@ -24,6 +24,9 @@ class ReplayExpert:
     def sample(self, states, n, seed=None):
         return np.stack([np.repeat(self.by_state[s.tobytes()][None], n, axis=0) for s in states])
 
+    def reconstruct(self, states, actions):
+        return np.asarray(actions)
+
 
 def test_expert_replay_reaches_the_ceiling_and_an_untrained_generator_does_not(tmp_path):
     world = load_world("team")
@@ -35,6 +38,7 @@ def test_expert_replay_reaches_the_ceiling_and_an_untrained_generator_does_not(t
     # The recorded actions replayed open loop: the arm's picks need no correction on the way, so all succeed; under
     # thirty times the world's actuator noise they no longer do.
     assert ceiling.replay_rate == 1.0 and ceiling.replay_noisy_rate == 1.0
+    assert ceiling.posterior_rate == 1.0  # its "decode" is the recorded actions themselves
     shaken = generator_quality(ReplayExpert(root), root, world.with_noise(actuator=30.0), samples_per_state=1)
     assert shaken.replay_rate == 1.0 and shaken.replay_noisy_rate < 0.8
 
@@ -45,6 +49,7 @@ def test_expert_replay_reaches_the_ceiling_and_an_untrained_generator_does_not(t
     ).eval()
     poor = generator_quality(untrained, root, world, samples_per_state=4, limit=6)
     assert poor.states == 6 and poor.expert_intent_rate < 0.5
+    assert poor.posterior_rate is not None and poor.posterior_rate < 0.5
 
 
 def test_a_dataset_without_stored_intents_is_refused(tmp_path):

@@ -49,6 +49,10 @@ class GeneratorQuality:
     # above, and under the world's actuator noise as the team protocol executes (a file before these: None).
     replay_rate: float | None = None
     replay_noisy_rate: float | None = None
+    # The decoded posterior mean of each held-out expert trajectory, executed, achieves its exact intent: how precise
+    # the decoder is once z is right. Far above `expert_intent_rate`, the prior's z is what loses the task
+    # (`bench/bench_item_selecting_decoder.py`). None for a candidate source without an encoder, or a file before it.
+    posterior_rate: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -100,7 +104,16 @@ def generator_quality(
         expert_intent_rate=float(np.mean([o.to_dict() == e.to_dict() for o, e in zip(outcomes, wanted, strict=True)])),
         **selection,
         **_replay(executor, traj, idx, expert, seed),
+        posterior_rate=_posterior_rate(generator, executor, traj, idx, expert),
     )
+
+
+def _posterior_rate(generator, executor: WorldExecutor, traj, idx: np.ndarray, expert: list[Intent]) -> float | None:
+    if not hasattr(generator, "reconstruct"):
+        return None
+    decoded = np.asarray(generator.reconstruct(traj.states[idx], traj.actions[idx]), dtype=np.float32)
+    achieved = executor([traj.metadata[int(i)] for i in idx], traj.states[idx], decoded)
+    return float(np.mean([a.to_dict() == e.to_dict() for a, e in zip(achieved, expert, strict=True)]))
 
 
 def _replay(executor: WorldExecutor, traj, idx: np.ndarray, expert: list[Intent], seed: int) -> dict[str, float]:

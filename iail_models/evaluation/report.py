@@ -532,7 +532,9 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
         "intention space, not the generator. Expert replayed: the held-out expert's own recorded actions executed "
         "open loop from the same start, without and with the world's actuator noise (as the team protocol executes): "
         "what a generator reproducing the expert exactly would achieve; below 100% the open-loop execution, not the "
-        "generator, loses the task.",
+        "generator, loses the task. Posterior decode: the held-out expert's trajectory encoded and decoded with the "
+        "posterior's mean z, executed: how precise the decoder is once z is right; far above the exact-intent rate of "
+        "the prior samples, the prior's z, not the decoder, loses the task.",
         "",
     ]
     lines += _table(
@@ -542,6 +544,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
             "achieves a task",
             "the expert's phase",
             "the expert's exact intent",
+            "posterior decode",
             "expert replayed (no noise / noise)",
             "oracle",
             "chosen by V",
@@ -554,6 +557,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
                 f"{g.task_rate:.0%}",
                 f"{g.expert_phase_rate:.0%}",
                 f"{g.expert_intent_rate:.0%}",
+                "-" if g.posterior_rate is None else f"{g.posterior_rate:.0%}",
                 "-" if g.replay_rate is None else f"{g.replay_rate:.0%} / {g.replay_noisy_rate:.0%}",
                 "-" if g.oracle_rate is None else f"{g.oracle_rate:.0%}",
                 "-" if g.chosen_rate is None else f"{g.chosen_rate:.0%}",
