@@ -50,11 +50,11 @@ class DecisionSettings:
         for root in heldout:
             key = str(Path(root).resolve())
             if key not in self._executed:
-                robot = load_trajectories(root).robot
-                if robot not in self.generators:
+                traj = load_trajectories(root)  # read once: for its robot, then for the draws
+                if traj.robot not in self.generators:
                     continue
                 self._executed[key] = execute_candidates(
-                    self.generators[robot], root, self.world, self.candidates, self.states, self.seed
+                    self.generators[traj.robot], traj, self.world, self.candidates, self.states, self.seed
                 )
             out.append(self._executed[key])
         return out

@@ -28,7 +28,7 @@ import torch
 
 from iail_data.annotation.sim_executor import WorldExecutor
 from iail_data.sim.world import World
-from iail_data.trajectory import load_trajectories
+from iail_data.trajectory import Trajectories, load_trajectories
 from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, Thresholds, best_split
 
@@ -69,14 +69,15 @@ class ExecutedCandidates:
 
 def execute_candidates(
     generator,
-    heldout: Path | str,
+    heldout: Path | str | Trajectories,
     world: World,
     candidates: int = DECISION_CANDIDATES,
     states: int = DECISION_STATES,
     seed: int = 0,
 ) -> ExecutedCandidates:
-    """Draw `candidates` at up to `states` held-out start states of `heldout`'s robot and execute them all."""
-    traj = load_trajectories(heldout)
+    """Draw `candidates` at up to `states` held-out start states of `heldout`'s robot (a dataset folder, or its
+    trajectories already read) and execute them all."""
+    traj = heldout if isinstance(heldout, Trajectories) else load_trajectories(heldout)
     idx = np.arange(len(traj))
     if len(idx) > states:
         idx = np.sort(np.random.default_rng(seed).choice(idx, states, replace=False))
