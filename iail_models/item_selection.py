@@ -52,7 +52,8 @@ class ItemSelector(nn.Module):
         self.query = nn.Linear(latent_dim, KEY_WIDTH)
 
     def weights(self, s_n: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """(N, slots) attention of each z over its state's item slots."""
+        """(N, slots) attention of each z over its state's item slots; one state (1, S) against N z's broadcasts
+        (the keys are then computed once: batched imitation's K candidates at one state)."""
         scores = (self.key(self._slots(s_n)) * self.query(z)[:, None, :]).sum(-1)
         return torch.softmax(scores * SHARPNESS / KEY_WIDTH**0.5, dim=1)
 

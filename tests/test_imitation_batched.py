@@ -15,13 +15,13 @@ from iail_models.imitation.thresholds import Thresholds
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
 
-def _robot(name: str, seed: int, angles: tuple[int, ...] = ()):
+def _robot(name: str, seed: int, angles: tuple[int, ...] = (), item_slots: tuple[int, ...] = ()):
     spec = get_robot_spec(name)
     s, h, a = spec.state_dim + spec.context_dim, spec.horizon, spec.action_dim
     rng = np.random.default_rng(seed)
     norm = Normalizer(rng.normal(size=s), rng.uniform(0.5, 2, s), rng.normal(size=a), rng.uniform(0.5, 2, a))
     torch.manual_seed(seed)
-    gen = Generator(GeneratorConfig(name, s, h, a, angles=angles), norm).eval()
+    gen = Generator(GeneratorConfig(name, s, h, a, angles=angles, item_slots=item_slots), norm).eval()
     enc = MotionEncoder(MotionEncoderConfig(name, s, h, a, embed_dim=32, angles=angles), norm).eval()
     return gen, enc, s
 
@@ -31,14 +31,16 @@ def test_groups_match_each_models_own_forward(merge):
     gens, encs, dims = {}, {}, {}
     # Two tellos with different weights and angle columns; Pepper and the dual arm have other state, action and
     # horizon sizes (and the dual arm no angles): each robot's sin/cos weights must land on its own columns.
+    # Pepper's decoder selects one of its item slots (`--select-items`): the slot its z chose must reach its own
+    # columns of the first layer, and the others must read nothing there.
     bodies = [
-        ("tello_a", "tello", (3,)),
-        ("tello_b", "tello", (1, 3)),
-        ("pepper", "pepper", (2,)),
-        ("dual_arm", "dual_arm", ()),
+        ("tello_a", "tello", (3,), ()),
+        ("tello_b", "tello", (1, 3), ()),
+        ("pepper", "pepper", (2,), (8, 3, 10)),
+        ("dual_arm", "dual_arm", (), ()),
     ]
-    for i, (name, body, angles) in enumerate(bodies):
-        gen, enc, s = _robot(body, seed=i, angles=angles)
+    for i, (name, body, angles, slots) in enumerate(bodies):
+        gen, enc, s = _robot(body, seed=i, angles=angles, item_slots=slots)
         gens[name], encs[name], dims[name] = gen, enc, s
     groups = build_groups(gens, encs, merge=merge)
     # Padded, the four bodies share one group; exact-shape, only the two tellos do.

@@ -173,10 +173,20 @@ class BatchedGroup:
             return torch.cat([torch.arange(s), sw + picked, 2 * sw + picked])
 
         fw = 3 * sw
+        # Item-selecting decoders (`iail_models.item_selection`) also read the slot their z chose: a block of the
+        # widest selector's width between the state features and z, zero weights for robots without one.
+        self.selectors = [g.selector for g in generators]
+        self._selector_norms = [(g.state_mean, g.state_std) for g in generators]
+        self.selected_width = max((sel.width for sel in self.selectors if sel is not None), default=0)
+        zw = fw + self.selected_width  # where z starts
+
+        def chosen_columns(g: nn.Module) -> torch.Tensor:
+            return fw + torch.arange(g.selector.width if g.selector is not None else 0)
+
         dec_cols = [
-            torch.cat([state_columns(s, g.config.angles), fw + torch.arange(zd)])
+            torch.cat([state_columns(s, g.config.angles), chosen_columns(g), zw + torch.arange(zd)])
             for g, (s, _, _) in zip(generators, self.shapes, strict=True)
-        ]  # [state features | z]
+        ]  # [state features | chosen slot | z]
         # [state features | flat actions | rollout features]: the last block only for encoders with a dynamics model.
         self.dynamics = [e.dynamics for e in encoders]
         self.rollout_widths = [e.config.rollout_dim for e in encoders]
@@ -186,7 +196,7 @@ class BatchedGroup:
             torch.cat([state_columns(s, e.config.angles), fw + torch.arange(h * a), fw + aw + torch.arange(r)])
             for e, (s, h, a), r in zip(encoders, self.shapes, self.rollout_widths, strict=True)
         ]
-        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, fw + zd, aw)
+        self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, zw + zd, aw)
         embed = _linears(encoders[0].net)[-1].weight.shape[0]
         self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, fw + aw + rw, embed)
 
@@ -233,7 +243,21 @@ class BatchedGroup:
     def sample(self, states: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """states (R, state_width), z (R, K, Z) from the prior -> flat actions (R, K, action_width) in dataset units
         (the decoder's mean); padded entries hold zeros."""
-        return self.decoder.rest(_first_layer(self.dec_state, self.dec_rest_input, _state_features(states), z))
+        rest = torch.cat([self._chosen_slots(states, z), z], dim=2) if self.selected_width else z
+        return self.decoder.rest(_first_layer(self.dec_state, self.dec_rest_input, _state_features(states), rest))
+
+    def _chosen_slots(self, states: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """(R, K, selected width): the item slot each candidate's z chose, by its robot's own selector (zeros for
+        robots without one). A robot's slot keys depend on its state alone, so the selector runs on one state
+        against K queries."""
+        out = z.new_zeros(*z.shape[:2], self.selected_width)
+        for i, selector in enumerate(self.selectors):
+            if selector is None:
+                continue
+            mean, std = self._selector_norms[i]
+            s_n = (states[i, : self.shapes[i][0]] - mean) / std
+            out[i, :, : selector.width] = selector(s_n[None], z[i])
+        return out
 
     @torch.no_grad()
     def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
