@@ -37,6 +37,13 @@ WorldSeedOpt = Annotated[int, typer.Option("--world-seed", help="Seeds demonstra
 SituationRunsOpt = Annotated[
     int, typer.Option("--situation-runs", help="Rollouts of each of Fig. 3D's situations per seed (team world).")
 ]
+ConsensusOpt = Annotated[
+    int,
+    typer.Option(
+        "--consensus",
+        help="IAIL executes the mean of the chosen robot's M best passing candidates; 1: the best alone (Eq. 10).",
+    ),
+]
 StepsOpt = Annotated[int | None, typer.Option("--baseline-steps", help="Training steps of each baseline model.")]
 UriOpt = Annotated[str | None, typer.Option("--registry-uri", help="Model registry (default: IAIL_HOME's).")]
 PaperLossOpt = Annotated[
@@ -88,6 +95,7 @@ def _run(what: str, options: dict) -> None:
         candidates=o["candidates"],
         world_seed=o["world_seed"],
         situation_runs=o["situation_runs"],
+        consensus=o["consensus"],
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -120,6 +128,7 @@ def _command(what: str, doc: str):
         candidates: CandOpt = 256,
         world_seed: WorldSeedOpt = 0,
         situation_runs: SituationRunsOpt = 10,
+        consensus: ConsensusOpt = 1,
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,

@@ -113,13 +113,33 @@ def imitate(
             help="stored (calibrated if so), pairs (aligned thresholds calibrated on expert pairs) or fixed.",
         ),
     ] = "stored",
+    consensus: Annotated[
+        int,
+        typer.Option(
+            "--consensus",
+            help="Execute the mean of the chosen robot's M best passing candidates; 1: the best alone (Eq. 10).",
+        ),
+    ] = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Sample each learner's candidates, score them against the demonstration (V_valid, V_aligned), pick or stay
     inactive; in a world, execute each decision and report what it achieved."""
-    _run(model, learners, demo, instruction, world, scenario, candidates, thresholds, seed, registry_uri, as_json)
+    _run(
+        model,
+        learners,
+        demo,
+        instruction,
+        world,
+        scenario,
+        candidates,
+        thresholds,
+        consensus,
+        seed,
+        registry_uri,
+        as_json,
+    )
 
 
 def _run(
@@ -131,6 +151,7 @@ def _run(
     scenario_ref,
     candidates,
     threshold_mode,
+    consensus,
     seed,
     registry_uri,
     as_json,
@@ -157,7 +178,9 @@ def _run(
         if sim is None:
             raise ImitateArgumentError("--learners is required outside a world")
         team = [r for r in sim.file.teams.get("learner", []) if scen is None or r != scen.removed]
-    imitator, bundle = build_imitator(model, team, registry_uri=registry_uri, threshold_mode=threshold_mode)
+    imitator, bundle = build_imitator(
+        model, team, registry_uri=registry_uri, threshold_mode=threshold_mode, consensus=consensus
+    )
 
     if scen is not None and not demos:
         rollout = imitate_scenario(sim, imitator, scen, seed=seed, candidates=candidates)

@@ -206,23 +206,36 @@ def test_ablations_change_one_thing_each_against_the_reference():
     stored = Thresholds(valid=-10.0, aligned=0.0)
     calls = []
 
-    def build(seed, ref, mode):
-        calls.append((seed, ref, mode))
+    def build(seed, ref, mode, consensus):
+        calls.append((seed, ref, mode, consensus))
         thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
-        return Imitator(gens, encs, annotation.encode, "unknown", thresholds)
+        return Imitator(gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus)
 
     rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
     names = [r.name for r in rows]
-    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "paper loss", "noise x0"]
-    assert calls == [
-        (0, "ours", "stored"),
-        (0, "ours", "fixed"),
-        (0, "ours", "pairs"),
-        (0, "paper", "stored"),
-        (0, "ours", "stored"),
+    assert names == [
+        "reference",
+        "fixed thresholds",
+        "pair-calibrated thresholds",
+        "consensus of 4",
+        "paper loss",
+        "noise x0",
     ]
+    assert calls == [
+        (0, "ours", "stored", 1),
+        (0, "ours", "fixed", 1),
+        (0, "ours", "pairs", 1),
+        (0, "ours", "stored", 4),
+        (0, "paper", "stored", 1),
+        (0, "ours", "stored", 1),
+    ]
+    # A reference that executes a consensus gets the paper's argmax as the other choice.
+    calls.clear()
+    rows = run_team_ablations(world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), consensus=8)
+    assert [r.name for r in rows][-1] == "argmax" and calls[-1] == (0, "ours", "stored", 1)
+    assert {c[3] for c in calls[:-1]} == {8} and "mean of the best 8" in rows[0].changes
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
-    ours = {0: build(0, "ours", "stored")}
+    ours = {0: build(0, "ours", "stored", 1)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
     assert rows[0].task_success == table1["Task success"].rate

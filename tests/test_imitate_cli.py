@@ -76,6 +76,11 @@ def test_scenario_rollout_is_decided_step_by_step_and_reproducible(team_models):
     assert text.exit_code == 0 and text.stdout.count("demonstration read as") == 5
     again = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--json")
     assert json.loads(again.stdout) == out
+    # With --consensus the same robots are chosen, and each step says which motion it executed.
+    mean4 = json.loads(_imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--consensus", "4",
+                                "--json").stdout)  # fmt: skip
+    assert [s["decision"] for s in mean4["steps"]][:1] == [s["decision"] for s in out["steps"]][:1]
+    assert all("the mean of its 4 best passing candidates (consensus)" in s["reason"] for s in mean4["steps"])
 
 
 def test_instruction_and_demonstrations_as_the_demo(team_models):
@@ -107,6 +112,7 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
         (["--learners", "pepper", "--demo", "nowhere"], "expected DATASET:EPISODE"),
         (["--world", "team", "--learners", "cuboat", "--demo", f"{tmp / 'data' / 'tello'}:7"], "has no episode 7"),
         (["--learners", "pepper", "--instruction", "x", "--demo", f"{tmp / 'data' / 'tello'}:0"], "not both"),
+        (["--world", "team", "--instruction", "x", "--consensus", "0"], "consensus must be a whole number >= 1"),
     ):
         result = _imitate(team_models, *args)
         assert result.exit_code == 2, (args, result.stdout)

@@ -36,6 +36,7 @@ from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
 from iail_models.evaluation.situations import run_situations
 from iail_models.evaluation.team_metrics import instruction_agreement, step_table, team_tables
+from iail_models.imitation.consensus import check_consensus
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.loading import load_bundle
 
@@ -76,6 +77,7 @@ class EvalRequest:
     paper_loss_models: list[str] = field(default_factory=list)  # the ablation's bundles, one per seed
     heldout: list[Path] = field(default_factory=list)  # held-out simulated datasets: the generators' check
     situation_runs: int = 10  # rollouts of each Fig. 3D situation per seed
+    consensus: int = 1  # IAIL executes the mean of the chosen robot's best M passing candidates (1: the argmax)
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -105,6 +107,8 @@ class EvalRequest:
             str(self.world_seed),
             "--situation-runs",
             str(self.situation_runs),
+            "--consensus",
+            str(self.consensus),
         ]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
@@ -135,6 +139,7 @@ class EvalRequest:
             raise IailError(f"--generator {stray[0]}:ROBOT=REF: seed {stray[0]} is not the seed of any --model")
         if self.situation_runs < 1:
             raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
+        check_consensus(self.consensus, "--consensus")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
         if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
@@ -190,6 +195,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     request.generators_for(seed),
                     request.registry_uri,
                     settings,
+                    consensus=request.consensus,
                 )
                 per_seed.append(models)
                 inputs.models.update(versions)
@@ -211,7 +217,9 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         imitators = {}
         for seed, ref in zip(seeds, request.models, strict=True):
             generators = request.generators_for(seed)
-            imitators[seed], _ = build_imitator(ref, learners, generators, request.registry_uri)
+            imitators[seed], _ = build_imitator(
+                ref, learners, generators, request.registry_uri, consensus=request.consensus
+            )
             inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
             for robot in learners:
@@ -262,13 +270,15 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(seed: int, ref: str, mode: str):
+        def build(seed: int, ref: str, mode: str, consensus: int):
             generators = request.generators_for(seed)
-            return build_imitator(ref, learners, generators, request.registry_uri, threshold_mode=mode)[0]
+            return build_imitator(
+                ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus
+            )[0]
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-        variants = 4 + (1 if request.paper_loss_models else 0)
+        variants = 5 + (1 if request.paper_loss_models else 0)
         with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
             inputs.ablations = run_team_ablations(
                 world,
@@ -279,6 +289,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 request.scenarios,
                 request.world_seed,
                 request.candidates,
+                consensus=request.consensus,
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:

@@ -47,9 +47,10 @@ def build_seed_models(
     registry_uri: str | None = None,
     settings: BaselineSettings = BaselineSettings(),
     on_trained: Callable[[str], None] | None = None,
+    consensus: int = 1,
 ) -> tuple[SeedModels, dict[str, str]]:
     """IAIL's imitator for the robots, plus each requested baseline trained with this seed; and what was used."""
-    imitator, bundle = build_imitator(bundle_ref, list(robots), generators, registry_uri)
+    imitator, bundle = build_imitator(bundle_ref, list(robots), generators, registry_uri, consensus=consensus)
     provenance = bundle.extra.get("provenance", {})
     versions = {f"seed {seed} intention bundle": _describe(bundle_ref, provenance)}
     for robot in robots:

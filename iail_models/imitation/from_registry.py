@@ -53,6 +53,7 @@ def build_imitator(
     generators: dict[str, str | Path] | None = None,
     registry_uri: str | None = None,
     threshold_mode: str = "stored",
+    consensus: int = 1,
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
     thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's)."""
@@ -79,5 +80,7 @@ def build_imitator(
         thresholds = thresholds.on_pairs()
     elif threshold_mode != "stored":
         raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored', 'pairs' or 'fixed'")
-    imitator = Imitator(gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds)
+    imitator = Imitator(
+        gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds, consensus=consensus
+    )
     return imitator, bundle

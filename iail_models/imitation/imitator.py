@@ -14,6 +14,7 @@ from torch import nn
 from iail_data.errors import IailError
 from iail_models.imitation.association import BatchDecisions, Decision, associate_rows, decide, exp_cosines
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
+from iail_models.imitation.consensus import PAPER, check_consensus, consensus_rows
 from iail_models.imitation.thresholds import Thresholds
 
 
@@ -70,7 +71,10 @@ class Imitator:
         encode_texts: Callable[[Sequence[str]], torch.Tensor],
         unknown_text: str,
         thresholds: Thresholds,
+        consensus: int = PAPER,
     ):
+        check_consensus(consensus, "imitation")
+        self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
         self.generators = generators
         self.motion_encoders = motion_encoders
         self.encode_texts = encode_texts
@@ -131,8 +135,24 @@ class Imitator:
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
-        chosen = None if decision.inactive else samples[decision.robot][decision.candidate].numpy()
+        if decision.inactive:
+            chosen = None
+        elif self.consensus == PAPER:
+            chosen = samples[decision.robot][decision.candidate].numpy()
+        else:
+            chosen = self._consensus(decision, robots, candidates, exp_cos, samples[decision.robot].numpy(), thresholds)
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
+
+    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, thresholds) -> np.ndarray:
+        """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates."""
+        th = thresholds or self.thresholds
+        i = robots.index(decision.robot)
+        rows = exp_cos[i * candidates : (i + 1) * candidates]  # robot i's candidates, in the order decide() saw
+        valid, aligned = -rows[:, 0], rows[:, 1]
+        passing = (valid > th.valid_for(decision.robot)) & (aligned > th.aligned_for(decision.robot))
+        used = min(self.consensus, int(passing.sum()))
+        decision.reason += f"; executed: the mean of its {used} best passing candidates (consensus)"
+        return consensus_rows(actions[None], (valid + aligned)[None], passing[None], self.consensus)[0]
 
     def step_many(
         self,
@@ -161,6 +181,10 @@ class Imitator:
         decisions = associate_rows(
             emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner)
         )
+        if self.consensus != PAPER:
+            total = decisions.v_valid + decisions.v_aligned
+            chosen = consensus_rows(actions.numpy(), total, decisions.passing, self.consensus).astype(np.float32)
+            return BatchResult(decisions, chosen)
         chosen = np.full((n, *actions.shape[2:]), np.nan, dtype=np.float32)
         active = np.flatnonzero(decisions.chosen >= 0)
         chosen[active] = actions.numpy()[active, decisions.chosen[active]]

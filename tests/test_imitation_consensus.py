@@ -1,0 +1,86 @@
+"""Executing the consensus of the chosen robot's best passing candidates (`--consensus M`): the same decision as
+Eqs. 8-11, and the executed motion is the mean of exactly those candidates; M = 1 is the paper's argmax."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from iail_data.errors import IailError
+from iail_data.robot_spec import get_robot_spec
+from iail_models.imitation.consensus import consensus_rows
+from iail_models.imitation.imitator import Demonstration, Imitator
+from iail_models.imitation.thresholds import Thresholds
+from tests.test_imitation_batched import _robot
+
+
+def test_rows_average_the_best_passing_candidates():
+    actions = np.arange(2 * 5 * 1 * 1, dtype=np.float64).reshape(2, 5, 1, 1)  # candidate k of row n acts 5n + k
+    total = np.array([[0.1, 0.9, 0.5, 0.7, 0.3], [0.4, 0.2, 0.8, 0.6, 0.1]])
+    passing = np.array([[True, False, True, True, True], [False, False, True, False, False]])
+    out = consensus_rows(actions, total, passing, 2)
+    # Row 0: candidate 1 has the highest V but does not pass; the best two passing are 3 (0.7) and 2 (0.5).
+    assert out[0, 0, 0] == pytest.approx((3 + 2) / 2)
+    # Row 1: one candidate passes, so the mean is that candidate alone.
+    assert out[1, 0, 0] == pytest.approx(5 + 2)
+    assert consensus_rows(actions, total, passing, 1)[0, 0, 0] == 3  # M = 1: the argmax among the passing
+    assert consensus_rows(actions, total, passing, 50)[0, 0, 0] == pytest.approx((0 + 2 + 3 + 4) / 4)
+    nothing = consensus_rows(actions, total, np.zeros_like(passing), 3)
+    assert np.isnan(nothing).all()
+
+
+def _texts(batch):
+    v = torch.ones(len(batch), 32)
+    v[:, 0] = -5.0
+    return v / v.norm(dim=1, keepdim=True)
+
+
+def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
+    gens, encs, states = {}, {}, {}
+    for i, name in enumerate(["cuboat", "diablo"]):
+        gen, enc, s = _robot(name, seed=30 + i)
+        gens[name], encs[name], states[name] = gen, enc, np.zeros(s, np.float32)
+    spec = get_robot_spec("cuboat")
+    demo = Demonstration(
+        "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
+    )
+    thresholds = Thresholds(valid=-10.0, aligned=0.0)
+    argmax = Imitator(gens, encs, _texts, "unknown", thresholds).step(demo, states, candidates=64, seed=3, top_k=6)
+    mean6 = Imitator(gens, encs, _texts, "unknown", thresholds, consensus=6).step(demo, states, candidates=64, seed=3)
+    assert (mean6.decision.robot, mean6.decision.candidate) == (argmax.decision.robot, argmax.decision.candidate)
+    best = argmax.decision.top[argmax.decision.robot]  # its six best passing candidates, best first
+    assert all(c.passed for c in best) and best[0].index == argmax.decision.candidate
+    own = argmax.candidates[argmax.decision.robot]
+    np.testing.assert_allclose(mean6.actions, own[[c.index for c in best]].mean(0), rtol=1e-5, atol=1e-6)
+    assert not np.allclose(mean6.actions, argmax.actions)
+    assert "the mean of its 6 best passing candidates" in mean6.decision.reason
+
+
+def test_step_many_executes_each_rows_consensus():
+    gen, enc, s = _robot("monitor_drone", seed=4)
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(6, s)).astype(np.float32)
+    demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)
+    th = Thresholds(valid=-2.4, aligned=1.2)
+    plain = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th)
+    mean3 = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th, consensus=3)
+    a = plain.step_many("monitor_drone", states, demos, candidates=32, seed=2)
+    b = mean3.step_many("monitor_drone", states, demos, candidates=32, seed=2)
+    np.testing.assert_array_equal(a.decisions.chosen, b.decisions.chosen)
+    with torch.no_grad():
+        actions = gen.sample(torch.as_tensor(states), 32, seed=2).numpy()
+    total = a.decisions.v_valid + a.decisions.v_aligned
+    for i in range(6):
+        ranked = [k for k in np.argsort(-total[i]) if a.decisions.passing[i, k]][:3]
+        if ranked:
+            np.testing.assert_allclose(b.actions[i], actions[i, ranked].mean(0), rtol=1e-5, atol=1e-6)
+        else:
+            assert np.isnan(b.actions[i]).all()
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.5, True])
+def test_bad_consensus_is_refused(bad):
+    gen, enc, _ = _robot("monitor_drone", seed=4)
+    with pytest.raises(IailError, match=r"consensus must be a whole number >= 1"):
+        Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", Thresholds(), consensus=bad)
