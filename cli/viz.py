@@ -109,6 +109,9 @@ def rollout(
         typer.Option("--generator", help="ROBOT=REF (repeat); default: each learner's production generator."),
     ] = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
+    consensus: Annotated[
+        int, typer.Option("--consensus", help="Execute the mean of the chosen robot's M best passing candidates.")
+    ] = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
@@ -130,7 +133,9 @@ def rollout(
             raise IailError(f"--generator {item!r}: expected ROBOT=REF")
         generators[robot] = ref
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
-    summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed)
+    summary = save_rollout_view(
+        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus
+    )
     if as_json:
         print_json(summary)
         return

@@ -43,7 +43,7 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs", "candidates")
+EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus")
 WORLD = "team"
 
 
@@ -62,6 +62,7 @@ class QuickstartSettings:
     intention_steps: int = 2000
     scenarios: int = 30
     candidates: int = 256
+    consensus: int = 1  # the chosen robot executes the mean of its best M passing candidates (1: the argmax)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -103,6 +104,10 @@ class QuickstartSettings:
         # 4,096 candidates per learner and step, not 256: on the same large models, over three trainings of Pepper's
         # and Diablo's generators, task success 4, 1, 5 -> 8, 3, 6 of 22 and best adaptation up in each; weak
         # generators need more draws to offer one good motion. At the default size it changes nothing.
+        # The chosen robot executes the mean of its 4 best passing candidates (`iail_models.imitation.consensus`), not
+        # its best alone: on the three large trainings, task success 28.8% -> 31.8% (4,096 candidates), 27.3% ->
+        # 34.8% and 35.2% -> 38.9% (1,024 candidates, world seeds 0 and 1); the report's ablation row keeps the
+        # argmax. Measured at this size only (at the default size task success is 0% either way).
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -112,6 +117,7 @@ class QuickstartSettings:
             intention_steps=12000,
             rollout=True,
             candidates=4096,
+            consensus=4,
         )
 
     @classmethod
@@ -342,7 +348,8 @@ def run_quickstart(
 
     # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
     report_dir = out / "report"
-    evaluated_as = state.get("evaluate", {}).get("settings", QuickstartSettings().evaluation())
+    # An evaluation recorded before a field existed ran with its default (as `matches` reads the training's).
+    evaluated_as = {**QuickstartSettings().evaluation(), **state.get("evaluate", {}).get("settings", {})}
     if not have("evaluate", report_dir / "report.md") or evaluated_as != settings.evaluation():
         request = EvalRequest(
             what="all",
@@ -352,6 +359,7 @@ def run_quickstart(
             seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
             scenarios=settings.scenarios,
             candidates=settings.candidates,
+            consensus=settings.consensus,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
@@ -376,6 +384,7 @@ def run_quickstart(
                 registry_uri=registry_uri,
                 candidates=settings.candidates,
                 seed=settings.seed,
+                consensus=settings.consensus,
             )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file))

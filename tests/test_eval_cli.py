@@ -97,6 +97,12 @@ def test_reduced_monitoring_run_writes_the_report(tmp_path):
     assert "## Monitoring world" in text and "--methods iail" in text
     scores = json.loads((out / "monitoring_scores.json").read_text())
     assert len(scores["runs"]) == 16 and all(len(r["scores"]) == 2 for r in scores["runs"])
+    assert "--consensus 1" in text and "best passing candidates" not in text  # the argmax: no note
+    again = run_iail("eval", "monitoring", "--model", str(bundle), *gen_args, "--methods", "iail", "--runs", "2",
+                     "--candidates", "8", "--consensus", "3", "--out", str(tmp_path / "mean3"), "--no-attach")  # fmt: skip
+    assert again.exit_code == 0, again.stderr
+    noted = (tmp_path / "mean3" / "report.md").read_text()
+    assert "--consensus 3" in noted and "the mean of the chosen robot's 3 best passing candidates" in noted
 
 
 def test_each_seed_can_bring_its_own_generators(tmp_path):
@@ -153,6 +159,7 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
         "reference",
         "fixed thresholds",
         "pair-calibrated thresholds",
+        "consensus of 4",
         "paper loss",
         "noise x0",
         "noise x2",

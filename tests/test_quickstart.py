@@ -54,8 +54,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         "pepper",
         "diablo",
     ]
-    names = [r["name"] for r in results["ablations"]][:4]
-    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "paper loss"]
+    names = [r["name"] for r in results["ablations"]][:5]
+    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4", "paper loss"]
     summary = stages["evaluate"]["summary"]
     assert 0.0 <= summary["team.task_success"] <= 1.0 and "latent.separation_ratio" in summary
     # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
@@ -126,8 +126,9 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert not default.matches({**older, "episodes_per_robot": 60})
     # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
     assert large.candidates == 4096 and default.candidates == 256
-    assert default.matches({**older, "candidates": 4096, "seeds": 3, "situation_runs": 1})
-    assert default.evaluation() == {"seeds": 1, "situation_runs": 10, "candidates": 256}
+    assert (large.consensus, default.consensus) == (4, 1)
+    assert default.matches({**older, "candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4})
+    assert default.evaluation() == {"seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1}
 
 
 def test_bad_size_is_one_line_and_writes_nothing(tmp_path):

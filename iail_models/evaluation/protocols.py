@@ -159,7 +159,8 @@ def _iail_actions(
     config: ProtocolConfig,
     shared: Candidates | None = None,
 ) -> np.ndarray:
-    """Eqs. 8-10 for every run: the best valid, aligned candidate, or inactive (a NaN row)."""
+    """Eqs. 8-10 for every run: the best valid, aligned candidate (or the imitator's consensus of its best ones),
+    or inactive (a NaN row)."""
     imitator = models.imitator
     cands = shared or iail_candidates(
         imitator,
@@ -178,10 +179,7 @@ def _iail_actions(
     decisions = associate_rows(
         cands.embeddings, demo_emb, imitator.unknown, th.valid_for(pair.learner), th.aligned_for(pair.learner)
     )
-    chosen = np.full((demos.states.shape[0], *cands.actions.shape[2:]), np.nan, dtype=np.float32)
-    active = np.flatnonzero(decisions.chosen >= 0)
-    chosen[active] = cands.actions[active, decisions.chosen[active]]
-    return chosen
+    return imitator.executed_rows(cands.actions, decisions)
 
 
 def method_actions(

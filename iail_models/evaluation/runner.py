@@ -167,6 +167,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
+    if request.consensus > 1:
+        inputs.notes.append(
+            f"IAIL executes the mean of the chosen robot's {request.consensus} best passing candidates "
+            f"(`--consensus {request.consensus}`), not its best alone; the ablations' argmax row is the paper's Eq. 10."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(

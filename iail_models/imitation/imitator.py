@@ -181,14 +181,18 @@ class Imitator:
         decisions = associate_rows(
             emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner)
         )
+        return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions))
+
+    def executed_rows(self, actions: np.ndarray, decisions: BatchDecisions) -> np.ndarray:
+        """What each run executes, (N, K, H, A) candidates -> (N, H, A): the chosen candidate (or, with
+        `consensus`, the mean of the run's best passing ones); rows of inactive runs are NaN."""
         if self.consensus != PAPER:
             total = decisions.v_valid + decisions.v_aligned
-            chosen = consensus_rows(actions.numpy(), total, decisions.passing, self.consensus).astype(np.float32)
-            return BatchResult(decisions, chosen)
-        chosen = np.full((n, *actions.shape[2:]), np.nan, dtype=np.float32)
+            return consensus_rows(actions, total, decisions.passing, self.consensus).astype(np.float32)
+        chosen = np.full((actions.shape[0], *actions.shape[2:]), np.nan, dtype=np.float32)
         active = np.flatnonzero(decisions.chosen >= 0)
-        chosen[active] = actions.numpy()[active, decisions.chosen[active]]
-        return BatchResult(decisions, chosen)
+        chosen[active] = actions[active, decisions.chosen[active]]
+        return chosen
 
     def _groups_for(self, learners: tuple[str, ...], candidates: int) -> list[BatchedGroup]:
         """Stacked networks for this set of learners, built once per distinct team and grouping."""

@@ -163,6 +163,7 @@ def rollout_for(
     registry_uri: str | None,
     candidates: int,
     seed: int,
+    consensus: int = 1,
 ) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
@@ -170,7 +171,7 @@ def rollout_for(
         raise RolloutViewError(f"{scenario_file}: no scenario {index} (it has {len(scenarios)})")
     scenario = scenarios[index]
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
-    imitator, _ = build_imitator(bundle_ref, learners, generators, registry_uri)
+    imitator, _ = build_imitator(bundle_ref, learners, generators, registry_uri, consensus=consensus)
     return world, imitate_scenario(world, imitator, scenario, seed=seed, candidates=candidates)
 
 
@@ -183,12 +184,15 @@ def save_rollout_view(
     registry_uri: str | None = None,
     candidates: int = 256,
     seed: int = 0,
+    consensus: int = 1,
 ) -> RolloutViewSummary:
-    """Imitate one scenario and write its recording to `out` (.rrd) atomically."""
+    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus` as in `iail imitate`."""
     out = Path(out)
     if out.suffix != ".rrd":
         raise RolloutViewError(f"{out}: a recording file must end in .rrd")
-    world, rollout = rollout_for(bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed)
+    world, rollout = rollout_for(
+        bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, consensus
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".rrd", dir=out.parent)
     os.close(fd)
