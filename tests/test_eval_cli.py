@@ -99,9 +99,9 @@ def test_reduced_monitoring_run_writes_the_report(tmp_path):
     assert len(scores["runs"]) == 16 and all(len(r["scores"]) == 2 for r in scores["runs"])
     assert "--consensus 1" in text and "best passing candidates" not in text  # the argmax: no note
     again = run_iail("eval", "monitoring", "--model", str(bundle), *gen_args, "--methods", "iail", "--runs", "2",
-                     "--candidates", "8", "--consensus", "3", "--out", str(tmp_path / "mean3"), "--no-attach")  # fmt: skip
+                     "--candidates", "8", "--consensus", "3", "--out", str(tmp_path / "c3"), "--no-attach")  # fmt: skip
     assert again.exit_code == 0, again.stderr
-    noted = (tmp_path / "mean3" / "report.md").read_text()
+    noted = (tmp_path / "c3" / "report.md").read_text()
     assert "--consensus 3" in noted and "the mean of the chosen robot's 3 best passing candidates" in noted
 
 
