@@ -1,12 +1,18 @@
 """Executing the consensus of the chosen robot's best candidates: the mean of its M highest-V passing candidates'
 actions, instead of the single best one. An option (`--consensus M`); M = 1 is the paper's Eq. 10, its argmax.
 
-Why: the argmax of V over thousands of candidates is where the motion encoder's errors are largest: at the team
-world's picking and delivery steps, the top-ranked candidate was often a near miss (the hand passing a few
-centimetres from the item) while candidates a few ranks lower imitated. The robot and the intent still come from
-Eqs. 8-11; only which of that robot's passing motions is executed changes. Their mean is a motion the generator
-did not draw, and it can blend two different intents when the best candidates disagree; the team protocol's
-ablation measures it against the argmax (`iail_models.evaluation.ablations`).
+Why: the argmax of V over thousands of candidates is where the motion encoder's errors are largest. At the team
+world's picking and delivery steps (the large quickstart's models, 1,024 candidates, every candidate executed), 20 of
+21 picking steps had some candidate that imitated, yet the chosen one achieved nothing in 5 of them (Pepper's hand
+passing a few centimetres from the item), with imitating candidates a few ranks lower. The robot and the intent still
+come from Eqs. 8-11; only which of that robot's passing motions is executed changes.
+
+Measured on the three large trainings (each step on its own, world seeds 1 and 2, 456 steps): delivery imitated 67
+-> 77 of 116 steps with M = 4, preparing the handover 49 -> 51, picking 83 -> 83, monitoring 100 -> 95; in the full
+team protocol task success 28.8% -> 31.8% (4,096 candidates). It is not free: the mean is a motion the generator did
+not draw, and it blends two intents when the best candidates disagree (monitoring's loss; in the picking world,
+where the best candidates of a UR5 reach for different items, IAIL's mean score fell by 0.03). The team protocol's
+ablation row measures it against the argmax in every report (`iail_models.evaluation.ablations`).
 """
 
 from __future__ import annotations
