@@ -192,6 +192,16 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["read_right"] == pytest.approx(sum(step.read_right for step in mine) / len(mine))
+    # Every step's best candidates were executed too. The chosen one is its robot's first and runs with the same
+    # noise, so an imitated step always has one there; the table's share is counted from the steps.
+    assert all(isinstance(step.ranked_imitates, bool) for step in steps)
+    assert all(step.ranked_imitates for step in steps if step.result == "imitated")
+    # ...and it sees what the choice missed: with these seeded untrained models one monitoring step's chosen motion
+    # did nothing while another of the best candidates monitored.
+    assert any(step.ranked_imitates and step.result != "imitated" for step in steps)
+    for phase, row in table.items():
+        mine = [step for step in steps if step.phase == phase]
+        assert row["ranked_imitates"] == pytest.approx(sum(step.ranked_imitates for step in mine) / len(mine))
     plain = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8, instructions=False)
     assert [[(s.phase, s.result) for s in row] for row in plain] == [
         [(s.phase, s.result) for s in row] for row in alone

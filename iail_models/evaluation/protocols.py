@@ -29,7 +29,7 @@ from iail_models.baselines.description import DescriptionBaseline
 from iail_models.evaluation.latent_metrics import LatentSet, task_key
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
-from iail_models.evaluation.team_metrics import Assignment, ScenarioOutcome, StepOutcome
+from iail_models.evaluation.team_metrics import RANKED_CANDIDATES, Assignment, ScenarioOutcome, StepOutcome
 from iail_models.imitation.association import associate_rows
 from iail_models.imitation.calibration import acceptance_key
 from iail_models.imitation.imitator import Demonstration, Imitator
@@ -467,14 +467,17 @@ def run_team_step_protocol(
                     stable_seed("team-step", seed, scenario.id, k),
                 )
                 target = demonstration_of(shown, world.spec(shown.robot).horizon)
-                robot, achieved = _imitate_once(target, *args)
+                robot, achieved, ranked = _imitate_once(target, *args, demonstrated=shown.intent)
                 reading = read_demo_step(imitator, world, shown, target, labels)
                 outcome = StepOutcome(
-                    shown.intent.phase, step_result(shown.intent, achieved), read_right=reading.names(shown.intent)
+                    shown.intent.phase,
+                    step_result(shown.intent, achieved),
+                    read_right=reading.names(shown.intent),
+                    ranked_imitates=ranked,
                 )
                 if instructions:
                     instruction = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
-                    told_robot, told = _imitate_once(instruction, *args)
+                    told_robot, told, _ = _imitate_once(instruction, *args)
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)
                 steps.append(outcome)
@@ -490,14 +493,30 @@ def _imitate_once(
     before: WorldState,
     candidates: int,
     seed: int,
-) -> tuple[str | None, Intent | None]:
-    """One team step from `before`: the chosen robot and what executing its candidate achieved (None, None when the
-    team stays inactive). The execution's noise comes from `seed`, so two demonstrations are executed alike."""
-    result = imitator.step(target, states, candidates=candidates, seed=seed)
+    demonstrated: Intent | None = None,
+) -> tuple[str | None, Intent | None, bool | None]:
+    """One team step from `before`: the chosen robot and what executing its motion achieved (None, None when the team
+    stays inactive). The execution's noise comes from `seed`, so two demonstrations are executed alike.
+
+    With `demonstrated`, also whether some candidate among each learner's RANKED_CANDIDATES best (passing first, then
+    by V: `Decision.top`) imitates it, each executed with the same noise (else None)."""
+    ranked = RANKED_CANDIDATES if demonstrated is not None else 3
+    result = imitator.step(target, states, candidates=candidates, seed=seed, top_k=ranked)
+    held = None
+    if demonstrated is not None:
+        held = any(
+            step_result(
+                demonstrated,
+                world.execute(r, before, result.candidates[r][c.index], np.random.default_rng(seed)).intent,
+            )
+            == "imitated"
+            for r, best in result.decision.top.items()
+            for c in best
+        )
     if result.decision.inactive:
-        return None, None
+        return None, None, held
     noise = np.random.default_rng(seed)
-    return result.decision.robot, world.execute(result.decision.robot, before, result.actions, noise).intent
+    return result.decision.robot, world.execute(result.decision.robot, before, result.actions, noise).intent, held
 
 
 def _same_intent(a: Intent | None, b: Intent | None) -> bool:

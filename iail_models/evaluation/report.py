@@ -31,7 +31,7 @@ from iail_models.evaluation.statistics import (
     format_number,
     format_p,
 )
-from iail_models.evaluation.team_metrics import TeamTables
+from iail_models.evaluation.team_metrics import RANKED_CANDIDATES, TeamTables
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, Thresholds
 
 SUPPLEMENT_TABLES = {
@@ -322,7 +322,10 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "same states and candidate draws; it agrees when it chose the demonstration's robot and achieved the "
             "same thing at that level (or both stayed inactive). Read right: the demonstrator's embedding "
             "lies nearest a label of the demonstrated intent (the place; the item's class) among the intents it "
-            "could have meant; a step whose demonstration is read wrong is lost before any learner is asked.",
+            "could have meant; a step whose demonstration is read wrong is lost before any learner is asked. "
+            f"One of the {RANKED_CANDIDATES} best imitates: some candidate among each learner's "
+            f"{RANKED_CANDIDATES} best (passing first, then by V), executed, does what imitation accepts; a step "
+            "lost with one there was lost by the ranking of the candidates, not by the generators.",
         ),
     )
     for key, title, text in sections:
@@ -362,7 +365,9 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
 def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
     told = all("instruction_agrees" in row for row in steps.values())
     read = all("read_right" in row for row in steps.values())
-    extra = (["read right"] if read else []) + (["instruction imitated", "instruction agrees"] if told else [])
+    ranked = all("ranked_imitates" in row for row in steps.values())
+    extra = (["read right"] if read else []) + ([f"one of the {RANKED_CANDIDATES} best imitates"] if ranked else [])
+    extra += ["instruction imitated", "instruction agrees"] if told else []
     return _table(
         ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive", *extra],
         [
@@ -371,6 +376,7 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
                 str(int(row["steps"])),
                 *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
                 *((f"{row['read_right']:.0%}",) if read else ()),
+                *((f"{row['ranked_imitates']:.0%}",) if ranked else ()),
                 *((f"{row['instruction_imitated']:.0%}", f"{row['instruction_agrees']:.0%}") if told else ()),
             ]
             for phase, row in steps.items()

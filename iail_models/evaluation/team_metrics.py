@@ -29,6 +29,10 @@ SITUATIONS = ("same_item", "same_class", "infeasible")
 # item's class: `acceptance_key`), another task, a motion that achieved no task (nothing or an invalid one), or
 # staying inactive.
 STEP_RESULTS = ("imitated", "other_task", "no_task", "inactive")
+# Each learner's best candidates executed at every step on its own: enough to hold the imitating candidates that the
+# large quickstart's near misses outranked (ranks 1-32 of 1,024), few enough to execute (the team world runs one
+# candidate at a time).
+RANKED_CANDIDATES = 32
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,9 @@ class StepOutcome:
     # Whether the demonstrator's embedding lies nearest a label of what imitation accepts of the demonstrated intent,
     # among the intents the demonstrator could have meant (`iail_models/imitation/reading.py`; None: not read).
     read_right: bool | None = None
+    # Whether some candidate among each learner's RANKED_CANDIDATES best (passing first, then by V) imitates the
+    # step when executed (None: not tried): a step lost with one there was lost by the ranking, not the generators.
+    ranked_imitates: bool | None = None
 
     def __post_init__(self) -> None:
         for result in (self.result, self.instruction):
@@ -165,7 +172,7 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
     """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}, over every scenario's steps;
     the phases named in `order` first, in that order, then the rest as first met. Steps imitated from an instruction
     as well add "instruction_imitated" and "instruction_agrees" (shares of those steps), steps whose demonstration
-    was read add "read_right"."""
+    was read add "read_right", steps whose best candidates were executed add "ranked_imitates"."""
     by_phase: dict[str, list[StepOutcome]] = {phase: [] for phase in order}
     for steps in step_lists:
         for step in steps:
@@ -183,6 +190,9 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
         read = [s for s in found if s.read_right is not None]
         if read:
             row["read_right"] = sum(bool(s.read_right) for s in read) / len(read)
+        ranked = [s for s in found if s.ranked_imitates is not None]
+        if ranked:
+            row["ranked_imitates"] = sum(bool(s.ranked_imitates) for s in ranked) / len(ranked)
         table[phase] = row
     return table
 
