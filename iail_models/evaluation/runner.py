@@ -21,7 +21,7 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.situations import load_situations
 from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
-from iail_models.evaluation.ablations import run_team_ablations
+from iail_models.evaluation.ablations import DEFAULT_NOISE_FACTORS, run_team_ablations
 from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import (
@@ -283,7 +283,8 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-        variants = 5 + (1 if request.paper_loss_models else 0)
+        # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, each noise factor
+        variants = 4 + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
         with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
             inputs.ablations = run_team_ablations(
                 world,
