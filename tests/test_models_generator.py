@@ -135,7 +135,8 @@ def test_path_term_adds_the_running_sums_error_and_old_files_have_none(tmp_path)
     per_step = (error**2).sum(axis=(1, 2)).mean()
     running = (np.cumsum(error, axis=1) ** 2).sum(axis=(1, 2)).mean() / h
 
-    base, with_path = plain.elbo_terms(states, actions, noise), weighted.elbo_terms(states, actions, noise)
+    with torch.no_grad():
+        base, with_path = plain.elbo_terms(states, actions, noise), weighted.elbo_terms(states, actions, noise)
     assert float(base["recon"]) == pytest.approx(per_step, rel=1e-5)
     assert float(with_path["recon"]) == pytest.approx(per_step + 2.0 * running, rel=1e-5)
     assert float(with_path["kl"]) == pytest.approx(float(base["kl"]), rel=1e-6)
