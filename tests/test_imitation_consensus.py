@@ -84,3 +84,23 @@ def test_bad_consensus_is_refused(bad):
     gen, enc, _ = _robot("monitor_drone", seed=4)
     with pytest.raises(IailError, match=r"consensus must be a whole number >= 1"):
         Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", Thresholds(), consensus=bad)
+
+
+def test_a_single_passing_candidate_is_executed_as_it_is():
+    gen, enc, s = _robot("cuboat", seed=40)
+    spec = get_robot_spec("cuboat")
+    demo = Demonstration(
+        "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
+    )
+    states = {"cuboat": np.zeros(s, np.float32)}
+    everything = Imitator({"cuboat": gen}, {"cuboat": enc}, _texts, "unknown", Thresholds(valid=-10.0, aligned=0.0))
+    ranked = everything.step(demo, states, candidates=32, seed=1, top_k=32).decision.top["cuboat"]
+    aligned = sorted((c.v_aligned for c in ranked), reverse=True)
+    # An aligned threshold between the two best lets exactly one candidate pass.
+    one = Thresholds(valid=-10.0, aligned=(aligned[0] + aligned[1]) / 2)
+    step = Imitator({"cuboat": gen}, {"cuboat": enc}, _texts, "unknown", one, consensus=4).step(
+        demo, states, candidates=32, seed=1
+    )
+    assert step.decision.passing == {"cuboat": 1}
+    np.testing.assert_array_equal(step.actions, step.candidates["cuboat"][step.decision.candidate])
+    assert "its only passing candidate (a consensus of 4 had no others)" in step.decision.reason

@@ -151,7 +151,11 @@ class Imitator:
         valid, aligned = -rows[:, 0], rows[:, 1]
         passing = (valid > th.valid_for(decision.robot)) & (aligned > th.aligned_for(decision.robot))
         used = min(self.consensus, int(passing.sum()))
-        decision.reason += f"; executed: the mean of its {used} best passing candidates (consensus)"
+        decision.reason += (
+            f"; executed: the mean of its {used} best passing candidates (consensus)"
+            if used > 1
+            else f"; executed: its only passing candidate (a consensus of {self.consensus} had no others)"
+        )
         return consensus_rows(actions[None], (valid + aligned)[None], passing[None], self.consensus)[0]
 
     def step_many(
