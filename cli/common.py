@@ -21,6 +21,14 @@ console = Console(highlight=False)
 err_console = Console(stderr=True, highlight=False)
 
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print the result as JSON for scripts.")]
+# `iail imitate`, `iail eval` and `iail viz rollout`: what the chosen robot executes (`iail_models.imitation.consensus`)
+ConsensusOpt = Annotated[
+    int,
+    typer.Option(
+        "--consensus",
+        help="Execute the mean of the chosen robot's M best passing candidates; 1: its best alone (Eq. 10).",
+    ),
+]
 
 
 class IailTyper(typer.Typer):

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
+from cli.common import ConsensusOpt, IailTyper, JsonFlag, console, print_json, progress_bar
 from iail_data.errors import IailError
 
 app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
@@ -36,13 +36,6 @@ CandOpt = Annotated[int, typer.Option("--candidates", help="Generator samples pe
 WorldSeedOpt = Annotated[int, typer.Option("--world-seed", help="Seeds demonstrations, start states, scenarios.")]
 SituationRunsOpt = Annotated[
     int, typer.Option("--situation-runs", help="Rollouts of each of Fig. 3D's situations per seed (team world).")
-]
-ConsensusOpt = Annotated[
-    int,
-    typer.Option(
-        "--consensus",
-        help="IAIL executes the mean of the chosen robot's M best passing candidates; 1: the best alone (Eq. 10).",
-    ),
 ]
 StepsOpt = Annotated[int | None, typer.Option("--baseline-steps", help="Training steps of each baseline model.")]
 UriOpt = Annotated[str | None, typer.Option("--registry-uri", help="Model registry (default: IAIL_HOME's).")]

@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from iail_models.imitation.imitator import Demonstration
 from rich.table import Table
 
-from cli.common import JsonFlag, console, print_json
+from cli.common import ConsensusOpt, JsonFlag, console, print_json
 from iail_data.errors import IailError
 
 
@@ -113,13 +113,7 @@ def imitate(
             help="stored (calibrated if so), pairs (aligned thresholds calibrated on expert pairs) or fixed.",
         ),
     ] = "stored",
-    consensus: Annotated[
-        int,
-        typer.Option(
-            "--consensus",
-            help="Execute the mean of the chosen robot's M best passing candidates; 1: the best alone (Eq. 10).",
-        ),
-    ] = 1,
+    consensus: ConsensusOpt = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,

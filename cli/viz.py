@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import IailTyper, JsonFlag, console, print_json
+from cli.common import ConsensusOpt, IailTyper, JsonFlag, console, print_json
 from iail_data.errors import IailError
 from iail_data.paths import home_subdir
 
@@ -109,9 +109,7 @@ def rollout(
         typer.Option("--generator", help="ROBOT=REF (repeat); default: each learner's production generator."),
     ] = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
-    consensus: Annotated[
-        int, typer.Option("--consensus", help="Execute the mean of the chosen robot's M best passing candidates.")
-    ] = 1,
+    consensus: ConsensusOpt = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
