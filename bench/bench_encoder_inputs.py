@@ -9,7 +9,10 @@ candidates at held-out start states by the AUC of "achieves a task" against "doe
 - start state + flat actions (what the motion encoder reads today);
 - the same + the executed state trajectory (the simulator's, a ceiling no robot has at run time);
 - the same + the state trajectory predicted by a one-step dynamics model learned from the expert episodes'
-  recorded transitions only (what a robot can have);
+  recorded transitions only (what a robot can have), and by one learned from the executed generator samples too
+  (what `iail train intention --rollout` fits when the "unknown" samples were labelled by execution);
+- the same + the executed states and the context perceived along them, and a learned rollout of both (the context
+  adds inputs the classifier does not use well: Pepper 0.985 -> 0.954 executed, 0.913 -> 0.893 learned);
 - start state + flat actions with an auxiliary head that regresses the executed trajectory (the cheaper idea).
 
 This is a study of a design choice: the classifier is local to it, the dynamics model is the product's
@@ -44,17 +47,20 @@ def _key(intent) -> tuple:
 
 
 def _executed(world, robot, traj, actions_of):
-    """Start state, actions, achieved key and executed states of every action sequence `actions_of(i)` gives."""
+    """Start state, actions, achieved key, executed states and the context perceived along them (noise-free) of every
+    action sequence `actions_of(i)` gives."""
     executor = WorldExecutor(world, robot)
-    rows = ([], [], [], [])
+    rows = ([], [], [], [], [])
     for i in range(len(traj)):
         actions = actions_of(i)
-        batch = world.execute_batch(robot, executor.start_state(traj.metadata[i], traj.states[i]), actions)
+        ws = executor.start_state(traj.metadata[i], traj.states[i])
+        batch = world.execute_batch(robot, ws, actions)
         rows[0].append(np.repeat(traj.states[i : i + 1], len(actions), 0))
         rows[1].append(actions)
         rows[2].extend(_key(y) for y in batch.intents)
         rows[3].append(batch.states)
-    return np.concatenate(rows[0]), np.concatenate(rows[1]), rows[2], np.concatenate(rows[3])
+        rows[4].append(np.stack([world.perceive_frames(robot, ws, states, None, 0.0) for states in batch.states]))
+    return (*(np.concatenate(r) for r in rows[:2]), rows[2], *(np.concatenate(r) for r in rows[3:]))
 
 
 def _auc(x_train, y_train, x_test, y_test, none: int, aux=None) -> float:
@@ -88,6 +94,11 @@ def _auc(x_train, y_train, x_test, y_test, none: int, aux=None) -> float:
     return float((success[ok][:, None] > success[~ok][None, :]).mean())
 
 
+@torch.no_grad()
+def _rollout(model, start: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    return model.rollout(*(torch.as_tensor(x, dtype=torch.float32) for x in (start, actions))).numpy()
+
+
 def main(robot: str = "diablo", samples: int = 6000) -> None:
     world = load_world("team")
     start = time.perf_counter()
@@ -102,33 +113,41 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
     def sampled(traj, count, offset):
         return lambda i: np.asarray(generator.sample(traj.states[i : i + 1], count, seed=offset + i)[0], float)
 
-    es, ea, ey, er = _executed(world, robot, train, lambda i: train.actions[i : i + 1].astype(float))
-    gs, ga, gy, gr = _executed(world, robot, train, sampled(train, per, 0))
-    ts, ta, ty, tr = _executed(world, robot, held, sampled(held, TEST_SAMPLES, 10**6))
-    # The product's dynamics model (`iail_models.dynamics`), fitted on the expert episodes' executed states.
+    es, ea, ey, er, ec = _executed(world, robot, train, lambda i: train.actions[i : i + 1].astype(float))
+    gs, ga, gy, gr, gc = _executed(world, robot, train, sampled(train, per, 0))
+    ts, ta, ty, tr, tc = _executed(world, robot, held, sampled(held, TEST_SAMPLES, 10**6))
+    # The product's dynamics model (`iail_models.dynamics`), fitted on the expert episodes' executed states; and one
+    # fitted on the states with the context perceived along them (what the datasets record per frame).
     dynamics, _ = fit_forward_model(er[:, :-1], ea)
+    full = [np.concatenate([r, c], -1) for r, c in ((er, ec), (gr, gc), (tr, tc))]
+    context_dynamics, _ = fit_forward_model(full[0][:, :-1], ea)
     xs, xa, xr = np.concatenate([es, gs]), np.concatenate([ea, ga]), np.concatenate([er, gr])
+    xf = np.concatenate(full[:2])
+    # What `iail train intention --rollout` fits when the "unknown" samples were executed: experts and samples.
+    sample_dynamics, _ = fit_forward_model(xr[:, :-1], xa)
     keys = sorted(set(ey + gy) | set(ty))
     y_train = np.array([keys.index(k) for k in ey + gy])
     y_test = np.array([keys.index(k) for k in ty])
     none = keys.index(("none",))
-    with torch.no_grad():
-        pr = dynamics.rollout(torch.as_tensor(xr[:, 0], dtype=torch.float32), torch.as_tensor(xa, dtype=torch.float32))
-        pt = dynamics.rollout(torch.as_tensor(tr[:, 0], dtype=torch.float32), torch.as_tensor(ta, dtype=torch.float32))
-    pr, pt = pr.numpy(), pt.numpy()
+    pr, pt = _rollout(dynamics, xr[:, 0], xa), _rollout(dynamics, tr[:, 0], ta)
+    pfr, pft = _rollout(context_dynamics, xf[:, 0], xa), _rollout(context_dynamics, full[2][:, 0], ta)
+    psr, pst = _rollout(sample_dynamics, xr[:, 0], xa), _rollout(sample_dynamics, tr[:, 0], ta)
 
     def flat(s, a, *more):
         return np.concatenate([s, a.reshape(len(a), -1), *(m.reshape(len(m), -1) for m in more)], 1)
 
-    error = np.abs(pt[:, -1] - tr[:, -1]).mean(0)
     print(f"{robot}: {len(y_train)} labelled trajectories ({len(ey)} expert), {len(y_test)} held-out candidates "
           f"({np.mean(y_test == none):.0%} achieve nothing); built in {time.perf_counter() - start:.0f} s")  # fmt: skip
-    print(f"  learned dynamics, final-state error on held-out candidates: {np.round(error, 3).tolist()} "
-          f"(spread {np.round(tr[:, -1].std(0), 3).tolist()})")  # fmt: skip
+    print(f"  final-state error on held-out candidates (spread {np.round(tr[:, -1].std(0), 3).tolist()}):")
+    for name, predicted in (("experts", pt), ("experts + executed samples", pst)):
+        print(f"    dynamics fitted on {name:27s} {np.round(np.abs(predicted[:, -1] - tr[:, -1]).mean(0), 3).tolist()}")
     rows = [
         ("start state + actions (today's encoder input)", flat(xs, xa), flat(ts, ta), None),
         ("+ executed states (simulator, ceiling)", flat(xs, xa, xr), flat(ts, ta, tr), None),
-        ("+ learned-dynamics rollout", flat(xs, xa, pr), flat(ts, ta, pt), None),
+        ("+ learned-dynamics rollout (experts)", flat(xs, xa, pr), flat(ts, ta, pt), None),
+        ("+ learned rollout (experts + executed samples)", flat(xs, xa, psr), flat(ts, ta, pst), None),
+        ("+ executed states and context (simulator)", flat(xs, xa, xf), flat(ts, ta, full[2]), None),
+        ("+ learned rollout of states and context", flat(xs, xa, pfr), flat(ts, ta, pft), None),
         ("start state + actions, auxiliary rollout head", flat(xs, xa), flat(ts, ta), xr.reshape(len(xr), -1)),
     ]
     for name, x_train, x_test, aux in rows:

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from iail_data.annotation import annotation_set_version, read_episode_labels
+from iail_data.annotation.unknown import UNKNOWN_METADATA_KEY
 from iail_data.errors import IailError
 from iail_data.trajectory import Normalizer, Trajectories, load_trajectories
 
@@ -60,6 +61,13 @@ class RobotTrajectories:
     normalizer: Normalizer
     # (N, H, body) recorded states per frame (a generated "unknown" sample's are its start repeated); None if absent
     state_frames: torch.Tensor | None = None
+    # (N,) bool: the row's frames are a run's, recorded as it went (expert episodes, executed "unknown" samples);
+    # None: the expert rows only
+    frames_recorded: np.ndarray | None = None
+
+    def recorded_rows(self) -> np.ndarray:
+        """(N,) bool: rows whose state frames a dynamics model may learn from."""
+        return ~self.unknown if self.frames_recorded is None else self.frames_recorded
 
     def __len__(self) -> int:
         return int(self.states.shape[0])
@@ -74,6 +82,7 @@ class RobotTrajectories:
             self.unknown[rows],
             self.normalizer,
             None if self.state_frames is None else self.state_frames[idx],
+            self.recorded_rows()[rows],
         )
 
 
@@ -131,6 +140,7 @@ def build_corpus(
             np.full(len(t), d.unknown),
             normalizers[d.robot],
             None if t.state_frames is None else torch.as_tensor(t.state_frames),
+            _frames_recorded(d),
         )
         order = rng.permutation(len(t))
         n_hold = int(round(holdout_fraction * len(t))) if len(t) > 1 else 0
@@ -155,4 +165,15 @@ def concat_rows(parts: list[RobotTrajectories]) -> RobotTrajectories:
         np.concatenate([p.unknown for p in parts]),
         first.normalizer,
         None if any(p.state_frames is None for p in parts) else torch.cat([p.state_frames for p in parts]),
+        np.concatenate([p.recorded_rows() for p in parts]),
+    )
+
+
+def _frames_recorded(d: LabelledDataset) -> np.ndarray:
+    """Which of a dataset's episodes recorded a run's frames: all of an expert dataset's; of an "unknown" companion,
+    the samples that were executed (`iail_data.annotation.unknown`; older companions repeat the start instead)."""
+    if not d.unknown:
+        return np.ones(len(d.trajectories), dtype=bool)
+    return np.array(
+        [(md.get(UNKNOWN_METADATA_KEY) or {}).get("state_frames") == "executed" for md in d.trajectories.metadata]
     )

@@ -146,6 +146,40 @@ def test_expert_actions_executed_reproduce_their_intents(drone, tmp_path):
         assert record["intent"] == source[record[UNKNOWN_METADATA_KEY]["source_episode"]]
 
 
+def test_executed_samples_record_the_trajectory_they_ran(drone, tmp_path):
+    """An executed sample's frames are what the world ran (frame 0 the sample's recorded s), so a dynamics model can
+    learn from it; a sample labelled without running repeats its start, and the corpus tells the two apart."""
+    from iail_models.data import build_corpus, load_labelled_dataset
+
+    executor = WorldExecutor("monitoring", "monitor_drone")
+    draw_unknown_samples(drone, ReplaySampler(drone), 6, seed=2, executor=executor, out=tmp_path / "ran")
+    draw_unknown_samples(drone, ReplaySampler(drone), 6, seed=2, mode="paper", out=tmp_path / "drawn")
+    ran, drawn, source = (load_trajectories(p) for p in (tmp_path / "ran", tmp_path / "drawn", drone))
+    np.testing.assert_array_equal(ran.states, drawn.states)  # the trajectory tensor is the same either way
+    world, sd = executor.world, executor.world.spec("monitor_drone").state_dim
+    frames = LeRobotDataset("local/ran", root=tmp_path / "ran")
+    for i, record in enumerate(read_episode_metadata(tmp_path / "ran")):
+        assert record[UNKNOWN_METADATA_KEY]["state_frames"] == "executed"
+        row = int(np.flatnonzero(source.episode_index == record[UNKNOWN_METADATA_KEY]["source_episode"])[0])
+        ws = executor.start_state(source.metadata[row], source.states[row])
+        executed = world.execute(executor.robot, ws, ran.actions[i].astype(float)).states[: ran.horizon]
+        np.testing.assert_allclose(ran.state_frames[i, 0], ran.states[i, :sd])
+        np.testing.assert_allclose(ran.state_frames[i, 1:], executed[1:], atol=1e-5)
+        assert np.abs(ran.state_frames[i, -1] - ran.state_frames[i, 0]).max() > 0.05  # the drone moved
+        np.testing.assert_array_equal(drawn.state_frames[i], np.repeat(drawn.states[i : i + 1, :sd], ran.horizon, 0))
+        last = frames[int(frames.meta.episodes["dataset_to_index"][i]) - 1]["observation.environment_state"].numpy()
+        np.testing.assert_allclose(
+            last, world.perceive_frames(executor.robot, ws, executed[-1:], None, 0.0)[0], atol=1e-5
+        )
+    corpus = build_corpus(
+        [load_labelled_dataset(drone), *(load_labelled_dataset(tmp_path / n, unknown=True) for n in ("ran", "drawn"))],
+        holdout_fraction=0.0,
+    )
+    rows = corpus.train["monitor_drone"]
+    # Rows come in dataset order: the expert's, then the companions by path ("drawn" before "ran").
+    assert rows.recorded_rows().tolist() == [True] * len(source) + [False] * 6 + [True] * 6
+
+
 def test_novelty_mode_keeps_only_samples_far_from_the_data(drone, generator_folder, tmp_path):
     from iail_models.loading import GeneratorSampler
 

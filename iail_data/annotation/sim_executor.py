@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from iail_data.annotation.store import AnnotationError
+from iail_data.annotation.unknown import ExecutedSamples
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
 from iail_data.sim.world import World, WorldState
@@ -47,13 +48,28 @@ class WorldExecutor:
         return ws
 
     def __call__(self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray) -> list[Intent]:
-        outcomes: list[Intent | None] = [None] * len(metadata)
+        """What each sequence achieved: `execute` without perceiving the context along the way."""
+        return self.execute(metadata, states, actions, context=False).intents
+
+    def execute(
+        self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray, context: bool = True
+    ) -> ExecutedSamples:
+        """Execute each sequence (noise-free) from its source episode's start: outcomes, and the frames a recorder
+        would store (the states before each action and, with `context`, what the robot perceives at them)."""
+        m, h = len(metadata), actions.shape[1]
+        outcomes: list[Intent | None] = [None] * m
+        spec = self.world.spec(self.robot)
+        state_frames = np.zeros((m, h, spec.state_dim), dtype=np.float32)
+        perceived = np.zeros((m, h, spec.context_dim), dtype=np.float32) if context and spec.context_dim else None
         groups: dict[int, list[int]] = {}
         for k, md in enumerate(metadata):
             groups.setdefault(int(md.get("episode_index", -1 - k)), []).append(k)
         for members in groups.values():
             ws = self.start_state(metadata[members[0]], states[members[0]])
             batch = self.world.execute_batch(self.robot, ws, actions[members].astype(float))
-            for k, intent in zip(members, batch.intents, strict=True):
+            for k, intent, run in zip(members, batch.intents, batch.states, strict=True):
                 outcomes[k] = intent
-        return [o for o in outcomes if o is not None]
+                state_frames[k] = run[:h]
+                if perceived is not None:
+                    perceived[k] = self.world.perceive_frames(self.robot, ws, run[:h], None, 0.0)
+        return ExecutedSamples([o for o in outcomes if o is not None], state_frames, perceived)

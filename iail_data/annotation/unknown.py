@@ -5,7 +5,7 @@ Three labelling modes:
 - `paper`: every sample is "unknown", as the paper does for real robots that cannot be asked what a sample would do;
 - `executed` (the default when an executor is given, such as the simulated world's): each sample is executed and
   labelled by what it achieved with the label generator's levels; only samples achieving nothing or something
-  invalid are "unknown";
+  invalid are "unknown". Its frames are the executed trajectory, as a recorder would store it;
 - `novelty`: for real data without an executor, only samples far from the robot's own trajectories are kept (and
   labelled "unknown"); a sample is far when its distance to the nearest dataset trajectory exceeds the given quantile
   of the dataset's own nearest-neighbour distances.
@@ -18,7 +18,6 @@ from __future__ import annotations
 import shutil
 import tempfile
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -48,8 +47,21 @@ class ActionSampler(Protocol):
     def provenance(self) -> dict[str, Any]: ...
 
 
-# executor(metadata of each sample's source episode, states (M, S), actions (M, H, A)) -> what each achieved
-Executor = Callable[[list[dict[str, Any]], np.ndarray, np.ndarray], list[Intent]]
+@dataclass
+class ExecutedSamples:
+    """What executing M samples gave: the outcome of each and its trajectory as a recorder would store it."""
+
+    intents: list[Intent]
+    state_frames: np.ndarray  # (M, H, state_dim): the robot's state before each action; frame 0 is the sample's s
+    context_frames: np.ndarray | None  # (M, H, context_dim) perceived along them; None for a robot without context
+
+
+class Executor(Protocol):
+    """What the data side needs of a world to label samples by execution (`iail_data.annotation.sim_executor`)."""
+
+    def execute(self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray) -> ExecutedSamples:
+        """metadata of each sample's source episode, states (M, S) and actions (M, H, A) in dataset units."""
+        ...
 
 
 @dataclass
@@ -98,6 +110,23 @@ def novelty_scores(traj: Trajectories, states: np.ndarray, actions: np.ndarray) 
     return np.asarray(sample_d), np.asarray(own)
 
 
+def _frames(
+    s: np.ndarray, h: int, sd: int, executed: ExecutedSamples | None, k: int
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Sample k's recorded frames (state (H, sd), context (H, C) or None). An executed sample is stored as it ran, so
+    a dynamics model can learn from it (`iail_models.dynamics`); one that never ran has no trajectory, so its state
+    is repeated on every frame. Either way frame 0 is s, which is what the trajectory tensor reads back."""
+    context = np.repeat(s[None, sd:], h, axis=0) if len(s) > sd else None
+    if executed is None:
+        return np.repeat(s[None, :sd], h, axis=0), context
+    state = np.array(executed.state_frames[k], dtype=np.float32)
+    state[0] = s[:sd]
+    if context is not None and executed.context_frames is not None:
+        context = np.array(executed.context_frames[k], dtype=np.float32)
+        context[0] = s[sd:]
+    return state, context
+
+
 def draw_unknown_samples(
     root: Path | str,
     sampler: ActionSampler,
@@ -144,6 +173,7 @@ def draw_unknown_samples(
     threshold = None
     scores = np.zeros(count)
     intents: list[Intent | None] = [None] * count
+    executed: ExecutedSamples | None = None
     if mode == "novelty":
         scores, own = novelty_scores(traj, states, actions)
         threshold = float(np.quantile(own, novelty_quantile))
@@ -155,9 +185,13 @@ def draw_unknown_samples(
             )
     elif mode == "executed":
         assert executor is not None
-        intents = list(executor([traj.metadata[int(p)] for p in picks], states, actions))
-        if len(intents) != count:
-            raise AnnotationError(f"executor returned {len(intents)} outcomes for {count} samples")
+        executed = executor.execute([traj.metadata[int(p)] for p in picks], states, actions)
+        intents = list(executed.intents)
+        if len(intents) != count or len(executed.state_frames) != count:
+            raise AnnotationError(
+                f"executor returned {len(intents)} outcomes and {len(executed.state_frames)} trajectories for "
+                f"{count} samples"
+            )
 
     vocab = vocab or load_vocabulary()
     generator = LabelGenerator(vocab, variants=variants, seed=seed)
@@ -181,26 +215,15 @@ def draw_unknown_samples(
                 "sample": int(k),
                 "source_dataset": str(root.resolve()),
                 "source_episode": source_episode,
-                "state_frames": "initial state repeated",
+                "state_frames": "executed" if executed is not None else "initial state repeated",
                 **({"novelty": float(scores[k]), "novelty_threshold": threshold} if mode == "novelty" else {}),
             }
         }
         if intent is not None:
             metadata[INTENT_METADATA_KEY] = intent.to_dict()
-        h = actions.shape[1]
-        s = states[k]
         labels[len(episodes)] = these
-        episodes.append(
-            Episode(
-                # A generated sample has no recorded trajectory: its one state is repeated on every frame, which is
-                # exactly what the trajectory tensor (first frame + actions) reads back.
-                state=np.repeat(s[None, :sd], h, axis=0),
-                action=actions[k],
-                task=these[0].text,
-                context=np.repeat(s[None, sd:], h, axis=0) if spec.context_dim else None,
-                metadata=metadata,
-            )
-        )
+        state, context = _frames(states[k], actions.shape[1], sd, executed, k)
+        episodes.append(Episode(state=state, action=actions[k], task=these[0].text, context=context, metadata=metadata))
 
     out.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".unknown", dir=out.parent))

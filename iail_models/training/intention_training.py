@@ -148,11 +148,14 @@ def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
 
 
 def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:
-    """The robot's dynamics from its expert rows' recorded frames (a generated "unknown" sample has none)."""
+    """The robot's dynamics from every row whose frames were recorded as it ran: the expert episodes and the executed
+    "unknown" samples. The samples matter: experts only show grasps that close on an item, so a model fitted on them
+    alone predicts a hold after every closing of the hand (`bench/bench_encoder_inputs.py`: Pepper's final-state
+    error on `holding` 0.28 -> 0.10, success AUC 0.913 -> 0.929; Diablo 0.900 -> 0.920)."""
     if rows.state_frames is None:
         raise TrainingDataError(f"robot {rows.robot!r}: --rollout needs the datasets' per-frame states")
-    expert = torch.as_tensor(~rows.unknown)
-    frames, actions = rows.state_frames[expert].numpy(), rows.actions[expert].numpy()
+    recorded = torch.as_tensor(rows.recorded_rows())
+    frames, actions = rows.state_frames[recorded].numpy(), rows.actions[recorded].numpy()
     dcfg = DynamicsConfig(frames.shape[2], actions.shape[2], angle_columns(frames), steps=config.dynamics_steps)
     model, _ = fit_forward_model(frames, actions, dcfg, seed=config.seed)
     return model
