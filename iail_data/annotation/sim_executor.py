@@ -67,9 +67,14 @@ class WorldExecutor:
         for members in groups.values():
             ws = self.start_state(metadata[members[0]], states[members[0]])
             batch = self.world.execute_batch(self.robot, ws, actions[members].astype(float))
-            for k, intent, run in zip(members, batch.intents, batch.states, strict=True):
+            for k, intent in zip(members, batch.intents, strict=True):
                 outcomes[k] = intent
-                state_frames[k] = run[:h]
-                if perceived is not None:
-                    perceived[k] = self.world.perceive_frames(self.robot, ws, run[:h], None, 0.0)
+            state_frames[members] = batch.states[:, :h]
+            if perceived is not None:
+                # One call for the group's frames: noise-free perception reads each state on its own, so the
+                # sequences can go through as one long one (a call per sample was most of the labelling time).
+                flat = batch.states[:, :h].reshape(-1, spec.state_dim)
+                perceived[members] = self.world.perceive_frames(self.robot, ws, flat, None, 0.0).reshape(
+                    len(members), h, -1
+                )
         return ExecutedSamples([o for o in outcomes if o is not None], state_frames, perceived)
