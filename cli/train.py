@@ -162,6 +162,13 @@ def intention(
             help="Fit each robot's dynamics on its recorded frames; its encoder also reads the predicted states.",
         ),
     ] = None,
+    dynamics_from_samples: Annotated[
+        bool | None,
+        typer.Option(
+            "--dynamics-from-samples/--dynamics-from-experts",
+            help="With --rollout: fit the dynamics on the executed 'unknown' samples' runs too, not only the experts'.",
+        ),
+    ] = None,
     angle_features: AnglesOpt = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
@@ -178,7 +185,8 @@ def intention(
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
-                     rollout=rollout, angle_features=angle_features)  # fmt: skip
+                     rollout=rollout, dynamics_from_samples=dynamics_from_samples,
+                     angle_features=angle_features)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_intention_training(

@@ -149,7 +149,10 @@ def test_expert_actions_executed_reproduce_their_intents(drone, tmp_path):
 def test_executed_samples_record_the_trajectory_they_ran(drone, tmp_path):
     """An executed sample's frames are what the world ran (frame 0 the sample's recorded s), so a dynamics model can
     learn from it; a sample labelled without running repeats its start, and the corpus tells the two apart."""
+    import torch
+
     from iail_models.data import build_corpus, load_labelled_dataset
+    from iail_models.training.intention_training import IntentionTrainConfig, _fit_dynamics
 
     executor = WorldExecutor("monitoring", "monitor_drone")
     draw_unknown_samples(drone, ReplaySampler(drone), 6, seed=2, executor=executor, out=tmp_path / "ran")
@@ -178,6 +181,20 @@ def test_executed_samples_record_the_trajectory_they_ran(drone, tmp_path):
     rows = corpus.train["monitor_drone"]
     # Rows come in dataset order: the expert's, then the companions by path ("drawn" before "ran").
     assert rows.recorded_rows().tolist() == [True] * len(source) + [False] * 6 + [True] * 6
+
+    # The rollout dynamics learn from the executed runs only when asked, and never from the repeated starts.
+    def fitted(from_samples: bool, companions: list[str]):
+        data = [load_labelled_dataset(drone), *(load_labelled_dataset(tmp_path / n, unknown=True) for n in companions)]
+        rows = build_corpus(data, holdout_fraction=0.0).train["monitor_drone"]
+        config = IntentionTrainConfig(rollout=True, dynamics_steps=50, dynamics_from_samples=from_samples)
+        return _fit_dynamics(rows, config).state_dict()
+
+    def same(a, b) -> bool:
+        return all(torch.equal(a[k], b[k]) for k in a)
+
+    experts_only = fitted(False, ["ran", "drawn"])
+    assert not same(fitted(True, ["ran", "drawn"]), experts_only)
+    assert same(fitted(True, ["drawn"]), experts_only)
 
 
 def test_novelty_mode_keeps_only_samples_far_from_the_data(drone, generator_folder, tmp_path):

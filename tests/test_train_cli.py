@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -56,8 +57,10 @@ def test_generator_config_file_and_resume(tmp_path):
 def test_intention_with_rollout_features(tmp_path):
     boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
     result = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--rollout",
-                      "--alias", "rollout", "--json")  # fmt: skip
+                      "--dynamics-from-samples", "--alias", "rollout", "--json")  # fmt: skip
     assert result.exit_code == 0, result.stderr
+    lineage = json.loads((Path(json.loads(result.stdout)["model_dir"]) / "lineage.json").read_text())
+    assert lineage["config"]["rollout"] and lineage["config"]["dynamics_from_samples"]
     bundle = load_bundle("models:/iail-intention@rollout")
     encoder = bundle.encoder("cuboat")
     assert encoder.dynamics is not None and encoder.config.dynamics.body_dim == 3  # x, y, heading

@@ -47,6 +47,8 @@ class IntentionTrainConfig:
     # motion encoder read the states predicted for the actions (`iail_models.dynamics`).
     rollout: bool = False
     dynamics_steps: int = 3000
+    # Fit the dynamics on the executed "unknown" samples' recorded runs too, not only the experts' (`_fit_dynamics`).
+    dynamics_from_samples: bool = False
     # Give the encoders sin and cos of the state's angle columns (`iail_models.angle_features`); False: the paper's
     # raw state only.
     angle_features: bool = True
@@ -148,13 +150,18 @@ def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
 
 
 def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:
-    """The robot's dynamics from every row whose frames were recorded as it ran: the expert episodes and the executed
-    "unknown" samples. The samples matter: experts only show grasps that close on an item, so a model fitted on them
-    alone predicts a hold after every closing of the hand (`bench/bench_encoder_inputs.py`: Pepper's final-state
-    error on `holding` 0.28 -> 0.10, success AUC 0.913 -> 0.929; Diablo 0.900 -> 0.920)."""
+    """The robot's dynamics from its expert episodes' recorded frames and, with `dynamics_from_samples`, from the
+    executed "unknown" samples' too (a sample drawn without running has none).
+
+    The samples make a better model: experts only show grasps that close on an item, so a model fitted on them alone
+    predicts a hold after every closing of the hand (`bench/bench_encoder_inputs.py`: Pepper's final-state error on
+    `holding` 0.28 -> 0.10 and on its position 7 -> 3 cm; a classifier's success AUC 0.913 -> 0.929, Diablo 0.900 ->
+    0.920). Yet the encoders trained on it imitated no better in the team world (the large quickstart's three
+    trainings retrained so, 1,024 candidates, consensus of 4: task success 34.8% -> 33.3% and 38.9% -> 31.5% on world
+    seeds 0 and 1), so it is an option."""
     if rows.state_frames is None:
         raise TrainingDataError(f"robot {rows.robot!r}: --rollout needs the datasets' per-frame states")
-    recorded = torch.as_tensor(rows.recorded_rows())
+    recorded = torch.as_tensor(rows.recorded_rows() if config.dynamics_from_samples else ~rows.unknown)
     frames, actions = rows.state_frames[recorded].numpy(), rows.actions[recorded].numpy()
     dcfg = DynamicsConfig(frames.shape[2], actions.shape[2], angle_columns(frames), steps=config.dynamics_steps)
     model, _ = fit_forward_model(frames, actions, dcfg, seed=config.seed)
