@@ -59,7 +59,8 @@ class RobotTrajectories:
     label_ids: list[list[int]]
     unknown: np.ndarray  # (N,) bool: row came from an "unknown" companion dataset
     normalizer: Normalizer
-    # (N, H, body) recorded states per frame (a generated "unknown" sample's are its start repeated); None if absent
+    # (N, H, body) recorded states per frame (an "unknown" sample drawn without running repeats its start); None if
+    # absent
     state_frames: torch.Tensor | None = None
     # (N,) bool: the row's frames are a run's, recorded as it went (expert episodes, executed "unknown" samples);
     # None: the expert rows only

@@ -4,7 +4,8 @@ sequence: what a motion encoder reads besides the actions (`MotionEncoderConfig.
 Why: whether a candidate achieves a task depends on where the body ends up, and a motion encoder given only the start
 state and the commands has to learn the body's integration of them from labels alone; `bench/bench_encoder_inputs.py`
 measures that (success-vs-failure AUC 0.68 with the commands only, 0.89 with rollouts of this model, 0.91 with the
-simulator's). The model learns from the expert episodes' recorded state transitions, so it needs no simulator.
+simulator's). The model learns from the expert episodes' recorded state transitions (and, as an option, from the
+executed "unknown" samples' runs: `IntentionTrainConfig.dynamics_from_samples`), so it needs no simulator.
 
 Angles (state columns that wrap at +-pi) enter as sin/cos and their increments are wrapped; a rollout is clamped to
 the range of states seen in training widened by 10%, so that a long sequence of unusual commands cannot run away.
