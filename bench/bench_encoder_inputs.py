@@ -10,7 +10,7 @@ candidates at held-out start states by the AUC of "achieves a task" against "doe
 - the same + the executed state trajectory (the simulator's, a ceiling no robot has at run time);
 - the same + the state trajectory predicted by a one-step dynamics model learned from the expert episodes'
   recorded transitions only (what a robot can have), and by one learned from the executed generator samples too
-  (what `iail train intention --rollout` fits when the "unknown" samples were labelled by execution);
+  (what `iail train intention --rollout --dynamics-from-samples` fits when the "unknown" samples were executed);
 - the same + the executed states and the context perceived along them, and a learned rollout of both (the context
   adds inputs the classifier does not use well: Pepper 0.985 -> 0.954 executed, 0.913 -> 0.893 learned);
 - start state + flat actions with an auxiliary head that regresses the executed trajectory (the cheaper idea).
@@ -123,7 +123,7 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
     context_dynamics, _ = fit_forward_model(full[0][:, :-1], ea)
     xs, xa, xr = np.concatenate([es, gs]), np.concatenate([ea, ga]), np.concatenate([er, gr])
     xf = np.concatenate(full[:2])
-    # What `iail train intention --rollout` fits when the "unknown" samples were executed: experts and samples.
+    # What `iail train intention --rollout --dynamics-from-samples` fits on executed "unknown" samples.
     sample_dynamics, _ = fit_forward_model(xr[:, :-1], xa)
     keys = sorted(set(ey + gy) | set(ty))
     y_train = np.array([keys.index(k) for k in ey + gy])
