@@ -253,6 +253,7 @@ def unknown(
         console.print(
             f"valid (achieved a task): {100 * result.valid_rate:.0f}%; achieved: "
             + (", ".join(f"{k} {n}" for k, n in result.achieved.items()) or "-")
+            + "; each stored with the run it made"
         )
     if result.novelty_threshold is not None:
         console.print(f"novelty threshold {result.novelty_threshold:.3f} (quantile {quantile})")
