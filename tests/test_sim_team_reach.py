@@ -217,3 +217,26 @@ def test_diablo_starts_some_tasks_where_its_monitoring_left_it(world):
         parked = any(np.hypot(x - sx, y - sy) < 0.1 for sx, sy in (world.entry(a).handover_spot for a in world.arms))
         at_home = spark_home["x"][0] <= x <= spark_home["x"][1] and spark_home["y"][0] <= y <= spark_home["y"][1]
         assert parked or at_home
+
+
+def test_pepper_delivers_some_items_from_where_its_own_pick_left_them(world):
+    """In a team task Pepper delivers what it has just picked, from its table: half of its delivery episodes start
+    where its picking expert ends, holding that item; the rest hold an item at home. Either way the episode delivers
+    the item in its hand, and the expert can do it."""
+    home = world.entry("pepper").home
+    starts = Counter()
+    for k in range(60):
+        rng = np.random.default_rng(k)
+        ws, intent = world.sample_task("pepper", rng)
+        if intent.phase != "delivery":
+            continue
+        state = ws.robot_state("pepper")
+        held = ws.held_by("pepper:hand")
+        assert held is not None and world.catalogue.get(held.instance).ref() == intent.item
+        at_home = home["x"][0] <= state[0] <= home["x"][1] and home["y"][0] <= state[1] <= home["y"][1]
+        starts[at_home] += 1
+        if not at_home:  # at the table of the area it picks from, the item taken from there
+            assert held.place == "I1" and state[1] > home["y"][1]
+        _, execution = world.expert_episode("pepper", ws, rng, intent)
+        assert execution.intent.to_dict() == intent.to_dict()
+    assert starts[False] > 5 and starts[True] > 5

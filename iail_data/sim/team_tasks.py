@@ -71,6 +71,12 @@ ABSENT_RATE = 0.5
 # expert would stand, the same step succeeds 90%).
 AFTER_MONITORING_RATE = 0.5
 
+# A robot that picks and delivers with its own hand (Pepper) starts a delivery from where its expert's pick of the
+# item ends with this probability, and with the item put in its hand at home otherwise. In a team task it delivers
+# what it has just picked, from the table: trained only from home, its generator's samples delivered from there 5% of
+# the time (37% from home; its expert 100% from either).
+AFTER_PICKING_RATE = 0.5
+
 
 def sample_team_task(world: TeamWorld, robot: str, rng: np.random.Generator) -> tuple[WorldState, Intent]:
     """A task line from the robot's repertoire (weighted by `share`), a world state where it can be done, and the
@@ -117,7 +123,10 @@ def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> t
                 ws = put_in_basket(world, ws, robot, item.uid)
             else:
                 item = _random_item(ws, rng, entry.sees)
-                ws = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
+                picked = None
+                if any(t.phase == "picking" for t in tasks) and rng.random() < AFTER_PICKING_RATE:
+                    picked = _after_picking(world, ws, robot, item, rng)
+                ws = picked or put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
             return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref()), set()
     raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")
 
@@ -130,6 +139,16 @@ def _after_monitoring(world: TeamWorld, ws: WorldState, robot: str, monitoring, 
     if execution.intent.to_dict() != intent.to_dict():
         return ws
     return ws.with_robot(robot, execution.world_state.robot_state(robot))
+
+
+def _after_picking(world: TeamWorld, ws: WorldState, robot: str, item: ItemState, rng) -> WorldState | None:
+    """The world where the robot's expert ends its pick of `item` from `ws` (the item in its hand), or None when
+    that episode failed."""
+    intent = Intent(phase="picking", place=item.place, item=world.catalogue.get(item.instance).ref())
+    _, execution = world.expert_episode(robot, ws, rng, intent)
+    if execution.intent.to_dict() != intent.to_dict():
+        return None
+    return execution.world_state
 
 
 def team_intents_in(world: TeamWorld, robot: str, ws: WorldState) -> list[tuple[Intent, float]]:
