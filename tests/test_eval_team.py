@@ -153,6 +153,20 @@ def test_reduced_team_protocol_and_latent_set():
     assert all(intent.is_task for intent in latent.intents) and max(counts.values()) <= 2
 
 
+def test_held_out_latent_set_covers_every_line_of_a_repertoire():
+    """A robot's held-out set holds each phase at each of its places: Pepper's deliveries to D1 and D2 once filled
+    its set before its first pick came up."""
+    world = load_world("team")
+    _, encs, _ = untrained_models(world)
+    latent = held_out_latent_set(world, lambda r, s, a: encs[r].encode(s, a), ["pepper", "diablo"])
+    covered = {(r, i.phase, i.place) for r, i in zip(latent.robots, latent.intents, strict=True)}
+    assert covered == {
+        ("pepper", "picking", "I1"), ("pepper", "delivery", "D1"), ("pepper", "delivery", "D2"),
+        *(("diablo", "monitoring", m) for m in ("M1", "M2", "M3", "M4")),
+        ("diablo", "prepare_handover", None), ("diablo", "delivery", "D1"), ("diablo", "delivery", "D2"),
+    }  # fmt: skip
+
+
 def test_each_step_on_its_own_follows_the_learners_chain():
     world = load_world("team")
     gens, encs, annotation = untrained_models(world)

@@ -539,19 +539,22 @@ def held_out_latent_set(
     max_draws: int = 120,
 ) -> LatentSet:
     """Fresh expert trajectories (never in any training set: drawn with their own seed), `per_task` per robot and
-    task, embedded with `encode(robot, states, actions)`. A robot draws from its own repertoire until every task it
-    has produced has `per_task` samples or `max_draws` draws are spent."""
+    task, embedded with `encode(robot, states, actions)`. A robot draws from its own repertoire until every line of
+    it (each phase at each of its places or targets) has produced a task and every task it has produced has
+    `per_task` samples, or `max_draws` draws are spent."""
     embeddings, owners, intents = [], [], []
     for robot in robots:
         horizon = world.spec(robot).horizon
         rng = np.random.default_rng(stable_seed("held-out", world.name, robot, seed))
         kept: dict[str, list[tuple[np.ndarray, np.ndarray, Intent]]] = {}
+        missing = _repertoire_lines(world, robot)
         for _ in range(max_draws):
             ws, intent = world.sample_task(robot, rng)
             episode, execution = world.expert_episode(robot, ws, rng, intent)
             if not execution.intent.is_task:
                 continue
             key = task_key(execution.intent, "item")
+            missing -= _lines_of(execution.intent)
             bucket = kept.setdefault(key, [])
             if len(bucket) < per_task:
                 context = episode.context[0] if episode.context is not None else None
@@ -562,7 +565,7 @@ def held_out_latent_set(
                         execution.intent,
                     )
                 )
-            if all(len(b) >= per_task for b in kept.values()) and len(kept) >= _repertoire_size(world, robot):
+            if not missing and all(len(b) >= per_task for b in kept.values()):
                 break
         rows = [row for bucket in kept.values() for row in bucket]
         if not rows:
@@ -576,10 +579,23 @@ def held_out_latent_set(
     return LatentSet(np.concatenate(embeddings), tuple(owners), tuple(intents))
 
 
-def _repertoire_size(world: World, robot: str) -> int:
-    """How many distinct tasks the robot's repertoire lists (a lower bound for monitoring/picking kinds)."""
-    total = 0
+def _repertoire_lines(world: World, robot: str) -> set[tuple[str, str | None]]:
+    """Each (phase, place or target) the robot's repertoire lists, (phase, None) for a line without either.
+
+    Why not a count of tasks: a draw stopped once as many tasks as lines had `per_task` samples, and Pepper's six
+    deliveries (two places) then ended its set before its first pick (its pick lines name one area, I1)."""
+    lines: set[tuple[str, str | None]] = set()
     for task in world.entry(robot).tasks:
-        weights = task.weights or [1.0] * max(1, len(task.targets))
-        total += max(1, sum(1 for w in weights if w > 0))
-    return total
+        if task.targets:
+            weights = task.weights or [1.0] * len(task.targets)
+            lines |= {(task.phase, t) for t, w in zip(task.targets, weights, strict=True) if w > 0}
+        elif task.places:
+            lines |= {(task.phase, p) for p in task.places}
+        else:
+            lines.add((task.phase, None))
+    return lines
+
+
+def _lines_of(intent: Intent) -> set[tuple[str, str | None]]:
+    """The repertoire lines an achieved intent covers: its phase at its place or target, and its phase alone."""
+    return {(intent.phase, intent.place or intent.target), (intent.phase, None)}
