@@ -86,8 +86,9 @@ class QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
         candidates, the chosen robot executing the mean of its 4 best; about 20 min on 2 cores. Over three training
-        seeds against the default's: task success 0% -> 32%, best adaptation 21% -> 40%, separation ratio 1.73 ->
-        3.60, alignment ratio 2.55 -> 4.03 (README, "Scale")."""
+        seeds against the default's: task success 0% -> 47%, best adaptation 21% -> 50%, separation ratio 1.73 ->
+        3.63, alignment ratio 2.55 -> 4.06 (README, "Scale"; 32% and 40% before Pepper's deliveries were trained from
+        where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
         # steps, constant rate): the VAE's decodes were what lost Pepper's and Diablo's steps. Even the posterior
         # mean of Pepper's own training picks missed the item 28 of 32 times (the hand passes the item, the grip
