@@ -74,7 +74,7 @@ AFTER_MONITORING_RATE = 0.5
 # A robot that picks and delivers with its own hand (Pepper) starts a delivery from where its expert's pick of the
 # item ends with this probability, and with the item put in its hand at home otherwise. In a team task it delivers
 # what it has just picked, from the table: trained only from home, its generator's samples delivered from there 5% of
-# the time (37% from home; its expert 100% from either).
+# the time (37% from home; its expert 97-100% from either).
 AFTER_PICKING_RATE = 0.5
 
 
@@ -125,8 +125,11 @@ def _task_and_world(world: TeamWorld, robot: str, rng: np.random.Generator) -> t
                 item = _random_item(ws, rng, entry.sees)
                 picked = None
                 if any(t.phase == "picking" for t in tasks) and rng.random() < AFTER_PICKING_RATE:
-                    picked = _after_picking(world, ws, robot, item, rng)
-                ws = picked or put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
+                    pick = Intent(phase="picking", place=item.place, item=catalogue.get(item.instance).ref())
+                    picked = _where_expert_ends(world, ws, robot, pick, rng)  # the item in its hand
+                if picked is None:
+                    picked = put_in_hand(world, ws, robot, world.hands[robot][0].name, item.uid, rng)
+                ws = picked
             return ws, Intent(phase="delivery", place=place, item=catalogue.get(item.instance).ref()), set()
     raise ValueError(f"{robot}: task phase {task.phase!r} has no start-state sampler")
 
@@ -135,20 +138,16 @@ def _after_monitoring(world: TeamWorld, ws: WorldState, robot: str, monitoring, 
     """The world with the robot where its expert ends a monitoring episode from `ws` (monitoring moves nothing but
     the robot, so the next task's preconditions are set on top as usual); `ws` unchanged when that episode failed."""
     intent = Intent(phase="monitoring", place=str(rng.choice(monitoring.places)))
-    _, execution = world.expert_episode(robot, ws, rng, intent)
-    if execution.intent.to_dict() != intent.to_dict():
-        return ws
-    return ws.with_robot(robot, execution.world_state.robot_state(robot))
+    end = _where_expert_ends(world, ws, robot, intent, rng)
+    return ws if end is None else ws.with_robot(robot, end.robot_state(robot))
 
 
-def _after_picking(world: TeamWorld, ws: WorldState, robot: str, item: ItemState, rng) -> WorldState | None:
-    """The world where the robot's expert ends its pick of `item` from `ws` (the item in its hand), or None when
-    that episode failed."""
-    intent = Intent(phase="picking", place=item.place, item=world.catalogue.get(item.instance).ref())
+def _where_expert_ends(
+    world: TeamWorld, ws: WorldState, robot: str, intent: Intent, rng: np.random.Generator
+) -> WorldState | None:
+    """The world after the robot's expert does `intent` from `ws`, or None when that episode failed."""
     _, execution = world.expert_episode(robot, ws, rng, intent)
-    if execution.intent.to_dict() != intent.to_dict():
-        return None
-    return execution.world_state
+    return execution.world_state if execution.intent.to_dict() == intent.to_dict() else None
 
 
 def team_intents_in(world: TeamWorld, robot: str, ws: WorldState) -> list[tuple[Intent, float]]:
