@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, print_json
+from cli.common import JsonFlag, console, generator_refs, print_json
 from iail_data.errors import IailError
 
 
@@ -69,12 +69,7 @@ def _decision_settings(
     from iail_models.imitation.calibrated_bundle import DecisionSettings
     from iail_models.imitation.from_registry import generator_ref, load_learner_generators
 
-    refs: dict[str, str] = {}
-    for item in generator:
-        robot, sep, ref = item.partition("=")
-        if not sep or not robot or not ref:
-            raise IailError(f"--generator {item!r}: write ROBOT=REF")
-        refs[robot] = ref
+    refs = generator_refs(generator)
     robots = [load_trajectories(p).robot for p in heldout]
     generators = load_learner_generators(robots, refs, registry_uri)
     named = {r: refs.get(r, generator_ref(r)) for r in robots}

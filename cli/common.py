@@ -30,6 +30,26 @@ ConsensusOpt = Annotated[
     ),
 ]
 
+# `iail imitate` and `iail viz rollout`: which generator each learner samples its candidates from
+GeneratorsOpt = Annotated[
+    list[str] | None,
+    typer.Option("--generator", help="ROBOT=REF (repeat): this generator for ROBOT, not its production one."),
+]
+
+
+def generator_refs(values: list[str] | None, robots: list[str] | None = None) -> dict[str, str]:
+    """`--generator ROBOT=REF` values as {robot: ref}. With `robots`, naming another robot is an error: a misspelt
+    robot would otherwise leave the real one on its production generator without a word."""
+    refs: dict[str, str] = {}
+    for item in values or []:
+        robot, sep, ref = item.partition("=")
+        if not sep or not robot or not ref:
+            raise IailError(f"--generator {item!r}: write ROBOT=REF")
+        if robots is not None and robot not in robots:
+            raise IailError(f"--generator {item!r}: {robot!r} is not among the robots here ({', '.join(robots)})")
+        refs[robot] = ref
+    return refs
+
 
 class IailTyper(typer.Typer):
     """A Typer app whose user errors (`IailError`) end as one line on stderr and the error's exit code."""

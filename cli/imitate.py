@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from iail_models.imitation.imitator import Demonstration
 from rich.table import Table
 
-from cli.common import ConsensusOpt, JsonFlag, console, print_json
+from cli.common import ConsensusOpt, GeneratorsOpt, JsonFlag, console, generator_refs, print_json
 from iail_data.errors import IailError
 
 
@@ -101,6 +101,7 @@ def _print_decision(title: str, decision: Decision, achieved: str | None) -> Non
 def imitate(
     model: Annotated[str, typer.Option("--model", help="models:/iail-intention@production or a folder.")],
     learners: Annotated[str, typer.Option("--learners", help="Comma-separated learner robots.")] = "",
+    generator: GeneratorsOpt = None,
     demo: Annotated[str | None, typer.Option("--demo", help="DATASET:EPISODE[,DATASET:EPISODE...] steps.")] = None,
     instruction: Annotated[str | None, typer.Option("--instruction", help="A text instruction as the demo.")] = None,
     world: Annotated[str | None, typer.Option("--world", help="Execute in a simulated world (team, ...).")] = None,
@@ -123,6 +124,7 @@ def imitate(
     _run(
         model,
         learners,
+        generator,
         demo,
         instruction,
         world,
@@ -139,6 +141,7 @@ def imitate(
 def _run(
     model,
     learners,
+    generator,
     demo,
     instruction,
     world_name,
@@ -173,7 +176,12 @@ def _run(
             raise ImitateArgumentError("--learners is required outside a world")
         team = [r for r in sim.file.teams.get("learner", []) if scen is None or r != scen.removed]
     imitator, bundle = build_imitator(
-        model, team, registry_uri=registry_uri, threshold_mode=threshold_mode, consensus=consensus
+        model,
+        team,
+        generator_refs(generator, team),
+        registry_uri=registry_uri,
+        threshold_mode=threshold_mode,
+        consensus=consensus,
     )
 
     if scen is not None and not demos:

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import ConsensusOpt, IailTyper, JsonFlag, console, print_json
+from cli.common import ConsensusOpt, GeneratorsOpt, IailTyper, JsonFlag, console, generator_refs, print_json
 from iail_data.errors import IailError
 from iail_data.paths import home_subdir
 
@@ -104,10 +104,7 @@ def rollout(
     model: Annotated[str, typer.Option("--model", help="Intention bundle: models:/iail-intention@production, ...")],
     scenario: Annotated[str, typer.Option("--scenario", help="FILE:N, a scenario file from `iail sim scenarios`.")],
     world: Annotated[str, typer.Option("--world", help="The world (team).")] = "team",
-    generator: Annotated[
-        list[str] | None,
-        typer.Option("--generator", help="ROBOT=REF (repeat); default: each learner's production generator."),
-    ] = None,
+    generator: GeneratorsOpt = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
     consensus: ConsensusOpt = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -124,12 +121,7 @@ def rollout(
     path, _, index = scenario.rpartition(":")
     if not path or not index.isdigit():
         raise IailError(f"--scenario {scenario!r}: expected FILE:N")
-    generators = {}
-    for item in generator or []:
-        robot, sep, ref = item.partition("=")
-        if not sep:
-            raise IailError(f"--generator {item!r}: expected ROBOT=REF")
-        generators[robot] = ref
+    generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(
         model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus

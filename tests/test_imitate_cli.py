@@ -104,6 +104,27 @@ def test_instruction_and_demonstrations_as_the_demo(team_models):
     assert step["read_as"] is None  # an instruction is already words
 
 
+def test_a_learner_can_sample_from_a_generator_other_than_its_production_one(team_models):
+    """`--generator ROBOT=REF`: another training of a learner's generator (another seed's, a candidate not yet
+    promoted) proposes the candidates; the production one, named explicitly, changes nothing."""
+    tmp, _, _ = team_models
+    spec = load_world("team").spec("cuboat")
+    torch.manual_seed(7)
+    other = tmp / "gen-cuboat-other"
+    Generator(GeneratorConfig("cuboat", spec.state_dim + spec.context_dim, spec.horizon, spec.action_dim, width=32,
+                              layers=2)).save(other)  # fmt: skip
+    args = ("--world", "team", "--learners", "cuboat", "--instruction", "monitor M1", "--json")
+
+    def rows(*extra):
+        result = _imitate(team_models, *args, *extra)
+        assert result.exit_code == 0, result.stderr
+        return json.loads(result.stdout)[0]["decision"]
+
+    default = rows()
+    assert rows("--generator", f"cuboat={tmp / 'gen-cuboat'}") == default
+    assert rows("--generator", f"cuboat={other}") != default
+
+
 def test_bad_input_is_one_line_and_exit_2(team_models):
     tmp, _, scenarios = team_models
     for args, needle in (
@@ -113,6 +134,8 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
         (["--world", "team", "--learners", "cuboat", "--demo", f"{tmp / 'data' / 'tello'}:7"], "has no episode 7"),
         (["--learners", "pepper", "--instruction", "x", "--demo", f"{tmp / 'data' / 'tello'}:0"], "not both"),
         (["--world", "team", "--instruction", "x", "--consensus", "0"], "consensus must be a whole number >= 1"),
+        (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cuboat"], "ROBOT=REF"),
+        (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cubot=g"], "'cubot' is not"),
     ):
         result = _imitate(team_models, *args)
         assert result.exit_code == 2, (args, result.stdout)
