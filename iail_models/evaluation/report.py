@@ -580,12 +580,14 @@ def _thresholds_section(thresholds: dict[int, dict], results: dict) -> list[str]
     lines = [
         "Association thresholds used for the team (Eq. 8, in V's units: V_valid = -exp cos to 'unknown', V_aligned = "
         "exp cos to the demonstration); 'on pairs' is the aligned threshold calibrated on expert pairs where "
-        "calibration on decisions replaced it.",
+        "calibration on decisions replaced it; 'for instructions' is the aligned threshold a text instruction is "
+        "imitated with (calibrated on decisions with instructions as the queries; else the same as epsilon_aligned).",
         "",
     ]
     rows = []
     for seed, stored in sorted(thresholds.items()):
         th = Thresholds.from_dict(stored)  # its per-robot fallbacks to the shared pair, as association reads them
+        told = th.for_instructions()
         for robot in stored["learners"]:
             pairs = th.per_robot.get(robot, {}).get(ALIGNED_ON_PAIRS)
             rows.append(
@@ -595,10 +597,12 @@ def _thresholds_section(thresholds: dict[int, dict], results: dict) -> list[str]
                     f"{th.valid_for(robot):.3f}",
                     f"{th.aligned_for(robot):.3f}",
                     "-" if pairs is None else f"{pairs:.3f}",
+                    f"{told.aligned_for(robot):.3f}",
                     th.source,
                 ]
             )
-    lines += _table(["seed", "robot", "epsilon_valid", "epsilon_aligned", "aligned on pairs", "source"], rows)
+    header = ["seed", "robot", "epsilon_valid", "epsilon_aligned", "aligned on pairs", "for instructions", "source"]
+    lines += _table(header, rows)
     results["thresholds"] = {str(k): v for k, v in thresholds.items()}
     return lines
 

@@ -18,7 +18,9 @@ from iail_models.imitation.decision_calibration import (
     DECISION_CANDIDATES,
     DECISION_STATES,
     ExecutedCandidates,
+    calibrate_instructions_on_decisions,
     calibrate_on_decisions,
+    embed_instructions,
     execute_candidates,
 )
 from iail_models.imitation.thresholds import Thresholds
@@ -77,13 +79,17 @@ def register_calibrated_bundle(
     decisions: DecisionSettings | None = None,
 ) -> CalibrationOutcome:
     """Calibrate `ref`'s thresholds on held-out data and register the result as the next `iail-intention` version;
-    with `decisions`, each robot's aligned threshold is then calibrated on decisions in that world."""
+    with `decisions`, each robot's aligned threshold is then calibrated on decisions in that world, and its cut for
+    text instructions on the same decisions with the held-out intents' instructions as the queries."""
     folder, provenance = model_folder(ref, registry_uri)
     bundle = IntentionBundle.load(folder)
     experts = embed_experts(bundle, expert, seed=seed)  # embedded once: pair calibration, then the demonstrations
     thresholds = calibrate_bundle(bundle, experts, unknown, seed=seed)
     if decisions is not None:
-        thresholds = calibrate_on_decisions(bundle, thresholds, decisions.executed(expert), experts)
+        executed = decisions.executed(expert)
+        thresholds = calibrate_on_decisions(bundle, thresholds, executed, experts)
+        instructions = embed_instructions(bundle, expert)
+        thresholds = calibrate_instructions_on_decisions(bundle, thresholds, executed, instructions)
     bundle.thresholds = thresholds
     bundle.extra.pop("provenance", None)
 
@@ -101,6 +107,7 @@ def register_calibrated_bundle(
                 "candidates": decisions.candidates,
                 "states": decisions.states,
                 "generators": dict(decisions.generator_refs),
+                "instructions": len(instructions.keys),
             }
         (out / LINEAGE_FILE).write_text(json.dumps(lineage, indent=2, sort_keys=True))
         tracker = MlflowTracker(

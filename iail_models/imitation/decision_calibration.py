@@ -14,6 +14,10 @@ threshold is the cut of the chosen candidate's V_aligned with the best balanced 
 demonstrations of a phase some candidate of the robot achieves count as "should stay inactive" cases: an arm's
 candidates against a drone's monitoring are no test of where its threshold should be.
 
+Text instructions get their own cut the same way (`calibrate_instructions_on_decisions`): the demonstrations are
+replaced by the equivalent instruction of every intent the held-out experts show ("pick up a cup": what imitation
+accepts of it, `iail_models.imitation.instructions`), embedded with the annotation encoder.
+
 It needs an executor, so it is for simulated worlds; real data keeps the pair calibration.
 """
 
@@ -26,11 +30,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from iail_data.annotation.labels import LabelGenerator
 from iail_data.annotation.sim_executor import WorldExecutor
+from iail_data.annotation.vocabulary import load_vocabulary
+from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.sim.world import World
 from iail_data.trajectory import Trajectories, load_trajectories
 from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
-from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, Thresholds, best_split
+from iail_models.imitation.instructions import equivalent_instruction
+from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED, Thresholds, best_split
 
 DECISION_CANDIDATES = 256  # K per start state; the max over K grows slowly with K (the team protocol may use more)
 DECISION_STATES = 40  # held-out start states per robot
@@ -137,3 +145,34 @@ def calibrate_on_decisions(
             entry[ALIGNED_ON_PAIRS] = thresholds.aligned_for(robot)
             entry["aligned"] = cut
     return Thresholds(thresholds.valid, thresholds.aligned, per_robot, "calibrated on decisions")
+
+
+def embed_instructions(bundle, expert: Sequence[Path | str | Trajectories]) -> EmbeddedSet:
+    """The equivalent instruction of every intent the held-out experts show, once per distinct text, embedded with
+    the annotation encoder and keyed like the demonstrations they stand for."""
+    labels = LabelGenerator(load_vocabulary(), variants=0)
+    texts: dict[str, tuple] = {}
+    for root in expert:
+        traj = root if isinstance(root, Trajectories) else load_trajectories(root)
+        for meta in traj.metadata:
+            intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
+            if intent.is_task:
+                texts.setdefault(equivalent_instruction(labels, intent), acceptance_key(intent))
+    if not texts:
+        raise ValueError("no held-out expert trajectory has a task to phrase as an instruction")
+    with torch.no_grad():
+        embeddings = bundle.encode_text(list(texts)).float()
+    return EmbeddedSet("instruction", embeddings, list(texts.values()))
+
+
+def calibrate_instructions_on_decisions(
+    bundle, thresholds: Thresholds, executed: Sequence[ExecutedCandidates], instructions: EmbeddedSet
+) -> Thresholds:
+    """`thresholds` with each executed robot's instruction cut (`INSTRUCTION_ALIGNED`) calibrated on decisions with
+    `instructions` as the queries; a robot without both right and wrong decisions keeps its demonstration cut."""
+    per_robot = {r: dict(v) for r, v in thresholds.per_robot.items()}
+    for candidates in executed:
+        cut = decision_cases(bundle, candidates, [instructions], thresholds.valid_for(candidates.robot)).threshold()
+        if cut is not None:
+            per_robot.setdefault(candidates.robot, {})[INSTRUCTION_ALIGNED] = cut
+    return Thresholds(thresholds.valid, thresholds.aligned, per_robot, thresholds.source)

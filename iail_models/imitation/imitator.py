@@ -102,7 +102,11 @@ class Imitator:
         top_k: int = 3,
         thresholds: Thresholds | None = None,
     ) -> StepResult:
-        """Sample, embed, associate for every learner at once; `demo` may be pre-embedded (D,)."""
+        """Sample, embed, associate for every learner at once; `demo` may be pre-embedded (D,). An instruction is
+        judged by the instruction cuts (`Thresholds.for_instructions`) unless `thresholds` is given."""
+        if thresholds is None:
+            instructed = isinstance(demo, Demonstration) and demo.instruction is not None
+            thresholds = self.thresholds.for_instructions() if instructed else self.thresholds
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         target = demo if isinstance(demo, torch.Tensor) else self.embed_demonstration(demo)
@@ -131,7 +135,7 @@ class Imitator:
                 samples[robot] = group.actions_of(i, actions)
         t1 = time.perf_counter()
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
-        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds or self.thresholds, top_k)
+        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds, top_k)
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
@@ -143,9 +147,8 @@ class Imitator:
             chosen = self._consensus(decision, robots, candidates, exp_cos, samples[decision.robot].numpy(), thresholds)
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
-    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, thresholds) -> np.ndarray:
+    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, th: Thresholds) -> np.ndarray:
         """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates."""
-        th = thresholds or self.thresholds
         i = robots.index(decision.robot)
         rows = exp_cos[i * candidates : (i + 1) * candidates]  # robot i's candidates, in the order decide() saw
         valid, aligned = -rows[:, 0], rows[:, 1]

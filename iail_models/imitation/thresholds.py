@@ -15,6 +15,11 @@ DEFAULT_ALIGNED = math.exp(0.5)
 DEFAULT_VALID = -math.exp(0.5)
 # Where a robot's pair-calibrated aligned threshold stays when calibration on decisions replaced it (for the ablation).
 ALIGNED_ON_PAIRS = "aligned_pairs"
+# A robot's aligned threshold for text instructions, calibrated on decisions with instructions as the queries. A text's
+# embedding lies farther from every motion than a demonstration of the same intent does (in the team world the best
+# candidate's V_aligned is about 1.95 for an instruction where it is 2.65 for a demonstration), so one cut for both
+# turns away the instructions of a robot whose demonstration cut is high.
+INSTRUCTION_ALIGNED = "instruction_aligned"
 
 
 @dataclass
@@ -32,15 +37,24 @@ class Thresholds:
     def aligned_for(self, robot: str) -> float:
         return self.per_robot.get(robot, {}).get("aligned", self.aligned)
 
+    def for_instructions(self) -> Thresholds:
+        """The thresholds a text instruction is imitated with: each robot's instruction cut where it has one."""
+        per_robot = {
+            r: {**t, "aligned": t[INSTRUCTION_ALIGNED]} if INSTRUCTION_ALIGNED in t else dict(t)
+            for r, t in self.per_robot.items()
+        }
+        return Thresholds(self.valid, self.aligned, per_robot, self.source)
+
     def fixed(self) -> Thresholds:
         """The same default pair with every per-robot value dropped (the paper's setting)."""
         return Thresholds(self.valid, self.aligned, {}, "fixed")
 
     def on_pairs(self) -> Thresholds:
-        """The pair-calibrated aligned thresholds where calibration on decisions replaced them; else unchanged."""
+        """The pair-calibrated aligned thresholds where calibration on decisions replaced them; else unchanged. The
+        instruction cuts, calibrated on decisions too, are dropped: instructions then use the same cut."""
         per_robot = {
             r: {
-                **{k: v for k, v in t.items() if k != ALIGNED_ON_PAIRS},
+                **{k: v for k, v in t.items() if k not in (ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED)},
                 "aligned": t.get(ALIGNED_ON_PAIRS, t.get("aligned", self.aligned)),
             }
             for r, t in self.per_robot.items()
