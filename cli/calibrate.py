@@ -26,7 +26,8 @@ def calibrate(
         typer.Option(
             "--world",
             help="Also calibrate each robot's aligned threshold on decisions in this simulated world (team, ...): "
-            "the best of K of its generator's candidates, executed.",
+            "the best of K of its generator's candidates, executed; and its cut for text instructions on the same "
+            "decisions (instruction_aligned).",
         ),
     ] = None,
     generator: Annotated[
