@@ -37,6 +37,7 @@ from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.sim.world import World
 from iail_data.trajectory import Trajectories, load_trajectories
 from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
+from iail_models.imitation.imitator import ImitationError
 from iail_models.imitation.instructions import equivalent_instruction
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED, Thresholds, best_split
 
@@ -159,7 +160,7 @@ def embed_instructions(bundle, expert: Sequence[Path | str | Trajectories]) -> E
             if intent.is_task:
                 texts.setdefault(equivalent_instruction(labels, intent), acceptance_key(intent))
     if not texts:
-        raise ValueError("no held-out expert trajectory has a task to phrase as an instruction")
+        raise ImitationError("no held-out expert trajectory has a task to phrase as an instruction")
     with torch.no_grad():
         embeddings = bundle.encode_text(list(texts)).float()
     return EmbeddedSet("instruction", embeddings, list(texts.values()))
