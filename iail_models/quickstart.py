@@ -59,6 +59,8 @@ class QuickstartSettings:
     generator_path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator`)
     generator_beta_kl: float = 1.0
     unknown_per_robot: int = 300
+    # Robots that draw another count of "unknown" samples than `unknown_per_robot` (robot -> count).
+    unknown_for: dict[str, int] = field(default_factory=dict)
     intention_steps: int = 2000
     scenarios: int = 30
     candidates: int = 256
@@ -85,10 +87,11 @@ class QuickstartSettings:
     def large(cls) -> QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
-        candidates, the chosen robot executing the mean of its 4 best; about 20 min on 2 cores. Over three training
-        seeds against the default's: task success 0% -> 47%, best adaptation 21% -> 50%, separation ratio 1.73 ->
-        3.63, alignment ratio 2.55 -> 4.06 (README, "Scale"; 32% and 40% before Pepper's deliveries were trained from
-        where its pick ends)."""
+        candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples; about
+        20 min on 2 cores. Over three training seeds against the default's: task success 0% -> 59%, best adaptation
+        21% -> 50%, instruction agreement 67% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
+        (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
+        deliveries were trained from where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
         # steps, constant rate): the VAE's decodes were what lost Pepper's and Diablo's steps. Even the posterior
         # mean of Pepper's own training picks missed the item 28 of 32 times (the hand passes the item, the grip
@@ -109,12 +112,20 @@ class QuickstartSettings:
         # its best alone: on the three large trainings, task success 28.8% -> 31.8% (4,096 candidates), 27.3% ->
         # 34.8% and 35.2% -> 38.9% (1,024 candidates, world seeds 0 and 1); the report's ablation row keeps the
         # argmax. Measured at this size only (at the default size task success is 0% either way).
+        # Pepper draws 16,000 executed "unknown" samples, not 4,000: its near misses of a pick are what its motion
+        # encoder must learn to reject. On the three large trainings (4,096 candidates, world seeds 0, 1, 2): task
+        # success 47.0%, 40.7%, 51.5% -> 59.1%, 40.7%, 53.0%, instruction agreement 83.1%, 84.6%, 83.1% -> 83.1%,
+        # 90.5%, 87.8% (88.5%, 92.0%, 89.8% with the instruction cuts), feasible assignments 73-74% -> 73-81%; best
+        # adaptation 50%, 53%, 58% -> 50%, 49%, 54%; the latent ratios fall a little, separation 3.63 -> 3.49 and
+        # alignment 4.06 -> 3.90. 32,000 gave about the same task success (63.6%, 40.7%, 50.0%) with instruction
+        # agreement lower (88.9%, 88.6%, 87.5%) and separation 3.48. About 2 min more per seed.
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
             generator_width=256,
             generator_lr_schedule="cosine",
             unknown_per_robot=4000,
+            unknown_for={"pepper": 16000},
             intention_steps=12000,
             rollout=True,
             candidates=4096,
@@ -137,6 +148,10 @@ class QuickstartSettings:
             return {k: v for k, v in d.items() if k not in EVALUATION_ONLY}
 
         return stages({**asdict(QuickstartSettings()), **stored}) == stages(asdict(self))
+
+    def unknown_count(self, robot: str) -> int:
+        """How many "unknown" samples `robot` draws per training seed."""
+        return self.unknown_for.get(robot, self.unknown_per_robot)
 
     def evaluation(self) -> dict[str, Any]:
         """The fields only the evaluation depends on: a change re-runs it, not the training before it."""
@@ -278,7 +293,7 @@ def run_quickstart(
         if not have(f"unknown{tag}", *unknown_dirs):
             folders = {r: model_folder(generator_refs[r], registry_uri) for r in robots}  # the registry read here only
             jobs = [
-                (r, data_dir / r, *folders[r], settings.unknown_per_robot, seed, d)
+                (r, data_dir / r, *folders[r], settings.unknown_count(r), seed, d)
                 for r, d in zip(robots, unknown_dirs, strict=True)
             ]
             with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:

@@ -128,6 +128,12 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert large.candidates == 4096 and default.candidates == 256
     assert (large.consensus, default.consensus) == (4, 1)
     assert default.matches({**older, "candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4})
+    # Pepper draws more "unknown" samples than the others at the large size; a record from before `unknown_for`
+    # existed drew the same count for every robot.
+    assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
+    assert default.unknown_count("pepper") == default.unknown_per_robot == 300
+    assert default.matches({k: v for k, v in asdict(default).items() if k != "unknown_for"})
+    assert not large.matches({k: v for k, v in asdict(large).items() if k != "unknown_for"})
     assert default.evaluation() == {"seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1}
 
 
