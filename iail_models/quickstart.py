@@ -89,7 +89,7 @@ class QuickstartSettings:
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
         candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples; about
         20 min on 2 cores. Over three training seeds against the default's: task success 0% -> 59%, best adaptation
-        21% -> 50%, instruction agreement 67% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
+        21% -> 50%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
         (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
         deliveries were trained from where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
