@@ -138,14 +138,24 @@ def calibrate_on_decisions(
     and a robot without both right and wrong decisions, keep theirs). The replaced value stays under
     `aligned_pairs`, for `Thresholds.on_pairs` (the ablation)."""
     per_robot = {r: dict(v) for r, v in thresholds.per_robot.items()}
-    for candidates in executed:
-        robot = candidates.robot
-        cut = decision_cases(bundle, candidates, demonstrations, thresholds.valid_for(robot)).threshold()
-        if cut is not None:
-            entry = per_robot.setdefault(robot, {})
-            entry[ALIGNED_ON_PAIRS] = thresholds.aligned_for(robot)
-            entry["aligned"] = cut
+    for robot, cut in _decision_cuts(bundle, thresholds, executed, demonstrations).items():
+        entry = per_robot.setdefault(robot, {})
+        entry[ALIGNED_ON_PAIRS] = thresholds.aligned_for(robot)
+        entry["aligned"] = cut
     return Thresholds(thresholds.valid, thresholds.aligned, per_robot, "calibrated on decisions")
+
+
+def _decision_cuts(
+    bundle, thresholds: Thresholds, executed: Sequence[ExecutedCandidates], queries: Sequence[EmbeddedSet]
+) -> dict[str, float]:
+    """Each executed robot's cut on its decisions against `queries`; a robot without both right and wrong
+    decisions is left out."""
+    cuts = {}
+    for candidates in executed:
+        cut = decision_cases(bundle, candidates, queries, thresholds.valid_for(candidates.robot)).threshold()
+        if cut is not None:
+            cuts[candidates.robot] = cut
+    return cuts
 
 
 def embed_instructions(bundle, expert: Sequence[Path | str | Trajectories]) -> EmbeddedSet:
@@ -172,8 +182,6 @@ def calibrate_instructions_on_decisions(
     """`thresholds` with each executed robot's instruction cut (`INSTRUCTION_ALIGNED`) calibrated on decisions with
     `instructions` as the queries; a robot without both right and wrong decisions keeps its demonstration cut."""
     per_robot = {r: dict(v) for r, v in thresholds.per_robot.items()}
-    for candidates in executed:
-        cut = decision_cases(bundle, candidates, [instructions], thresholds.valid_for(candidates.robot)).threshold()
-        if cut is not None:
-            per_robot.setdefault(candidates.robot, {})[INSTRUCTION_ALIGNED] = cut
+    for robot, cut in _decision_cuts(bundle, thresholds, executed, [instructions]).items():
+        per_robot.setdefault(robot, {})[INSTRUCTION_ALIGNED] = cut
     return Thresholds(thresholds.valid, thresholds.aligned, per_robot, thresholds.source)
