@@ -30,6 +30,15 @@ ConsensusOpt = Annotated[
     ),
 ]
 
+IntentCheckOpt = Annotated[
+    bool,
+    typer.Option(
+        "--intent-check/--no-intent-check",
+        help="Pass only candidates that read as the demonstration's intent through the labels of the bundle's "
+        "calibration data (not the paper's; needs a calibrated bundle).",
+    ),
+]
+
 # `iail imitate` and `iail viz rollout`: which generator each learner samples its candidates from
 GeneratorsOpt = Annotated[
     list[str] | None,

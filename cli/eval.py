@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import ConsensusOpt, IailTyper, JsonFlag, console, print_json, progress_bar
+from cli.common import ConsensusOpt, IailTyper, IntentCheckOpt, JsonFlag, console, print_json, progress_bar
 from iail_data.errors import IailError
 
 app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
@@ -89,6 +89,7 @@ def _run(what: str, options: dict) -> None:
         world_seed=o["world_seed"],
         situation_runs=o["situation_runs"],
         consensus=o["consensus"],
+        intent_check=o["intent_check"],
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -122,6 +123,7 @@ def _command(what: str, doc: str):
         world_seed: WorldSeedOpt = 0,
         situation_runs: SituationRunsOpt = 10,
         consensus: ConsensusOpt = 1,
+        intent_check: IntentCheckOpt = False,
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,

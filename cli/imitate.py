@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from iail_models.imitation.imitator import Demonstration
 from rich.table import Table
 
-from cli.common import ConsensusOpt, GeneratorsOpt, JsonFlag, console, generator_refs, print_json
+from cli.common import ConsensusOpt, GeneratorsOpt, IntentCheckOpt, JsonFlag, console, generator_refs, print_json
 from iail_data.errors import IailError
 
 
@@ -115,6 +115,7 @@ def imitate(
         ),
     ] = "stored",
     consensus: ConsensusOpt = 1,
+    intent_check: IntentCheckOpt = False,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
@@ -132,6 +133,7 @@ def imitate(
         candidates,
         thresholds,
         consensus,
+        intent_check,
         seed,
         registry_uri,
         as_json,
@@ -149,6 +151,7 @@ def _run(
     candidates,
     threshold_mode,
     consensus,
+    intent_check,
     seed,
     registry_uri,
     as_json,
@@ -182,6 +185,7 @@ def _run(
         registry_uri=registry_uri,
         threshold_mode=threshold_mode,
         consensus=consensus,
+        intent_check=intent_check,
     )
 
     if scen is not None and not demos:

@@ -8,7 +8,16 @@ from typing import Annotated
 
 import typer
 
-from cli.common import ConsensusOpt, GeneratorsOpt, IailTyper, JsonFlag, console, generator_refs, print_json
+from cli.common import (
+    ConsensusOpt,
+    GeneratorsOpt,
+    IailTyper,
+    IntentCheckOpt,
+    JsonFlag,
+    console,
+    generator_refs,
+    print_json,
+)
 from iail_data.errors import IailError
 from iail_data.paths import home_subdir
 
@@ -107,6 +116,7 @@ def rollout(
     generator: GeneratorsOpt = None,
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
     consensus: ConsensusOpt = 1,
+    intent_check: IntentCheckOpt = False,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
@@ -124,7 +134,7 @@ def rollout(
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(
-        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus
+        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus, intent_check
     )
     if as_json:
         print_json(summary)

@@ -28,6 +28,7 @@ from iail_data.sim.scenarios import sample_scenarios, save_scenarios
 from iail_models.evaluation.runner import EvalRequest, run_evaluation
 from iail_models.generator import Generator
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
+from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import GeneratorSampler, model_folder
 from iail_models.parallel import default_workers, run_per_robot
 from iail_models.registry.refs import INTENTION_MODEL
@@ -43,7 +44,7 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus")
+EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check")
 WORLD = "team"
 
 
@@ -65,6 +66,7 @@ class QuickstartSettings:
     scenarios: int = 30
     candidates: int = 256
     consensus: int = 1  # the chosen robot executes the mean of its best M passing candidates (1: the argmax)
+    intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -130,6 +132,7 @@ class QuickstartSettings:
             rollout=True,
             candidates=4096,
             consensus=4,
+            intent_check=True,
         )
 
     @classmethod
@@ -340,8 +343,9 @@ def run_quickstart(
             if "paper_loss" in outcomes:
                 paper_ref = register_trained(outcomes["paper_loss"], registry_uri).model_ref
 
-        # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`
-        if not have(f"calibrate{tag}"):
+        # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`. A
+        # bundle calibrated before calibration stored the held-out intents (for the intent check) is calibrated again.
+        if not have(f"calibrate{tag}") or not state[f"calibrate{tag}"].get(KNOWN_INTENTS):
             with stage(f"calibrate thresholds on held-out data and decisions{tag}", 1) as bar:
                 calibrated = calibrate(state[f"intention{tag}"]["ref"], ["production" if k == 0 else f"seed{k}"])
                 bar.advance(1)
@@ -349,14 +353,20 @@ def run_quickstart(
                 f"calibrate{tag}",
                 ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
                 thresholds=calibrated.thresholds.to_dict(),
+                **{KNOWN_INTENTS: True},
             )
 
-        # 6b. the ablation's intention space, calibrated the same way
-        if not have(f"paper_loss{tag}"):
+        # 6b. the ablation's intention space, calibrated the same way (again from its calibrated version, when that
+        # was calibrated before the held-out intents were stored)
+        if not have(f"paper_loss{tag}") or not state[f"paper_loss{tag}"].get(KNOWN_INTENTS):
             with stage(f"calibrate the paper's-loss intention space{tag} (ablation)", 1) as bar:
-                calibrated = calibrate(paper_ref, [f"ablation-paper-loss{suffix}"])
+                calibrated = calibrate(paper_ref or state[f"paper_loss{tag}"]["ref"], [f"ablation-paper-loss{suffix}"])
                 bar.advance(1)
-            done(f"paper_loss{tag}", ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}")
+            done(
+                f"paper_loss{tag}",
+                ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
+                **{KNOWN_INTENTS: True},
+            )
         return generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
 
     trained_seeds = [train_seed(k) for k in range(settings.seeds)]
@@ -366,16 +376,20 @@ def run_quickstart(
     report_dir = out / "report"
     # An evaluation recorded before a field existed ran with its default (as `matches` reads the training's).
     evaluated_as = {**QuickstartSettings().evaluation(), **state.get("evaluate", {}).get("settings", {})}
-    if not have("evaluate", report_dir / "report.md") or evaluated_as != settings.evaluation():
+    models = [bundle for _, bundle, _ in trained_seeds]
+    # Re-run when a stage before it was redone (a bundle calibrated again): the report must be of these models.
+    evaluated = state.get("evaluate", {}).get("models")
+    if not have("evaluate", report_dir / "report.md") or evaluated_as != settings.evaluation() or evaluated != models:
         request = EvalRequest(
             what="all",
-            models=[bundle for _, bundle, _ in trained_seeds],
+            models=models,
             seeds=list(range(settings.seeds)),
             out=report_dir,
             seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
             scenarios=settings.scenarios,
             candidates=settings.candidates,
             consensus=settings.consensus,
+            intent_check=settings.intent_check,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
@@ -383,7 +397,13 @@ def run_quickstart(
             heldout=[heldout_dir / r for r in robots],
         )
         _, summary = run_evaluation(request, stage)
-        done("evaluate", report=str(report_dir / "report.md"), summary=summary, settings=settings.evaluation())
+        done(
+            "evaluate",
+            report=str(report_dir / "report.md"),
+            summary=summary,
+            settings=settings.evaluation(),
+            models=models,
+        )
 
     # 8. a Rerun recording of one team rollout
     recording = out / "team-rollout.rrd"
@@ -401,6 +421,7 @@ def run_quickstart(
                 candidates=settings.candidates,
                 seed=settings.seed,
                 consensus=settings.consensus,
+                intent_check=settings.intent_check,
             )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file))

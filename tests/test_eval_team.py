@@ -8,7 +8,7 @@ import pytest
 from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
-from iail_data.sim.scenarios import learner_chain, sample_scenarios
+from iail_data.sim.scenarios import learner_chain, learner_start, sample_scenarios
 from iail_models.evaluation.ablations import run_team_ablations
 from iail_models.evaluation.latent_metrics import task_key
 from iail_models.evaluation.protocols import (
@@ -27,6 +27,7 @@ from iail_models.evaluation.team_metrics import (
     team_tables,
 )
 from iail_models.imitation.imitator import Imitator
+from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
 from tests.untrained_models import untrained_models
 
@@ -230,10 +231,15 @@ def test_ablations_change_one_thing_each_against_the_reference():
     stored = Thresholds(valid=-10.0, aligned=0.0)
     calls = []
 
-    def build(seed, ref, mode, consensus):
-        calls.append((seed, ref, mode, consensus))
+    start = learner_start(world, sample_scenarios(world, 1, 0)[0])
+    intents = [i for r in world.file.teams["learner"] for i, _ in world.intents_in(r, start)]
+
+    def build(seed, ref, mode, consensus, checked):
+        calls.append((seed, ref, mode, consensus, checked))
         thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
-        return Imitator(gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus)
+        imitator = Imitator(gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus)
+        imitator.intent_check = IntentCheck(intents, annotation.encode) if checked else None
+        return imitator
 
     rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
     names = [r.name for r in rows]
@@ -242,24 +248,35 @@ def test_ablations_change_one_thing_each_against_the_reference():
         "fixed thresholds",
         "pair-calibrated thresholds",
         "consensus of 4",
+        "intent check",
         "paper loss",
         "noise x0",
     ]
     assert calls == [
-        (0, "ours", "stored", 1),
-        (0, "ours", "fixed", 1),
-        (0, "ours", "pairs", 1),
-        (0, "ours", "stored", 4),
-        (0, "paper", "stored", 1),
-        (0, "ours", "stored", 1),
+        (0, "ours", "stored", 1, False),
+        (0, "ours", "fixed", 1, False),
+        (0, "ours", "pairs", 1, False),
+        (0, "ours", "stored", 4, False),
+        (0, "ours", "stored", 1, True),
+        (0, "paper", "stored", 1, False),
+        (0, "ours", "stored", 1, False),
     ]
-    # A reference that executes a consensus gets the paper's argmax as the other choice.
+    # A reference that executes a consensus gets the paper's argmax as the other choice; one that checks intents,
+    # a row without the check; bundles that cannot check, no row for it.
     calls.clear()
-    rows = run_team_ablations(world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), consensus=8)
-    assert [r.name for r in rows][-1] == "argmax" and calls[-1] == (0, "ours", "stored", 1)
-    assert {c[3] for c in calls[:-1]} == {8} and "mean of the best 8" in rows[0].changes
+    rows = run_team_ablations(world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), consensus=8,
+                              intent_check=True)  # fmt: skip
+    assert [r.name for r in rows][-2:] == ["argmax", "no intent check"]
+    assert calls[-2:] == [(0, "ours", "stored", 1, True), (0, "ours", "stored", 8, False)]
+    assert {c[3] for c in calls[:-2]} == {8} and {c[4] for c in calls[:-1]} == {True}
+    assert "mean of the best 8" in rows[0].changes and "with the intent check" in rows[0].changes
+    calls.clear()
+    rows = run_team_ablations(
+        world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), intent_check=None
+    )
+    assert [r.name for r in rows] == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4"]
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
-    ours = {0: build(0, "ours", "stored", 1)}
+    ours = {0: build(0, "ours", "stored", 1, False)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
     assert rows[0].task_success == table1["Task success"].rate

@@ -143,7 +143,9 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
 
 
 def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
+    from iail_data.trajectory import load_trajectories
     from iail_models.imitation.from_registry import bundle_thresholds
+    from iail_models.imitation.intent_check import known_intents
     from iail_models.loading import load_bundle, model_folder
 
     tmp, registry, _ = team_models
@@ -160,8 +162,18 @@ def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
     assert th["source"] == "calibrated" and out["aliases"] == ["calibrated"]
     assert set(th["per_robot"]["cuboat"]) == {"valid", "aligned"}  # it has unknown samples and a partner robot
     assert set(th["per_robot"]["tello"]) == {"aligned"}  # no unknown samples: the default valid threshold stays
-    stored = bundle_thresholds(load_bundle("models:/iail-intention@calibrated", registry_uri=registry))
-    assert stored.to_dict() == th
+    calibrated_bundle = load_bundle("models:/iail-intention@calibrated", registry_uri=registry)
+    assert bundle_thresholds(calibrated_bundle).to_dict() == th
+    # The held-out intents are stored with it: what the intent check reads candidates against.
+    held_out = [m for r in ("tello", "cuboat") for m in load_trajectories(data / r).metadata]
+    assert calibrated_bundle.extra["known_intents"] == known_intents(held_out) and held_out
+    scenario = ("--world", "team", "--scenario", f"{team_models[2]}:0", "--candidates", "8", "--json")
+    checked = run_iail("imitate", "--model", "models:/iail-intention@calibrated", "--intent-check", *scenario,
+                       "--registry-uri", registry)  # fmt: skip
+    assert checked.exit_code == 0, checked.stderr
+    assert all(step["reason"] for step in json.loads(checked.stdout)["steps"])
+    bare = _imitate(team_models, "--intent-check", *scenario)  # the uncalibrated folder has no intents to read by
+    assert bare.exit_code == 2 and "iail calibrate" in bare.stderr and len(bare.stderr.strip().splitlines()) == 1
 
     on_decisions = run_iail("calibrate", "--model", str(tmp / "bundle"), "--heldout", str(data / "tello"),
                             "--heldout", str(data / "cuboat"), "--world", "team", "--candidates", "8",

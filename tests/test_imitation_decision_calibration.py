@@ -53,8 +53,11 @@ def test_decisions_on_the_team_world_with_replayed_experts(tmp_path):
     demonstrations = [EmbeddedSet("single_arm", demos, keys)]
     # Half the candidates stand still (embedded as "unknown" itself), half replay the state's expert exactly.
     executed = execute_candidates(HalfIdle(root), root, world, candidates=4)
-    assert executed.actions.shape[:2] == (8, 4) and all(row[:2] == [None, None] for row in executed.achieved)
+    assert executed.actions.shape[:2] == (8, 4) and executed.executed_count == 0  # executed when a decision needs it
     cases = decision_cases(bundle, executed, demonstrations, valid_threshold=-2.0)
+    # Only the chosen candidates ran: each start state's replays, never its idle half.
+    assert 0 < executed.executed_count <= 8 * 2
+    assert all(executed.achieved(r, [0, 1]) == [None, None] for r in range(8))
     assert cases.chosen_aligned.shape == (8, 8)
     # Demonstrated its own episode, the chosen candidate is that episode's replay: cosine 1, and it does the task.
     assert np.allclose(np.diag(cases.chosen_aligned), np.e) and np.diag(cases.correct).all()

@@ -54,8 +54,11 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         "pepper",
         "diablo",
     ]
-    names = [r["name"] for r in results["ablations"]][:5]
-    assert names == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4", "paper loss"]
+    names = [r["name"] for r in results["ablations"]][:6]
+    # The bundle is calibrated, so it carries the intents to check by: the ablations try the intent check.
+    assert names == [
+        "reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4", "intent check", "paper loss"
+    ]  # fmt: skip
     summary = stages["evaluate"]["summary"]
     assert 0.0 <= summary["team.task_success"] <= 1.0 and "latent.separation_ratio" in summary
     # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
@@ -104,6 +107,24 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert all(s["runs"] == 4 for s in pooled["team"]["situations"])  # 2 runs x 2 seeds
     assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
 
+    # A run recorded before calibration stored the held-out intents (the intent check's): seed 0's two bundles are
+    # calibrated again and the report redone on them; nothing trained is.
+    state_file = out / "quickstart.json"
+    state = json.loads(state_file.read_text())
+    for name in ("calibrate", "paper_loss"):
+        del state[name]["known_intents"]
+    state_file.write_text(json.dumps(state))
+    upgraded = run_iail("quickstart", "--fast", "--seeds", "2", "--out", str(out), "--registry-uri", uri, "--json")
+    assert upgraded.exit_code == 0, upgraded.stderr
+    now = json.loads(upgraded.stdout)["stages"]
+    redone = {s for s in now if now[s]["finished"] != grown[s]["finished"]}
+    assert redone == {"calibrate", "paper_loss", "evaluate"}
+    assert now["calibrate"]["known_intents"] and now["calibrate"]["ref"] != production.ref
+    assert (
+        json.loads((out / "report" / "results.json").read_text())["models"]["seed 0 intention bundle"]
+        == now["calibrate"]["ref"]
+    )
+
 
 def test_size_presets_and_settings_recorded_before_a_field_existed():
     large = QuickstartSettings.named("large")
@@ -127,14 +148,18 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
     assert large.candidates == 4096 and default.candidates == 256
     assert (large.consensus, default.consensus) == (4, 1)
-    assert default.matches({**older, "candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4})
+    assert (large.intent_check, default.intent_check) == (True, False)
+    evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True}
+    assert default.matches({**older, **evaluation_only})
     # Pepper draws more "unknown" samples than the others at the large size; a record from before `unknown_for`
     # existed drew the same count for every robot.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300
     assert default.matches({k: v for k, v in asdict(default).items() if k != "unknown_for"})
     assert not large.matches({k: v for k, v in asdict(large).items() if k != "unknown_for"})
-    assert default.evaluation() == {"seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1}
+    assert default.evaluation() == {
+        "seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1, "intent_check": False
+    }  # fmt: skip
 
 
 def test_bad_size_is_one_line_and_writes_nothing(tmp_path):

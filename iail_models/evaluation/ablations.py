@@ -5,14 +5,17 @@ against the reference setting (our bundle as stored -- improved loss, calibrated
 noise): the paper's one fixed threshold pair for every robot; aligned thresholds calibrated on expert pairs instead of
 on decisions (`decision_calibration`); the other way to choose the executed motion (the argmax of Eq. 10 when the
 reference executes a consensus, a consensus of CONSENSUS_ABLATION candidates when it takes the argmax:
-`iail_models.imitation.consensus`); a bundle trained with the paper's loss (Eqs. 2-5), when one is given; and the
-world's sensor and actuator noise scaled by each factor.
+`iail_models.imitation.consensus`); the other way to pass candidates (without the intent check when the reference
+uses it, with it when not and the bundles carry the intents to check by: `iail_models.imitation.intent_check`); a
+bundle trained with the paper's loss (Eqs. 2-5), when one is given; and the world's sensor and actuator noise scaled
+by each factor.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 from iail_data.sim.world import World
 from iail_models.evaluation.protocols import run_team_protocol
@@ -20,11 +23,23 @@ from iail_models.evaluation.team_metrics import team_tables
 from iail_models.imitation.consensus import PAPER
 from iail_models.imitation.imitator import Imitator
 
-# (training seed, bundle reference, threshold mode, consensus) -> that seed's imitator; the runner builds them from
-# the registry.
-BuildImitator = Callable[[int, str, str, int], Imitator]
+# (training seed, bundle reference, threshold mode, consensus, intent check) -> that seed's imitator; the runner
+# builds them from the registry.
+BuildImitator = Callable[[int, str, str, int, bool], Imitator]
 DEFAULT_NOISE_FACTORS = (0.0, 2.0)
 CONSENSUS_ABLATION = 4  # candidates averaged by the consensus variant when the reference takes the argmax
+
+
+class Variant(NamedTuple):
+    """One ablation: what it is called, what differs in words, and the setting it runs."""
+
+    name: str
+    changes: str
+    refs: Sequence[str]
+    mode: str  # threshold mode
+    world: World
+    consensus: int
+    intent_check: bool
 
 
 @dataclass(frozen=True)
@@ -64,63 +79,57 @@ def run_team_ablations(
     candidates: int = 256,
     noise_factors: Sequence[float] = DEFAULT_NOISE_FACTORS,
     consensus: int = PAPER,
+    intent_check: bool | None = False,
     on_variant: Callable[[str], None] | None = None,
 ) -> list[AblationRow]:
     """One row per variant, the reference first; `models` and `paper_loss_models` hold one reference per seed.
-    `consensus` is the reference's choice of the executed motion (`iail_models.imitation.consensus`)."""
+    `consensus` is the reference's choice of the executed motion (`iail_models.imitation.consensus`),
+    `intent_check` whether it passes only candidates read as the demonstration (None: the bundles cannot check, they
+    carry no calibration intents, so there is no row for the other way)."""
     learners = list(world.file.teams["learner"])
 
-    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int = consensus):
-        imitators = {seed: build(seed, ref, mode, chosen_by) for seed, ref in zip(seeds, refs, strict=True)}
+    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool):
+        imitators = {seed: build(seed, ref, mode, chosen_by, checked) for seed, ref in zip(seeds, refs, strict=True)}
         return run_team_protocol(in_world, imitators, scenarios, world_seed, candidates)
 
     executes = "the best candidate" if consensus == PAPER else f"the mean of the best {consensus} candidates"
-    variants: list[tuple[str, str, Sequence[str], str, World, int]] = [
-        (
-            "reference",
-            f"our bundle as stored (improved loss, calibrated thresholds), default noise, executing {executes}",
-            models,
-            "stored",
-            world,
-            consensus,
-        ),
-        ("fixed thresholds", "the paper's one fixed threshold pair for every robot", models, "fixed", world, consensus),
-        (
+    checked = ", with the intent check" if intent_check else ""
+
+    def variant(name: str, changes: str, **change) -> Variant:
+        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check))
+        return same._replace(**change)
+
+    reference = f"our bundle as stored (improved loss, calibrated thresholds), default noise, executing {executes}"
+    variants = [
+        variant("reference", reference + checked),
+        variant("fixed thresholds", "the paper's one fixed threshold pair for every robot", mode="fixed"),
+        variant(
             "pair-calibrated thresholds",
             "aligned thresholds calibrated on expert pairs, not on decisions (where the bundle has both)",
-            models,
-            "pairs",
-            world,
-            consensus,
+            mode="pairs",
         ),
     ]
     if consensus == PAPER:
-        other = (
-            f"consensus of {CONSENSUS_ABLATION}",
-            f"the chosen robot executes the mean of its {CONSENSUS_ABLATION} best passing candidates",
-            CONSENSUS_ABLATION,
-        )
+        changes = f"the chosen robot executes the mean of its {CONSENSUS_ABLATION} best passing candidates"
+        variants.append(variant(f"consensus of {CONSENSUS_ABLATION}", changes, consensus=CONSENSUS_ABLATION))
     else:
-        other = ("argmax", "the chosen robot executes its best candidate alone (the paper's Eq. 10)", PAPER)
-    variants.append((other[0], other[1], models, "stored", world, other[2]))
+        changes = "the chosen robot executes its best candidate alone (the paper's Eq. 10)"
+        variants.append(variant("argmax", changes, consensus=PAPER))
+    if intent_check:
+        changes = "every valid and aligned candidate passes, whatever it reads as (the paper's Eq. 8)"
+        variants.append(variant("no intent check", changes, intent_check=False))
+    elif intent_check is not None:
+        changes = "only candidates that read as the demonstration's intent pass (`intent_check`)"
+        variants.append(variant("intent check", changes, intent_check=True))
     if paper_loss_models:
-        variants.append(
-            (
-                "paper loss",
-                "intention space trained with the paper's loss (Eqs. 2-5)",
-                paper_loss_models,
-                "stored",
-                world,
-                consensus,
-            )
-        )
+        changes = "intention space trained with the paper's loss (Eqs. 2-5)"
+        variants.append(variant("paper loss", changes, refs=paper_loss_models))
     for factor in noise_factors:
         noisy = world.with_noise(sensor=world.sensor_noise * factor, actuator=world.actuator_noise * factor)
-        changes = f"sensor and actuator noise x{factor:g}"
-        variants.append((f"noise x{factor:g}", changes, models, "stored", noisy, consensus))
+        variants.append(variant(f"noise x{factor:g}", f"sensor and actuator noise x{factor:g}", world=noisy))
     rows = []
-    for name, changes, refs, mode, in_world, chosen_by in variants:
-        rows.append(_row(name, changes, protocol(refs, mode, in_world, chosen_by), learners))
+    for v in variants:
+        rows.append(_row(v.name, v.changes, protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check), learners))
         if on_variant is not None:
-            on_variant(name)
+            on_variant(v.name)
     return rows

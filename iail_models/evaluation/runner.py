@@ -38,6 +38,7 @@ from iail_models.evaluation.situations import run_situations
 from iail_models.evaluation.team_metrics import instruction_agreement, step_table, team_tables
 from iail_models.imitation.consensus import check_consensus
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
+from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import load_bundle
 
 WHATS = ("monitoring", "picking", "team", "latent", "ablations", "all")
@@ -78,6 +79,7 @@ class EvalRequest:
     heldout: list[Path] = field(default_factory=list)  # held-out simulated datasets: the generators' check
     situation_runs: int = 10  # rollouts of each Fig. 3D situation per seed
     consensus: int = 1  # IAIL executes the mean of the chosen robot's best M passing candidates (1: the argmax)
+    intent_check: bool = False  # IAIL passes only candidates that read as the demonstration (`intent_check`)
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -110,6 +112,8 @@ class EvalRequest:
             "--consensus",
             str(self.consensus),
         ]
+        if self.intent_check:
+            args += ["--intent-check"]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
         for ref in self.paper_loss_models:
@@ -172,6 +176,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             f"IAIL executes the mean of the chosen robot's {request.consensus} best passing candidates "
             f"(`--consensus {request.consensus}`), not its best alone; the ablations' argmax row is the paper's Eq. 10."
         )
+    if request.intent_check:
+        inputs.notes.append(
+            "IAIL passes only candidates that read as the demonstration's intent (`--intent-check`, not the paper's); "
+            "the ablations' row without it is the paper's Eq. 8."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(
@@ -201,6 +210,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     request.registry_uri,
                     settings,
                     consensus=request.consensus,
+                    intent_check=request.intent_check,
                 )
                 per_seed.append(models)
                 inputs.models.update(versions)
@@ -223,8 +233,9 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         for seed, ref in zip(seeds, request.models, strict=True):
             generators = request.generators_for(seed)
             imitators[seed], _ = build_imitator(
-                ref, learners, generators, request.registry_uri, consensus=request.consensus
-            )
+                ref, learners, generators, request.registry_uri, consensus=request.consensus,
+                intent_check=request.intent_check,
+            )  # fmt: skip
             inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
             for robot in learners:
@@ -275,16 +286,20 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(seed: int, ref: str, mode: str, consensus: int):
+        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool):
             generators = request.generators_for(seed)
             return build_imitator(
-                ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus
-            )[0]
+                ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus,
+                intent_check=intent_check,
+            )[0]  # fmt: skip
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-        # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, each noise factor
-        variants = 4 + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
+        # With the check off, its row needs bundles that carry the intents to check by (calibrated ones).
+        checked = request.intent_check or (False if first.extra.get(KNOWN_INTENTS) else None)
+        # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, the other intent check,
+        # the paper's loss, each noise factor
+        variants = 4 + (checked is not None) + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
         with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
             inputs.ablations = run_team_ablations(
                 world,
@@ -296,6 +311,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 request.world_seed,
                 request.candidates,
                 consensus=request.consensus,
+                intent_check=checked,
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:

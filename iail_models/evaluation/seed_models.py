@@ -48,9 +48,12 @@ def build_seed_models(
     settings: BaselineSettings = BaselineSettings(),
     on_trained: Callable[[str], None] | None = None,
     consensus: int = 1,
+    intent_check: bool = False,
 ) -> tuple[SeedModels, dict[str, str]]:
     """IAIL's imitator for the robots, plus each requested baseline trained with this seed; and what was used."""
-    imitator, bundle = build_imitator(bundle_ref, list(robots), generators, registry_uri, consensus=consensus)
+    imitator, bundle = build_imitator(
+        bundle_ref, list(robots), generators, registry_uri, consensus=consensus, intent_check=intent_check
+    )
     provenance = bundle.extra.get("provenance", {})
     versions = {f"seed {seed} intention bundle": _describe(bundle_ref, provenance)}
     for robot in robots:

@@ -20,6 +20,7 @@ class CandidateScore:
     v_aligned: float
     passed_valid: bool
     passed_aligned: bool
+    reads_as_demo: bool = True  # with an intent check (`intent_check`): it reads as the demonstration does
 
     @property
     def v(self) -> float:
@@ -27,7 +28,7 @@ class CandidateScore:
 
     @property
     def passed(self) -> bool:
-        return self.passed_valid and self.passed_aligned
+        return self.passed_valid and self.passed_aligned and self.reads_as_demo
 
 
 @dataclass
@@ -76,9 +77,16 @@ def exp_cosines(embeddings: torch.Tensor, demonstration: torch.Tensor, unknown: 
 
 
 def decide(
-    robots: list[str], counts: list[int], exp_cos: np.ndarray, thresholds: Thresholds, top_k: int = 3
+    robots: list[str],
+    counts: list[int],
+    exp_cos: np.ndarray,
+    thresholds: Thresholds,
+    top_k: int = 3,
+    reads_as_demo: np.ndarray | None = None,
 ) -> Decision:
-    """Eqs. 8-11 on scored candidates: `exp_cos` (sum(counts), 2) from `exp_cosines`, robots' rows in order.
+    """Eqs. 8-11 on scored candidates: `exp_cos` (sum(counts), 2) from `exp_cosines`, robots' rows in order;
+    `reads_as_demo` (sum(counts),) bool, from an intent check, keeps only the candidates that read as the
+    demonstration.
 
     Plain numpy: the selection is a few microsecond-sized operations on all candidates at once, where a torch op
     each would cost far more per call."""
@@ -89,7 +97,8 @@ def decide(
     total_np = aligned_np + valid_np  # Eq. 10
     ok_v = valid_np > np.repeat([thresholds.valid_for(r) for r in robots], counts_np)
     ok_a = aligned_np > np.repeat([thresholds.aligned_for(r) for r in robots], counts_np)
-    passing = ok_v & ok_a
+    reads = np.ones_like(ok_v) if reads_as_demo is None else np.asarray(reads_as_demo, bool)
+    passing = ok_v & ok_a & reads
 
     def score(flat: int) -> CandidateScore:
         r = int(owner[flat])
@@ -100,6 +109,7 @@ def decide(
             float(aligned_np[flat]),
             bool(ok_v[flat]),
             bool(ok_a[flat]),
+            bool(reads[flat]),
         )
 
     # Per robot, the passing candidates first, then the best of the rest, each by overall score.
@@ -118,7 +128,7 @@ def decide(
     passing_count = {name: int(passing_counts[r]) for r, name in enumerate(robots)}
 
     if not passing.any():
-        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a))
+        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a, reads))
     masked = np.where(passing, total_np, -np.inf)
     best = int(np.argmax(masked))
     chosen = score(best)
@@ -137,11 +147,13 @@ def _best_other_robot(masked: np.ndarray, owner: np.ndarray, best: int) -> int |
     return int(np.argmax(other))
 
 
-def _inactive_reason(ok_valid: np.ndarray, ok_aligned: np.ndarray) -> str:
+def _inactive_reason(ok_valid: np.ndarray, ok_aligned: np.ndarray, reads: np.ndarray) -> str:
     if not ok_valid.any():
         return "inactive: every candidate is too close to 'unknown' (V_valid below its threshold)"
     if not ok_aligned.any():
         return "inactive: no candidate is aligned with the demonstration (V_aligned below its threshold)"
+    if (ok_valid & ok_aligned).any():
+        return "inactive: every valid and aligned candidate reads as another intent than the demonstration does"
     return "inactive: no candidate is both valid and aligned (the valid ones are not aligned, and vice versa)"
 
 
@@ -165,12 +177,17 @@ def associate_rows(
     unknown: torch.Tensor,
     eps_valid: float,
     eps_aligned: float,
+    reads_as_demo: torch.Tensor | None = None,
 ) -> BatchDecisions:
-    """Eqs. 8-10 row by row without a Python loop: (N, K, D) candidates against (N, D) demonstrations."""
+    """Eqs. 8-10 row by row without a Python loop: (N, K, D) candidates against (N, D) demonstrations;
+    `reads_as_demo` (N, K) bool, from an intent check, keeps only the candidates that read as their row's
+    demonstration."""
     with torch.no_grad():
         valid = v_valid(embeddings, unknown)  # (N, K)
         aligned = torch.exp(torch.einsum("nkd,nd->nk", embeddings, demonstrations))
         passing = (valid > eps_valid) & (aligned > eps_aligned)
+        if reads_as_demo is not None:
+            passing &= reads_as_demo
         total = torch.where(passing, overall(valid, aligned), torch.full_like(valid, -torch.inf))
         best = torch.argmax(total, dim=1)
         chosen = torch.where(passing.any(dim=1), best, torch.full_like(best, -1))

@@ -23,6 +23,7 @@ from iail_models.imitation.decision_calibration import (
     embed_instructions,
     execute_candidates,
 )
+from iail_models.imitation.intent_check import KNOWN_INTENTS, known_intents
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.loading import model_folder
 from iail_models.registry.lineage import LINEAGE_FILE, dataset_lineage
@@ -80,7 +81,8 @@ def register_calibrated_bundle(
 ) -> CalibrationOutcome:
     """Calibrate `ref`'s thresholds on held-out data and register the result as the next `iail-intention` version;
     with `decisions`, each robot's aligned threshold is then calibrated on decisions in that world, and its cut for
-    text instructions on the same decisions with the held-out intents' instructions as the queries."""
+    text instructions on the same decisions with the held-out intents' instructions as the queries. The held-out
+    intents are stored with the bundle too, for the intent check (`intent_check`)."""
     folder, provenance = model_folder(ref, registry_uri)
     bundle = IntentionBundle.load(folder)
     experts = embed_experts(bundle, expert, seed=seed)  # embedded once: pair calibration, then the demonstrations
@@ -91,6 +93,8 @@ def register_calibrated_bundle(
         instructions = embed_instructions(bundle, expert)
         thresholds = calibrate_instructions_on_decisions(bundle, thresholds, executed, instructions)
     bundle.thresholds = thresholds
+    # What the intent check reads candidates against (`intent_check`): every intent the held-out experts show.
+    bundle.extra[KNOWN_INTENTS] = known_intents(m for root in expert for m in load_trajectories(root).metadata)
     bundle.extra.pop("provenance", None)
 
     registry = ModelRegistry(uri=registry_uri)

@@ -11,8 +11,13 @@ is executed in the simulated world (what it achieves is known), and every held-o
 demonstrated. The candidate association would choose (the highest V among those passing epsilon_valid) either
 achieves what imitation accepts of the demonstration (acting is right) or not (staying inactive is better); the
 threshold is the cut of the chosen candidate's V_aligned with the best balanced accuracy between the two. Only
-demonstrations of a phase some candidate of the robot achieves count as "should stay inactive" cases: an arm's
+demonstrations of a phase among the robot's own held-out tasks count as "should stay inactive" cases: an arm's
 candidates against a drone's monitoring are no test of where its threshold should be.
+
+K should be the K imitation draws in use (the quickstart passes its evaluation's): the best of K wrong candidates
+grows with K. In the team world's Fig. 3D situation with no cup, cuts set on 256 candidates let the best of 4,096
+wrong-class picks through. Only the candidates some query would choose are executed, so a large K costs sampling and
+encoding, not simulation.
 
 Text instructions get their own cut the same way (`calibrate_instructions_on_decisions`): the demonstrations are
 replaced by the equivalent instruction of every intent the held-out experts show ("pick up a cup": what imitation
@@ -41,7 +46,7 @@ from iail_models.imitation.imitator import ImitationError
 from iail_models.imitation.instructions import equivalent_instruction
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED, Thresholds, best_split
 
-DECISION_CANDIDATES = 256  # K per start state; the max over K grows slowly with K (the team protocol may use more)
+DECISION_CANDIDATES = 256  # K per start state when none is given; calibrate with the K imitation will use
 DECISION_STATES = 40  # held-out start states per robot
 
 
@@ -52,28 +57,52 @@ class DecisionCases:
     the robot's candidates achieve at all."""
 
     robot: str
-    chosen_aligned: np.ndarray  # (states, demonstrations) V_aligned of the candidate association would choose
+    chosen_aligned: np.ndarray  # (states, demonstrations) V_aligned of the candidate association would choose; NaN
+    # where none passes epsilon_valid (inactive whatever the cut: no test of it)
     correct: np.ndarray  # (states, demonstrations) bool
     relevant: np.ndarray  # (demonstrations,) bool
 
     def threshold(self) -> float | None:
         """The balanced-accuracy cut between right and wrong chosen candidates; None without both kinds."""
-        right = self.chosen_aligned[self.correct]
-        wrong = self.chosen_aligned[~self.correct & self.relevant[None, :]]
+        decided = np.isfinite(self.chosen_aligned)
+        right = self.chosen_aligned[self.correct & decided]
+        wrong = self.chosen_aligned[~self.correct & self.relevant[None, :] & decided]
         if right.size == 0 or wrong.size == 0:
             return None
         return best_split(right, wrong)
 
 
-@dataclass(frozen=True)
 class ExecutedCandidates:
-    """K generated candidates at held-out start states and what each achieved when executed: they depend on the
-    generator and the world only, so two intention spaces (the ablation's) are calibrated on the same draws."""
+    """K generated candidates at held-out start states, executed on demand: only a candidate association would
+    choose for some query is ever executed (a few per start state, whatever K), and each at most once. So K can be
+    the K the team protocol imitates with (thousands): the best of K wrong candidates grows with K, and a cut set on
+    fewer candidates than are drawn in use lets the best wrong ones through. The draws depend on the generator and
+    the world only, so two intention spaces (the ablation's) are calibrated on the same draws and outcomes."""
 
-    robot: str
-    states: np.ndarray  # (n, S) the start states, in dataset units
-    actions: np.ndarray  # (n, K, H, A)
-    achieved: list[list[tuple | None]]  # (n, K) acceptance key of what each candidate achieved, None for no task
+    def __init__(self, robot: str, states: np.ndarray, actions: np.ndarray, starts: list, world: World, phases):
+        self.robot = robot
+        self.states = states  # (n, S) the start states, in dataset units
+        self.actions = actions  # (n, K, H, A)
+        self.phases = frozenset(phases)  # the phases of the robot's held-out tasks: what it is there to do
+        self._starts = starts  # (n,) the WorldState each row's candidates start from
+        self._world = world
+        self._achieved: list[dict[int, tuple | None]] = [{} for _ in range(len(starts))]
+
+    def achieved(self, row: int, indices: Sequence[int]) -> list[tuple | None]:
+        """The acceptance key of what each of row `row`'s candidates `indices` achieves (None: no task); the ones
+        not yet executed are executed now, together."""
+        done = self._achieved[row]
+        todo = sorted({int(i) for i in indices} - done.keys())
+        if todo:
+            outcomes = self._world.execute_batch(self.robot, self._starts[row], self.actions[row, todo].astype(float))
+            done.update(
+                (i, acceptance_key(o) if o.is_task else None) for i, o in zip(todo, outcomes.intents, strict=True)
+            )
+        return [done[int(i)] for i in indices]
+
+    @property
+    def executed_count(self) -> int:
+        return sum(len(d) for d in self._achieved)
 
 
 def execute_candidates(
@@ -85,19 +114,17 @@ def execute_candidates(
     seed: int = 0,
 ) -> ExecutedCandidates:
     """Draw `candidates` at up to `states` held-out start states of `heldout`'s robot (a dataset folder, or its
-    trajectories already read) and execute them all."""
+    trajectories already read), to be executed as decisions need them."""
     traj = heldout if isinstance(heldout, Trajectories) else load_trajectories(heldout)
     idx = np.arange(len(traj))
     if len(idx) > states:
         idx = np.sort(np.random.default_rng(seed).choice(idx, states, replace=False))
     actions = np.asarray(generator.sample(traj.states[idx], candidates, seed=seed), dtype=np.float32)  # (n, K, H, A)
     executor = WorldExecutor(world, traj.robot)
-    achieved: list[list[tuple | None]] = []
-    for row, i in enumerate(idx):
-        start = executor.start_state(traj.metadata[int(i)], traj.states[int(i)])
-        outcomes = world.execute_batch(traj.robot, start, actions[row].astype(float)).intents
-        achieved.append([acceptance_key(o) if o.is_task else None for o in outcomes])
-    return ExecutedCandidates(traj.robot, traj.states[idx], actions, achieved)
+    starts = [executor.start_state(traj.metadata[int(i)], traj.states[int(i)]) for i in idx]
+    intents = (Intent.from_dict(m[INTENT_METADATA_KEY]) for m in traj.metadata if INTENT_METADATA_KEY in m)
+    phases = {intent.phase for intent in intents if intent.is_task}
+    return ExecutedCandidates(traj.robot, traj.states[idx], actions, starts, world, phases)
 
 
 def decision_cases(
@@ -105,26 +132,29 @@ def decision_cases(
 ) -> DecisionCases:
     """Score the executed candidates against every demonstration (held-out experts embedded with their own robots'
     encoders) and take the one association would choose for each."""
-    robot, actions, achieved = executed.robot, executed.actions, executed.achieved
+    robot, actions = executed.robot, executed.actions
     demos = torch.cat([d.embeddings for d in demonstrations]).float()  # (M, D)
     keys = [k for d in demonstrations for k in d.keys]
     n, k = actions.shape[:2]
+    # NaN: no candidate passes epsilon_valid at that start state, so association stays inactive whatever the cut
+    chosen_aligned = np.full((n, len(keys)), np.nan, dtype=np.float32)
+    correct = np.zeros((n, len(keys)), dtype=bool)
+    unknown = bundle.unknown_encoding().float()
     with torch.no_grad():
-        s = torch.as_tensor(executed.states)
-        emb = bundle.encode_motion(robot, s.repeat_interleave(k, 0), torch.as_tensor(actions).flatten(0, 1))
-        emb = emb.float().reshape(n, k, -1)
-        valid = -torch.exp(emb @ bundle.unknown_encoding().float())  # (n, K)
-        aligned = torch.exp(torch.einsum("nkd,md->nmk", emb, demos))  # (n, M, K)
-        # Eq. 10 among the candidates passing epsilon_valid: the one association would choose if it passed aligned
-        total = torch.where((valid > valid_threshold)[:, None, :], aligned + valid[:, None, :], -torch.inf)
-        chosen = total.argmax(dim=2)  # (n, M)
-        chosen_aligned = torch.gather(aligned, 2, chosen[..., None])[..., 0].numpy()
-    chosen_np = chosen.numpy()
-    correct = np.array([[achieved[r][chosen_np[r, m]] == keys[m] for m in range(len(keys))] for r in range(n)])
-    none_valid = ~(valid > valid_threshold).any(dim=1).numpy()
-    correct[none_valid] = False  # no candidate passes epsilon_valid: association stays inactive whatever the cut
-    phases = {key[0] for row in achieved for key in row if key is not None}
-    relevant = np.array([key is not None and key[0] in phases for key in keys])
+        for r in range(n):  # one start state at a time: (M, K) scores, whatever K
+            s = torch.as_tensor(executed.states[r : r + 1]).expand(k, -1)
+            emb = bundle.encode_motion(robot, s, torch.as_tensor(actions[r])).float()  # (K, D)
+            valid = -torch.exp(emb @ unknown)  # (K,)
+            passes_valid = valid > valid_threshold
+            if not passes_valid.any():
+                continue
+            aligned = torch.exp(demos @ emb.T)  # (M, K)
+            # Eq. 10 among the candidates passing epsilon_valid: the one association would choose if it passed aligned
+            chosen = torch.where(passes_valid[None, :], aligned + valid[None, :], -torch.inf).argmax(dim=1)  # (M,)
+            chosen_aligned[r] = torch.gather(aligned, 1, chosen[:, None])[:, 0].numpy()
+            achieved = executed.achieved(r, chosen.tolist())
+            correct[r] = [a == key for a, key in zip(achieved, keys, strict=True)]
+    relevant = np.array([key is not None and key[0] in executed.phases for key in keys])
     return DecisionCases(robot, chosen_aligned, correct, relevant)
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 from iail_models.bundle import IntentionBundle
 from iail_models.imitation.imitator import ImitationError, Imitator
+from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.loading import load_bundle, load_generator
 from iail_models.registry.refs import generator_model_name
@@ -54,9 +55,11 @@ def build_imitator(
     registry_uri: str | None = None,
     threshold_mode: str = "stored",
     consensus: int = 1,
+    intent_check: bool = False,
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
-    thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's)."""
+    thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's).
+    `intent_check`: pass only candidates that read as the demonstration (`intent_check`; needs a calibrated bundle)."""
     bundle = load_bundle(bundle_ref, registry_uri=registry_uri)
     for robot in learners:
         bundle.encoder(robot)  # one clear line when the bundle does not know a learner
@@ -83,4 +86,6 @@ def build_imitator(
     imitator = Imitator(
         gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds, consensus=consensus
     )
+    if intent_check:
+        imitator.intent_check = IntentCheck.from_bundle(bundle)
     return imitator, bundle

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -16,6 +17,9 @@ from iail_models.imitation.association import BatchDecisions, Decision, associat
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
 from iail_models.imitation.consensus import PAPER, check_consensus, consensus_rows
 from iail_models.imitation.thresholds import Thresholds
+
+if TYPE_CHECKING:
+    from iail_models.imitation.intent_check import IntentCheck
 
 
 class ImitationError(IailError):
@@ -74,6 +78,7 @@ class Imitator:
         consensus: int = PAPER,
     ):
         check_consensus(consensus, "imitation")
+        self.intent_check: IntentCheck | None = None  # set one to pass only candidates read as the demonstration
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
         self.generators = generators
         self.motion_encoders = motion_encoders
@@ -115,6 +120,9 @@ class Imitator:
         scored: list[np.ndarray] = []
         # One random stream per step for every learner's candidates, z from each generator's own prior.
         rng = torch.Generator().manual_seed(seed)
+        check = self.intent_check
+        demo_reading = None if check is None else check.read(target[None])[0]
+        reads: list[np.ndarray] = []
         t_sample = t_encode = t_score = 0.0
         for group in self._groups_for(tuple(learner_states), candidates):
             states = group.stack_states(
@@ -127,6 +135,8 @@ class Imitator:
             tc = time.perf_counter()
             # Scored per group (R, K, 2), so that a thousand robots' embeddings are never copied into one tensor.
             scored.append(exp_cosines(emb, target, self.unknown).reshape(-1, 2))
+            if check is not None:
+                reads.append(check.reads_as(emb, demo_reading).numpy())
             t_sample += tb - ta
             t_encode += tc - tb
             t_score += time.perf_counter() - tc
@@ -135,7 +145,8 @@ class Imitator:
                 samples[robot] = group.actions_of(i, actions)
         t1 = time.perf_counter()
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
-        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds, top_k)
+        reads_as_demo = None if check is None else np.concatenate(reads)
+        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo)
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
@@ -144,15 +155,20 @@ class Imitator:
         elif self.consensus == PAPER:
             chosen = samples[decision.robot][decision.candidate].numpy()
         else:
-            chosen = self._consensus(decision, robots, candidates, exp_cos, samples[decision.robot].numpy(), thresholds)
+            actions = samples[decision.robot].numpy()
+            chosen = self._consensus(decision, robots, candidates, exp_cos, actions, thresholds, reads_as_demo)
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
-    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, th: Thresholds) -> np.ndarray:
+    def _consensus(
+        self, decision: Decision, robots, candidates: int, exp_cos, actions, th: Thresholds, reads_as_demo=None
+    ) -> np.ndarray:
         """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates."""
         i = robots.index(decision.robot)
         rows = exp_cos[i * candidates : (i + 1) * candidates]  # robot i's candidates, in the order decide() saw
         valid, aligned = -rows[:, 0], rows[:, 1]
         passing = (valid > th.valid_for(decision.robot)) & (aligned > th.aligned_for(decision.robot))
+        if reads_as_demo is not None:
+            passing &= reads_as_demo[i * candidates : (i + 1) * candidates]
         used = min(self.consensus, int(passing.sum()))
         decision.reason += (
             f"; executed: the mean of its {used} best passing candidates (consensus)"
@@ -185,8 +201,10 @@ class Imitator:
             actions = generator.sample(s, candidates, seed=seed)  # (N, K, H, A)
             emb = encoder.encode(s.repeat_interleave(candidates, dim=0), actions.flatten(0, 1))
             emb = emb.reshape(n, candidates, -1).float()
+        check = self.intent_check
+        reads = None if check is None else check.reads_as_rows(emb, demonstrations.float())
         decisions = associate_rows(
-            emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner)
+            emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner), reads
         )
         return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions))
 

@@ -164,6 +164,7 @@ def rollout_for(
     candidates: int,
     seed: int,
     consensus: int = 1,
+    intent_check: bool = False,
 ) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
@@ -171,7 +172,9 @@ def rollout_for(
         raise RolloutViewError(f"{scenario_file}: no scenario {index} (it has {len(scenarios)})")
     scenario = scenarios[index]
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
-    imitator, _ = build_imitator(bundle_ref, learners, generators, registry_uri, consensus=consensus)
+    imitator, _ = build_imitator(
+        bundle_ref, learners, generators, registry_uri, consensus=consensus, intent_check=intent_check
+    )
     return world, imitate_scenario(world, imitator, scenario, seed=seed, candidates=candidates)
 
 
@@ -185,13 +188,15 @@ def save_rollout_view(
     candidates: int = 256,
     seed: int = 0,
     consensus: int = 1,
+    intent_check: bool = False,
 ) -> RolloutViewSummary:
-    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus` as in `iail imitate`."""
+    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus` and `intent_check` as in
+    `iail imitate`."""
     out = Path(out)
     if out.suffix != ".rrd":
         raise RolloutViewError(f"{out}: a recording file must end in .rrd")
     world, rollout = rollout_for(
-        bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, consensus
+        bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, consensus, intent_check
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".rrd", dir=out.parent)

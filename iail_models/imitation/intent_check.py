@@ -1,0 +1,119 @@
+"""An optional check after Eq. 8: a candidate must read as the intent the demonstration reads as.
+
+Why: V_aligned alone cannot stay inactive when the best wrong candidate of thousands is as aligned as a right one
+would be. In the team world's Fig. 3D situation with no cup (large models, 4,096 candidates), Pepper's best pick of
+the white paint can scored V_aligned 1.81 and Single-Arm's pick of the silver duct tape 1.75, above their cuts (1.68,
+1.63) and not far below right picks of a cup (1.88-2.06). Yet read against the labels of the known intents, each of
+those candidates reads as what it does ("pick up the white paint can"), not as the demonstration ("pick up the white
+paper cup"). So, with an `IntentCheck`, a candidate passes only when its reading names what imitation accepts of the
+demonstration's reading (`acceptance_key`: the item's class for picks and handovers, the place for monitoring and
+delivery).
+
+A reading is the acceptance key whose nearest label is nearest the embedding, over every label (all detail levels)
+of the intents the check knows: the same rule as `reading.read_demonstration`, on keys, for thousands of candidates
+in one matmul. The demonstration or instruction is read by the same rule. A candidate passes when its cosine to the
+demonstration's key is within `margin` of its nearest key's: right candidates whose motion does not show the item
+(a carrier's) read as it only roughly. The intents are the held-out episodes' that calibration saw, stored with the
+bundle (`KNOWN_INTENTS`), so the check knows only what the data shows.
+
+It is not the paper's (Eqs. 8-10 compare embeddings only) and it is off unless asked for; the candidates are still
+chosen by V among those that pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+
+import torch
+
+from iail_data.annotation.labels import LabelGenerator
+from iail_data.annotation.vocabulary import load_vocabulary
+from iail_data.intent import INTENT_METADATA_KEY, Intent
+from iail_models.imitation.calibration import acceptance_key
+from iail_models.imitation.imitator import ImitationError
+
+# How much nearer another key's label may be before a candidate counts as read as that other intent. Measured at the
+# team world's steps (large models, seed 0, 12 scenarios, the top 8 passing candidates per learner): candidates that
+# do the demonstrated thing read as it, but Diablo's right handover preparations only by a cosine gap up to 0.12 (the
+# held item's class is in its context, not its motion); wrong ones that read as another intent do so by 0.33-0.64.
+MARGIN = 0.15
+CHUNK = 16384  # candidates whose label cosines are held at once
+KNOWN_INTENTS = "known_intents"  # the bundle's extra field: every distinct intent of its calibration data
+
+
+class IntentCheck:
+    """The labels of known intents, embedded once, grouped by what imitation accepts as the same thing."""
+
+    def __init__(
+        self,
+        intents: Iterable[Intent],
+        encode_texts: Callable[[Sequence[str]], torch.Tensor],
+        labels: LabelGenerator | None = None,
+        margin: float = MARGIN,
+    ):
+        self.margin = margin
+        labels = labels or LabelGenerator(load_vocabulary(), variants=0)
+        texts: dict[str, tuple] = {}
+        for intent in intents:
+            if intent.is_task:
+                for text in labels.levels(intent):
+                    texts.setdefault(text, acceptance_key(intent))
+        if not texts:
+            raise ValueError("an intent check needs at least one intent with a task")
+        self.keys: list[tuple] = sorted(set(texts.values()), key=repr)
+        index = {key: i for i, key in enumerate(self.keys)}
+        self._owner = torch.tensor([index[key] for key in texts.values()])
+        with torch.no_grad():
+            self._texts = encode_texts(list(texts)).float()  # (T, D)
+
+    def nearest(self, embeddings: torch.Tensor) -> torch.Tensor:
+        """(N, D) unit embeddings -> (N, len(keys)): each one's cosine to the nearest label of every key."""
+        flat = embeddings.float().reshape(-1, self._texts.shape[1])
+        out = torch.empty((flat.shape[0], len(self.keys)))
+        with torch.no_grad():
+            for lo in range(0, flat.shape[0], CHUNK):  # (chunk, T) cosines at a time, whatever N
+                cos = flat[lo : lo + CHUNK] @ self._texts.T
+                per_key = torch.full((cos.shape[0], len(self.keys)), -torch.inf)
+                out[lo : lo + CHUNK] = per_key.scatter_reduce(1, self._owner.expand(cos.shape[0], -1), cos, "amax")
+        return out
+
+    def read(self, embeddings: torch.Tensor) -> torch.Tensor:
+        """(N, D) unit embeddings -> (N,) index into `keys` of what each reads as."""
+        return self.nearest(embeddings).argmax(dim=1)
+
+    def reads_as(self, embeddings: torch.Tensor, key: int) -> torch.Tensor:
+        """(N, D) -> (N,) bool: each one reads as `keys[key]`, or as another key by no more than `margin`."""
+        near = self.nearest(embeddings)
+        return near[:, key] >= near.max(dim=1).values - self.margin
+
+    def reads_as_rows(self, embeddings: torch.Tensor, demonstrations: torch.Tensor) -> torch.Tensor:
+        """(N, K, D) candidates, (N, D) demonstrations -> (N, K) bool: `reads_as` row by row."""
+        n, k = embeddings.shape[:2]
+        wanted = self.read(demonstrations)  # (N,)
+        near = self.nearest(embeddings).reshape(n, k, -1)
+        return near.gather(2, wanted[:, None, None].expand(n, k, 1))[..., 0] >= near.max(dim=2).values - self.margin
+
+    def key_of(self, embedding: torch.Tensor) -> tuple:
+        return self.keys[int(self.read(embedding[None])[0])]
+
+    @classmethod
+    def from_bundle(cls, bundle, margin: float = MARGIN) -> IntentCheck:
+        """The check on the intents stored with `bundle` at calibration; one line saying how to get them if none."""
+        stored = bundle.extra.get(KNOWN_INTENTS) or []
+        if not any(Intent.from_dict(d).is_task for d in stored):
+            raise ImitationError(
+                "the intent check needs the intents of the bundle's calibration data, and this bundle has none: "
+                "calibrate it (`iail calibrate --model REF --heldout DATASET ...`)"
+            )
+        return cls((Intent.from_dict(d) for d in stored), bundle.encode_text, margin=margin)
+
+
+def known_intents(metadata: Iterable[dict]) -> list[dict]:
+    """The distinct task intents of episodes' metadata, as dicts, in a stable order: what `from_bundle` reads."""
+    seen: dict[str, dict] = {}
+    for meta in metadata:
+        if INTENT_METADATA_KEY in meta:
+            intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
+            if intent.is_task:
+                seen.setdefault(intent.key(), intent.to_dict())
+    return [seen[k] for k in sorted(seen)]
