@@ -89,9 +89,10 @@ class QuickstartSettings:
     def large(cls) -> QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
-        candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples; about
-        20 min on 2 cores. Over three training seeds against the default's: task success 0% -> 59%, best adaptation
-        21% -> 50%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
+        candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples, the
+        intent check on; about 20 min on 2 cores. Over three training seeds against the default's: task success 0% ->
+        59%, best adaptation 21% -> 62%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment
+        ratio 2.55 -> 3.90
         (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
         deliveries were trained from where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
@@ -121,6 +122,10 @@ class QuickstartSettings:
         # adaptation 50%, 53%, 58% -> 50%, 49%, 54%; the latent ratios fall a little, separation 3.63 -> 3.49 and
         # alignment 4.06 -> 3.90. 32,000 gave about the same task success (63.6%, 40.7%, 50.0%) with instruction
         # agreement lower (88.9%, 88.6%, 87.5%) and separation 3.48. About 2 min more per seed.
+        # The intent check (`iail_models.imitation.intent_check`): only candidates that read as the demonstration's
+        # intent pass. On the same three trainings (world seeds 0, 1, 2): best adaptation 50.0%, 48.9%, 54.4% ->
+        # 62.2%, 61.1%, 63.3% (the infeasible scenarios left alone 46-64% -> 83-92%), task success 59.1%, 40.7%,
+        # 53.0% -> 59.1%, 42.6%, 56.1%, instruction agreement 88.5%, 92.0%, 89.8% -> 89.3%, 92.5%, 91.0%.
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -407,7 +412,8 @@ def run_quickstart(
 
     # 8. a Rerun recording of one team rollout
     recording = out / "team-rollout.rrd"
-    if not have("rollout", recording):
+    # Redone when the bundle it shows changed (calibrated again): the recording is of the models in the report.
+    if not have("rollout", recording) or state["rollout"].get("model") != bundle_ref:
         scenario_file = out / "scenarios.json"
         save_scenarios(sample_scenarios(world, max(1, settings.scenarios), settings.seed), scenario_file)
         with stage("record one team rollout in Rerun", 1) as bar:
@@ -424,7 +430,7 @@ def run_quickstart(
                 intent_check=settings.intent_check,
             )
             bar.advance(1)
-        done("rollout", recording=str(recording), scenarios=str(scenario_file))
+        done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)
 
     return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"})
 

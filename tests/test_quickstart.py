@@ -108,7 +108,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
 
     # A run recorded before calibration stored the held-out intents (the intent check's): seed 0's two bundles are
-    # calibrated again and the report redone on them; nothing trained is.
+    # calibrated again and the report and the recording redone with them; nothing trained is.
     state_file = out / "quickstart.json"
     state = json.loads(state_file.read_text())
     for name in ("calibrate", "paper_loss"):
@@ -118,7 +118,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert upgraded.exit_code == 0, upgraded.stderr
     now = json.loads(upgraded.stdout)["stages"]
     redone = {s for s in now if now[s]["finished"] != grown[s]["finished"]}
-    assert redone == {"calibrate", "paper_loss", "evaluate"}
+    assert redone == {"calibrate", "paper_loss", "evaluate", "rollout"}  # the recording too: of the new bundle
     assert now["calibrate"]["known_intents"] and now["calibrate"]["ref"] != production.ref
     assert (
         json.loads((out / "report" / "results.json").read_text())["models"]["seed 0 intention bundle"]
