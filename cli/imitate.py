@@ -63,6 +63,7 @@ def _decision_rows(decision: Decision) -> list[dict]:
                     "v_aligned": c.v_aligned,
                     "v": c.v,
                     "passed": c.passed,
+                    "reads_as_demo": c.reads_as_demo,  # False only when the intent check turned it away
                     "chosen": chosen,
                 }
             )
@@ -91,7 +92,7 @@ def _print_decision(title: str, decision: Decision, achieved: str | None) -> Non
             f"{row['v_valid']:.3f}",
             f"{row['v_aligned']:.3f}",
             f"{row['v']:.3f}",
-            "yes" if row["passed"] else "no",
+            "yes" if row["passed"] else ("no" if row["reads_as_demo"] else "no: reads as another intent"),
             "<- chosen" if row["chosen"] else "",
         )
     console.print(table)

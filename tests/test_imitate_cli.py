@@ -171,7 +171,10 @@ def test_calibrate_registers_per_robot_thresholds_with_the_bundle(team_models):
     checked = run_iail("imitate", "--model", "models:/iail-intention@calibrated", "--intent-check", *scenario,
                        "--registry-uri", registry)  # fmt: skip
     assert checked.exit_code == 0, checked.stderr
-    assert all(step["reason"] for step in json.loads(checked.stdout)["steps"])
+    steps = json.loads(checked.stdout)["steps"]
+    rows = [row for step in steps for row in step["decision"]]
+    assert all(step["reason"] for step in steps) and rows
+    assert all(row["reads_as_demo"] for row in rows if row["passed"])  # a passing candidate reads as the demo
     bare = _imitate(team_models, "--intent-check", *scenario)  # the uncalibrated folder has no intents to read by
     assert bare.exit_code == 2 and "iail calibrate" in bare.stderr and len(bare.stderr.strip().splitlines()) == 1
 

@@ -35,7 +35,9 @@ from iail_models.imitation.imitator import ImitationError
 # How much nearer another key's label may be before a candidate counts as read as that other intent. Measured at the
 # team world's steps (large models, seed 0, 12 scenarios, the top 8 passing candidates per learner): candidates that
 # do the demonstrated thing read as it, but Diablo's right handover preparations only by a cosine gap up to 0.12 (the
-# held item's class is in its context, not its motion); wrong ones that read as another intent do so by 0.33-0.64.
+# held item's class is in its context, not its motion); wrong ones that read as another intent do so by 0.33-0.64,
+# the no-cup situation's wrong-class picks by 0.20-0.24. With no margin task success fell 59% -> 41% (world seed 0:
+# the carriers' right steps turned away); 0.1, 0.15 and 0.2 gave 58-59%, best adaptation 61-62%.
 MARGIN = 0.15
 CHUNK = 16384  # candidates whose label cosines are held at once
 KNOWN_INTENTS = "known_intents"  # the bundle's extra field: every distinct intent of its calibration data
