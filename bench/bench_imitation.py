@@ -9,16 +9,23 @@ from __future__ import annotations
 import copy
 import dataclasses
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from iail_data.intent import Intent
 from iail_data.robot_spec import get_robot_spec
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_data.trajectory import load_trajectories
 from iail_models.dynamics import DynamicsConfig
 from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.imitator import Demonstration, Imitator
+from iail_models.imitation.intent_check import IntentCheck, known_intents
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
@@ -138,6 +145,23 @@ def main() -> None:
         f"  the same step with rollout-feature encoders (`--rollout`, a dynamics model per robot): {rollout_ms:.2f} ms "
         f"({rollout_ms / med['total']:.2f}x the default)"
     )
+
+    # The intent check reads every candidate against the labels of the intents a calibrated bundle stores: those of
+    # its held-out data, here the quickstart's held-out size (40 episodes per robot) drawn afresh.
+    with tempfile.TemporaryDirectory() as tmp:
+        world = load_world("team")
+        generate_datasets(world, 40, 7, Path(tmp))
+        intents = known_intents(m for root in sorted(Path(tmp).iterdir()) for m in load_trajectories(root).metadata)
+    check = IntentCheck([Intent.from_dict(d) for d in intents], _text_encoder)
+    checked = Imitator(imitator.generators, imitator.motion_encoders, _text_encoder, "unknown", Thresholds())
+    checked.intent_check = check
+    for k in (256, 4096):
+        plain_ms = _median_ms(lambda k=k: imitator.step(target, states, candidates=k), 10 if k > 256 else 50)
+        check_ms = _median_ms(lambda k=k: checked.step(target, states, candidates=k), 10 if k > 256 else 50)
+        print(
+            f"  the same step with the intent check ({len(intents)} intents, {check._texts.shape[0]} labels), "
+            f"K={k}: {check_ms:.2f} ms against {plain_ms:.2f} ms ({check_ms / plain_ms:.2f}x)"
+        )
 
     print("growth with K (4 learners):")
     for k in (16, 64, 256, 1024, 4096):
