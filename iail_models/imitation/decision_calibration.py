@@ -14,10 +14,10 @@ threshold is the cut of the chosen candidate's V_aligned with the best balanced 
 demonstrations of a phase among the robot's own held-out tasks count as "should stay inactive" cases: an arm's
 candidates against a drone's monitoring are no test of where its threshold should be.
 
-K should be the K imitation draws in use (the quickstart passes its evaluation's): the best of K wrong candidates
-grows with K. In the team world's Fig. 3D situation with no cup, cuts set on 256 candidates let the best of 4,096
-wrong-class picks through. Only the candidates some query would choose are executed, so a large K costs sampling and
-encoding, not simulation.
+Only the candidates some query would choose are executed, so a large K costs sampling and encoding, not simulation.
+The best of K wrong candidates grows with K, so K may be the K imitation draws in use; on the large quickstart's
+models, calibrating at the team protocol's 4,096 instead of 256 moved the cuts little (Pepper's 1.68 -> 1.63 on seed
+0) and team task success not at all, so the quickstart calibrates at DECISION_CANDIDATES.
 
 Text instructions get their own cut the same way (`calibrate_instructions_on_decisions`): the demonstrations are
 replaced by the equivalent instruction of every intent the held-out experts show ("pick up a cup": what imitation
@@ -46,7 +46,7 @@ from iail_models.imitation.imitator import ImitationError
 from iail_models.imitation.instructions import equivalent_instruction
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED, Thresholds, best_split
 
-DECISION_CANDIDATES = 256  # K per start state when none is given; calibrate with the K imitation will use
+DECISION_CANDIDATES = 256  # K per start state when none is given (see the module's note on K)
 DECISION_STATES = 40  # held-out start states per robot
 
 
@@ -74,10 +74,9 @@ class DecisionCases:
 
 class ExecutedCandidates:
     """K generated candidates at held-out start states, executed on demand: only a candidate association would
-    choose for some query is ever executed (a few per start state, whatever K), and each at most once. So K can be
-    the K the team protocol imitates with (thousands): the best of K wrong candidates grows with K, and a cut set on
-    fewer candidates than are drawn in use lets the best wrong ones through. The draws depend on the generator and
-    the world only, so two intention spaces (the ablation's) are calibrated on the same draws and outcomes."""
+    choose for some query is ever executed (a few per start state, whatever K), and each at most once, so K can be
+    the thousands the team protocol imitates with. The draws depend on the generator and the world only, so two
+    intention spaces (the ablation's) are calibrated on the same draws and outcomes."""
 
     def __init__(self, robot: str, states: np.ndarray, actions: np.ndarray, starts: list, world: World, phases):
         self.robot = robot
@@ -102,6 +101,7 @@ class ExecutedCandidates:
 
     @property
     def executed_count(self) -> int:
+        """How many candidates have been executed so far, over every start state."""
         return sum(len(d) for d in self._achieved)
 
 
