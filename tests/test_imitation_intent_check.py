@@ -112,9 +112,24 @@ def test_an_imitator_with_a_check_passes_only_candidates_read_as_the_demonstrati
     chosen = [i for i in intents if acceptance_key(i) in (wanted, other)]
     texts = KeyTexts(chosen, {wanted: target, other: best_emb})
 
-    imitator.intent_check = check = IntentCheck(chosen, texts, LABELS, margin=0.0)
+    # Each candidate reads as `other` by a cosine gap cos(own, other) - cos(own, demonstration); the winner's is
+    # 1 - cos(winner, demonstration). A margin between the winner's gap and the smallest other gap turns the winner
+    # away and lets some other candidate through (a margin of 0 would turn away every candidate here: untrained
+    # encoders put all candidates nearer the winner than the demonstration).
+    gaps = {}
+    with torch.no_grad():
+        for name in gens:
+            emb = encs[name].encode(
+                torch.as_tensor(states[name])[None].expand(64, -1), torch.as_tensor(plain.candidates[name])
+            )
+            gaps[name] = (emb @ best_emb - emb @ target).numpy()
+    winner_gap = float(gaps[robot][index])
+    others = min(float(g) for name in gens for k, g in enumerate(gaps[name]) if (name, k) != (robot, index))
+    assert others < winner_gap
+    imitator.intent_check = check = IntentCheck(chosen, texts, LABELS, margin=(others + winner_gap) / 2)
     checked = imitator.step(demo, states, candidates=64, seed=3, top_k=64)
-    assert (checked.decision.robot, checked.decision.candidate) != (robot, index)  # the winner reads as `other`
+    assert not checked.decision.inactive  # another candidate is chosen: the check turned the winner away only
+    assert (checked.decision.robot, checked.decision.candidate) != (robot, index)
     for name, tops in checked.decision.top.items():
         for c in tops:
             with torch.no_grad():
@@ -124,6 +139,15 @@ def test_an_imitator_with_a_check_passes_only_candidates_read_as_the_demonstrati
             assert c.reads_as_demo == bool(check.reads_as(emb, check.keys.index(wanted))[0])
             assert c.passed == (c.passed_valid and c.passed_aligned and c.reads_as_demo)
     assert not [c for c in checked.decision.top[robot] if c.index == index][0].reads_as_demo
+    # A consensus averages the chosen robot's best candidates that pass the check too, never one it turned away.
+    imitator.consensus = 4
+    mean4 = imitator.step(demo, states, candidates=64, seed=3)
+    passing = [c.index for c in checked.decision.top[checked.decision.robot] if c.passed][:4]
+    assert len(passing) == min(4, checked.decision.passing[checked.decision.robot])
+    np.testing.assert_allclose(
+        mean4.actions, checked.candidates[checked.decision.robot][passing].mean(0), rtol=1e-5, atol=1e-6
+    )
+    imitator.consensus = 1
     # A margin wider than any cosine gap lets everything through: the paper's decision.
     imitator.intent_check = IntentCheck(chosen, texts, LABELS, margin=2.0)
     wide = imitator.step(demo, states, candidates=64, seed=3)

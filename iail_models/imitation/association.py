@@ -41,6 +41,9 @@ class Decision:
     top: dict[str, list[CandidateScore]] = field(default_factory=dict)
     passing: dict[str, int] = field(default_factory=dict)
     reason: str = ""
+    # Which candidates passed (every threshold and, with one, the intent check), flat in the order `decide` saw them:
+    # what a consensus averages over, so that it is decided once (None where no candidates were scored).
+    passing_mask: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def inactive(self) -> bool:
@@ -128,7 +131,7 @@ def decide(
     passing_count = {name: int(passing_counts[r]) for r, name in enumerate(robots)}
 
     if not passing.any():
-        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a, reads))
+        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a, reads), passing)
     masked = np.where(passing, total_np, -np.inf)
     best = int(np.argmax(masked))
     chosen = score(best)
@@ -137,7 +140,7 @@ def decide(
     if runner_up is not None:
         other = score(runner_up)
         why += f" (best of another robot: {other.robot} with V = {other.v:.3f})"
-    return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why)
+    return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why, passing)
 
 
 def _best_other_robot(masked: np.ndarray, owner: np.ndarray, best: int) -> int | None:

@@ -156,19 +156,16 @@ class Imitator:
             chosen = samples[decision.robot][decision.candidate].numpy()
         else:
             actions = samples[decision.robot].numpy()
-            chosen = self._consensus(decision, robots, candidates, exp_cos, actions, thresholds, reads_as_demo)
+            chosen = self._consensus(decision, robots, candidates, exp_cos, actions)
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
-    def _consensus(
-        self, decision: Decision, robots, candidates: int, exp_cos, actions, th: Thresholds, reads_as_demo=None
-    ) -> np.ndarray:
-        """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates."""
+    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions) -> np.ndarray:
+        """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates (which pass
+        is what `decide` found)."""
         i = robots.index(decision.robot)
-        rows = exp_cos[i * candidates : (i + 1) * candidates]  # robot i's candidates, in the order decide() saw
-        valid, aligned = -rows[:, 0], rows[:, 1]
-        passing = (valid > th.valid_for(decision.robot)) & (aligned > th.aligned_for(decision.robot))
-        if reads_as_demo is not None:
-            passing &= reads_as_demo[i * candidates : (i + 1) * candidates]
+        rows = slice(i * candidates, (i + 1) * candidates)  # robot i's candidates, in the order decide() saw
+        valid, aligned = -exp_cos[rows, 0], exp_cos[rows, 1]
+        passing = decision.passing_mask[rows]
         used = min(self.consensus, int(passing.sum()))
         decision.reason += (
             f"; executed: the mean of its {used} best passing candidates (consensus)"
