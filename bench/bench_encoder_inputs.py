@@ -13,6 +13,10 @@ candidates at held-out start states by the AUC of "achieves a task" against "doe
   (what `iail train intention --rollout --dynamics-from-samples` fits when the "unknown" samples were executed);
 - the same + the executed states and the context perceived along them, and a learned rollout of both (the context
   adds inputs the classifier does not use well: Pepper 0.985 -> 0.954 executed, 0.913 -> 0.893 learned);
+- the same + the body part of a rollout whose model also reads and predicts the context, fitted on the executed
+  samples too: whether a grasp closes on an item depends on where the items are, which only the context says. It
+  does not help: in one run for Pepper (600 episodes, 6,000 samples) its final `holding` error was 0.086 against
+  0.078 without the context, its position errors larger, its AUC 0.927 against 0.922 (experts only: 0.921);
 - start state + flat actions with an auxiliary head that regresses the executed trajectory (the cheaper idea).
 
 This is a study of a design choice: the classifier is local to it, the dynamics model is the product's
@@ -132,6 +136,11 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
     pr, pt = _rollout(dynamics, xr[:, 0], xa), _rollout(dynamics, tr[:, 0], ta)
     pfr, pft = _rollout(context_dynamics, xf[:, 0], xa), _rollout(context_dynamics, full[2][:, 0], ta)
     psr, pst = _rollout(sample_dynamics, xr[:, 0], xa), _rollout(sample_dynamics, tr[:, 0], ta)
+    # The context as part of the predicted state, fitted on the executed samples too; only its body part is read.
+    sample_context_dynamics, _ = fit_forward_model(xf[:, :-1], xa)
+    body = er.shape[-1]
+    pcr = _rollout(sample_context_dynamics, xf[:, 0], xa)[..., :body]
+    pct = _rollout(sample_context_dynamics, full[2][:, 0], ta)[..., :body]
 
     def flat(s, a, *more):
         return np.concatenate([s, a.reshape(len(a), -1), *(m.reshape(len(m), -1) for m in more)], 1)
@@ -139,7 +148,8 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
     print(f"{robot}: {len(y_train)} labelled trajectories ({len(ey)} expert), {len(y_test)} held-out candidates "
           f"({np.mean(y_test == none):.0%} achieve nothing); built in {time.perf_counter() - start:.0f} s")  # fmt: skip
     print(f"  final-state error on held-out candidates (spread {np.round(tr[:, -1].std(0), 3).tolist()}):")
-    for name, predicted in (("experts", pt), ("experts + executed samples", pst)):
+    fits = (("experts", pt), ("experts + executed samples", pst), ("+ samples, context too", pct))
+    for name, predicted in fits:
         print(f"    dynamics fitted on {name:27s} {np.round(np.abs(predicted[:, -1] - tr[:, -1]).mean(0), 3).tolist()}")
     rows = [
         ("start state + actions (today's encoder input)", flat(xs, xa), flat(ts, ta), None),
@@ -148,6 +158,7 @@ def main(robot: str = "diablo", samples: int = 6000) -> None:
         ("+ learned rollout (experts + executed samples)", flat(xs, xa, psr), flat(ts, ta, pst), None),
         ("+ executed states and context (simulator)", flat(xs, xa, xf), flat(ts, ta, full[2]), None),
         ("+ learned rollout of states and context", flat(xs, xa, pfr), flat(ts, ta, pft), None),
+        ("+ body of a context-reading rollout (+ samples)", flat(xs, xa, pcr), flat(ts, ta, pct), None),
         ("start state + actions, auxiliary rollout head", flat(xs, xa), flat(ts, ta), xr.reshape(len(xr), -1)),
     ]
     for name, x_train, x_test, aux in rows:
