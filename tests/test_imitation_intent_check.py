@@ -143,7 +143,7 @@ def test_an_imitator_with_a_check_passes_only_candidates_read_as_the_demonstrati
     imitator.consensus = 4
     mean4 = imitator.step(demo, states, candidates=64, seed=3)
     passing = [c.index for c in checked.decision.top[checked.decision.robot] if c.passed][:4]
-    assert len(passing) == min(4, checked.decision.passing[checked.decision.robot])
+    assert len(passing) == 4
     np.testing.assert_allclose(
         mean4.actions, checked.candidates[checked.decision.robot][passing].mean(0), rtol=1e-5, atol=1e-6
     )
