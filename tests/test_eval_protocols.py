@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zlib
 
 import numpy as np
 import pytest
@@ -23,13 +24,19 @@ from iail_models.evaluation.protocols import (
     SeedModels,
     achievable_intents,
     demonstrations,
+    iail_candidates,
+    learner_observations,
+    method_actions,
     run_world_protocol,
     same_starts,
+    stable_seed,
 )
 from iail_models.evaluation.report import ReportInputs, write_report
 from iail_models.evaluation.scores import WorldScores, best_achievable, score_outcome
 from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.association import associate_rows
 from iail_models.imitation.imitator import Imitator
+from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
@@ -127,6 +134,48 @@ def test_protocol_covers_every_pair_and_method(monitoring_scores):
     assert np.all(s.get("density", pn.Pair("monitor_pepper", "monitor_pepper")).best == 1.0)
     # Baselines never stay inactive.
     assert all((s.get(m, p).scores != 0).all() for m in ("density", "description") for p in s.pairs)
+
+
+def _hashed_texts(texts):
+    """A stand-in text encoder: each text its own fixed random unit vector, so that candidates read as some key."""
+    rows = [torch.randn(16, generator=torch.Generator().manual_seed(zlib.crc32(t.encode()))) for t in texts]
+    return torch.nn.functional.normalize(torch.stack(rows), dim=1)
+
+
+def test_the_iail_protocol_decides_with_the_imitators_intent_check():
+    world = load_world("monitoring")
+    models = _models(world)
+    imitator = models.imitator
+    pair = pn.Pair("monitor_drone", "monitor_pepper")
+    demos = demonstrations(world, pair.demonstrator, 24, seed=3)
+    states = learner_observations(world, pair.learner, demos, seed=3)
+    config = ProtocolConfig(runs=24, candidates=16)
+    plain = method_actions("iail", models, pair, demos, states, config)
+    intents = [i for r in world.robots for i in demonstrations(world, r, 12, seed=99).intents]
+    imitator.intent_check = check = IntentCheck(intents, _hashed_texts, margin=0.0)
+    checked = method_actions("iail", models, pair, demos, states, config)
+    # What the check should decide on the same candidates (the protocol draws them with this seed).
+    cands = iail_candidates(
+        imitator, pair.learner, states, 16, stable_seed("iail", pair.learner, models.seed, config.world_seed)
+    )
+    with torch.no_grad():
+        demo_emb = imitator.motion_encoders[pair.demonstrator].encode(
+            torch.as_tensor(demos.states), torch.as_tensor(demos.actions)
+        )
+    th = imitator.thresholds
+    expected = associate_rows(
+        cands.embeddings,
+        demo_emb.float(),
+        imitator.unknown,
+        th.valid_for(pair.learner),
+        th.aligned_for(pair.learner),
+        check.reads_as_rows(cands.embeddings, demo_emb.float()),
+    )
+    assert np.array_equal(np.isnan(checked).all(axis=(1, 2)), expected.chosen < 0)
+    active = expected.chosen >= 0
+    np.testing.assert_array_equal(checked[active], cands.actions[active, expected.chosen[active]])
+    # The check changed some runs' decisions: without it they acted, with it they stay inactive.
+    assert (np.isnan(checked).all(axis=(1, 2)) & ~np.isnan(plain).all(axis=(1, 2))).any()
 
 
 def test_every_demonstrator_starts_run_r_from_the_same_state():

@@ -30,7 +30,6 @@ from iail_models.evaluation.latent_metrics import LatentSet, task_key
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.scores import METHODS, PairRuns, WorldScores, best_achievable, score_outcome
 from iail_models.evaluation.team_metrics import RANKED_CANDIDATES, Assignment, ScenarioOutcome, StepOutcome
-from iail_models.imitation.association import associate_rows
 from iail_models.imitation.calibration import acceptance_key
 from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.instructions import equivalent_instruction
@@ -160,7 +159,7 @@ def _iail_actions(
     shared: Candidates | None = None,
 ) -> np.ndarray:
     """Eqs. 8-10 for every run: the best valid, aligned candidate (or the imitator's consensus of its best ones),
-    or inactive (a NaN row)."""
+    or inactive (a NaN row); with the imitator's intent check when it has one."""
     imitator = models.imitator
     cands = shared or iail_candidates(
         imitator,
@@ -175,10 +174,7 @@ def _iail_actions(
             .encode(torch.as_tensor(demos.states), torch.as_tensor(demos.actions))
             .float()
         )
-    th = imitator.thresholds
-    decisions = associate_rows(
-        cands.embeddings, demo_emb, imitator.unknown, th.valid_for(pair.learner), th.aligned_for(pair.learner)
-    )
+    decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_emb)
     return imitator.executed_rows(cands.actions, decisions)
 
 

@@ -198,12 +198,21 @@ class Imitator:
             actions = generator.sample(s, candidates, seed=seed)  # (N, K, H, A)
             emb = encoder.encode(s.repeat_interleave(candidates, dim=0), actions.flatten(0, 1))
             emb = emb.reshape(n, candidates, -1).float()
-        check = self.intent_check
-        reads = None if check is None else check.reads_as_rows(emb, demonstrations.float())
-        decisions = associate_rows(
-            emb, demonstrations.float(), self.unknown, th.valid_for(learner), th.aligned_for(learner), reads
-        )
+        decisions = self.associate_many(learner, emb, demonstrations.float(), th)
         return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions))
+
+    def associate_many(
+        self, learner: str, embeddings: torch.Tensor, demonstrations: torch.Tensor, thresholds: Thresholds | None = None
+    ) -> BatchDecisions:
+        """Eqs. 8-10 row by row for one learner's candidates already embedded, (N, K, D) against (N, D)
+        demonstrations, with the intent check when one is set: what `step_many` decides with, and the protocols,
+        which embed a learner's candidates once for every demonstrator."""
+        th = thresholds or self.thresholds
+        check = self.intent_check
+        reads = None if check is None else check.reads_as_rows(embeddings, demonstrations)
+        return associate_rows(
+            embeddings, demonstrations, self.unknown, th.valid_for(learner), th.aligned_for(learner), reads
+        )
 
     def executed_rows(self, actions: np.ndarray, decisions: BatchDecisions) -> np.ndarray:
         """What each run executes, (N, K, H, A) candidates -> (N, H, A): the chosen candidate (or, with
