@@ -187,7 +187,6 @@ class Imitator:
 
         `states` (N, S) are the learner's start states, `demonstrations` (N, D) the demonstrations' embeddings.
         """
-        th = thresholds or self.thresholds
         generator = self.generators[learner] if learner in self.generators else None
         if generator is None:
             raise ImitationError(f"no generator for learner {learner!r} (have: {', '.join(sorted(self.generators))})")
@@ -198,7 +197,7 @@ class Imitator:
             actions = generator.sample(s, candidates, seed=seed)  # (N, K, H, A)
             emb = encoder.encode(s.repeat_interleave(candidates, dim=0), actions.flatten(0, 1))
             emb = emb.reshape(n, candidates, -1).float()
-        decisions = self.associate_many(learner, emb, demonstrations.float(), th)
+        decisions = self.associate_many(learner, emb, demonstrations.float(), thresholds)
         return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions))
 
     def associate_many(
