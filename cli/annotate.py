@@ -213,6 +213,14 @@ def unknown(
     ] = 0.95,
     out: Annotated[Path | None, typer.Option("--out", help="Companion dataset (default: PATH-unknown).")] = None,
     replace: Annotated[bool, typer.Option("--replace", help="Replace an existing companion dataset.")] = False,
+    take_away: Annotated[
+        bool,
+        typer.Option(
+            "--take-away",
+            help="executed: draw where each pick's item is gone, its class taken away (hard negatives: reaches for "
+            "what is not there).",
+        ),
+    ] = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Draw action sequences from the robot's generator (z from the prior) at dataset states; store them labelled."""
@@ -241,6 +249,7 @@ def unknown(
         out=out,
         novelty_quantile=quantile,
         replace=replace,
+        take_away=take_away,
     )
     if as_json:
         print_json({**result.__dict__, "valid_rate": result.valid_rate})

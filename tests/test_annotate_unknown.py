@@ -218,3 +218,64 @@ def test_bad_requests_are_one_line(drone, generator_folder, tmp_path):
     assert result.exit_code == 2 and "cannot load the generator" in result.stderr
     with pytest.raises(AnnotationError, match="mode 'executed' needs an executor"):
         draw_unknown_samples(drone, ReplaySampler(drone), 2, mode="executed", out=tmp_path / "x")
+
+
+class BodyReplaySampler(ReplaySampler):
+    """The expert's own actions for a state whose context was changed: matched on the body columns only."""
+
+    def __init__(self, root, body_dim):
+        super().__init__(root)
+        self.body_dim = body_dim
+
+    def sample(self, states, n_per_state, seed):
+        body = self.traj.states[:, : self.body_dim]
+        rows = [int(np.flatnonzero((body == s[: self.body_dim]).all(axis=1))[0]) for s in states]
+        return np.repeat(self.traj.actions[rows][:, None], n_per_state, axis=1)
+
+
+def test_taking_the_target_away_makes_the_experts_own_picks_achieve_nothing_of_it(tmp_path):
+    """Fig. 3D's world with no cup, for training: at a pick's start with its item's class gone, the robot senses no
+    item of that class, and the expert's own reach for it, executed there, no longer picks one."""
+    generate_datasets("team", 12, 5, tmp_path, robots=["single_arm"])
+    root = tmp_path / "single_arm"
+    executor = WorldExecutor("team", "single_arm")
+    world, sd = executor.world, executor.world.spec("single_arm").state_dim
+    source = load_trajectories(root)
+    picks = [i for i, md in enumerate(source.metadata) if md["intent"]["phase"] == "picking"]
+    assert picks, "the single arm's episodes are picks"
+
+    sampler = BodyReplaySampler(root, sd)
+    kept = draw_unknown_samples(root, sampler, 6, seed=1, executor=executor, out=tmp_path / "kept")
+    assert kept.unknown == 0  # with the item there, the replayed picks pick it
+    result = draw_unknown_samples(root, sampler, 6, seed=1, executor=executor, out=tmp_path / "away", take_away=True)
+    away = load_trajectories(tmp_path / "away")
+    assert result.stored == 6
+    for i, record in enumerate(read_episode_metadata(tmp_path / "away")):
+        info = record[UNKNOWN_METADATA_KEY]
+        assert info["taken_away"] == "the target's item class"
+        row = int(np.flatnonzero(source.episode_index == info["source_episode"])[0])
+        target = Intent.from_dict(source.metadata[row]["intent"])
+        assert target.phase == "picking"
+        np.testing.assert_array_equal(away.states[i, :sd], source.states[row, :sd])  # the body as recorded
+        ws = executor.without_target_class(source.metadata[row], source.states[row])
+        lying = [world.catalogue.get(it.instance).item_class for it in ws.items if it.status == "placed"]
+        assert target.item.item_class not in lying and lying  # that class is gone, the other items stay
+        assert not np.allclose(away.states[i, sd:], source.states[row, sd:])  # and the robot senses it
+        achieved = Intent.from_dict(record["intent"])
+        assert achieved.item is None or achieved.item.item_class != target.item.item_class
+    assert result.unknown >= 1  # and at least one of the reaches now achieves nothing: an "unknown" to learn from
+
+
+def test_taking_away_needs_episodes_that_act_on_a_lying_item_and_the_executed_mode(drone, generator_folder, tmp_path):
+    out = tmp_path / "cli"
+    result = run_iail(
+        "annotate", "unknown", drone, "--model", generator_folder, "--count", "2", "--take-away", "--out", out
+    )
+    assert result.exit_code == 2 and "no episode acts on an item lying in the world" in result.stderr
+    assert not out.exists()
+    executor = WorldExecutor("monitoring", "monitor_drone")
+    with pytest.raises(AnnotationError, match="no episode acts on an item lying in the world"):
+        draw_unknown_samples(drone, ReplaySampler(drone), 4, executor=executor, out=tmp_path / "a", take_away=True)
+    with pytest.raises(AnnotationError, match="taking the target away needs mode 'executed', not 'paper'"):
+        draw_unknown_samples(drone, ReplaySampler(drone), 4, mode="paper", out=tmp_path / "b", take_away=True)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from iail_data.annotation.store import AnnotationError
 from iail_data.annotation.unknown import ExecutedSamples
-from iail_data.intent import Intent
+from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.sim.loader import load_world
+from iail_data.sim.state import PLACED
 from iail_data.sim.world import World, WorldState
 
 # A rebuilt start must match the dataset's recorded first state to within the world's sensor noise (0.003 x noise).
@@ -47,15 +49,50 @@ class WorldExecutor:
             )
         return ws
 
+    def without_target_class(self, metadata: dict[str, Any], state: np.ndarray) -> WorldState | None:
+        """The episode's start with every placed item of its target's class taken away (the Fig. 3D world with no
+        cup), or None when the episode's intent names no item lying at its place (only picks do)."""
+        intent = metadata.get(INTENT_METADATA_KEY)
+        if not intent or not (intent.get("item") and intent.get("place")):
+            return None
+        ws = self.start_state(metadata, state)
+        target = Intent.from_dict(intent)
+        if not any(it.instance == target.item.instance for it in ws.items_at(target.place)):
+            return None  # the episode acts on an item it holds (a delivery, a handover), not on one lying there
+        wanted = target.item.item_class
+        kept = tuple(
+            it
+            for it in ws.items
+            if not (it.status == PLACED and self.world.catalogue.get(it.instance).item_class == wanted)
+        )
+        return replace(ws, items=kept)
+
+    def take_away(self, metadata: dict[str, Any], state: np.ndarray, seed: int) -> np.ndarray | None:
+        """The sample state `state` (body + context) as the robot would sense it with its target's class taken away:
+        the recorded body, the context perceived afresh (with the world's sensor noise, seeded); None as above."""
+        ws = self.without_target_class(metadata, state)
+        if ws is None:
+            return None
+        dim = self.world.spec(self.robot).state_dim
+        body = np.asarray(state[:dim], dtype=float)
+        context = self.world.perceive(self.robot, ws, body, np.random.default_rng(seed), self.world.sensor_noise)
+        return np.concatenate([state[:dim], context]).astype(np.float32)
+
     def __call__(self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray) -> list[Intent]:
         """What each sequence achieved: `execute` without perceiving the context along the way."""
         return self.execute(metadata, states, actions, context=False).intents
 
     def execute(
-        self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray, context: bool = True
+        self,
+        metadata: list[dict[str, Any]],
+        states: np.ndarray,
+        actions: np.ndarray,
+        context: bool = True,
+        taken_away: bool = False,
     ) -> ExecutedSamples:
         """Execute each sequence (noise-free) from its source episode's start: outcomes, and the frames a recorder
-        would store (the states before each action and, with `context`, what the robot perceives at them)."""
+        would store (the states before each action and, with `context`, what the robot perceives at them).
+        `taken_away`: from the start with the target's class taken away (`take_away`), for every sequence."""
         m, h = len(metadata), actions.shape[1]
         outcomes: list[Intent | None] = [None] * m
         spec = self.world.spec(self.robot)
@@ -65,7 +102,13 @@ class WorldExecutor:
         for k, md in enumerate(metadata):
             groups.setdefault(int(md.get("episode_index", -1 - k)), []).append(k)
         for members in groups.values():
-            ws = self.start_state(metadata[members[0]], states[members[0]])
+            first = members[0]
+            if taken_away:
+                ws = self.without_target_class(metadata[first], states[first])
+                if ws is None:
+                    raise AnnotationError(f"episode {metadata[first].get('episode_index')}: no target to take away")
+            else:
+                ws = self.start_state(metadata[first], states[first])
             batch = self.world.execute_batch(self.robot, ws, actions[members].astype(float))
             for k, intent in zip(members, batch.intents, strict=True):
                 outcomes[k] = intent

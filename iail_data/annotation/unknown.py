@@ -59,8 +59,16 @@ class ExecutedSamples:
 class Executor(Protocol):
     """What the data side needs of a world to label samples by execution (`iail_data.annotation.sim_executor`)."""
 
-    def execute(self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray) -> ExecutedSamples:
-        """metadata of each sample's source episode, states (M, S) and actions (M, H, A) in dataset units."""
+    def execute(
+        self, metadata: list[dict[str, Any]], states: np.ndarray, actions: np.ndarray, taken_away: bool = False
+    ) -> ExecutedSamples:
+        """metadata of each sample's source episode, states (M, S) and actions (M, H, A) in dataset units;
+        `taken_away`: from the starts `take_away` made."""
+        ...
+
+    def take_away(self, metadata: dict[str, Any], state: np.ndarray, seed: int) -> np.ndarray | None:
+        """The state s of an episode's start with the item it acts on gone (its class, from everywhere), as the
+        robot would sense it; None when the episode acts on no item lying in the world."""
         ...
 
 
@@ -127,6 +135,35 @@ def _frames(
     return state, context
 
 
+def _taken_away_starts(
+    traj: Trajectories, executor: Executor, count: int, rng: np.random.Generator, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """`count` (episode row, state with the target taken away) pairs, rows in a seeded order, each row used again
+    only once every row whose episode acts on a lying item has been."""
+    rows, states = [], []
+    order = rng.permutation(len(traj))
+    eligible: list[int] = []
+    for row in order:
+        state = executor.take_away(traj.metadata[int(row)], traj.states[row], seed=seed * 1_000_003 + int(row))
+        if state is not None:
+            eligible.append(int(row))
+            rows.append(int(row))
+            states.append(state)
+            if len(rows) == count:
+                break
+    if not eligible:
+        raise AnnotationError(f"{traj.root}: no episode acts on an item lying in the world, so none can be taken away")
+    k = 0
+    while len(rows) < count:  # fewer eligible episodes than samples: go round them again with fresh sensing
+        row = eligible[k % len(eligible)]
+        rows.append(row)
+        states.append(executor.take_away(traj.metadata[row], traj.states[row], seed=seed * 1_000_003 + row + len(rows)))
+        k += 1
+    rows_arr = np.array(rows)
+    order = np.argsort(rows_arr, kind="stable")  # grouped by episode, as the executor batches them
+    return rows_arr[order], np.stack(states)[order].astype(traj.states.dtype)
+
+
 def draw_unknown_samples(
     root: Path | str,
     sampler: ActionSampler,
@@ -140,8 +177,14 @@ def draw_unknown_samples(
     vocab: Vocabulary | None = None,
     replace: bool = False,
     created_at: str | None = None,
+    take_away: bool = False,
 ) -> UnknownResult:
-    """Draw `count` samples at states picked (seeded) from the dataset and write the labelled companion dataset."""
+    """Draw `count` samples at states picked (seeded) from the dataset and write the labelled companion dataset.
+
+    `take_away` (executed mode): draw them instead where the episode's target item is gone, its whole class taken
+    away: the generator, which has only seen worlds with the item, reaches for it anyway, and executed those motions
+    achieve nothing (or pick something else). They teach the motion encoder that the same reach means "unknown"
+    when the context shows nothing of the class there (Fig. 3D's world with no cup)."""
     root = Path(root)
     mode = mode or ("executed" if executor is not None else "paper")
     if mode not in MODES:
@@ -156,8 +199,13 @@ def draw_unknown_samples(
     traj = load_trajectories(root)
     spec = get_robot_spec(traj.robot)
     rng = np.random.default_rng(seed)
-    picks = np.sort(rng.choice(len(traj), size=count, replace=count > len(traj)))
-    states = traj.states[picks]
+    if take_away:
+        if mode != "executed":
+            raise AnnotationError(f"{root}: taking the target away needs mode 'executed', not {mode!r}")
+        picks, states = _taken_away_starts(traj, executor, count, rng, seed)
+    else:
+        picks = np.sort(rng.choice(len(traj), size=count, replace=count > len(traj)))
+        states = traj.states[picks]
     actions = np.asarray(sampler.sample(states, 1, seed))
     want = (count, 1, traj.horizon, traj.action_dim)
     if actions.shape != want:
@@ -185,7 +233,12 @@ def draw_unknown_samples(
             )
     elif mode == "executed":
         assert executor is not None
-        executed = executor.execute([traj.metadata[int(p)] for p in picks], states, actions)
+        metadata = [traj.metadata[int(p)] for p in picks]
+        executed = (
+            executor.execute(metadata, states, actions, taken_away=True)
+            if take_away
+            else executor.execute(metadata, states, actions)
+        )
         intents = list(executed.intents)
         if len(intents) != count or len(executed.state_frames) != count:
             raise AnnotationError(
@@ -216,6 +269,7 @@ def draw_unknown_samples(
                 "source_dataset": str(root.resolve()),
                 "source_episode": source_episode,
                 "state_frames": "executed" if executed is not None else "initial state repeated",
+                **({"taken_away": "the target's item class"} if take_away else {}),
                 **({"novelty": float(scores[k]), "novelty_threshold": threshold} if mode == "novelty" else {}),
             }
         }
