@@ -1,0 +1,78 @@
+"""Fig. 3D with trained models: the large preset's seed-0 intention bundle and the team learners' generators, shipped
+in `tests/trained_models/` (how they were made, and how to remake them: its README), imitating the team world.
+
+Each test rolls its situation out RUNS times, as the report's "Fig. 3D's situations" does (fresh demonstration,
+sensing, candidates and execution noise each run; the preset's 4,096 candidates, consensus of 4 and intent check), and
+asserts the figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts are seeded, so a test either always
+passes on a machine or always fails there.
+
+Two of the figure's situations are not here because these models do not reproduce them (README, "Fig. 3D"): Pepper
+picking and delivering the substitute (15 of 20 runs) and the team staying inactive with no cup at all (0 of 20:
+Pepper's reach for where a cup would lie reads as a pick of one)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from iail_data.sim.loader import load_world
+from iail_data.sim.scenarios import demonstration, learner_start
+from iail_data.sim.situations import load_situations
+from iail_models.evaluation.situations import run_situations
+from iail_models.imitation.from_registry import build_imitator
+from iail_models.imitation.team import demonstration_of, observe_learners
+
+MODELS = Path(__file__).parent / "trained_models" / "team-large-seed0"
+LEARNERS = ["cuboat", "single_arm", "pepper", "diablo"]
+RUNS = 10
+CANDIDATES = 4096  # the large preset's
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("team")
+
+
+@pytest.fixture(scope="module")
+def imitator():
+    generators = {r: MODELS / f"generator-{r}" for r in LEARNERS}
+    built, _ = build_imitator(MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True)
+    return built
+
+
+@pytest.fixture(scope="module")
+def situations():
+    return {s.id: s for s in load_situations()}
+
+
+def _reproduced(world, imitator, scenario) -> int:
+    (result,) = run_situations(world, {0: imitator}, [scenario], runs=RUNS, candidates=CANDIDATES)
+    return result.reproduced
+
+
+def test_fig3d_the_exact_item_available_is_the_item_delivered(world, imitator, situations):
+    """Single-Arm picks the demonstrated cup and the team brings that cup, not another, to the user."""
+    assert _reproduced(world, imitator, situations["same-item"]) >= 9
+
+
+def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):
+    """The team without Cuboat still watches the user's place: a robot left in the team monitors it."""
+    assert _reproduced(world, imitator, situations["cuboat-removed"]) >= 9
+
+
+def test_a_demonstration_no_learner_can_realise_leaves_every_learner_inactive(world, imitator, situations):
+    """Tello's monitoring shown to the two arms, Dual-Arm's pick and Spark's delivery shown to Cuboat: none of them
+    can do it, so none acts, in every run."""
+    scenario = situations["same-item"]
+    start = learner_start(world, scenario)
+    cases = {0: ["single_arm", "pepper"], 1: ["cuboat"], 4: ["cuboat"]}  # step index -> learners who cannot do it
+    for run in range(3):
+        demo = demonstration(world, scenario, np.random.default_rng(run))
+        assert [demo[k].intent.phase for k in cases] == ["monitoring", "picking", "delivery"]
+        for k, learners in cases.items():
+            target = demonstration_of(demo[k], world.spec(demo[k].robot).horizon)
+            states = observe_learners(world, start, learners, np.random.default_rng(100 + run))
+            result = imitator.step(target, states, candidates=CANDIDATES, seed=run)
+            assert result.decision.inactive, (run, demo[k].intent.key(), learners, result.decision.reason)
