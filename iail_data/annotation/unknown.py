@@ -141,24 +141,20 @@ def _taken_away_starts(
     """`count` (episode row, state with the target taken away) pairs, rows in a seeded order, each row used again
     only once every row whose episode acts on a lying item has been."""
     rows, states = [], []
-    order = rng.permutation(len(traj))
-    eligible: list[int] = []
-    for row in order:
-        state = executor.take_away(traj.metadata[int(row)], traj.states[row], seed=seed * 1_000_003 + int(row))
+    for row in map(int, rng.permutation(len(traj))):
+        state = executor.take_away(traj.metadata[row], traj.states[row], seed=seed * 1_000_003 + row)
         if state is not None:
-            eligible.append(int(row))
-            rows.append(int(row))
+            rows.append(row)
             states.append(state)
             if len(rows) == count:
                 break
-    if not eligible:
+    if not rows:
         raise AnnotationError(f"{traj.root}: no episode acts on an item lying in the world, so none can be taken away")
-    k = 0
+    eligible = list(rows)
     while len(rows) < count:  # fewer eligible episodes than samples: go round them again with fresh sensing
-        row = eligible[k % len(eligible)]
-        rows.append(row)
+        row = eligible[len(rows) % len(eligible)]
         states.append(executor.take_away(traj.metadata[row], traj.states[row], seed=seed * 1_000_003 + row + len(rows)))
-        k += 1
+        rows.append(row)
     rows_arr = np.array(rows)
     order = np.argsort(rows_arr, kind="stable")  # grouped by episode, as the executor batches them
     return rows_arr[order], np.stack(states)[order].astype(traj.states.dtype)
@@ -233,12 +229,7 @@ def draw_unknown_samples(
             )
     elif mode == "executed":
         assert executor is not None
-        metadata = [traj.metadata[int(p)] for p in picks]
-        executed = (
-            executor.execute(metadata, states, actions, taken_away=True)
-            if take_away
-            else executor.execute(metadata, states, actions)
-        )
+        executed = executor.execute([traj.metadata[int(p)] for p in picks], states, actions, taken_away=take_away)
         intents = list(executed.intents)
         if len(intents) != count or len(executed.state_frames) != count:
             raise AnnotationError(
