@@ -2,7 +2,8 @@
 figure shows, the report's checks count what they say, and a rollout starts where its scenario was judged.
 
 The rollouts here use untrained models (weights from a seed): they check the protocol's contract. How often trained
-models reproduce each situation is a number in the report (`iail eval team`), not a test: see the README."""
+models reproduce each situation is a number in the report (`iail eval team`); the situations that the shipped trained
+models reproduce are tested with them in `test_situations_trained.py`."""
 
 from __future__ import annotations
 
