@@ -7,6 +7,11 @@ plain Python; two robots side by side on one thread each finish in about the tim
 forked, so that no torch thread pool of the parent is copied into them. Workers must not write to the model
 registry (a sqlite store takes one writer at a time): the caller registers what they return.
 
+A stage costs a pool's start-up as well as its jobs: each spawned worker imports the job's module, and
+`iail_models.quickstart` pulls in lerobot (about 30 s on this 2-core machine, most of it lerobot's own imports of
+transformers, datasets and torchvision). So a caller with several stages opens one `worker_pool` and passes it to each
+`run_per_robot`, and its workers import once.
+
 Spawned workers import the caller's main module again, so a script that calls this (or `run_quickstart`) needs the
 usual `if __name__ == "__main__":` guard, or `workers=1`; without it the pool breaks, and the error says so.
 """
@@ -15,9 +20,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any
 
 from iail_data.errors import IailError
@@ -34,38 +40,61 @@ def _one_torch_thread() -> None:
     torch.set_num_threads(1)
 
 
+@contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
+    """`workers` spawned processes (one torch thread each) for several `run_per_robot` calls, started as jobs arrive
+    and shut down on leaving; None when `workers` <= 1, which runs every job in this process."""
+    if workers <= 1:
+        yield None
+        return
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_one_torch_thread)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_per_robot[T](
     job: Callable[..., T],
     arguments: Sequence[tuple[Any, ...]],
     workers: int = 1,
     on_done: Callable[[int], None] | None = None,
+    pool: Executor | None = None,
 ) -> list[T]:
-    """`job(*arguments[i])` for every i, in order; with `workers` > 1 in that many spawned processes (`job` must be
-    a module-level function and its arguments picklable). `on_done(i)` runs in this process as each one finishes;
-    the first job to fail raises here, after the pool has shut down."""
-    if workers <= 1 or len(arguments) <= 1:
+    """`job(*arguments[i])` for every i, in order; in `pool`'s processes when given (`worker_pool`), else with
+    `workers` > 1 in that many processes spawned for this call (`job` must be a module-level function and its
+    arguments picklable). `on_done(i)` runs in this process as each one finishes; the first job to fail raises here."""
+    if len(arguments) <= 1 or (pool is None and workers <= 1):
         results = []
         for i, args in enumerate(arguments):
             results.append(job(*args))
             if on_done is not None:
                 on_done(i)
         return results
-    context = multiprocessing.get_context("spawn")
+    if pool is not None:
+        return _run_in(pool, job, arguments, on_done)
+    with worker_pool(min(workers, len(arguments))) as own:
+        assert own is not None
+        return _run_in(own, job, arguments, on_done)
+
+
+def _run_in[T](
+    pool: Executor, job: Callable[..., T], arguments: Sequence[tuple[Any, ...]], on_done: Callable[[int], None] | None
+) -> list[T]:
     out: dict[int, T] = {}
-    with ProcessPoolExecutor(min(workers, len(arguments)), mp_context=context, initializer=_one_torch_thread) as pool:
-        futures = {pool.submit(job, *args): i for i, args in enumerate(arguments)}
-        try:
-            for future in as_completed(futures):
-                out[futures[future]] = future.result()
-                if on_done is not None:
-                    on_done(futures[future])
-        except BrokenProcessPool:
-            raise IailError(
-                "worker processes died before finishing (out of memory, or a script without "
-                '`if __name__ == "__main__":` around its call; workers=1 runs everything in this process)'
-            ) from None
-        except BaseException:
-            for future in futures:  # jobs not started yet are dropped; running ones finish before the pool closes
-                future.cancel()
-            raise
+    futures = {pool.submit(job, *args): i for i, args in enumerate(arguments)}
+    try:
+        for future in as_completed(futures):
+            out[futures[future]] = future.result()
+            if on_done is not None:
+                on_done(futures[future])
+    except BrokenProcessPool:
+        raise IailError(
+            "worker processes died before finishing (out of memory, or a script without "
+            '`if __name__ == "__main__":` around its call; workers=1 runs everything in this process)'
+        ) from None
+    except BaseException:
+        for future in futures:  # jobs not started yet are dropped; running ones finish before the pool closes
+            future.cancel()
+        raise
     return [out[i] for i in range(len(arguments))]

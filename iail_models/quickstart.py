@@ -30,7 +30,7 @@ from iail_models.generator import Generator
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import GeneratorSampler, model_folder
-from iail_models.parallel import default_workers, run_per_robot
+from iail_models.parallel import default_workers, run_per_robot, worker_pool
 from iail_models.registry.refs import INTENTION_MODEL
 from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
@@ -289,7 +289,7 @@ def run_quickstart(
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
-                outcomes = run_per_robot(_train_generator, jobs, workers, on_done=lambda _i: bar.advance(1))
+                outcomes = run_per_robot(_train_generator, jobs, workers, lambda _i: bar.advance(1), pool)
             aliases = ["production"] if k == 0 else [f"seed{k}"]
             for robot, outcome in zip(robots, outcomes, strict=True):
                 refs[robot] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
@@ -305,7 +305,7 @@ def run_quickstart(
                 for r, d in zip(robots, unknown_dirs, strict=True)
             ]
             with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
-                run_per_robot(_draw_unknown, jobs, workers, on_done=lambda _i: bar.advance(1))
+                run_per_robot(_draw_unknown, jobs, workers, lambda _i: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
@@ -338,9 +338,7 @@ def run_quickstart(
         if jobs:
             names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
             with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
-                trained = run_per_robot(
-                    _train_intention, list(jobs.values()), workers, on_done=lambda _i: bar.advance(1)
-                )
+                trained = run_per_robot(_train_intention, list(jobs.values()), workers, lambda _i: bar.advance(1), pool)
             outcomes = dict(zip(jobs, trained, strict=True))
             if "intention" in outcomes:
                 outcome = register_trained(outcomes["intention"], registry_uri, aliases=[f"candidate{suffix}"])
@@ -374,7 +372,9 @@ def run_quickstart(
             )
         return generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
 
-    trained_seeds = [train_seed(k) for k in range(settings.seeds)]
+    # One pool for every seed's per-robot stages: its workers import this module once, not once per stage.
+    with worker_pool(workers) as pool:
+        trained_seeds = [train_seed(k) for k in range(settings.seeds)]
     generator_refs, bundle_ref, _ = trained_seeds[0]
 
     # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations

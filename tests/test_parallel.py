@@ -13,7 +13,7 @@ import torch
 from iail_data.paths import PROJECT_ROOT
 from iail_models.generator import Generator
 from iail_models.loading import load_generator
-from iail_models.parallel import default_workers, run_per_robot
+from iail_models.parallel import default_workers, run_per_robot, worker_pool
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.store import Registry
 from iail_models.training.generator_training import GeneratorTrainConfig
@@ -32,12 +32,20 @@ def _fails_on_two(i: int) -> int:
 
 
 def test_jobs_run_in_other_processes_and_come_back_in_order():
+    """Two stages share one `worker_pool`, as the quickstart's do: the second runs in the processes the first started
+    (each worker imports the jobs' module once), and they are gone once the pool is left."""
     jobs = [(i, 0.5) for i in range(4)]
     finished = []
-    results = run_per_robot(_where, jobs, workers=2, on_done=finished.append)
-    assert [r[0] for r in results] == [0.0, 0.5, 1.0, 1.5]
+    with worker_pool(2) as pool:
+        results = run_per_robot(_where, jobs, on_done=finished.append, pool=pool)
+        again = run_per_robot(_where, [(i, 2.0) for i in range(4)], pool=pool)
+        processes = list(pool._processes.values())  # the executor's own record of the workers it started
+    assert [r[0] for r in results] == [0.0, 0.5, 1.0, 1.5] and [r[0] for r in again] == [0.0, 2.0, 4.0, 6.0]
     assert os.getpid() not in {r[1] for r in results} and {r[2] for r in results} == {1}  # one torch thread each
+    assert len({r[1] for r in results + again}) <= 2 and not any(p.is_alive() for p in processes)
     assert sorted(finished) == [0, 1, 2, 3]
+    with worker_pool(1) as none:
+        assert none is None  # one worker: every job runs in this process
     sequential = run_per_robot(_where, jobs, workers=1)
     assert [r[0] for r in sequential] == [r[0] for r in results] and {r[1] for r in sequential} == {os.getpid()}
     assert default_workers(1) == 1 and 1 <= default_workers(64) <= (os.cpu_count() or 1)
