@@ -30,6 +30,8 @@ class WorldExecutor:
         self.world = load_world(world) if isinstance(world, str) else world
         self.robot = robot
         self.world.spec(robot)
+        # Each episode's start with its target taken away, rebuilt once: `take_away` senses it, `execute` runs from it.
+        self._taken_away: dict[int, WorldState | None] = {}
 
     def start_state(self, metadata: dict[str, Any], state: np.ndarray) -> WorldState:
         seed = metadata.get("episode_seed")
@@ -52,6 +54,15 @@ class WorldExecutor:
     def without_target_class(self, metadata: dict[str, Any], state: np.ndarray) -> WorldState | None:
         """The episode's start with every placed item of its target's class taken away (the Fig. 3D world with no
         cup), or None when the episode's intent names no item lying at its place (only picks do)."""
+        episode = metadata.get("episode_index")
+        if episode is not None and int(episode) in self._taken_away:
+            return self._taken_away[int(episode)]
+        taken = self._without_target_class(metadata, state)
+        if episode is not None:
+            self._taken_away[int(episode)] = taken
+        return taken
+
+    def _without_target_class(self, metadata: dict[str, Any], state: np.ndarray) -> WorldState | None:
         intent = metadata.get(INTENT_METADATA_KEY)
         if not intent or not (intent.get("item") and intent.get("place")):
             return None
