@@ -6,13 +6,14 @@ import json
 import shutil
 import tempfile
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
+from iail_data.episode import Episode
 from iail_data.episode_data_files import EpisodeDataFiles
 from iail_data.episode_metadata import EPISODE_METADATA_FILE, read_episode_metadata
 from iail_data.episode_stats import episode_stats
@@ -29,25 +30,6 @@ from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpec
 
 class DatasetWriteError(IailError):
     """An episode does not fit the robot spec or the target directory cannot be written."""
-
-
-@dataclass
-class Episode:
-    """One trajectory tau = (s, a) as recorded: per-frame state, context and action plus episode-level facts.
-
-    `task` is the most detailed label (LeRobot's episode task); `metadata` is JSON-able and travels with the dataset
-    (the simulated world's structured intent, an ingest's source file and time range, ...).
-    """
-
-    state: np.ndarray
-    action: np.ndarray
-    task: str
-    context: np.ndarray | None = None
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def length(self) -> int:
-        return int(self.state.shape[0])
 
 
 @dataclass(frozen=True)

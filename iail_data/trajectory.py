@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -11,8 +12,10 @@ import pyarrow.parquet as pq
 
 from iail_data.episode_metadata import episode_metadata_by_index
 from iail_data.errors import IailError
-from iail_data.lerobot_io import LeRobotDatasetMetadata
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpecError, get_robot_spec
+
+if TYPE_CHECKING:
+    from iail_data.lerobot_io import LeRobotDatasetMetadata
 
 
 class TrajectoryError(IailError):
@@ -156,6 +159,10 @@ def load_trajectories(root: Path | str, horizon: int | None = None, repo_id: str
 
 
 def _open_meta(root: Path, repo_id: str | None) -> LeRobotDatasetMetadata:
+    # Imported here, not at the top: the motion encoder and the bundle import this module for `Normalizer`, and
+    # loading a model should not wait about 20 s for lerobot's imports when it reads no dataset.
+    from iail_data.lerobot_io import LeRobotDatasetMetadata
+
     if not (root / "meta" / "info.json").exists():
         raise TrajectoryError(f"{root}: not a LeRobot dataset (no meta/info.json)")
     return LeRobotDatasetMetadata(repo_id or f"local/{root.name}", root=root)

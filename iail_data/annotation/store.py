@@ -32,11 +32,14 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from lerobot.datasets.compute_stats import aggregate_feature_stats
-from lerobot.datasets.language import LANGUAGE_PERSISTENT, language_feature_info, language_persistent_arrow_type
 
 from iail_data.errors import IailError
-from iail_data.lerobot_io import get_hf_features_from_features
+
+# lerobot's column name for persistent language rows (`lerobot.datasets.language.LANGUAGE_PERSISTENT`), spelled here
+# so that reading labels does not import lerobot: its package pulls in torchvision, transformers and datasets, about
+# 20 s on these 2-core machines, and `iail imitate` or a model load only reads labels. `tests/test_annotate_store.py`
+# checks it against lerobot's constant; writing a set imports lerobot (`_rewrite_dataset`) and uses its own helpers.
+LANGUAGE_PERSISTENT = "language_persistent"
 
 ANNOTATIONS_DIR = "meta/iail/annotations"
 INDEX_FILE = f"{ANNOTATIONS_DIR}/index.json"
@@ -283,6 +286,8 @@ def _set_info(
 # -- the dataset rewrite --------------------------------------------------------------------------------------------
 def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -> None:
     """Tasks and language column in the staged copy; every other value is carried over unchanged."""
+    from iail_data.lerobot_io import get_hf_features_from_features, language_feature_info
+
     task_texts = [labels[i][0].text for i in range(n)]
     task_order = list(dict.fromkeys(task_texts))
     task_index_of = {t: k for k, t in enumerate(task_order)}
@@ -344,6 +349,8 @@ def _jsonable_feature(ft: dict[str, Any]) -> dict[str, Any]:
 
 
 def _language_lists(labels: Mapping[int, list[Label]], n: int) -> pa.ListArray:
+    from iail_data.lerobot_io import language_persistent_arrow_type
+
     """One list of persistent rows per episode, as lerobot's `language_persistent` type."""
     row_type = language_persistent_arrow_type().value_type
     texts: list[str] = []
@@ -391,6 +398,8 @@ def _rewrite_episode_tables(staging: Path, task_texts: list[str], episode_task_i
 
 
 def _rewrite_task_index_stats(staging: Path, episode_task_index: np.ndarray) -> None:
+    from iail_data.lerobot_io import aggregate_feature_stats
+
     """meta/stats.json's task_index entry, aggregated from per-episode stats the way lerobot aggregates them."""
     stats_path = staging / "meta" / "stats.json"
     if not stats_path.exists():

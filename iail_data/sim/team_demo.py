@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from iail_data.dataset_writer import Episode
+from iail_data.episode import Episode
 from iail_data.intent import Intent
 from iail_data.sim.state import WorldState
 from iail_data.sim.world import Execution

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iail_data.dataset_writer import Episode
+from iail_data.episode import Episode
 from iail_data.errors import IailError
 from iail_data.intent import INTENT_METADATA_KEY, INVALID, NO_OUTCOME, Intent
 from iail_data.robot_spec import RobotSpec
