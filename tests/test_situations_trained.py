@@ -6,9 +6,11 @@ sensing, candidates and execution noise each run; the preset's 4,096 candidates,
 asserts the figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts are seeded, so a test either always
 passes on a machine or always fails there.
 
-Two of the figure's situations are not here because these models do not reproduce them (README, "Fig. 3D"): Pepper
-picking and delivering the substitute (15 of 20 runs) and the team staying inactive with no cup at all (0 of 20:
-Pepper's reach for where a cup would lie reads as a pick of one)."""
+Pepper's substitute is asserted in part: these models give Pepper the pick in 19 of 20 runs, but its grasp misses in
+4 of them, so the whole situation (Pepper picks and delivers the substitute) holds in 15 of 20 (README, "Fig. 3D").
+The test asserts the allocation at 9 of 10, and that every pick of the substitute by Pepper ends at the destination.
+The team staying inactive with no cup at all is not here: these models reproduce it in 0 of 20 runs (Pepper's reach
+for where a cup would lie reads as a pick of one)."""
 
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ import pytest
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import demonstration, learner_start
 from iail_data.sim.situations import load_situations
-from iail_models.evaluation.situations import run_situations
+from iail_models.evaluation.situations import run_situations, situation_rollouts
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.imitation.team import demonstration_of, observe_learners
 
@@ -47,6 +49,11 @@ def situations():
     return {s.id: s for s in load_situations()}
 
 
+def _picked(step, instance: str) -> bool:
+    achieved = step.achieved
+    return achieved is not None and achieved.phase == "picking" and achieved.item.instance == instance
+
+
 def _reproduced(world, imitator, scenario) -> int:
     (result,) = run_situations(world, {0: imitator}, [scenario], runs=RUNS, candidates=CANDIDATES)
     return result.reproduced
@@ -55,6 +62,21 @@ def _reproduced(world, imitator, scenario) -> int:
 def test_fig3d_the_exact_item_available_is_the_item_delivered(world, imitator, situations):
     """Single-Arm picks the demonstrated cup and the team brings that cup, not another, to the user."""
     assert _reproduced(world, imitator, situations["same-item"]) >= 9
+
+
+def test_fig3d_with_the_exact_item_removed_pepper_is_given_the_substitute_and_delivers_it(world, imitator, situations):
+    """The cup Single-Arm would pick is gone; the only other cup lies where only Pepper reaches. Pepper, not an arm
+    that cannot reach it, is given the pick (Eq. 11 over embodiments), and whenever it holds the cup it also brings
+    it to the user."""
+    scenario = situations["pepper-substitute"]
+    substitute = scenario.deliverable[0]
+    rollouts = list(situation_rollouts(world, {0: imitator}, scenario, runs=RUNS, candidates=CANDIDATES))
+    picks = [next(s for s in r.steps if s.demo_intent.phase == "picking") for r in rollouts]
+    assert sum(p.decision.robot == "pepper" for p in picks) >= 9, [p.decision.robot for p in picks]
+    held = [r for r, p in zip(rollouts, picks, strict=True) if p.decision.robot == "pepper" and _picked(p, substitute)]
+    assert held, "Pepper never picked the substitute"
+    for rollout in held:
+        assert (substitute, scenario.destination) in rollout.delivered, rollout.outcome(world.catalogue)
 
 
 def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):

@@ -8,7 +8,7 @@ scenarios say how they do in general.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,6 +85,24 @@ def _chain(rollout: TeamRollout) -> str:
     return " > ".join(s.decision.robot or "-" for s in rollout.steps)
 
 
+def situation_rollouts(
+    world: TeamWorld, imitators: dict[int, Imitator], scenario: Scenario, runs: int = 10, candidates: int = 256
+) -> Iterator[TeamRollout]:
+    """The situation's `runs` rollouts under every training seed's imitator (run-major): fresh demonstrations,
+    sensing, candidates and execution noise each time, the same world (the scenario's start poses and items)."""
+    for r in range(runs):
+        demo = demonstration(world, scenario, np.random.default_rng(stable_seed("situation-demo", scenario.id, r)))
+        for seed, imitator in imitators.items():
+            yield imitate_scenario(
+                world,
+                imitator,
+                scenario,
+                seed=stable_seed("situation", seed, scenario.id, r),
+                candidates=candidates,
+                demo_steps=demo,
+            )
+
+
 def run_situations(
     world: TeamWorld,
     imitators: dict[int, Imitator],
@@ -92,27 +110,16 @@ def run_situations(
     runs: int = 10,
     candidates: int = 256,
 ) -> list[SituationResult]:
-    """Each situation `runs` times under every training seed's imitator: fresh demonstrations, sensing, candidates
-    and execution noise each time, the same world (the scenario's start poses and items)."""
+    """Each situation's `situation_rollouts`, judged by its criterion."""
     results = []
     for scenario in scenarios:
         criterion, check = CRITERIA[scenario.id]
         reproduced = success = 0
         chains: Counter[str] = Counter()
-        for r in range(runs):
-            demo = demonstration(world, scenario, np.random.default_rng(stable_seed("situation-demo", scenario.id, r)))
-            for seed, imitator in imitators.items():
-                rollout = imitate_scenario(
-                    world,
-                    imitator,
-                    scenario,
-                    seed=stable_seed("situation", seed, scenario.id, r),
-                    candidates=candidates,
-                    demo_steps=demo,
-                )
-                reproduced += check(rollout)
-                success += rollout.outcome(world.catalogue)["success"]
-                chains[_chain(rollout)] += 1
+        for rollout in situation_rollouts(world, imitators, scenario, runs, candidates):
+            reproduced += check(rollout)
+            success += rollout.outcome(world.catalogue)["success"]
+            chains[_chain(rollout)] += 1
         chain, count = chains.most_common(1)[0]
         paper = situation(scenario.id).paper
         total = runs * len(imitators)
