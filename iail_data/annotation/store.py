@@ -36,9 +36,10 @@ import pyarrow.parquet as pq
 from iail_data.errors import IailError
 
 # lerobot's column name for persistent language rows (`lerobot.datasets.language.LANGUAGE_PERSISTENT`), spelled here
-# so that reading labels does not import lerobot: its package pulls in torchvision, transformers and datasets, about
-# 20 s on these 2-core machines, and `iail imitate` or a model load only reads labels. `tests/test_annotate_store.py`
-# checks it against lerobot's constant; writing a set imports lerobot (`_rewrite_dataset`) and uses its own helpers.
+# so that importing this module does not import lerobot: its package pulls in torchvision, transformers and datasets,
+# about 20 s on these 2-core machines, and running a world or imitating imports the annotation package for its labels
+# without writing any. `tests/test_import_cost.py` checks it against lerobot's constant; writing a set imports lerobot
+# (`_rewrite_dataset`) and uses lerobot's own helpers.
 LANGUAGE_PERSISTENT = "language_persistent"
 
 ANNOTATIONS_DIR = "meta/iail/annotations"
@@ -349,9 +350,9 @@ def _jsonable_feature(ft: dict[str, Any]) -> dict[str, Any]:
 
 
 def _language_lists(labels: Mapping[int, list[Label]], n: int) -> pa.ListArray:
+    """One list of persistent rows per episode, as lerobot's `language_persistent` type."""
     from iail_data.lerobot_io import language_persistent_arrow_type
 
-    """One list of persistent rows per episode, as lerobot's `language_persistent` type."""
     row_type = language_persistent_arrow_type().value_type
     texts: list[str] = []
     offsets = [0]
@@ -398,9 +399,9 @@ def _rewrite_episode_tables(staging: Path, task_texts: list[str], episode_task_i
 
 
 def _rewrite_task_index_stats(staging: Path, episode_task_index: np.ndarray) -> None:
+    """meta/stats.json's task_index entry, aggregated from per-episode stats the way lerobot aggregates them."""
     from iail_data.lerobot_io import aggregate_feature_stats
 
-    """meta/stats.json's task_index entry, aggregated from per-episode stats the way lerobot aggregates them."""
     stats_path = staging / "meta" / "stats.json"
     if not stats_path.exists():
         return
