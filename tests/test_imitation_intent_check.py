@@ -72,6 +72,36 @@ def test_a_reading_is_the_key_of_the_nearest_label_within_the_margin():
     assert torch.equal(rows[0], expected) and torch.equal(rows[1], check.reads_as(mixes, 1))
 
 
+def test_a_pick_must_read_as_the_demonstrated_class_outright_while_other_phases_keep_the_margin():
+    intents = _team_intents()
+    keys = {acceptance_key(i) for i in intents if i.is_task}
+    directions = _directions(keys)
+    check = IntentCheck(intents, KeyTexts(intents, directions), LABELS, margin=0.1)
+    pick = next(k for k in check.keys if k[0] == "picking")
+    carry = next(k for k in check.keys if k[0] != "picking")
+    for wanted in (pick, carry):
+        other = next(k for k in check.keys if k not in (wanted,))
+        mixes = torch.stack([torch.nn.functional.normalize(w * directions[wanted] + (1 - w) * directions[other], dim=0)
+                             for w in np.linspace(0, 1, 41)])  # fmt: skip
+        near = torch.stack([mixes @ directions[k] for k in check.keys], dim=1)
+        own = mixes @ directions[wanted]
+        margin = 0.0 if wanted[0] == "picking" else 0.1
+        expected = own >= near.max(dim=1).values - margin
+        clear = (own - (near.max(dim=1).values - margin)).abs() > 1e-5  # away from float ties at the cut
+        got = check.reads_as(mixes, check.keys.index(wanted))
+        assert torch.equal(got[clear], expected[clear])
+        rows = check.reads_as_rows(mixes[None], directions[wanted][None])[0]
+        assert torch.equal(rows, got)
+        # Some mixes read as the other key by less than 0.1: a carrier's step passes them, a pick turns them away.
+        within = (own < near.max(dim=1).values) & (own >= near.max(dim=1).values - 0.1)
+        assert within.any()
+        assert bool(got[within].all()) == (wanted[0] != "picking")
+    # One margin for every phase when asked for.
+    flat = IntentCheck(intents, KeyTexts(intents, directions), LABELS, margin=0.1, margin_by_phase={})
+    mixes = torch.nn.functional.normalize(0.48 * directions[pick] + 0.52 * directions[carry], dim=0)[None]
+    assert not check.reads_as(mixes, check.keys.index(pick))[0] and flat.reads_as(mixes, check.keys.index(pick))[0]
+
+
 def test_known_intents_are_the_distinct_tasks_of_the_metadata():
     intents = _team_intents()
     metadata = [{INTENT_METADATA_KEY: i.to_dict()} for i in intents + intents] + [{"other": 1}]

@@ -9,8 +9,9 @@ passes on a machine or always fails there.
 Pepper's substitute is asserted in part: these models give Pepper the pick in 19 of 20 runs, but its grasp misses in
 4 of them, so the whole situation (Pepper picks and delivers the substitute) holds in 15 of 20 (README, "Fig. 3D").
 The test asserts the allocation at 9 of 10, and that every pick of the substitute by Pepper ends at the destination.
-The team staying inactive with no cup at all is not here: these models reproduce it in 0 of 20 runs (Pepper's reach
-for where a cup would lie reads as a pick of one)."""
+The team staying inactive with no cup at all is asserted in part too: no learner picks in at least 7 of 10 runs (15
+of 20 over 20, with the intent check's no-margin rule for picks), but the whole situation (inactive at every step from
+picking on) holds in 6 of 20: in most of the rest Diablo still prepares a handover with nothing to hand over."""
 
 from __future__ import annotations
 
@@ -54,6 +55,10 @@ def _picked(step, instance: str) -> bool:
     return achieved is not None and achieved.phase == "picking" and achieved.item.instance == instance
 
 
+def _achieved_key(step) -> str | None:
+    return None if step.achieved is None else step.achieved.key()
+
+
 def _reproduced(world, imitator, scenario) -> int:
     (result,) = run_situations(world, {0: imitator}, [scenario], runs=RUNS, candidates=CANDIDATES)
     return result.reproduced
@@ -77,6 +82,16 @@ def test_fig3d_with_the_exact_item_removed_pepper_is_given_the_substitute_and_de
     assert held, "Pepper never picked the substitute"
     for rollout in held:
         assert (substitute, scenario.destination) in rollout.delivered, rollout.outcome(world.catalogue)
+
+
+def test_fig3d_with_no_cup_anywhere_no_learner_picks(world, imitator, situations):
+    """No cup lies anywhere the learners reach. Their best picks are of other classes (Pepper's of the white paint
+    can, Single-Arm's of the silver duct tape), which read as what they pick, so the team leaves the pick undone:
+    in at least 7 of 10 runs (with the 0.15 margin picks had before, in none)."""
+    scenario = situations["no-item-of-class"]
+    rollouts = list(situation_rollouts(world, {0: imitator}, scenario, runs=RUNS, candidates=CANDIDATES))
+    picks = [next(s for s in r.steps if s.demo_intent.phase == "picking") for r in rollouts]
+    assert sum(p.decision.inactive for p in picks) >= 7, [(p.decision.robot, _achieved_key(p)) for p in picks]
 
 
 def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):

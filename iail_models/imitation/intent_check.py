@@ -12,9 +12,10 @@ delivery).
 A reading is the acceptance key whose nearest label is nearest the embedding, over every label (all detail levels)
 of the intents the check knows: the same rule as `reading.read_demonstration`, on keys, for thousands of candidates
 in one matmul. The demonstration or instruction is read by the same rule. A candidate passes when its cosine to the
-demonstration's key is within `margin` of its nearest key's: right candidates whose motion does not show the item
-(a carrier's) read as it only roughly. The intents are the held-out episodes' that calibration saw, stored with the
-bundle (`KNOWN_INTENTS`), so the check knows only what the data shows.
+demonstration's key is within a margin of its nearest key's: right candidates whose motion does not show the item
+(a carrier's) read as it only roughly. A pick's motion shows its item, so a pick has no margin. The intents are the
+held-out episodes' that calibration saw, stored with the bundle (`KNOWN_INTENTS`), so the check knows only what the
+data shows.
 
 It is not the paper's (Eqs. 8-10 compare embeddings only) and it is off unless asked for; the candidates are still
 chosen by V among those that pass.
@@ -39,6 +40,13 @@ from iail_models.imitation.imitator import ImitationError
 # the no-cup situation's wrong-class picks by 0.20-0.24. With no margin task success fell 59% -> 41% (world seed 0:
 # the carriers' right steps turned away); 0.1, 0.15 and 0.2 gave 58-59%, best adaptation 61-62%.
 MARGIN = 0.15
+# Picks get none: a pick's motion shows its item (the arm reaches the item whose looks are in its context), so a right
+# pick reads as the demonstrated class outright. With 0.15, in Fig. 3D's world with no cup Pepper's picks of the white
+# paint can read as paint, but within 0.07-0.15 of cup, and passed: the team never stayed inactive there. With no
+# margin for picks (the shipped test models, 10 runs) its picking step stays inactive in 7 and the whole situation
+# holds in 4, the other situations as before; in the team protocol (large seed 0, world seeds 0-2) best adaptation
+# 50.0%, 56.7%, 70.0% -> 56.7%, 63.3%, 73.3%, task success and instruction agreement unchanged.
+MARGIN_BY_PHASE = {"picking": 0.0}
 CHUNK = 16384  # candidates whose label cosines are held at once
 KNOWN_INTENTS = "known_intents"  # the bundle's extra field: every distinct intent of its calibration data
 
@@ -52,8 +60,10 @@ class IntentCheck:
         encode_texts: Callable[[Sequence[str]], torch.Tensor],
         labels: LabelGenerator | None = None,
         margin: float = MARGIN,
+        margin_by_phase: dict[str, float] | None = None,
     ):
         self.margin = margin
+        self.margin_by_phase = dict(MARGIN_BY_PHASE if margin_by_phase is None else margin_by_phase)
         labels = labels or LabelGenerator(load_vocabulary(), variants=0)
         texts: dict[str, tuple] = {}
         for intent in intents:
@@ -65,6 +75,8 @@ class IntentCheck:
         self.keys: list[tuple] = sorted(set(texts.values()), key=repr)
         index = {key: i for i, key in enumerate(self.keys)}
         self._owner = torch.tensor([index[key] for key in texts.values()])
+        # A key's margin: the first element of an acceptance key is its phase.
+        self._margins = torch.tensor([self.margin_by_phase.get(key[0], margin) for key in self.keys])
         with torch.no_grad():
             self._texts = encode_texts(list(texts)).float()  # (T, D)
 
@@ -84,16 +96,17 @@ class IntentCheck:
         return self.nearest(embeddings).argmax(dim=1)
 
     def reads_as(self, embeddings: torch.Tensor, key: int) -> torch.Tensor:
-        """(N, D) -> (N,) bool: each one reads as `keys[key]`, or as another key by no more than `margin`."""
+        """(N, D) -> (N,) bool: each one reads as `keys[key]`, or as another key by no more than that key's margin."""
         near = self.nearest(embeddings)
-        return near[:, key] >= near.max(dim=1).values - self.margin
+        return near[:, key] >= near.max(dim=1).values - self._margins[key]
 
     def reads_as_rows(self, embeddings: torch.Tensor, demonstrations: torch.Tensor) -> torch.Tensor:
         """(N, K, D) candidates, (N, D) demonstrations -> (N, K) bool: `reads_as` row by row."""
         n, k = embeddings.shape[:2]
         wanted = self.read(demonstrations)  # (N,)
         near = self.nearest(embeddings).reshape(n, k, -1)
-        return near.gather(2, wanted[:, None, None].expand(n, k, 1))[..., 0] >= near.max(dim=2).values - self.margin
+        margins = self._margins[wanted][:, None]  # (N, 1): each demonstration's key's
+        return near.gather(2, wanted[:, None, None].expand(n, k, 1))[..., 0] >= near.max(dim=2).values - margins
 
     def key_of(self, embedding: torch.Tensor) -> tuple:
         return self.keys[int(self.read(embedding[None])[0])]
