@@ -26,7 +26,8 @@ ConsensusOpt = Annotated[
     int,
     typer.Option(
         "--consensus",
-        help="Execute the mean of the chosen robot's M best passing candidates; 1: its best alone (Eq. 10).",
+        help="Execute the mean of M of the chosen robot's best passing candidates (of its 2M best, the M nearest their "
+        "medoid); 1: its best alone (Eq. 10).",
     ),
 ]
 

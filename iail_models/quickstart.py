@@ -65,7 +65,7 @@ class QuickstartSettings:
     intention_steps: int = 2000
     scenarios: int = 30
     candidates: int = 256
-    consensus: int = 1  # the chosen robot executes the mean of its best M passing candidates (1: the argmax)
+    consensus: int = 1  # the chosen robot executes the mean of M of its best passing candidates (1: the argmax)
     intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
@@ -111,10 +111,12 @@ class QuickstartSettings:
         # 4,096 candidates per learner and step, not 256: on the same large models, over three trainings of Pepper's
         # and Diablo's generators, task success 4, 1, 5 -> 8, 3, 6 of 22 and best adaptation up in each; weak
         # generators need more draws to offer one good motion. At the default size it changes nothing.
-        # The chosen robot executes the mean of its 4 best passing candidates (`iail_models.imitation.consensus`), not
-        # its best alone: on the three large trainings, task success 28.8% -> 31.8% (4,096 candidates), 27.3% ->
-        # 34.8% and 35.2% -> 38.9% (1,024 candidates, world seeds 0 and 1); the report's ablation row keeps the
-        # argmax. Measured at this size only (at the default size task success is 0% either way).
+        # The chosen robot executes the mean of 4 of its best passing candidates (`iail_models.imitation.consensus`:
+        # of its 8 best, the 4 nearest their medoid), not its best alone: on the three large trainings, task success
+        # 28.8% -> 31.8% (4,096 candidates), 27.3% -> 34.8% and 35.2% -> 38.9% (1,024 candidates, world seeds 0 and
+        # 1), with the plain mean of the 4 best; the medoid's mode: task success 59.1%, 38.9%, 68.2% -> 59.1%, 50.0%,
+        # 77.3% at world seeds 0-2 on seed 0's training. The report's ablation row keeps the argmax. Measured at this
+        # size only (at the default size task success is 0% either way).
         # Pepper draws 16,000 executed "unknown" samples, not 4,000: its near misses of a pick are what its motion
         # encoder must learn to reject. On the three large trainings (4,096 candidates, world seeds 0, 1, 2): task
         # success 47.0%, 40.7%, 51.5% -> 59.1%, 40.7%, 53.0%, instruction agreement 83.1%, 84.6%, 83.1% -> 83.1%,

@@ -102,7 +102,7 @@ def test_reduced_monitoring_run_writes_the_report(tmp_path):
                      "--candidates", "8", "--consensus", "3", "--out", str(tmp_path / "c3"), "--no-attach")  # fmt: skip
     assert again.exit_code == 0, again.stderr
     noted = (tmp_path / "c3" / "report.md").read_text()
-    assert "--consensus 3" in noted and "the mean of the chosen robot's 3 best passing candidates" in noted
+    assert "--consensus 3" in noted and "the mean of 3 of the chosen robot's best passing candidates" in noted
 
 
 def test_each_seed_can_bring_its_own_generators(tmp_path):

@@ -8,6 +8,7 @@ the evaluation reports measure."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import torch
@@ -80,7 +81,9 @@ def test_scenario_rollout_is_decided_step_by_step_and_reproducible(team_models):
     mean4 = json.loads(_imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--consensus", "4",
                                 "--json").stdout)  # fmt: skip
     assert [s["decision"] for s in mean4["steps"]][:1] == [s["decision"] for s in out["steps"]][:1]
-    assert all("the mean of its 4 best passing candidates (consensus)" in s["reason"] for s in mean4["steps"])
+    told = r"the mean of the 4 of its (\d+) best passing candidates nearest their medoid \(consensus\)"
+    pools = [re.search(told, s["reason"]) for s in mean4["steps"]]
+    assert all(p is not None and 4 <= int(p.group(1)) <= 8 for p in pools), [s["reason"] for s in mean4["steps"]]
 
 
 def test_instruction_and_demonstrations_as_the_demo(team_models):

@@ -1,5 +1,6 @@
 """Executing the consensus of the chosen robot's best passing candidates (`--consensus M`): the same decision as
-Eqs. 8-11, and the executed motion is the mean of exactly those candidates; M = 1 is the paper's argmax."""
+Eqs. 8-11, and the executed motion is the mean of the M of its 2M best nearest their medoid; M = 1 is the paper's
+argmax."""
 
 from __future__ import annotations
 
@@ -15,19 +16,58 @@ from iail_models.imitation.thresholds import Thresholds
 from tests.test_imitation_batched import _robot
 
 
+def _reference(actions, total, passing, m):
+    """One row's consensus, spelt out: of the 2m best passing candidates, the mean of the m nearest their medoid."""
+    ranked = [k for k in np.argsort(-total, kind="stable") if passing[k]][: 2 * m]
+    if not ranked:
+        return np.full(actions.shape[1:], np.nan)
+    flat = actions.reshape(len(actions), -1)
+    x = flat[ranked] / (flat.std(0) + 1e-6)
+    dist = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    medoid = int(np.argmin(dist.sum(1)))
+    near = np.argsort(dist[medoid], kind="stable")[:m]
+    return actions[[ranked[j] for j in near]].mean(0)
+
+
 def test_rows_average_the_best_passing_candidates():
     actions = np.arange(2 * 5 * 1 * 1, dtype=np.float64).reshape(2, 5, 1, 1)  # candidate k of row n acts 5n + k
     total = np.array([[0.1, 0.9, 0.5, 0.7, 0.3], [0.4, 0.2, 0.8, 0.6, 0.1]])
     passing = np.array([[True, False, True, True, True], [False, False, True, False, False]])
     out = consensus_rows(actions, total, passing, 2)
-    # Row 0: candidate 1 has the highest V but does not pass; the best two passing are 3 (0.7) and 2 (0.5).
-    assert out[0, 0, 0] == pytest.approx((3 + 2) / 2)
+    # Row 0: candidate 1 has the highest V but does not pass; the best four passing are 3, 2, 4, 0 (acting 3, 2, 4, 0);
+    # their medoid is 2 or 3 (tied; 3 has the higher V), and the two nearest it are 3 and one of 2 and 4.
+    assert out[0, 0, 0] in (pytest.approx((3 + 2) / 2), pytest.approx((3 + 4) / 2))
+    assert out[0, 0, 0] == pytest.approx(_reference(actions[0], total[0], passing[0], 2)[0, 0])
     # Row 1: one candidate passes, so the mean is that candidate alone.
     assert out[1, 0, 0] == pytest.approx(5 + 2)
     assert consensus_rows(actions, total, passing, 1)[0, 0, 0] == 3  # M = 1: the argmax among the passing
     assert consensus_rows(actions, total, passing, 50)[0, 0, 0] == pytest.approx((0 + 2 + 3 + 4) / 4)
     nothing = consensus_rows(actions, total, np.zeros_like(passing), 3)
     assert np.isnan(nothing).all()
+
+
+def test_the_mean_stays_within_one_mode_of_the_best_candidates():
+    """Eight best candidates, five passing an obstacle on the left (-1), three on the right (+1), the right ones
+    ranked first: the plain mean of the four best would go through the obstacle (-0.5 + ...); the consensus keeps to
+    the left, where most of the best are."""
+    rng = np.random.default_rng(0)
+    side = np.array([1, 1, 1, -1, -1, -1, -1, -1, 1, -1], dtype=float)  # candidates by V, best first
+    actions = (side[:, None, None] + 0.05 * rng.normal(size=(10, 6, 2)))[None]  # (1, 10, H=6, A=2)
+    total = np.linspace(1.0, 0.1, 10)[None]
+    passing = np.ones((1, 10), dtype=bool)
+    out = consensus_rows(actions, total, passing, 4)[0]
+    assert (out < -0.8).all()  # all four averaged are left ones
+    np.testing.assert_allclose(out, _reference(actions[0], total[0], passing[0], 4), rtol=1e-9)
+    plain = actions[0, :4].mean(0)
+    assert (np.abs(plain) < 0.7).all()  # what the mean of the four best would have executed: between the two sides
+    # Random rows, some candidates not passing: the batched rows equal the spelt-out rule row by row.
+    acts = rng.normal(size=(5, 12, 3, 2))
+    tot = rng.normal(size=(5, 12))
+    ok = rng.random((5, 12)) < 0.6
+    ok[0] = False
+    got = consensus_rows(acts, tot, ok, 3)
+    for i in range(5):
+        np.testing.assert_allclose(got[i], _reference(acts[i], tot[i], ok[i], 3), rtol=1e-9, equal_nan=True)
 
 
 def _texts(batch):
@@ -49,12 +89,18 @@ def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
     argmax = Imitator(gens, encs, _texts, "unknown", thresholds).step(demo, states, candidates=64, seed=3, top_k=6)
     mean6 = Imitator(gens, encs, _texts, "unknown", thresholds, consensus=6).step(demo, states, candidates=64, seed=3)
     assert (mean6.decision.robot, mean6.decision.candidate) == (argmax.decision.robot, argmax.decision.candidate)
-    best = argmax.decision.top[argmax.decision.robot]  # its six best passing candidates, best first
-    assert all(c.passed for c in best) and best[0].index == argmax.decision.candidate
-    own = argmax.candidates[argmax.decision.robot]
-    np.testing.assert_allclose(mean6.actions, own[[c.index for c in best]].mean(0), rtol=1e-5, atol=1e-6)
+    robot = argmax.decision.robot
+    full = Imitator(gens, encs, _texts, "unknown", thresholds).step(demo, states, candidates=64, seed=3, top_k=64)
+    ranked = full.decision.top[robot]  # every candidate of the chosen robot, best first
+    assert all(c.passed for c in ranked) and ranked[0].index == argmax.decision.candidate
+    own = argmax.candidates[robot]
+    total = np.zeros(len(own))
+    for c in ranked:
+        total[c.index] = c.v
+    expected = _reference(own, total, np.ones(len(own), dtype=bool), 6)
+    np.testing.assert_allclose(mean6.actions, expected, rtol=1e-5, atol=1e-6)
     assert not np.allclose(mean6.actions, argmax.actions)
-    assert "the mean of its 6 best passing candidates" in mean6.decision.reason
+    assert "the mean of the 6 of its 12 best passing candidates nearest their medoid" in mean6.decision.reason
 
 
 def test_step_many_executes_each_rows_consensus():
@@ -72,11 +118,9 @@ def test_step_many_executes_each_rows_consensus():
         actions = gen.sample(torch.as_tensor(states), 32, seed=2).numpy()
     total = a.decisions.v_valid + a.decisions.v_aligned
     for i in range(6):
-        ranked = [k for k in np.argsort(-total[i]) if a.decisions.passing[i, k]][:3]
-        if ranked:
-            np.testing.assert_allclose(b.actions[i], actions[i, ranked].mean(0), rtol=1e-5, atol=1e-6)
-        else:
-            assert np.isnan(b.actions[i]).all()
+        expected = _reference(actions[i], total[i], a.decisions.passing[i], 3)
+        np.testing.assert_allclose(b.actions[i], expected, rtol=1e-5, atol=1e-6, equal_nan=True)
+    assert np.isfinite(b.actions).any()  # some row acted
 
 
 @pytest.mark.parametrize("bad", [0, -2, 2.5, True])

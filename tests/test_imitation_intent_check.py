@@ -19,7 +19,7 @@ from iail_models.imitation.imitator import Demonstration, ImitationError, Imitat
 from iail_models.imitation.intent_check import IntentCheck, known_intents
 from iail_models.imitation.thresholds import Thresholds
 from tests.test_imitation_batched import _robot
-from tests.test_imitation_consensus import _texts
+from tests.test_imitation_consensus import _reference, _texts
 
 LABELS = LabelGenerator(load_vocabulary(), variants=0)
 
@@ -74,15 +74,18 @@ def test_a_reading_is_the_key_of_the_nearest_label_within_the_margin():
 
 def test_a_pick_must_read_as_the_demonstrated_class_outright_while_other_phases_keep_the_margin():
     intents = _team_intents()
-    keys = {acceptance_key(i) for i in intents if i.is_task}
-    directions = _directions(keys)
+    keys = sorted({acceptance_key(i) for i in intents if i.is_task}, key=repr)
+    # Orthonormal directions: a mix of two keys' directions is at cosine 0 to every other key, so what it reads as
+    # is decided by those two alone.
+    basis = torch.linalg.qr(torch.randn(64, len(keys), generator=torch.Generator().manual_seed(0)))[0].T
+    directions = dict(zip(keys, basis, strict=True))
     check = IntentCheck(intents, KeyTexts(intents, directions), LABELS, margin=0.1)
     pick = next(k for k in check.keys if k[0] == "picking")
     carry = next(k for k in check.keys if k[0] != "picking")
     for wanted in (pick, carry):
         other = next(k for k in check.keys if k not in (wanted,))
         mixes = torch.stack([torch.nn.functional.normalize(w * directions[wanted] + (1 - w) * directions[other], dim=0)
-                             for w in np.linspace(0, 1, 41)])  # fmt: skip
+                             for w in np.linspace(0, 1, 81)])  # fmt: skip
         near = torch.stack([mixes @ directions[k] for k in check.keys], dim=1)
         own = mixes @ directions[wanted]
         margin = 0.0 if wanted[0] == "picking" else 0.1
@@ -172,11 +175,13 @@ def test_an_imitator_with_a_check_passes_only_candidates_read_as_the_demonstrati
     # A consensus averages the chosen robot's best candidates that pass the check too, never one it turned away.
     imitator.consensus = 4
     mean4 = imitator.step(demo, states, candidates=64, seed=3)
-    passing = [c.index for c in checked.decision.top[checked.decision.robot] if c.passed][:4]
-    assert len(passing) == 4
-    np.testing.assert_allclose(
-        mean4.actions, checked.candidates[checked.decision.robot][passing].mean(0), rtol=1e-5, atol=1e-6
-    )
+    ranked = checked.decision.top[checked.decision.robot]
+    own = checked.candidates[checked.decision.robot]
+    total, passed = np.full(len(own), -np.inf), np.zeros(len(own), dtype=bool)
+    for c in ranked:
+        total[c.index], passed[c.index] = c.v, c.passed
+    assert passed.sum() >= 8  # the consensus's pool: its 8 best passing
+    np.testing.assert_allclose(mean4.actions, _reference(own, total, passed, 4), rtol=1e-5, atol=1e-6)
     imitator.consensus = 1
     # A margin wider than any cosine gap lets everything through: the paper's decision.
     imitator.intent_check = IntentCheck(chosen, texts, LABELS, margin=2.0)

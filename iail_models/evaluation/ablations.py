@@ -110,7 +110,10 @@ def run_team_ablations(
         ),
     ]
     if consensus == PAPER:
-        changes = f"the chosen robot executes the mean of its {CONSENSUS_ABLATION} best passing candidates"
+        changes = (
+            f"the chosen robot executes the mean of {CONSENSUS_ABLATION} of its best passing candidates, those nearest "
+            "their medoid"
+        )
         variants.append(variant(f"consensus of {CONSENSUS_ABLATION}", changes, consensus=CONSENSUS_ABLATION))
     else:
         changes = "the chosen robot executes its best candidate alone (the paper's Eq. 10)"

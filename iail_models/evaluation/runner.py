@@ -173,8 +173,9 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
     if request.consensus > 1:
         inputs.notes.append(
-            f"IAIL executes the mean of the chosen robot's {request.consensus} best passing candidates "
-            f"(`--consensus {request.consensus}`), not its best alone; the ablations' argmax row is the paper's Eq. 10."
+            f"IAIL executes the mean of {request.consensus} of the chosen robot's best passing candidates, those "
+            f"nearest their medoid (`--consensus {request.consensus}`), not its best alone; the ablations' argmax row "
+            "is the paper's Eq. 10."
         )
     if request.intent_check:
         inputs.notes.append(

@@ -1,5 +1,6 @@
-"""Executing the consensus of the chosen robot's best candidates: the mean of its M highest-V passing candidates'
-actions, instead of the single best one. An option (`--consensus M`); M = 1 is the paper's Eq. 10, its argmax.
+"""Executing the consensus of the chosen robot's best candidates: the mean of M of its highest-V passing candidates'
+actions, taken within one mode (below), instead of the single best one. An option (`--consensus M`); M = 1 is the
+paper's Eq. 10, its argmax.
 
 Why: the argmax of V over thousands of candidates is where the motion encoder's errors are largest. At the team
 world's picking and delivery steps (the large quickstart's models, 1,024 candidates, every candidate executed), 20 of
@@ -13,6 +14,15 @@ team protocol task success 28.8% -> 31.8% (4,096 candidates). It is not free: th
 not draw, and it blends two intents when the best candidates disagree (monitoring's loss; in the picking world,
 where the best candidates of a UR5 reach for different items, IAIL's mean score fell by 0.03). The team protocol's
 ablation row measures it against the argmax in every report (`iail_models.evaluation.ablations`).
+
+So the mean is taken within one mode: of the 2M best passing candidates (by V), the M nearest their medoid (the one
+with the least summed distance to the others; distances over the whole action sequence, each column scaled by its
+spread over the robot's K candidates). Why: the best candidates can split between two ways of doing the same thing,
+and the mean of both goes between them. In the team protocol (large seed-0 models, world seed 0, 4,096 candidates),
+at two delivery steps (Pepper's, Diablo's) each of the four best candidates delivered and their mean collided.
+Measured side by side at world seeds 0-2 (`iail eval team ... --consensus 4 --intent-check`), the plain mean of the M
+best -> this: task success 59.1%, 38.9%, 68.2% -> 59.1%, 50.0%, 77.3%, best adaptation 56.7%, 63.3%, 73.3% -> 56.7%,
+70.0%, 80.0%, instruction agreement 88.9%, 89.6%, 89.4% -> 92.6%, 92.5%, 91.8%.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 PAPER = 1  # the argmax alone
+POOL_FACTOR = 2  # the medoid is found among POOL_FACTOR * M best passing candidates
 
 
 def check_consensus(m: int, where: str) -> None:
@@ -30,12 +41,24 @@ def check_consensus(m: int, where: str) -> None:
 
 
 def consensus_rows(actions: np.ndarray, total: np.ndarray, passing: np.ndarray, m: int) -> np.ndarray:
-    """(N, K, H, A) candidates, their V (N, K) and which pass (N, K) -> (N, H, A): each row's mean over its (at most)
-    m passing candidates of highest V; rows without a passing candidate are NaN."""
+    """(N, K, H, A) candidates, their V (N, K) and which pass (N, K) -> (N, H, A): each row's mean over the (at most)
+    m of its POOL_FACTOR * m highest-V passing candidates nearest their medoid; rows without a passing candidate are
+    NaN. With m = 1 it is the argmax among the passing."""
+    n, k = total.shape
+    pool = min(POOL_FACTOR * m, k)
     masked = np.where(passing, total, -np.inf)
-    m = min(m, masked.shape[1])
-    top = np.argpartition(-masked, m - 1, axis=1)[:, :m] if m < masked.shape[1] else np.argsort(-masked, axis=1)
-    used = np.take_along_axis(passing, top, axis=1).astype(actions.dtype)  # (N, m): fewer than m may pass
-    picked = np.take_along_axis(actions, top[:, :, None, None], axis=1)  # (N, m, H, A)
+    top = np.argsort(-masked, axis=1, kind="stable")[:, :pool]  # (N, P), best first
+    ok = np.take_along_axis(passing, top, axis=1)  # (N, P): fewer than P may pass
+    flat = actions.reshape(n, k, -1)
+    scale = flat.std(axis=1, keepdims=True) + 1e-6  # (N, 1, F): each column's spread over the row's candidates
+    x = np.take_along_axis(flat, top[:, :, None], axis=1) / scale  # (N, P, F)
+    both = ok[:, :, None] & ok[:, None, :]
+    dist = np.where(both, np.sqrt(((x[:, :, None, :] - x[:, None, :, :]) ** 2).sum(-1)), np.inf)  # (N, P, P)
+    summed = np.where(ok, np.where(both, dist, 0.0).sum(2), np.inf)
+    medoid = summed.argmin(axis=1)  # the first on ties: the higher V
+    to_medoid = dist[np.arange(n), medoid]  # (N, P), inf where not passing
+    near = np.argsort(to_medoid, axis=1, kind="stable")[:, :m]
+    used = np.isfinite(np.take_along_axis(to_medoid, near, axis=1)).astype(actions.dtype)  # (N, m)
+    picked = np.take_along_axis(actions, np.take_along_axis(top, near, axis=1)[:, :, None, None], axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.einsum("nm,nmha->nha", used, picked) / used.sum(1)[:, None, None]

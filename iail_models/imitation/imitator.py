@@ -15,7 +15,7 @@ from torch import nn
 from iail_data.errors import IailError
 from iail_models.imitation.association import BatchDecisions, Decision, associate_rows, decide, exp_cosines
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
-from iail_models.imitation.consensus import PAPER, check_consensus, consensus_rows
+from iail_models.imitation.consensus import PAPER, POOL_FACTOR, check_consensus, consensus_rows
 from iail_models.imitation.thresholds import Thresholds
 
 if TYPE_CHECKING:
@@ -160,15 +160,17 @@ class Imitator:
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
     def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions) -> np.ndarray:
-        """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates (which pass
-        is what `decide` found)."""
+        """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates nearest their
+        medoid (`consensus_rows`; which pass is what `decide` found)."""
         i = robots.index(decision.robot)
         rows = slice(i * candidates, (i + 1) * candidates)  # robot i's candidates, in the order decide() saw
         valid, aligned = -exp_cos[rows, 0], exp_cos[rows, 1]
         passing = decision.passing_mask[rows]
-        used = min(self.consensus, int(passing.sum()))
+        passing_count = int(passing.sum())
+        used = min(self.consensus, passing_count)
+        pool = min(POOL_FACTOR * self.consensus, passing_count)
         decision.reason += (
-            f"; executed: the mean of its {used} best passing candidates (consensus)"
+            f"; executed: the mean of the {used} of its {pool} best passing candidates nearest their medoid (consensus)"
             if used > 1
             else f"; executed: its only passing candidate (a consensus of {self.consensus} had no others)"
         )
