@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,7 @@ from iail_models.evaluation.team_metrics import (
     ScenarioOutcome,
     StepOutcome,
     instruction_agreement,
+    instruction_agreement_by_scenario,
     step_table,
     team_tables,
 )
@@ -202,6 +205,14 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["instruction_agrees"] == pytest.approx(sum(step.agrees for step in mine) / len(mine))
+    # ...and over the scenarios: one agrees only when every one of its steps does.
+    whole = sum(all(step.agrees for step in row) for row in alone) / len(alone)
+    assert instruction_agreement_by_scenario(alone) == pytest.approx(whole)
+    assert instruction_agreement_by_scenario(alone) <= instruction_agreement(alone)
+    disagreeing = replace(alone[0][0], agrees=False)
+    one_off = [(disagreeing, *alone[0][1:]), *alone[1:]]
+    assert instruction_agreement_by_scenario(one_off) == pytest.approx((whole * len(alone) - all(
+        step.agrees for step in alone[0])) / len(alone))  # fmt: skip
     # Every step's demonstration was read, and the table's share is counted from the steps.
     assert all(isinstance(step.read_right, bool) for step in steps)
     for phase, row in table.items():
@@ -222,6 +233,7 @@ def test_each_step_on_its_own_follows_the_learners_chain():
         [(s.phase, s.result) for s in row] for row in alone
     ]
     assert instruction_agreement(plain) is None and "instruction_agrees" not in step_table(plain)["monitoring"]
+    assert instruction_agreement_by_scenario(plain) is None
 
 
 def test_ablations_change_one_thing_each_against_the_reference():

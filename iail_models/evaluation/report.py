@@ -300,6 +300,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "feasible_assignment_rate": team.feasible_assignment_rate,
         "instruction_agreement": team.instruction_agreement,
         "instruction_agreement_imitated": team.instruction_agreement_imitated,
+        "instruction_agreement_scenarios": team.instruction_agreement_scenarios,
         "seeds": team.seeds,
     }
     sections = (
@@ -502,6 +503,14 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
                     f"team: an instruction chooses the demonstration's robot and outcome in {agreement:.0%} of steps"
                     f"{where} >= 90% (issue 8)",
                     agreement >= 0.9,
+                )
+            )
+        whole = inputs.team.instruction_agreement_scenarios
+        if whole is not None:
+            checks.append(
+                (
+                    f"team: the instruction agrees at every step of {whole:.0%} of the scenarios >= 90% (issue 8)",
+                    whole >= 0.9,
                 )
             )
         for r in inputs.team.situations:

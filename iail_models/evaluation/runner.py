@@ -35,7 +35,12 @@ from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, hi
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
 from iail_models.evaluation.situations import run_situations
-from iail_models.evaluation.team_metrics import instruction_agreement, step_table, team_tables
+from iail_models.evaluation.team_metrics import (
+    instruction_agreement,
+    instruction_agreement_by_scenario,
+    step_table,
+    team_tables,
+)
 from iail_models.imitation.consensus import check_consensus
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.imitation.intent_check import KNOWN_INTENTS
@@ -256,6 +261,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
             inputs.team.instruction_agreement = instruction_agreement(alone)
             inputs.team.instruction_agreement_imitated = instruction_agreement(alone, imitated_only=True)
+            inputs.team.instruction_agreement_scenarios = instruction_agreement_by_scenario(alone)
             bar.advance(1)
         situations = load_situations()
         with stage(f"team: Fig. 3D's situations x {request.situation_runs} runs", len(situations)) as bar:
@@ -367,6 +373,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
             out["team.instruction_agreement"] = round(inputs.team.instruction_agreement, 4)
         if inputs.team.instruction_agreement_imitated is not None:
             out["team.instruction_agreement_imitated"] = round(inputs.team.instruction_agreement_imitated, 4)
+        if inputs.team.instruction_agreement_scenarios is not None:
+            out["team.instruction_agreement_scenarios"] = round(inputs.team.instruction_agreement_scenarios, 4)
         for result in inputs.team.situations:
             out[f"team.situation.{result.id}"] = round(result.rate, 4)
     for g in inputs.generators or []:

@@ -113,6 +113,9 @@ class TeamTables:
     instruction_agreement: float | None = None
     # The same over the steps whose demonstration was imitated: two failures alike count above, not here.
     instruction_agreement_imitated: float | None = None
+    # Over the scenarios (per training seed): the share where the instruction agreed at every step (issue 8 asks it
+    # of "sampled scenarios").
+    instruction_agreement_scenarios: float | None = None
     # Fig. 3D's situations, each rolled out many times (`iail_models.evaluation.situations`; empty: not run).
     situations: list = field(default_factory=list)
 
@@ -208,6 +211,14 @@ def instruction_agreement(step_lists: Iterable[Sequence[StepOutcome]], imitated_
         if s.instruction is not None and (not imitated_only or s.result == "imitated")
     ]
     return sum(bool(s.agrees) for s in told) / len(told) if told else None
+
+
+def instruction_agreement_by_scenario(step_lists: Iterable[Sequence[StepOutcome]]) -> float | None:
+    """Over the step lists (one per scenario and training seed) with a step imitated from an instruction: the share
+    where the instruction agreed with the demonstration at every such step. None when no list counts."""
+    told = [[bool(s.agrees) for s in steps if s.instruction is not None] for steps in step_lists]
+    told = [t for t in told if t]
+    return sum(all(t) for t in told) / len(told) if told else None
 
 
 def _did(outcome: ScenarioOutcome, robot: str, column: str) -> bool:
