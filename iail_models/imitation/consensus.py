@@ -30,7 +30,10 @@ from __future__ import annotations
 import numpy as np
 
 PAPER = 1  # the argmax alone
-POOL_FACTOR = 2  # the medoid is found among POOL_FACTOR * M best passing candidates
+# The medoid is found among POOL_FACTOR * M best passing candidates. 3 instead (the same runs as the module's note):
+# task success 54.5%, 61.1%, 63.6%, best adaptation 56.7%, 76.7%, 70.0%, on average 59.7% and 67.8% against 62.1%
+# and 68.9%.
+POOL_FACTOR = 2
 
 
 def check_consensus(m: int, where: str) -> None:
