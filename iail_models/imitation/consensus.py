@@ -56,7 +56,10 @@ def consensus_rows(actions: np.ndarray, total: np.ndarray, passing: np.ndarray, 
     scale = flat.std(axis=1, keepdims=True) + 1e-6  # (N, 1, F): each column's spread over the row's candidates
     x = np.take_along_axis(flat, top[:, :, None], axis=1) / scale  # (N, P, F)
     both = ok[:, :, None] & ok[:, None, :]
-    dist = np.where(both, np.sqrt(((x[:, :, None, :] - x[:, None, :, :]) ** 2).sum(-1)), np.inf)  # (N, P, P)
+    # Pairwise distances through the Gram matrix: (N, P, P), never the (N, P, P, F) differences.
+    sq = (x**2).sum(-1)
+    d2 = sq[:, :, None] + sq[:, None, :] - 2 * np.einsum("npf,nqf->npq", x, x)
+    dist = np.where(both, np.sqrt(np.maximum(d2, 0.0)), np.inf)
     summed = np.where(ok, np.where(both, dist, 0.0).sum(2), np.inf)
     medoid = summed.argmin(axis=1)  # the first on ties: the higher V
     to_medoid = dist[np.arange(n), medoid]  # (N, P), inf where not passing
