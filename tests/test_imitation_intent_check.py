@@ -83,7 +83,7 @@ def test_a_pick_must_read_as_the_demonstrated_class_outright_while_other_phases_
     pick = next(k for k in check.keys if k[0] == "picking")
     carry = next(k for k in check.keys if k[0] != "picking")
     for wanted in (pick, carry):
-        other = next(k for k in check.keys if k not in (wanted,))
+        other = next(k for k in check.keys if k != wanted)
         mixes = torch.stack([torch.nn.functional.normalize(w * directions[wanted] + (1 - w) * directions[other], dim=0)
                              for w in np.linspace(0, 1, 81)])  # fmt: skip
         near = torch.stack([mixes @ directions[k] for k in check.keys], dim=1)

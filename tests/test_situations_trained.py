@@ -55,10 +55,6 @@ def _picked(step, instance: str) -> bool:
     return achieved is not None and achieved.phase == "picking" and achieved.item.instance == instance
 
 
-def _achieved_key(step) -> str | None:
-    return None if step.achieved is None else step.achieved.key()
-
-
 def _reproduced(world, imitator, scenario) -> int:
     (result,) = run_situations(world, {0: imitator}, [scenario], runs=RUNS, candidates=CANDIDATES)
     return result.reproduced
@@ -91,7 +87,8 @@ def test_fig3d_with_no_cup_anywhere_no_learner_picks(world, imitator, situations
     scenario = situations["no-item-of-class"]
     rollouts = list(situation_rollouts(world, {0: imitator}, scenario, runs=RUNS, candidates=CANDIDATES))
     picks = [next(s for s in r.steps if s.demo_intent.phase == "picking") for r in rollouts]
-    assert sum(p.decision.inactive for p in picks) >= 7, [(p.decision.robot, _achieved_key(p)) for p in picks]
+    acted = [(p.decision.robot, p.achieved and p.achieved.key()) for p in picks if not p.decision.inactive]
+    assert len(acted) <= 3, acted
 
 
 def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):
