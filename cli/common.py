@@ -31,6 +31,16 @@ ConsensusOpt = Annotated[
     ),
 ]
 
+# `iail imitate`, `iail eval` and `iail viz rollout`: how many passing candidates a learner needs to take part
+MinPassingOpt = Annotated[
+    int,
+    typer.Option(
+        "--min-passing",
+        help="A learner takes part only when at least N of its candidates pass (thresholds and intent check); "
+        "1: one will do (the paper's).",
+    ),
+]
+
 IntentCheckOpt = Annotated[
     bool,
     typer.Option(

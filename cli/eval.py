@@ -7,7 +7,16 @@ from typing import Annotated
 
 import typer
 
-from cli.common import ConsensusOpt, IailTyper, IntentCheckOpt, JsonFlag, console, print_json, progress_bar
+from cli.common import (
+    ConsensusOpt,
+    IailTyper,
+    IntentCheckOpt,
+    JsonFlag,
+    MinPassingOpt,
+    console,
+    print_json,
+    progress_bar,
+)
 from iail_data.errors import IailError
 
 app = IailTyper(help="Evaluate intention bundles: monitoring, picking and team protocols, latent metrics, report.")
@@ -90,6 +99,7 @@ def _run(what: str, options: dict) -> None:
         situation_runs=o["situation_runs"],
         consensus=o["consensus"],
         intent_check=o["intent_check"],
+        min_passing=o["min_passing"],
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -124,6 +134,7 @@ def _command(what: str, doc: str):
         situation_runs: SituationRunsOpt = 10,
         consensus: ConsensusOpt = 1,
         intent_check: IntentCheckOpt = False,
+        min_passing: MinPassingOpt = 1,
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,

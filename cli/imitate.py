@@ -13,7 +13,16 @@ if TYPE_CHECKING:
     from iail_models.imitation.imitator import Demonstration
 from rich.table import Table
 
-from cli.common import ConsensusOpt, GeneratorsOpt, IntentCheckOpt, JsonFlag, console, generator_refs, print_json
+from cli.common import (
+    ConsensusOpt,
+    GeneratorsOpt,
+    IntentCheckOpt,
+    JsonFlag,
+    MinPassingOpt,
+    console,
+    generator_refs,
+    print_json,
+)
 from iail_data.errors import IailError
 
 
@@ -64,6 +73,7 @@ def _decision_rows(decision: Decision) -> list[dict]:
                     "v": c.v,
                     "passed": c.passed,
                     "reads_as_demo": c.reads_as_demo,  # False only when the intent check turned it away
+                    "supported": c.supported,  # False when its robot had fewer passing than --min-passing
                     "chosen": chosen,
                 }
             )
@@ -81,6 +91,14 @@ def _reading_row(reading) -> dict | None:
     }
 
 
+def _passes(row: dict) -> str:
+    if row["passed"]:
+        return "yes"
+    if not row["reads_as_demo"]:
+        return "no: reads as another intent"
+    return "no" if row["supported"] else "no: too few pass"
+
+
 def _print_decision(title: str, decision: Decision, achieved: str | None) -> None:
     table = Table(title=title, title_justify="left")
     for col in ("robot", "cand.", "V_valid", "V_aligned", "V", "passes", ""):
@@ -92,7 +110,7 @@ def _print_decision(title: str, decision: Decision, achieved: str | None) -> Non
             f"{row['v_valid']:.3f}",
             f"{row['v_aligned']:.3f}",
             f"{row['v']:.3f}",
-            "yes" if row["passed"] else ("no" if row["reads_as_demo"] else "no: reads as another intent"),
+            _passes(row),
             "<- chosen" if row["chosen"] else "",
         )
     console.print(table)
@@ -117,6 +135,7 @@ def imitate(
     ] = "stored",
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
+    min_passing: MinPassingOpt = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
@@ -135,6 +154,7 @@ def imitate(
         thresholds,
         consensus,
         intent_check,
+        min_passing,
         seed,
         registry_uri,
         as_json,
@@ -153,6 +173,7 @@ def _run(
     threshold_mode,
     consensus,
     intent_check,
+    min_passing,
     seed,
     registry_uri,
     as_json,
@@ -187,6 +208,7 @@ def _run(
         threshold_mode=threshold_mode,
         consensus=consensus,
         intent_check=intent_check,
+        min_passing=min_passing,
     )
 
     if scen is not None and not demos:

@@ -19,8 +19,8 @@ def quickstart(
         typer.Option(
             "--size",
             help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (16x the data, wider "
-            "generators, rollout encoders, 6x the intention steps, 16x the candidates executed as a consensus of 4; "
-            "~20 min on 2 cores).",
+            "generators, rollout encoders, 6x the intention steps, 16x the candidates executed as a consensus of 4, "
+            "the intent check, a minimum of 8 passing candidates; ~20 min on 2 cores).",
         ),
     ] = "default",
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,

@@ -14,6 +14,7 @@ from cli.common import (
     IailTyper,
     IntentCheckOpt,
     JsonFlag,
+    MinPassingOpt,
     console,
     generator_refs,
     print_json,
@@ -117,6 +118,7 @@ def rollout(
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
+    min_passing: MinPassingOpt = 1,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
@@ -134,8 +136,9 @@ def rollout(
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(
-        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus, intent_check
-    )
+        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus, intent_check,
+        min_passing,
+    )  # fmt: skip
     if as_json:
         print_json(summary)
         return

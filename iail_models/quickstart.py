@@ -44,7 +44,7 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check")
+EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing")
 WORLD = "team"
 
 
@@ -67,6 +67,7 @@ class QuickstartSettings:
     candidates: int = 256
     consensus: int = 1  # the chosen robot executes the mean of M of its best passing candidates (1: the argmax)
     intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
+    min_passing: int = 1  # a learner takes part only with this many passing candidates (`check_min_passing`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -90,9 +91,9 @@ class QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
         candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples, the
-        intent check on; about 20 min on 2 cores. Over three training seeds against the default's: task success 0% ->
-        59%, best adaptation 21% -> 62%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment
-        ratio 2.55 -> 3.90
+        intent check on, a learner taking part only with 8 passing candidates; about 20 min on 2 cores. Over three
+        training seeds against the default's: task success 0% -> 59%, best adaptation 21% -> 62%, instruction
+        agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
         (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
         deliveries were trained from where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
@@ -128,6 +129,10 @@ class QuickstartSettings:
         # intent pass. On the same three trainings (world seeds 0, 1, 2): best adaptation 50.0%, 48.9%, 54.4% ->
         # 62.2%, 61.1%, 63.3% (the infeasible scenarios left alone 46-64% -> 83-92%), task success 59.1%, 40.7%,
         # 53.0% -> 59.1%, 42.6%, 56.1%, instruction agreement 88.5%, 92.0%, 89.8% -> 89.3%, 92.5%, 91.0%.
+        # A learner takes part only with at least 8 passing candidates (`check_min_passing`): on seed 0's training
+        # (world seeds 0, 1, 2) feasible assignments 86%, 80%, 85% -> 88%, 86%, 90%, task success 59.1%, 50.0%,
+        # 77.3% -> 59.1%, 50.0%, 72.7% (one scenario, won by a single passing candidate), instruction agreement the
+        # same, Fig. 3D's no cup 6 -> 17 of 20 runs with the shipped test models (README, "Scale").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -140,6 +145,7 @@ class QuickstartSettings:
             candidates=4096,
             consensus=4,
             intent_check=True,
+            min_passing=8,
         )
 
     @classmethod
@@ -397,6 +403,7 @@ def run_quickstart(
             candidates=settings.candidates,
             consensus=settings.consensus,
             intent_check=settings.intent_check,
+            min_passing=settings.min_passing,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
@@ -430,6 +437,7 @@ def run_quickstart(
                 seed=settings.seed,
                 consensus=settings.consensus,
                 intent_check=settings.intent_check,
+                min_passing=settings.min_passing,
             )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)

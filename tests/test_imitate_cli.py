@@ -84,6 +84,16 @@ def test_scenario_rollout_is_decided_step_by_step_and_reproducible(team_models):
     told = r"the mean of the 4 of its (\d+) best passing candidates nearest their medoid \(consensus\)"
     pools = [re.search(told, s["reason"]) for s in mean4["steps"]]
     assert all(p is not None and 4 <= int(p.group(1)) <= 8 for p in pools), [s["reason"] for s in mean4["steps"]]
+    # Asking each learner for more passing candidates than it draws leaves every step inactive, and says why.
+    short = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--candidates", "8",
+                     "--min-passing", "9", "--json")  # fmt: skip
+    assert short.exit_code == 0, short.stderr
+    for step in json.loads(short.stdout)["steps"]:
+        assert step["achieved"] is None and "too few passing candidates to take part (fewer than 9)" in step["reason"]
+        assert all(not row["passed"] and not row["supported"] for row in step["decision"])
+    table = _imitate(team_models, "--world", "team", "--scenario", f"{scenarios}:0", "--candidates", "8",
+                     "--min-passing", "9")  # fmt: skip
+    assert table.stdout.count("no: too few pass") == 4 * 3 * 5  # 4 learners, top 3 each, 5 steps
 
 
 def test_instruction_and_demonstrations_as_the_demo(team_models):
@@ -137,6 +147,7 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
         (["--world", "team", "--learners", "cuboat", "--demo", f"{tmp / 'data' / 'tello'}:7"], "has no episode 7"),
         (["--learners", "pepper", "--instruction", "x", "--demo", f"{tmp / 'data' / 'tello'}:0"], "not both"),
         (["--world", "team", "--instruction", "x", "--consensus", "0"], "consensus must be a whole number >= 1"),
+        (["--world", "team", "--instruction", "x", "--min-passing", "0"], "min passing must be a whole number >= 1"),
         (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cuboat"], "ROBOT=REF"),
         (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cubot=g"], "'cubot' is not"),
     ):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import torch
 
-from iail_models.imitation.association import associate
+from iail_models.imitation.association import associate, associate_rows
 from iail_models.imitation.scoring import v_aligned, v_valid
 from iail_models.imitation.thresholds import RobotCalibrationData, Thresholds, best_split, calibrate
 
@@ -99,6 +99,38 @@ def test_thresholds_read_from_bundles_written_with_the_older_keys():
     assert (th.valid_for("pepper"), th.aligned_for("pepper")) == (-1.2, 1.9)
     assert th.valid_for("spark") == -1.5 and th.source == "calibrated"
     assert Thresholds.from_dict({"source": "default"}).source == "fixed"
+
+
+def test_a_learner_with_too_few_passing_candidates_takes_no_part():
+    """Pepper's 2 passing candidates are the best aligned, Diablo's 5 less so: with a minimum of 3 passing, Diablo
+    wins and the decision says why Pepper did not; alone, Pepper leaves the team inactive."""
+    aligned, near, off = unit(1, 0.05, 0), unit(1, 0.3, 0), unit(0, 1, 0)
+    cands = {"pepper": torch.stack([aligned] * 2 + [off] * 6), "diablo": torch.stack([near] * 5 + [off] * 3)}
+    assert associate(cands, DEMO, UNKNOWN, Thresholds()).robot == "pepper"  # the paper's rule: one will do
+    d = associate(cands, DEMO, UNKNOWN, Thresholds(), top_k=8, min_passing=3)
+    assert d.robot == "diablo" and d.passing == {"pepper": 2, "diablo": 5}
+    assert d.set_aside == {"pepper": 2} and "fewer than 3): pepper (2)" in d.reason
+    assert not any(c.passed for c in d.top["pepper"]) and not d.top["pepper"][0].supported
+    assert sum(c.passed for c in d.top["diablo"]) == 5 and d.passing_mask.sum() == 5
+    alone = associate({"pepper": cands["pepper"]}, DEMO, UNKNOWN, Thresholds(), min_passing=3)
+    assert (
+        alone.inactive
+        and alone.reason == "inactive: too few passing candidates to take part (fewer than 3): pepper (2)"
+    )
+    # Exactly the minimum passing takes part.
+    assert associate(cands, DEMO, UNKNOWN, Thresholds(), min_passing=2).robot == "pepper"
+
+
+def test_rows_with_too_few_passing_candidates_stay_inactive():
+    """The protocols' batched decisions apply the same minimum, row by row."""
+    aligned, off = unit(1, 0.05, 0), unit(0, 1, 0)
+    rows = torch.stack([torch.stack([aligned] * 2 + [off] * 2), torch.stack([aligned] * 3 + [off])])  # (2, 4, 3)
+    demos = DEMO.expand(2, -1)
+    th = Thresholds()
+    paper = associate_rows(rows, demos, UNKNOWN, th.valid, th.aligned)
+    assert (paper.chosen >= 0).all()
+    least3 = associate_rows(rows, demos, UNKNOWN, th.valid, th.aligned, min_passing=3)
+    assert least3.inactive.tolist() == [True, False] and least3.passing.sum(1).tolist() == [0, 3]
 
 
 def test_top_candidates_are_ordered_the_same_for_equal_and_unequal_candidate_counts():

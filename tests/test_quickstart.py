@@ -149,7 +149,9 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert large.candidates == 4096 and default.candidates == 256
     assert (large.consensus, default.consensus) == (4, 1)
     assert (large.intent_check, default.intent_check) == (True, False)
-    evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True}
+    assert (large.min_passing, default.min_passing) == (8, 1)
+    evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
+                       "min_passing": 8}  # fmt: skip
     assert default.matches({**older, **evaluation_only})
     # Pepper draws more "unknown" samples than the others at the large size; a record from before `unknown_for`
     # existed drew the same count for every robot.
@@ -158,7 +160,7 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert default.matches({k: v for k, v in asdict(default).items() if k != "unknown_for"})
     assert not large.matches({k: v for k, v in asdict(large).items() if k != "unknown_for"})
     assert default.evaluation() == {
-        "seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1, "intent_check": False
+        "seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1, "intent_check": False, "min_passing": 1
     }  # fmt: skip
 
 

@@ -2,16 +2,16 @@
 in `tests/trained_models/` (how they were made, and how to remake them: its README), imitating the team world.
 
 Each test rolls its situation out RUNS times, as the report's "Fig. 3D's situations" does (fresh demonstration,
-sensing, candidates and execution noise each run; the preset's 4,096 candidates, consensus of 4 and intent check), and
-asserts the figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts are seeded, so a test either always
-passes on a machine or always fails there.
+sensing, candidates and execution noise each run; the preset's 4,096 candidates, consensus of 4, intent check and
+minimum of passing candidates), and asserts the figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts
+are seeded, so a test either always passes on a machine or always fails there.
 
 Pepper's substitute is asserted in part: these models give Pepper the pick in 19 of 20 runs, but its grasp misses in
 4 of them, so the whole situation (Pepper picks and delivers the substitute) holds in 15 of 20 (README, "Fig. 3D").
 The test asserts the allocation at 9 of 10, and that every pick of the substitute by Pepper ends at the destination.
-The team staying inactive with no cup at all is asserted in part too: no learner picks in at least 7 of 10 runs (15
-of 20 over 20, with the intent check's no-margin rule for picks), but the whole situation (inactive at every step from
-picking on) holds in 6 of 20: in most of the rest Diablo still prepares a handover with nothing to hand over."""
+With no cup at all the whole situation (inactive at every step from picking on) holds in 17 of 20 runs, with the
+preset's minimum of 8 passing candidates per learner (6 of 20 without it: Diablo prepared a handover with nothing to
+hand over)."""
 
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ MODELS = Path(__file__).parent / "trained_models" / "team-large-seed0"
 LEARNERS = ["cuboat", "single_arm", "pepper", "diablo"]
 RUNS = 10
 CANDIDATES = 4096  # the large preset's
+MIN_PASSING = 8  # the large preset's
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +42,9 @@ def world():
 @pytest.fixture(scope="module")
 def imitator():
     generators = {r: MODELS / f"generator-{r}" for r in LEARNERS}
-    built, _ = build_imitator(MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True)
+    built, _ = build_imitator(
+        MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True, min_passing=MIN_PASSING
+    )
     return built
 
 
@@ -80,15 +83,13 @@ def test_fig3d_with_the_exact_item_removed_pepper_is_given_the_substitute_and_de
         assert (substitute, scenario.destination) in rollout.delivered, rollout.outcome(world.catalogue)
 
 
-def test_fig3d_with_no_cup_anywhere_no_learner_picks(world, imitator, situations):
-    """No cup lies anywhere the learners reach. Their best picks are of other classes (Pepper's of the white paint
-    can, Single-Arm's of the silver duct tape), which read as what they pick, so the team leaves the pick undone:
-    in at least 7 of 10 runs (with the 0.15 margin picks had before, in none)."""
-    scenario = situations["no-item-of-class"]
-    rollouts = list(situation_rollouts(world, {0: imitator}, scenario, runs=RUNS, candidates=CANDIDATES))
-    picks = [next(s for s in r.steps if s.demo_intent.phase == "picking") for r in rollouts]
-    acted = [(p.decision.robot, p.achieved and p.achieved.key()) for p in picks if not p.decision.inactive]
-    assert len(acted) <= 3, acted
+def test_fig3d_with_no_cup_anywhere_the_team_stays_inactive(world, imitator, situations):
+    """No cup lies anywhere the learners reach: from the picking step on, no learner acts. The learners' best picks
+    are of other classes (Pepper's of the white paint can, Single-Arm's of the silver duct tape) and read as what
+    they pick (with the 0.15 margin picks had before, they passed in every run); Diablo's preparations of a handover
+    with nothing held pass in 1-3 of its 4,096 candidates, short of the preset's minimum of 8 (without it, the team
+    stayed inactive in 6 of 20 runs)."""
+    assert _reproduced(world, imitator, situations["no-item-of-class"]) >= 9
 
 
 def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):

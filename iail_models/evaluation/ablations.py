@@ -6,9 +6,10 @@ noise): the paper's one fixed threshold pair for every robot; aligned thresholds
 on decisions (`decision_calibration`); the other way to choose the executed motion (the argmax of Eq. 10 when the
 reference executes a consensus, a consensus of CONSENSUS_ABLATION candidates when it takes the argmax:
 `iail_models.imitation.consensus`); the other way to pass candidates (without the intent check when the reference
-uses it, with it when not and the bundles carry the intents to check by: `iail_models.imitation.intent_check`); a
-bundle trained with the paper's loss (Eqs. 2-5), when one is given; and the world's sensor and actuator noise scaled
-by each factor.
+uses it, with it when not and the bundles carry the intents to check by: `iail_models.imitation.intent_check`); every
+robot taking part whatever its number of passing candidates, when the reference asks for a minimum
+(`iail_models.imitation.association.check_min_passing`); a bundle trained with the paper's loss (Eqs. 2-5), when one
+is given; and the world's sensor and actuator noise scaled by each factor.
 """
 
 from __future__ import annotations
@@ -23,9 +24,9 @@ from iail_models.evaluation.team_metrics import team_tables
 from iail_models.imitation.consensus import PAPER
 from iail_models.imitation.imitator import Imitator
 
-# (training seed, bundle reference, threshold mode, consensus, intent check) -> that seed's imitator; the runner
-# builds them from the registry.
-BuildImitator = Callable[[int, str, str, int, bool], Imitator]
+# (training seed, bundle reference, threshold mode, consensus, intent check, min passing) -> that seed's imitator; the
+# runner builds them from the registry.
+BuildImitator = Callable[[int, str, str, int, bool, int], Imitator]
 DEFAULT_NOISE_FACTORS = (0.0, 2.0)
 CONSENSUS_ABLATION = 4  # candidates averaged by the consensus variant when the reference takes the argmax
 
@@ -40,6 +41,7 @@ class Variant(NamedTuple):
     world: World
     consensus: int
     intent_check: bool
+    min_passing: int
 
 
 @dataclass(frozen=True)
@@ -80,23 +82,29 @@ def run_team_ablations(
     noise_factors: Sequence[float] = DEFAULT_NOISE_FACTORS,
     consensus: int = PAPER,
     intent_check: bool | None = False,
+    min_passing: int = 1,
     on_variant: Callable[[str], None] | None = None,
 ) -> list[AblationRow]:
     """One row per variant, the reference first; `models` and `paper_loss_models` hold one reference per seed.
     `consensus` is the reference's choice of the executed motion (`iail_models.imitation.consensus`),
     `intent_check` whether it passes only candidates read as the demonstration (None: the bundles cannot check, they
-    carry no calibration intents, so there is no row for the other way)."""
+    carry no calibration intents, so there is no row for the other way), `min_passing` the fewest passing candidates
+    with which a robot takes part (above 1, a row without the minimum)."""
     learners = list(world.file.teams["learner"])
 
-    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool):
-        imitators = {seed: build(seed, ref, mode, chosen_by, checked) for seed, ref in zip(seeds, refs, strict=True)}
+    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool, least: int):
+        imitators = {
+            seed: build(seed, ref, mode, chosen_by, checked, least) for seed, ref in zip(seeds, refs, strict=True)
+        }
         return run_team_protocol(in_world, imitators, scenarios, world_seed, candidates)
 
     executes = "the best candidate" if consensus == PAPER else f"the mean of the best {consensus} candidates"
     checked = ", with the intent check" if intent_check else ""
+    if min_passing > 1:
+        checked += f", each robot taking part only with at least {min_passing} passing candidates"
 
     def variant(name: str, changes: str, **change) -> Variant:
-        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check))
+        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check), min_passing)
         return same._replace(**change)
 
     reference = f"our bundle as stored (improved loss, calibrated thresholds), default noise, executing {executes}"
@@ -124,6 +132,9 @@ def run_team_ablations(
     elif intent_check is not None:
         changes = "only candidates that read as the demonstration's intent pass (`intent_check`)"
         variants.append(variant("intent check", changes, intent_check=True))
+    if min_passing > 1:
+        changes = "a robot takes part with any number of passing candidates, one will do (the paper's rule)"
+        variants.append(variant("no minimum of passing candidates", changes, min_passing=1))
     if paper_loss_models:
         changes = "intention space trained with the paper's loss (Eqs. 2-5)"
         variants.append(variant("paper loss", changes, refs=paper_loss_models))
@@ -132,7 +143,8 @@ def run_team_ablations(
         variants.append(variant(f"noise x{factor:g}", f"sensor and actuator noise x{factor:g}", world=noisy))
     rows = []
     for v in variants:
-        rows.append(_row(v.name, v.changes, protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check), learners))
+        outcomes = protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check, v.min_passing)
+        rows.append(_row(v.name, v.changes, outcomes, learners))
         if on_variant is not None:
             on_variant(v.name)
     return rows

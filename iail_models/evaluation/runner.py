@@ -41,6 +41,7 @@ from iail_models.evaluation.team_metrics import (
     step_table,
     team_tables,
 )
+from iail_models.imitation.association import check_min_passing
 from iail_models.imitation.consensus import check_consensus
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.imitation.intent_check import KNOWN_INTENTS
@@ -85,6 +86,7 @@ class EvalRequest:
     situation_runs: int = 10  # rollouts of each Fig. 3D situation per seed
     consensus: int = 1  # IAIL executes the mean of the chosen robot's best M passing candidates (1: the argmax)
     intent_check: bool = False  # IAIL passes only candidates that read as the demonstration (`intent_check`)
+    min_passing: int = 1  # a learner takes part only with at least this many passing candidates (`check_min_passing`)
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -119,6 +121,8 @@ class EvalRequest:
         ]
         if self.intent_check:
             args += ["--intent-check"]
+        if self.min_passing > 1:
+            args += ["--min-passing", str(self.min_passing)]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
         for ref in self.paper_loss_models:
@@ -149,6 +153,7 @@ class EvalRequest:
         if self.situation_runs < 1:
             raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
         check_consensus(self.consensus, "--consensus")
+        check_min_passing(self.min_passing, "--min-passing")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
         if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
@@ -187,6 +192,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             "IAIL passes only candidates that read as the demonstration's intent (`--intent-check`, not the paper's); "
             "the ablations' row without it is the paper's Eq. 8."
         )
+    if request.min_passing > 1:
+        inputs.notes.append(
+            f"A learner takes part in a decision only when at least {request.min_passing} of its candidates pass "
+            f"(`--min-passing {request.min_passing}`, not the paper's); the ablations' row without it lets one do."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(
@@ -217,6 +227,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     settings,
                     consensus=request.consensus,
                     intent_check=request.intent_check,
+                    min_passing=request.min_passing,
                 )
                 per_seed.append(models)
                 inputs.models.update(versions)
@@ -240,7 +251,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             generators = request.generators_for(seed)
             imitators[seed], _ = build_imitator(
                 ref, learners, generators, request.registry_uri, consensus=request.consensus,
-                intent_check=request.intent_check,
+                intent_check=request.intent_check, min_passing=request.min_passing,
             )  # fmt: skip
             inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
@@ -293,11 +304,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool):
+        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool, min_passing: int):
             generators = request.generators_for(seed)
             return build_imitator(
                 ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus,
-                intent_check=intent_check,
+                intent_check=intent_check, min_passing=min_passing,
             )[0]  # fmt: skip
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
@@ -305,8 +316,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         # With the check off, its row needs bundles that carry the intents to check by (calibrated ones).
         checked = request.intent_check or (False if first.extra.get(KNOWN_INTENTS) else None)
         # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, the other intent check,
-        # the paper's loss, each noise factor
-        variants = 4 + (checked is not None) + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
+        # without the minimum of passing candidates, the paper's loss, each noise factor
+        variants = (
+            4 + (checked is not None) + (request.min_passing > 1) + len(DEFAULT_NOISE_FACTORS)
+            + (1 if request.paper_loss_models else 0)
+        )  # fmt: skip
         with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
             inputs.ablations = run_team_ablations(
                 world,
@@ -319,6 +333,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 request.candidates,
                 consensus=request.consensus,
                 intent_check=checked,
+                min_passing=request.min_passing,
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:

@@ -21,6 +21,8 @@ class CandidateScore:
     passed_valid: bool
     passed_aligned: bool
     reads_as_demo: bool = True  # with an intent check (`intent_check`): it reads as the demonstration does
+    # Its robot has at least `min_passing` passing candidates (`decide`); else none of them counts as passing.
+    supported: bool = True
 
     @property
     def v(self) -> float:
@@ -28,7 +30,7 @@ class CandidateScore:
 
     @property
     def passed(self) -> bool:
-        return self.passed_valid and self.passed_aligned and self.reads_as_demo
+        return self.passed_valid and self.passed_aligned and self.reads_as_demo and self.supported
 
 
 @dataclass
@@ -39,11 +41,13 @@ class Decision:
     candidate: int | None
     scores: CandidateScore | None
     top: dict[str, list[CandidateScore]] = field(default_factory=dict)
-    passing: dict[str, int] = field(default_factory=dict)
+    passing: dict[str, int] = field(default_factory=dict)  # per robot, its candidates passing Eq. 8 (and the check)
     reason: str = ""
     # Which candidates passed (every threshold and, with one, the intent check), flat in the order `decide` saw them:
     # what a consensus averages over, so that it is decided once (None where no candidates were scored).
     passing_mask: np.ndarray | None = field(default=None, repr=False)
+    # Robots whose candidates passed but fewer than `min_passing` of them (`decide`), so they took no part.
+    set_aside: dict[str, int] = field(default_factory=dict)
 
     @property
     def inactive(self) -> bool:
@@ -56,19 +60,22 @@ def associate(
     unknown: torch.Tensor,
     thresholds: Thresholds,
     top_k: int = 3,
+    min_passing: int = 1,
 ) -> Decision:
     """Eqs. 8-11 for any number of learners; one learner is the agent-to-agent case.
 
     `embeddings[robot]` are the (K_i, D) unit embeddings of that learner's candidates (f_psi_i of its generator's
     samples); `demonstration` is the (D,) embedding of the demonstration (f_psi_j of tau_j, or f_xi of an
-    instruction); `unknown` is f_xi("unknown"). All candidates are scored in one pass.
+    instruction); `unknown` is f_xi("unknown"). All candidates are scored in one pass. A learner with fewer than
+    `min_passing` passing candidates takes no part (`check_min_passing`).
     """
     robots = [r for r, e in embeddings.items() if e.shape[0] > 0]
     if not robots:
         return Decision(None, None, None, reason="no learner produced candidates")
     stacked = torch.cat([embeddings[r] for r in robots], dim=0) if len(robots) > 1 else embeddings[robots[0]]
     counts = [embeddings[r].shape[0] for r in robots]
-    return decide(robots, counts, exp_cosines(stacked, demonstration, unknown), thresholds, top_k)
+    scored = exp_cosines(stacked, demonstration, unknown)
+    return decide(robots, counts, scored, thresholds, top_k, min_passing=min_passing)
 
 
 def exp_cosines(embeddings: torch.Tensor, demonstration: torch.Tensor, unknown: torch.Tensor) -> np.ndarray:
@@ -86,10 +93,11 @@ def decide(
     thresholds: Thresholds,
     top_k: int = 3,
     reads_as_demo: np.ndarray | None = None,
+    min_passing: int = 1,
 ) -> Decision:
     """Eqs. 8-11 on scored candidates: `exp_cos` (sum(counts), 2) from `exp_cosines`, robots' rows in order;
     `reads_as_demo` (sum(counts),) bool, from an intent check, keeps only the candidates that read as the
-    demonstration.
+    demonstration; a robot with fewer than `min_passing` passing candidates takes no part (`check_min_passing`).
 
     Plain numpy: the selection is a few microsecond-sized operations on all candidates at once, where a torch op
     each would cost far more per call."""
@@ -102,6 +110,11 @@ def decide(
     ok_a = aligned_np > np.repeat([thresholds.aligned_for(r) for r in robots], counts_np)
     reads = np.ones_like(ok_v) if reads_as_demo is None else np.asarray(reads_as_demo, bool)
     passing = ok_v & ok_a & reads
+    passing_counts = np.bincount(owner, weights=passing, minlength=len(robots)).astype(int)
+    supported = (passing_counts == 0) | (passing_counts >= min_passing)  # False: set aside for too few passing
+    set_aside = {name: int(passing_counts[r]) for r, name in enumerate(robots) if not supported[r]}
+    if set_aside:
+        passing = passing & np.repeat(supported, counts_np)
 
     def score(flat: int) -> CandidateScore:
         r = int(owner[flat])
@@ -113,6 +126,7 @@ def decide(
             bool(ok_v[flat]),
             bool(ok_a[flat]),
             bool(reads[flat]),
+            bool(supported[r]),
         )
 
     # Per robot, the passing candidates first, then the best of the rest, each by overall score.
@@ -120,18 +134,18 @@ def decide(
         k = counts[0]
         order = np.lexsort((-total_np.reshape(-1, k), ~passing.reshape(-1, k)), axis=-1)[:, :top_k]
         firsts = [offsets[r] + order[r] for r in range(len(robots))]
-        passing_counts = passing.reshape(-1, k).sum(1)
     else:
-        firsts, passing_counts = [], []
+        firsts = []
         for r in range(len(robots)):
             lo, hi = int(offsets[r]), int(offsets[r + 1])
             firsts.append(lo + np.lexsort((-total_np[lo:hi], ~passing[lo:hi]))[:top_k])
-            passing_counts.append(int(passing[lo:hi].sum()))
     top = {name: [score(int(i)) for i in firsts[r]] for r, name in enumerate(robots)}
     passing_count = {name: int(passing_counts[r]) for r, name in enumerate(robots)}
+    aside = _set_aside_reason(set_aside, min_passing)
 
     if not passing.any():
-        return Decision(None, None, None, top, passing_count, _inactive_reason(ok_v, ok_a, reads), passing)
+        why = _inactive_reason(ok_v, ok_a, reads) if not set_aside else "inactive: " + aside.removeprefix("; ")
+        return Decision(None, None, None, top, passing_count, why, passing, set_aside)
     masked = np.where(passing, total_np, -np.inf)
     best = int(np.argmax(masked))
     chosen = score(best)
@@ -140,7 +154,26 @@ def decide(
     if runner_up is not None:
         other = score(runner_up)
         why += f" (best of another robot: {other.robot} with V = {other.v:.3f})"
-    return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why, passing)
+    return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why + aside, passing, set_aside)
+
+
+def check_min_passing(n: int, where: str) -> None:
+    """A robot takes part in Eq. 11 only when at least n of its candidates pass. Of thousands of draws, a handful
+    passing is the tail of its generator reaching the thresholds by chance, not a motion it can do: in Fig. 3D's
+    world with no cup, 1-3 of Diablo's 4,096 preparations of a handover pass (with nothing held to hand over); in the
+    team protocol at world seed 2, learners acted on 1-4 passing candidates seven times and achieved nothing in six.
+    1 is the paper's rule; the large preset asks for 8 (README, "Scale")."""
+    from iail_data.errors import IailError
+
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise IailError(f"{where}: min passing must be a whole number >= 1 (1 = the paper's rule), got {n!r}")
+
+
+def _set_aside_reason(set_aside: dict[str, int], min_passing: int) -> str:
+    if not set_aside:
+        return ""
+    robots = ", ".join(f"{r} ({n})" for r, n in set_aside.items())
+    return f"; too few passing candidates to take part (fewer than {min_passing}): {robots}"
 
 
 def _best_other_robot(masked: np.ndarray, owner: np.ndarray, best: int) -> int | None:
@@ -181,16 +214,19 @@ def associate_rows(
     eps_valid: float,
     eps_aligned: float,
     reads_as_demo: torch.Tensor | None = None,
+    min_passing: int = 1,
 ) -> BatchDecisions:
     """Eqs. 8-10 row by row without a Python loop: (N, K, D) candidates against (N, D) demonstrations;
     `reads_as_demo` (N, K) bool, from an intent check, keeps only the candidates that read as their row's
-    demonstration."""
+    demonstration; a row with fewer than `min_passing` passing candidates stays inactive (`check_min_passing`)."""
     with torch.no_grad():
         valid = v_valid(embeddings, unknown)  # (N, K)
         aligned = torch.exp(torch.einsum("nkd,nd->nk", embeddings, demonstrations))
         passing = (valid > eps_valid) & (aligned > eps_aligned)
         if reads_as_demo is not None:
             passing &= reads_as_demo
+        if min_passing > 1:
+            passing &= passing.sum(dim=1, keepdim=True) >= min_passing
         total = torch.where(passing, overall(valid, aligned), torch.full_like(valid, -torch.inf))
         best = torch.argmax(total, dim=1)
         chosen = torch.where(passing.any(dim=1), best, torch.full_like(best, -1))

@@ -56,10 +56,12 @@ def build_imitator(
     threshold_mode: str = "stored",
     consensus: int = 1,
     intent_check: bool = False,
+    min_passing: int = 1,
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
     thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's).
-    `intent_check`: pass only candidates that read as the demonstration (`intent_check`; needs a calibrated bundle)."""
+    `intent_check`: pass only candidates that read as the demonstration (`intent_check`; needs a calibrated bundle).
+    `min_passing`: a learner takes part only with at least that many passing candidates (`check_min_passing`)."""
     bundle = load_bundle(bundle_ref, registry_uri=registry_uri)
     for robot in learners:
         bundle.encoder(robot)  # one clear line when the bundle does not know a learner
@@ -84,8 +86,9 @@ def build_imitator(
     elif threshold_mode != "stored":
         raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored', 'pairs' or 'fixed'")
     imitator = Imitator(
-        gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds, consensus=consensus
-    )
+        gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds,
+        consensus=consensus, min_passing=min_passing,
+    )  # fmt: skip
     if intent_check:
         imitator.intent_check = IntentCheck.from_bundle(bundle)
     return imitator, bundle

@@ -13,7 +13,14 @@ import torch
 from torch import nn
 
 from iail_data.errors import IailError
-from iail_models.imitation.association import BatchDecisions, Decision, associate_rows, decide, exp_cosines
+from iail_models.imitation.association import (
+    BatchDecisions,
+    Decision,
+    associate_rows,
+    check_min_passing,
+    decide,
+    exp_cosines,
+)
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
 from iail_models.imitation.consensus import PAPER, POOL_FACTOR, check_consensus, consensus_rows
 from iail_models.imitation.thresholds import Thresholds
@@ -76,10 +83,13 @@ class Imitator:
         unknown_text: str,
         thresholds: Thresholds,
         consensus: int = PAPER,
+        min_passing: int = 1,
     ):
         check_consensus(consensus, "imitation")
+        check_min_passing(min_passing, "imitation")
         self.intent_check: IntentCheck | None = None  # set one to pass only candidates read as the demonstration
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
+        self.min_passing = min_passing  # a robot with fewer passing candidates takes no part (`check_min_passing`)
         self.generators = generators
         self.motion_encoders = motion_encoders
         self.encode_texts = encode_texts
@@ -146,7 +156,9 @@ class Imitator:
         t1 = time.perf_counter()
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
         reads_as_demo = None if check is None else np.concatenate(reads)
-        decision = decide(robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo)
+        decision = decide(
+            robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo, self.min_passing
+        )
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
@@ -212,8 +224,9 @@ class Imitator:
         check = self.intent_check
         reads = None if check is None else check.reads_as_rows(embeddings, demonstrations)
         return associate_rows(
-            embeddings, demonstrations, self.unknown, th.valid_for(learner), th.aligned_for(learner), reads
-        )
+            embeddings, demonstrations, self.unknown, th.valid_for(learner), th.aligned_for(learner), reads,
+            self.min_passing,
+        )  # fmt: skip
 
     def executed_rows(self, actions: np.ndarray, decisions: BatchDecisions) -> np.ndarray:
         """What each run executes, (N, K, H, A) candidates -> (N, H, A): the chosen candidate (or, with
