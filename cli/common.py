@@ -41,6 +41,16 @@ MinPassingOpt = Annotated[
     ),
 ]
 
+# `iail imitate`, `iail eval` and `iail viz rollout`: how Eq. 11 gives a step to one learner
+AllocationOpt = Annotated[
+    str,
+    typer.Option(
+        "--allocation",
+        help="best-v: the learner of the best V over every learner's passing candidates (Eq. 11); most-passing: the "
+        "learner with the most passing candidates, then its best V.",
+    ),
+]
+
 IntentCheckOpt = Annotated[
     bool,
     typer.Option(

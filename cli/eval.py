@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from cli.common import (
+    AllocationOpt,
     ConsensusOpt,
     IailTyper,
     IntentCheckOpt,
@@ -100,6 +101,7 @@ def _run(what: str, options: dict) -> None:
         consensus=o["consensus"],
         intent_check=o["intent_check"],
         min_passing=o["min_passing"],
+        allocation=o["allocation"],
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -135,6 +137,7 @@ def _command(what: str, doc: str):
         consensus: ConsensusOpt = 1,
         intent_check: IntentCheckOpt = False,
         min_passing: MinPassingOpt = 1,
+        allocation: AllocationOpt = "best-v",
         baseline_steps: StepsOpt = None,
         registry_uri: UriOpt = None,
         attach: AttachOpt = True,

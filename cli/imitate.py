@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 from rich.table import Table
 
 from cli.common import (
+    AllocationOpt,
     ConsensusOpt,
     GeneratorsOpt,
     IntentCheckOpt,
@@ -136,6 +137,7 @@ def imitate(
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
     min_passing: MinPassingOpt = 1,
+    allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
     as_json: JsonFlag = False,
@@ -155,6 +157,7 @@ def imitate(
         consensus,
         intent_check,
         min_passing,
+        allocation,
         seed,
         registry_uri,
         as_json,
@@ -174,6 +177,7 @@ def _run(
     consensus,
     intent_check,
     min_passing,
+    allocation,
     seed,
     registry_uri,
     as_json,
@@ -209,6 +213,7 @@ def _run(
         consensus=consensus,
         intent_check=intent_check,
         min_passing=min_passing,
+        allocation=allocation,
     )
 
     if scen is not None and not demos:

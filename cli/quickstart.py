@@ -20,7 +20,8 @@ def quickstart(
             "--size",
             help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (16x the data, wider "
             "generators, rollout encoders, 6x the intention steps, 16x the candidates executed as a consensus of 4, "
-            "the intent check, a minimum of 8 passing candidates; ~20 min on 2 cores).",
+            "the intent check, a minimum of 8 passing candidates, each step to the learner with the most; ~20 min on 2 "
+            "cores).",
         ),
     ] = "default",
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from cli.common import (
+    AllocationOpt,
     ConsensusOpt,
     GeneratorsOpt,
     IailTyper,
@@ -119,6 +120,7 @@ def rollout(
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
     min_passing: MinPassingOpt = 1,
+    allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
     save: Annotated[Path | None, typer.Option(help="Write the recording here (.rrd).")] = None,
     registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
@@ -137,7 +139,7 @@ def rollout(
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(
         model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus, intent_check,
-        min_passing,
+        min_passing, allocation,
     )  # fmt: skip
     if as_json:
         print_json(summary)

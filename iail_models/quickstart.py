@@ -44,7 +44,7 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing")
+EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing", "allocation")
 WORLD = "team"
 
 
@@ -68,6 +68,7 @@ class QuickstartSettings:
     consensus: int = 1  # the chosen robot executes the mean of M of its best passing candidates (1: the argmax)
     intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
     min_passing: int = 1  # a learner takes part only with this many passing candidates (`check_min_passing`)
+    allocation: str = "best-v"  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -91,9 +92,10 @@ class QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
         candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples, the
-        intent check on, a learner taking part only with 8 passing candidates; about 20 min on 2 cores. Over three
-        training seeds against the default's: task success 0% -> 59%, best adaptation 21% -> 62%, instruction
-        agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90
+        intent check on, a learner taking part only with 8 passing candidates and the step going to the one with the
+        most; about 20 min on 2 cores. Over three training seeds against the default's: task success 0% -> 59%, best
+        adaptation 21% -> 62%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55
+        -> 3.90
         (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
         deliveries were trained from where its pick ends)."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
@@ -133,6 +135,10 @@ class QuickstartSettings:
         # (world seeds 0, 1, 2) feasible assignments 86%, 80%, 85% -> 88%, 86%, 90%, task success 59.1%, 50.0%,
         # 77.3% -> 59.1%, 50.0%, 72.7% (one scenario, won by a single passing candidate), instruction agreement the
         # same, Fig. 3D's no cup 6 -> 17 of 20 runs with the shipped test models (README, "Scale").
+        # Each step goes to the learner with the most passing candidates (`association.MOST_PASSING`): on the same
+        # runs instruction agreement over scenarios 77%, 72%, 73% -> 86%, 89%, 91% (of steps 92.3% -> 97.0% on
+        # average), task success 59.1%, 50.0%, 72.7% -> 63.6%, 50.0%, 72.7%, best adaptation 56.7% -> 53.3% at world
+        # seed 0 only.
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -146,6 +152,7 @@ class QuickstartSettings:
             consensus=4,
             intent_check=True,
             min_passing=8,
+            allocation="most-passing",
         )
 
     @classmethod
@@ -404,6 +411,7 @@ def run_quickstart(
             consensus=settings.consensus,
             intent_check=settings.intent_check,
             min_passing=settings.min_passing,
+            allocation=settings.allocation,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
@@ -438,6 +446,7 @@ def run_quickstart(
                 consensus=settings.consensus,
                 intent_check=settings.intent_check,
                 min_passing=settings.min_passing,
+                allocation=settings.allocation,
             )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)

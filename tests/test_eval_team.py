@@ -29,6 +29,7 @@ from iail_models.evaluation.team_metrics import (
     step_table,
     team_tables,
 )
+from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
@@ -246,12 +247,13 @@ def test_ablations_change_one_thing_each_against_the_reference():
     start = learner_start(world, sample_scenarios(world, 1, 0)[0])
     intents = [i for r in world.file.teams["learner"] for i, _ in world.intents_in(r, start)]
 
-    def build(seed, ref, mode, consensus, checked, least):
-        calls.append((seed, ref, mode, consensus, checked, least))
+    def build(seed, ref, mode, consensus, checked, least, allocation):
+        calls.append((seed, ref, mode, consensus, checked, least, allocation))
         thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
         imitator = Imitator(
-            gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus, min_passing=least
-        )
+            gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus, min_passing=least,
+            allocation=allocation,
+        )  # fmt: skip
         imitator.intent_check = IntentCheck(intents, annotation.encode) if checked else None
         return imitator
 
@@ -267,35 +269,36 @@ def test_ablations_change_one_thing_each_against_the_reference():
         "noise x0",
     ]
     assert calls == [
-        (0, "ours", "stored", 1, False, 1),
-        (0, "ours", "fixed", 1, False, 1),
-        (0, "ours", "pairs", 1, False, 1),
-        (0, "ours", "stored", 4, False, 1),
-        (0, "ours", "stored", 1, True, 1),
-        (0, "paper", "stored", 1, False, 1),
-        (0, "ours", "stored", 1, False, 1),
+        (0, "ours", "stored", 1, False, 1, BEST_V),
+        (0, "ours", "fixed", 1, False, 1, BEST_V),
+        (0, "ours", "pairs", 1, False, 1, BEST_V),
+        (0, "ours", "stored", 4, False, 1, BEST_V),
+        (0, "ours", "stored", 1, True, 1, BEST_V),
+        (0, "paper", "stored", 1, False, 1, BEST_V),
+        (0, "ours", "stored", 1, False, 1, BEST_V),
     ]
     # A reference that executes a consensus gets the paper's argmax as the other choice; one that checks intents,
-    # a row without the check; one that asks for a minimum of passing candidates, a row without it; bundles that
-    # cannot check, no row for it.
+    # a row without the check; one that asks for a minimum of passing candidates, a row without it; one that gives a
+    # step to the learner with the most passing candidates, a row with the paper's best V; bundles that cannot
+    # check, no row for it.
     calls.clear()
     rows = run_team_ablations(world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), consensus=8,
-                              intent_check=True, min_passing=3)  # fmt: skip
-    assert [r.name for r in rows][-3:] == ["argmax", "no intent check", "no minimum of passing candidates"]
-    assert calls[-3:] == [(0, "ours", "stored", 1, True, 3), (0, "ours", "stored", 8, False, 3),
-                          (0, "ours", "stored", 8, True, 1)]  # fmt: skip
-    assert (
-        {c[3] for c in calls[:-3]} == {8} and {c[4] for c in calls[:-3]} == {True} and {c[5] for c in calls[:-1]} == {3}
-    )
+                              intent_check=True, min_passing=3, allocation=MOST_PASSING)  # fmt: skip
+    names = [r.name for r in rows]
+    assert names[-4:] == ["argmax", "no intent check", "no minimum of passing candidates", "best V over all learners"]
+    assert [c[3:] for c in calls[-4:]] == [
+        (1, True, 3, MOST_PASSING), (8, False, 3, MOST_PASSING), (8, True, 1, MOST_PASSING), (8, True, 3, BEST_V)
+    ]  # fmt: skip
+    assert [c[3:] for c in calls[:-4]] == [(8, True, 3, MOST_PASSING)] * 3
     assert "mean of the best 8" in rows[0].changes and "with the intent check" in rows[0].changes
-    assert "at least 3 passing candidates" in rows[0].changes
+    assert "at least 3 passing candidates" in rows[0].changes and "the most passing candidates" in rows[0].changes
     calls.clear()
     rows = run_team_ablations(
         world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), intent_check=None
     )
     assert [r.name for r in rows] == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4"]
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
-    ours = {0: build(0, "ours", "stored", 1, False, 1)}
+    ours = {0: build(0, "ours", "stored", 1, False, 1, BEST_V)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
     assert rows[0].task_success == table1["Task success"].rate

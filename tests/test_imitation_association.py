@@ -7,7 +7,7 @@ import math
 import numpy as np
 import torch
 
-from iail_models.imitation.association import associate, associate_rows
+from iail_models.imitation.association import MOST_PASSING, associate, associate_rows
 from iail_models.imitation.scoring import v_aligned, v_valid
 from iail_models.imitation.thresholds import RobotCalibrationData, Thresholds, best_split, calibrate
 
@@ -119,6 +119,25 @@ def test_a_learner_with_too_few_passing_candidates_takes_no_part():
     )
     # Exactly the minimum passing takes part.
     assert associate(cands, DEMO, UNKNOWN, Thresholds(), min_passing=2).robot == "pepper"
+
+
+def test_most_passing_allocation_gives_the_step_to_the_learner_that_does_it_most_often():
+    """Pepper's 2 passing candidates have the best V, Diablo's 5 less: the paper's Eq. 11 takes Pepper's best,
+    `most-passing` gives the step to Diablo and executes its best; between equal counts, the best V decides."""
+    aligned, near, nearer, off = unit(1, 0.05, 0), unit(1, 0.3, 0), unit(1, 0.2, 0), unit(0, 1, 0)
+    cands = {
+        "pepper": torch.stack([aligned] * 2 + [off] * 6),
+        "diablo": torch.stack([off, near, near, nearer] + [near] * 2 + [off] * 2),
+    }
+    assert associate(cands, DEMO, UNKNOWN, Thresholds()).robot == "pepper"
+    d = associate(cands, DEMO, UNKNOWN, Thresholds(), allocation=MOST_PASSING)
+    assert (d.robot, d.candidate) == ("diablo", 3)  # its best V among its own passing candidates
+    assert d.reason.startswith("diablo has the most passing candidates (5); next: pepper with 2; its candidate 3")
+    tied = {"pepper": torch.stack([aligned] * 2 + [off] * 6), "diablo": torch.stack([near] * 2 + [off] * 6)}
+    assert associate(tied, DEMO, UNKNOWN, Thresholds(), allocation=MOST_PASSING).robot == "pepper"
+    # Set aside by the minimum, a learner's passing candidates do not count towards the most.
+    few = associate(cands, DEMO, UNKNOWN, Thresholds(), min_passing=6, allocation=MOST_PASSING)
+    assert few.inactive and few.set_aside == {"pepper": 2, "diablo": 5}
 
 
 def test_rows_with_too_few_passing_candidates_stay_inactive():

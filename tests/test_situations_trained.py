@@ -2,9 +2,9 @@
 in `tests/trained_models/` (how they were made, and how to remake them: its README), imitating the team world.
 
 Each test rolls its situation out RUNS times, as the report's "Fig. 3D's situations" does (fresh demonstration,
-sensing, candidates and execution noise each run; the preset's 4,096 candidates, consensus of 4, intent check and
-minimum of passing candidates), and asserts the figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts
-are seeded, so a test either always passes on a machine or always fails there.
+sensing, candidates and execution noise each run; the preset's 4,096 candidates, consensus of 4, intent check,
+minimum of passing candidates and allocation), and asserts the figure's outcome in at least 9 of 10 runs: issue 8's
+90%. Rollouts are seeded, so a test either always passes on a machine or always fails there.
 
 Pepper's substitute is asserted in part: these models give Pepper the pick in 19 of 20 runs, but its grasp misses in
 4 of them, so the whole situation (Pepper picks and delivers the substitute) holds in 15 of 20 (README, "Fig. 3D").
@@ -32,6 +32,7 @@ LEARNERS = ["cuboat", "single_arm", "pepper", "diablo"]
 RUNS = 10
 CANDIDATES = 4096  # the large preset's
 MIN_PASSING = 8  # the large preset's
+ALLOCATION = "most-passing"  # the large preset's
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +44,9 @@ def world():
 def imitator():
     generators = {r: MODELS / f"generator-{r}" for r in LEARNERS}
     built, _ = build_imitator(
-        MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True, min_passing=MIN_PASSING
-    )
+        MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True, min_passing=MIN_PASSING,
+        allocation=ALLOCATION,
+    )  # fmt: skip
     return built
 
 

@@ -8,7 +8,9 @@ reference executes a consensus, a consensus of CONSENSUS_ABLATION candidates whe
 `iail_models.imitation.consensus`); the other way to pass candidates (without the intent check when the reference
 uses it, with it when not and the bundles carry the intents to check by: `iail_models.imitation.intent_check`); every
 robot taking part whatever its number of passing candidates, when the reference asks for a minimum
-(`iail_models.imitation.association.check_min_passing`); a bundle trained with the paper's loss (Eqs. 2-5), when one
+(`iail_models.imitation.association.check_min_passing`); Eq. 11's best V over all learners when the reference gives
+a step to the learner with the most passing candidates (`iail_models.imitation.association.ALLOCATIONS`); a bundle
+trained with the paper's loss (Eqs. 2-5), when one
 is given; and the world's sensor and actuator noise scaled by each factor.
 """
 
@@ -21,12 +23,13 @@ from typing import NamedTuple
 from iail_data.sim.world import World
 from iail_models.evaluation.protocols import run_team_protocol
 from iail_models.evaluation.team_metrics import team_tables
+from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.consensus import PAPER
 from iail_models.imitation.imitator import Imitator
 
-# (training seed, bundle reference, threshold mode, consensus, intent check, min passing) -> that seed's imitator; the
-# runner builds them from the registry.
-BuildImitator = Callable[[int, str, str, int, bool, int], Imitator]
+# (training seed, bundle reference, threshold mode, consensus, intent check, min passing, allocation) -> that seed's
+# imitator; the runner builds them from the registry.
+BuildImitator = Callable[[int, str, str, int, bool, int, str], Imitator]
 DEFAULT_NOISE_FACTORS = (0.0, 2.0)
 CONSENSUS_ABLATION = 4  # candidates averaged by the consensus variant when the reference takes the argmax
 
@@ -42,6 +45,7 @@ class Variant(NamedTuple):
     consensus: int
     intent_check: bool
     min_passing: int
+    allocation: str
 
 
 @dataclass(frozen=True)
@@ -83,18 +87,20 @@ def run_team_ablations(
     consensus: int = PAPER,
     intent_check: bool | None = False,
     min_passing: int = 1,
+    allocation: str = BEST_V,
     on_variant: Callable[[str], None] | None = None,
 ) -> list[AblationRow]:
     """One row per variant, the reference first; `models` and `paper_loss_models` hold one reference per seed.
     `consensus` is the reference's choice of the executed motion (`iail_models.imitation.consensus`),
     `intent_check` whether it passes only candidates read as the demonstration (None: the bundles cannot check, they
     carry no calibration intents, so there is no row for the other way), `min_passing` the fewest passing candidates
-    with which a robot takes part (above 1, a row without the minimum)."""
+    with which a robot takes part (above 1, a row without the minimum), `allocation` how Eq. 11 gives a step to one
+    robot (other than the paper's, a row with the paper's)."""
     learners = list(world.file.teams["learner"])
 
-    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool, least: int):
+    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool, least: int, to: str):
         imitators = {
-            seed: build(seed, ref, mode, chosen_by, checked, least) for seed, ref in zip(seeds, refs, strict=True)
+            seed: build(seed, ref, mode, chosen_by, checked, least, to) for seed, ref in zip(seeds, refs, strict=True)
         }
         return run_team_protocol(in_world, imitators, scenarios, world_seed, candidates)
 
@@ -102,9 +108,11 @@ def run_team_ablations(
     checked = ", with the intent check" if intent_check else ""
     if min_passing > 1:
         checked += f", each robot taking part only with at least {min_passing} passing candidates"
+    if allocation == MOST_PASSING:
+        checked += ", each step going to the robot with the most passing candidates"
 
     def variant(name: str, changes: str, **change) -> Variant:
-        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check), min_passing)
+        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check), min_passing, allocation)
         return same._replace(**change)
 
     reference = f"our bundle as stored (improved loss, calibrated thresholds), default noise, executing {executes}"
@@ -135,6 +143,9 @@ def run_team_ablations(
     if min_passing > 1:
         changes = "a robot takes part with any number of passing candidates, one will do (the paper's rule)"
         variants.append(variant("no minimum of passing candidates", changes, min_passing=1))
+    if allocation != BEST_V:
+        changes = "each step goes to the robot of the best V over all learners' passing candidates (the paper's Eq. 11)"
+        variants.append(variant("best V over all learners", changes, allocation=BEST_V))
     if paper_loss_models:
         changes = "intention space trained with the paper's loss (Eqs. 2-5)"
         variants.append(variant("paper loss", changes, refs=paper_loss_models))
@@ -143,7 +154,7 @@ def run_team_ablations(
         variants.append(variant(f"noise x{factor:g}", f"sensor and actuator noise x{factor:g}", world=noisy))
     rows = []
     for v in variants:
-        outcomes = protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check, v.min_passing)
+        outcomes = protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check, v.min_passing, v.allocation)
         rows.append(_row(v.name, v.changes, outcomes, learners))
         if on_variant is not None:
             on_variant(v.name)

@@ -41,7 +41,7 @@ from iail_models.evaluation.team_metrics import (
     step_table,
     team_tables,
 )
-from iail_models.imitation.association import check_min_passing
+from iail_models.imitation.association import BEST_V, MOST_PASSING, check_allocation, check_min_passing
 from iail_models.imitation.consensus import check_consensus
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.imitation.intent_check import KNOWN_INTENTS
@@ -87,6 +87,7 @@ class EvalRequest:
     consensus: int = 1  # IAIL executes the mean of the chosen robot's best M passing candidates (1: the argmax)
     intent_check: bool = False  # IAIL passes only candidates that read as the demonstration (`intent_check`)
     min_passing: int = 1  # a learner takes part only with at least this many passing candidates (`check_min_passing`)
+    allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -123,6 +124,8 @@ class EvalRequest:
             args += ["--intent-check"]
         if self.min_passing > 1:
             args += ["--min-passing", str(self.min_passing)]
+        if self.allocation != BEST_V:
+            args += ["--allocation", self.allocation]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
         for ref in self.paper_loss_models:
@@ -154,6 +157,7 @@ class EvalRequest:
             raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
         check_consensus(self.consensus, "--consensus")
         check_min_passing(self.min_passing, "--min-passing")
+        check_allocation(self.allocation, "--allocation")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
         if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
@@ -197,6 +201,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             f"A learner takes part in a decision only when at least {request.min_passing} of its candidates pass "
             f"(`--min-passing {request.min_passing}`, not the paper's); the ablations' row without it lets one do."
         )
+    if request.allocation == MOST_PASSING:
+        inputs.notes.append(
+            "Eq. 11 gives each step to the learner with the most passing candidates, then its best V "
+            "(`--allocation most-passing`, not the paper's); the ablations' row with the best V over all learners is."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(
@@ -228,6 +237,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     consensus=request.consensus,
                     intent_check=request.intent_check,
                     min_passing=request.min_passing,
+                    allocation=request.allocation,
                 )
                 per_seed.append(models)
                 inputs.models.update(versions)
@@ -251,7 +261,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
             generators = request.generators_for(seed)
             imitators[seed], _ = build_imitator(
                 ref, learners, generators, request.registry_uri, consensus=request.consensus,
-                intent_check=request.intent_check, min_passing=request.min_passing,
+                intent_check=request.intent_check, min_passing=request.min_passing, allocation=request.allocation,
             )  # fmt: skip
             inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
@@ -304,11 +314,11 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool, min_passing: int):
+        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool, min_passing: int, to: str):
             generators = request.generators_for(seed)
             return build_imitator(
                 ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus,
-                intent_check=intent_check, min_passing=min_passing,
+                intent_check=intent_check, min_passing=min_passing, allocation=to,
             )[0]  # fmt: skip
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
@@ -316,10 +326,10 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         # With the check off, its row needs bundles that carry the intents to check by (calibrated ones).
         checked = request.intent_check or (False if first.extra.get(KNOWN_INTENTS) else None)
         # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, the other intent check,
-        # without the minimum of passing candidates, the paper's loss, each noise factor
+        # without the minimum of passing candidates, the paper's allocation, the paper's loss, each noise factor
         variants = (
-            4 + (checked is not None) + (request.min_passing > 1) + len(DEFAULT_NOISE_FACTORS)
-            + (1 if request.paper_loss_models else 0)
+            4 + (checked is not None) + (request.min_passing > 1) + (request.allocation != BEST_V)
+            + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
         )  # fmt: skip
         with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
             inputs.ablations = run_team_ablations(
@@ -334,6 +344,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 consensus=request.consensus,
                 intent_check=checked,
                 min_passing=request.min_passing,
+                allocation=request.allocation,
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:

@@ -50,11 +50,12 @@ def build_seed_models(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
+    allocation: str = "best-v",
 ) -> tuple[SeedModels, dict[str, str]]:
     """IAIL's imitator for the robots, plus each requested baseline trained with this seed; and what was used."""
     imitator, bundle = build_imitator(
         bundle_ref, list(robots), generators, registry_uri, consensus=consensus, intent_check=intent_check,
-        min_passing=min_passing,
+        min_passing=min_passing, allocation=allocation,
     )  # fmt: skip
     provenance = bundle.extra.get("provenance", {})
     versions = {f"seed {seed} intention bundle": _describe(bundle_ref, provenance)}

@@ -11,6 +11,16 @@ import torch
 from iail_models.imitation.scoring import overall, v_valid
 from iail_models.imitation.thresholds import Thresholds
 
+# How Eq. 11 gives the step to one learner (`--allocation`). BEST_V is the paper's: the best V over the union of every
+# learner's passing candidates. MOST_PASSING: the learner with the most passing candidates (ties: the best V), then its
+# best V. Why: V differs by hundredths between two learners that can both do the step, and a demonstration and its
+# instruction then tip it to different ones (Cuboat's monitoring V 0.99 against Diablo's 0.95 for a demonstration,
+# 0.25 against 0.29 for its text: 11 of the 18 steps where the instruction disagreed at world seeds 0-2). How many of
+# its thousands of candidates pass says which learner does it reliably (873 of Cuboat's against 226 of Diablo's there).
+BEST_V = "best-v"
+MOST_PASSING = "most-passing"
+ALLOCATIONS = (BEST_V, MOST_PASSING)
+
 
 @dataclass(frozen=True)
 class CandidateScore:
@@ -61,13 +71,14 @@ def associate(
     thresholds: Thresholds,
     top_k: int = 3,
     min_passing: int = 1,
+    allocation: str = BEST_V,
 ) -> Decision:
     """Eqs. 8-11 for any number of learners; one learner is the agent-to-agent case.
 
     `embeddings[robot]` are the (K_i, D) unit embeddings of that learner's candidates (f_psi_i of its generator's
     samples); `demonstration` is the (D,) embedding of the demonstration (f_psi_j of tau_j, or f_xi of an
     instruction); `unknown` is f_xi("unknown"). All candidates are scored in one pass. A learner with fewer than
-    `min_passing` passing candidates takes no part (`check_min_passing`).
+    `min_passing` passing candidates takes no part (`check_min_passing`); `allocation` as in `decide`.
     """
     robots = [r for r, e in embeddings.items() if e.shape[0] > 0]
     if not robots:
@@ -75,7 +86,7 @@ def associate(
     stacked = torch.cat([embeddings[r] for r in robots], dim=0) if len(robots) > 1 else embeddings[robots[0]]
     counts = [embeddings[r].shape[0] for r in robots]
     scored = exp_cosines(stacked, demonstration, unknown)
-    return decide(robots, counts, scored, thresholds, top_k, min_passing=min_passing)
+    return decide(robots, counts, scored, thresholds, top_k, min_passing=min_passing, allocation=allocation)
 
 
 def exp_cosines(embeddings: torch.Tensor, demonstration: torch.Tensor, unknown: torch.Tensor) -> np.ndarray:
@@ -94,10 +105,12 @@ def decide(
     top_k: int = 3,
     reads_as_demo: np.ndarray | None = None,
     min_passing: int = 1,
+    allocation: str = BEST_V,
 ) -> Decision:
     """Eqs. 8-11 on scored candidates: `exp_cos` (sum(counts), 2) from `exp_cosines`, robots' rows in order;
     `reads_as_demo` (sum(counts),) bool, from an intent check, keeps only the candidates that read as the
-    demonstration; a robot with fewer than `min_passing` passing candidates takes no part (`check_min_passing`).
+    demonstration; a robot with fewer than `min_passing` passing candidates takes no part (`check_min_passing`);
+    `allocation` is how the step goes to one robot (ALLOCATIONS).
 
     Plain numpy: the selection is a few microsecond-sized operations on all candidates at once, where a torch op
     each would cost far more per call."""
@@ -147,13 +160,26 @@ def decide(
         why = _inactive_reason(ok_v, ok_a, reads) if not set_aside else "inactive: " + aside.removeprefix("; ")
         return Decision(None, None, None, top, passing_count, why, passing, set_aside)
     masked = np.where(passing, total_np, -np.inf)
-    best = int(np.argmax(masked))
-    chosen = score(best)
-    runner_up = _best_other_robot(masked, owner, best)
-    why = f"{chosen.robot} candidate {chosen.index} has the highest V = {chosen.v:.3f} among passing candidates"
-    if runner_up is not None:
-        other = score(runner_up)
-        why += f" (best of another robot: {other.robot} with V = {other.v:.3f})"
+    if allocation == MOST_PASSING:
+        support = np.where(supported, passing_counts, 0)
+        best_v = np.full(len(robots), -np.inf)
+        np.maximum.at(best_v, owner, masked)
+        winner = int(np.lexsort((-best_v, -support))[0])  # the most passing, then the best V
+        best = int(np.argmax(np.where(owner == winner, masked, -np.inf)))
+        chosen = score(best)
+        why = f"{chosen.robot} has the most passing candidates ({support[winner]})"
+        others = [r for r in np.argsort(-support, kind="stable") if r != winner and support[r] > 0]
+        if others:
+            why += f"; next: {robots[others[0]]} with {support[others[0]]}"
+        why += f"; its candidate {chosen.index} has the highest V = {chosen.v:.3f} of them"
+    else:
+        best = int(np.argmax(masked))
+        chosen = score(best)
+        runner_up = _best_other_robot(masked, owner, best)
+        why = f"{chosen.robot} candidate {chosen.index} has the highest V = {chosen.v:.3f} among passing candidates"
+        if runner_up is not None:
+            other = score(runner_up)
+            why += f" (best of another robot: {other.robot} with V = {other.v:.3f})"
     return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why + aside, passing, set_aside)
 
 
@@ -167,6 +193,13 @@ def check_min_passing(n: int, where: str) -> None:
 
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise IailError(f"{where}: min passing must be a whole number >= 1 (1 = the paper's rule), got {n!r}")
+
+
+def check_allocation(allocation: str, where: str) -> None:
+    from iail_data.errors import IailError
+
+    if allocation not in ALLOCATIONS:
+        raise IailError(f"{where}: allocation {allocation!r} is not one of {', '.join(ALLOCATIONS)}")
 
 
 def _set_aside_reason(set_aside: dict[str, int], min_passing: int) -> str:

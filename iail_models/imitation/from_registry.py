@@ -57,11 +57,13 @@ def build_imitator(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
+    allocation: str = "best-v",
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
     thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's).
     `intent_check`: pass only candidates that read as the demonstration (`intent_check`; needs a calibrated bundle).
-    `min_passing`: a learner takes part only with at least that many passing candidates (`check_min_passing`)."""
+    `min_passing`: a learner takes part only with at least that many passing candidates (`check_min_passing`);
+    `allocation`: how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)."""
     bundle = load_bundle(bundle_ref, registry_uri=registry_uri)
     for robot in learners:
         bundle.encoder(robot)  # one clear line when the bundle does not know a learner
@@ -87,7 +89,7 @@ def build_imitator(
         raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored', 'pairs' or 'fixed'")
     imitator = Imitator(
         gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds,
-        consensus=consensus, min_passing=min_passing,
+        consensus=consensus, min_passing=min_passing, allocation=allocation,
     )  # fmt: skip
     if intent_check:
         imitator.intent_check = IntentCheck.from_bundle(bundle)

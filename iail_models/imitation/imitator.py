@@ -14,9 +14,11 @@ from torch import nn
 
 from iail_data.errors import IailError
 from iail_models.imitation.association import (
+    BEST_V,
     BatchDecisions,
     Decision,
     associate_rows,
+    check_allocation,
     check_min_passing,
     decide,
     exp_cosines,
@@ -84,12 +86,15 @@ class Imitator:
         thresholds: Thresholds,
         consensus: int = PAPER,
         min_passing: int = 1,
+        allocation: str = BEST_V,
     ):
         check_consensus(consensus, "imitation")
         check_min_passing(min_passing, "imitation")
+        check_allocation(allocation, "imitation")
         self.intent_check: IntentCheck | None = None  # set one to pass only candidates read as the demonstration
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
         self.min_passing = min_passing  # a robot with fewer passing candidates takes no part (`check_min_passing`)
+        self.allocation = allocation  # how Eq. 11 gives a step to one robot (`association.ALLOCATIONS`)
         self.generators = generators
         self.motion_encoders = motion_encoders
         self.encode_texts = encode_texts
@@ -157,8 +162,9 @@ class Imitator:
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
         reads_as_demo = None if check is None else np.concatenate(reads)
         decision = decide(
-            robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo, self.min_passing
-        )
+            robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo, self.min_passing,
+            self.allocation,
+        )  # fmt: skip
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))

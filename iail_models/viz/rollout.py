@@ -166,6 +166,7 @@ def rollout_for(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
+    allocation: str = "best-v",
 ) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
@@ -175,7 +176,7 @@ def rollout_for(
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
     imitator, _ = build_imitator(
         bundle_ref, learners, generators, registry_uri, consensus=consensus, intent_check=intent_check,
-        min_passing=min_passing,
+        min_passing=min_passing, allocation=allocation,
     )  # fmt: skip
     return world, imitate_scenario(world, imitator, scenario, seed=seed, candidates=candidates)
 
@@ -192,15 +193,16 @@ def save_rollout_view(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
+    allocation: str = "best-v",
 ) -> RolloutViewSummary:
-    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus`, `intent_check` and
-    `min_passing` as in `iail imitate`."""
+    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus`, `intent_check`,
+    `min_passing` and `allocation` as in `iail imitate`."""
     out = Path(out)
     if out.suffix != ".rrd":
         raise RolloutViewError(f"{out}: a recording file must end in .rrd")
     world, rollout = rollout_for(
         bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, consensus, intent_check,
-        min_passing,
+        min_passing, allocation,
     )  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".rrd", dir=out.parent)
