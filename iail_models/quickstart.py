@@ -27,6 +27,7 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
 from iail_models.evaluation.runner import EvalRequest, run_evaluation
 from iail_models.generator import Generator
+from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import GeneratorSampler, model_folder
@@ -68,7 +69,7 @@ class QuickstartSettings:
     consensus: int = 1  # the chosen robot executes the mean of M of its best passing candidates (1: the argmax)
     intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
     min_passing: int = 1  # a learner takes part only with this many passing candidates (`check_min_passing`)
-    allocation: str = "best-v"  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
+    allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -152,7 +153,7 @@ class QuickstartSettings:
             consensus=4,
             intent_check=True,
             min_passing=8,
-            allocation="most-passing",
+            allocation=MOST_PASSING,
         )
 
     @classmethod

@@ -13,6 +13,7 @@ from iail_models.baselines.description import DescriptionBaseline, DescriptionCo
 from iail_models.data import LabelledDataset, load_labelled_dataset
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.protocols import SeedModels
+from iail_models.imitation.association import BEST_V
 from iail_models.imitation.from_registry import build_imitator
 
 
@@ -50,7 +51,7 @@ def build_seed_models(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
-    allocation: str = "best-v",
+    allocation: str = BEST_V,
 ) -> tuple[SeedModels, dict[str, str]]:
     """IAIL's imitator for the robots, plus each requested baseline trained with this seed; and what was used."""
     imitator, bundle = build_imitator(

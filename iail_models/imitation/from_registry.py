@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from iail_models.bundle import IntentionBundle
+from iail_models.imitation.association import BEST_V
 from iail_models.imitation.imitator import ImitationError, Imitator
 from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
@@ -57,7 +58,7 @@ def build_imitator(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
-    allocation: str = "best-v",
+    allocation: str = BEST_V,
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
     thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's).

@@ -17,6 +17,7 @@ from iail_data.errors import IailError
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import load_scenarios
 from iail_data.sim.team_world import TeamWorld
+from iail_models.imitation.association import BEST_V
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.imitation.team import TeamRollout, imitate_scenario
 
@@ -166,7 +167,7 @@ def rollout_for(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
-    allocation: str = "best-v",
+    allocation: str = BEST_V,
 ) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
@@ -193,7 +194,7 @@ def save_rollout_view(
     consensus: int = 1,
     intent_check: bool = False,
     min_passing: int = 1,
-    allocation: str = "best-v",
+    allocation: str = BEST_V,
 ) -> RolloutViewSummary:
     """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus`, `intent_check`,
     `min_passing` and `allocation` as in `iail imitate`."""
