@@ -24,6 +24,7 @@ from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
 from iail_models.dynamics import DynamicsConfig
 from iail_models.generator import Generator, GeneratorConfig
+from iail_models.imitation.association import MOST_PASSING
 from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.intent_check import IntentCheck, known_intents
 from iail_models.imitation.thresholds import Thresholds
@@ -161,6 +162,23 @@ def main() -> None:
         print(
             f"  the same step with the intent check ({len(intents)} intents, {check._texts.shape[0]} labels), "
             f"K={k}: {check_ms:.2f} ms against {plain_ms:.2f} ms ({check_ms / plain_ms:.2f}x)"
+        )
+
+    # The large preset's minimum of passing candidates and allocation by the most passing: thresholds that pass every
+    # candidate here, so that both rules do their work, against the paper's rules at the same thresholds.
+    everyone = Thresholds(valid=-10.0, aligned=0.0)
+    paper_rules = Imitator(imitator.generators, imitator.motion_encoders, _text_encoder, "unknown", everyone)
+    preset_rules = Imitator(
+        imitator.generators, imitator.motion_encoders, _text_encoder, "unknown", everyone, min_passing=8,
+        allocation=MOST_PASSING,
+    )  # fmt: skip
+    for k in (256, 4096):
+        repeats = 10 if k > 256 else 50
+        paper_ms = _median_ms(lambda k=k: paper_rules.step(target, states, candidates=k), repeats)
+        preset_ms = _median_ms(lambda k=k: preset_rules.step(target, states, candidates=k), repeats)
+        print(
+            f"  the same step with --min-passing 8 --allocation most-passing, K={k}: {preset_ms:.2f} ms against "
+            f"{paper_ms:.2f} ms with the paper's rules ({preset_ms / paper_ms:.2f}x)"
         )
 
     print("growth with K (4 learners):")
