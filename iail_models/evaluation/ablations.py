@@ -10,8 +10,8 @@ uses it, with it when not and the bundles carry the intents to check by: `iail_m
 robot taking part whatever its number of passing candidates, when the reference asks for a minimum
 (`iail_models.imitation.association.check_min_passing`); Eq. 11's best V over all learners when the reference gives
 a step to the learner with the most passing candidates (`iail_models.imitation.association.ALLOCATIONS`); a bundle
-trained with the paper's loss (Eqs. 2-5), when one
-is given; and the world's sensor and actuator noise scaled by each factor.
+trained with the paper's loss (Eqs. 2-5), when one is given; and the world's sensor and actuator noise scaled by each
+factor.
 """
 
 from __future__ import annotations
