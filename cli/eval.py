@@ -81,6 +81,7 @@ def _generators(values: list[str] | None) -> tuple[dict[str, str], dict[int, dic
 def _run(what: str, options: dict) -> None:
     """`options`: the command's parameters by name (see `_command`), so that they are listed once, in its signature."""
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
+    from iail_models.imitation.decision_rules import DecisionRules
 
     o = options
     generators, seed_generators = _generators(o["generator"])
@@ -98,10 +99,7 @@ def _run(what: str, options: dict) -> None:
         candidates=o["candidates"],
         world_seed=o["world_seed"],
         situation_runs=o["situation_runs"],
-        consensus=o["consensus"],
-        intent_check=o["intent_check"],
-        min_passing=o["min_passing"],
-        allocation=o["allocation"],
+        rules=DecisionRules(o["consensus"], o["intent_check"], o["min_passing"], o["allocation"]),
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],

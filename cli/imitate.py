@@ -144,6 +144,8 @@ def imitate(
 ) -> None:
     """Sample each learner's candidates, score them against the demonstration (V_valid, V_aligned), pick or stay
     inactive; in a world, execute each decision and report what it achieved."""
+    from iail_models.imitation.decision_rules import DecisionRules
+
     _run(
         model,
         learners,
@@ -154,10 +156,7 @@ def imitate(
         scenario,
         candidates,
         thresholds,
-        consensus,
-        intent_check,
-        min_passing,
-        allocation,
+        DecisionRules(consensus, intent_check, min_passing, allocation),
         seed,
         registry_uri,
         as_json,
@@ -174,10 +173,7 @@ def _run(
     scenario_ref,
     candidates,
     threshold_mode,
-    consensus,
-    intent_check,
-    min_passing,
-    allocation,
+    rules,
     seed,
     registry_uri,
     as_json,
@@ -210,10 +206,7 @@ def _run(
         generator_refs(generator, team),
         registry_uri=registry_uri,
         threshold_mode=threshold_mode,
-        consensus=consensus,
-        intent_check=intent_check,
-        min_passing=min_passing,
-        allocation=allocation,
+        rules=rules,
     )
 
     if scen is not None and not demos:

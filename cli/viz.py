@@ -128,6 +128,7 @@ def rollout(
 ) -> None:
     """The world map and every robot's motion for the demonstration, then for the imitation, on `step` and `time`
     timelines, with each step's decision (chosen robot, top candidates, or why the team stayed inactive)."""
+    from iail_models.imitation.decision_rules import DecisionRules
     from iail_models.viz.rollout import save_rollout_view
 
     if world != "team":
@@ -135,12 +136,10 @@ def rollout(
     path, _, index = scenario.rpartition(":")
     if not path or not index.isdigit():
         raise IailError(f"--scenario {scenario!r}: expected FILE:N")
+    rules = DecisionRules(consensus, intent_check, min_passing, allocation)
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
-    summary = save_rollout_view(
-        model, path, int(index), out, generators or None, registry_uri, candidates, seed, consensus, intent_check,
-        min_passing, allocation,
-    )  # fmt: skip
+    summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed, rules)
     if as_json:
         print_json(summary)
         return

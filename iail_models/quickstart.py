@@ -29,6 +29,7 @@ from iail_models.evaluation.runner import EvalRequest, run_evaluation
 from iail_models.generator import Generator
 from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
+from iail_models.imitation.decision_rules import DecisionRules
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import GeneratorSampler, model_folder
 from iail_models.parallel import default_workers, run_per_robot, worker_pool
@@ -180,6 +181,12 @@ class QuickstartSettings:
     def evaluation(self) -> dict[str, Any]:
         """The fields only the evaluation depends on: a change re-runs it, not the training before it."""
         return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
+
+    @property
+    def rules(self) -> DecisionRules:
+        """How the evaluation's and the recording's imitators decide (kept as flat fields above, the way a preset
+        states them and the quickstart's record stores them)."""
+        return DecisionRules(self.consensus, self.intent_check, self.min_passing, self.allocation)
 
 
 @dataclass
@@ -409,10 +416,7 @@ def run_quickstart(
             seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
             scenarios=settings.scenarios,
             candidates=settings.candidates,
-            consensus=settings.consensus,
-            intent_check=settings.intent_check,
-            min_passing=settings.min_passing,
-            allocation=settings.allocation,
+            rules=settings.rules,
             registry_uri=registry_uri,
             world_seed=settings.seed,
             situation_runs=settings.situation_runs,
@@ -444,10 +448,7 @@ def run_quickstart(
                 registry_uri=registry_uri,
                 candidates=settings.candidates,
                 seed=settings.seed,
-                consensus=settings.consensus,
-                intent_check=settings.intent_check,
-                min_passing=settings.min_passing,
-                allocation=settings.allocation,
+                rules=settings.rules,
             )
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)

@@ -11,7 +11,7 @@ from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import learner_chain, learner_start, sample_scenarios
-from iail_models.evaluation.ablations import run_team_ablations
+from iail_models.evaluation.ablations import run_team_ablations, team_ablation_variants
 from iail_models.evaluation.latent_metrics import task_key
 from iail_models.evaluation.protocols import (
     held_out_latent_set,
@@ -30,6 +30,7 @@ from iail_models.evaluation.team_metrics import (
     team_tables,
 )
 from iail_models.imitation.association import BEST_V, MOST_PASSING
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
@@ -247,17 +248,21 @@ def test_ablations_change_one_thing_each_against_the_reference():
     start = learner_start(world, sample_scenarios(world, 1, 0)[0])
     intents = [i for r in world.file.teams["learner"] for i, _ in world.intents_in(r, start)]
 
-    def build(seed, ref, mode, consensus, checked, least, allocation):
-        calls.append((seed, ref, mode, consensus, checked, least, allocation))
+    def build(seed, ref, mode, rules):
+        calls.append((seed, ref, mode, rules.consensus, rules.intent_check, rules.min_passing, rules.allocation))
         thresholds = stored if mode == "stored" else Thresholds()  # the paper's default pair
         imitator = Imitator(
-            gens, encs, annotation.encode, "unknown", thresholds, consensus=consensus, min_passing=least,
-            allocation=allocation,
+            gens, encs, annotation.encode, "unknown", thresholds, consensus=rules.consensus,
+            min_passing=rules.min_passing, allocation=rules.allocation,
         )  # fmt: skip
-        imitator.intent_check = IntentCheck(intents, annotation.encode) if checked else None
+        imitator.intent_check = IntentCheck(intents, annotation.encode) if rules.intent_check else None
         return imitator
 
-    rows = run_team_ablations(world, build, ["ours"], [0], ["paper"], scenarios=2, candidates=8, noise_factors=(0.0,))
+    def ablations(rules=PAPERS, checkable=True, paper_loss=(), noise=(), scenarios=1):
+        variants = team_ablation_variants(world, ["ours"], rules, checkable, paper_loss, noise)
+        return run_team_ablations(world, build, variants, [0], scenarios=scenarios, candidates=8)
+
+    rows = ablations(paper_loss=["paper"], noise=(0.0,), scenarios=2)
     names = [r.name for r in rows]
     assert names == [
         "reference",
@@ -282,8 +287,7 @@ def test_ablations_change_one_thing_each_against_the_reference():
     # step to the learner with the most passing candidates, a row with the paper's best V; bundles that cannot
     # check, no row for it.
     calls.clear()
-    rows = run_team_ablations(world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), consensus=8,
-                              intent_check=True, min_passing=3, allocation=MOST_PASSING)  # fmt: skip
+    rows = ablations(DecisionRules(consensus=8, intent_check=True, min_passing=3, allocation=MOST_PASSING))
     names = [r.name for r in rows]
     assert names[-4:] == ["argmax", "no intent check", "no minimum of passing candidates", "best V over all learners"]
     assert [c[3:] for c in calls[-4:]] == [
@@ -293,12 +297,10 @@ def test_ablations_change_one_thing_each_against_the_reference():
     assert "mean of the best 8" in rows[0].changes and "with the intent check" in rows[0].changes
     assert "at least 3 passing candidates" in rows[0].changes and "the most passing candidates" in rows[0].changes
     calls.clear()
-    rows = run_team_ablations(
-        world, build, ["ours"], [0], scenarios=1, candidates=8, noise_factors=(), intent_check=None
-    )
+    rows = ablations(checkable=False)
     assert [r.name for r in rows] == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4"]
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
-    ours = {0: build(0, "ours", "stored", 1, False, 1, BEST_V)}
+    ours = {0: build(0, "ours", "stored", PAPERS)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
     assert rows[0].task_success == table1["Task success"].rate

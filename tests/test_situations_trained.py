@@ -26,13 +26,13 @@ from iail_data.sim.situations import load_situations
 from iail_models.evaluation.situations import run_situations, situation_rollouts
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.imitation.team import demonstration_of, observe_learners
+from iail_models.quickstart import QuickstartSettings
 
 MODELS = Path(__file__).parent / "trained_models" / "team-large-seed0"
 LEARNERS = ["cuboat", "single_arm", "pepper", "diablo"]
 RUNS = 10
-CANDIDATES = 4096  # the large preset's
-MIN_PASSING = 8  # the large preset's
-ALLOCATION = "most-passing"  # the large preset's
+PRESET = QuickstartSettings.large()  # the models' preset: its candidates and decision rules
+CANDIDATES = PRESET.candidates
 
 
 @pytest.fixture(scope="module")
@@ -43,10 +43,7 @@ def world():
 @pytest.fixture(scope="module")
 def imitator():
     generators = {r: MODELS / f"generator-{r}" for r in LEARNERS}
-    built, _ = build_imitator(
-        MODELS / "intention", LEARNERS, generators, consensus=4, intent_check=True, min_passing=MIN_PASSING,
-        allocation=ALLOCATION,
-    )  # fmt: skip
+    built, _ = build_imitator(MODELS / "intention", LEARNERS, generators, rules=PRESET.rules)
     return built
 
 

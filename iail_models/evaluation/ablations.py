@@ -17,19 +17,20 @@ factor.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 from iail_data.sim.world import World
 from iail_models.evaluation.protocols import run_team_protocol
 from iail_models.evaluation.team_metrics import team_tables
-from iail_models.imitation.association import BEST_V, MOST_PASSING
+from iail_models.imitation.association import BEST_V
 from iail_models.imitation.consensus import PAPER
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.imitator import Imitator
 
-# (training seed, bundle reference, threshold mode, consensus, intent check, min passing, allocation) -> that seed's
-# imitator; the runner builds them from the registry.
-BuildImitator = Callable[[int, str, str, int, bool, int, str], Imitator]
+# (training seed, bundle reference, threshold mode, decision rules) -> that seed's imitator; the runner builds them
+# from the registry.
+BuildImitator = Callable[[int, str, str, DecisionRules], Imitator]
 DEFAULT_NOISE_FACTORS = (0.0, 2.0)
 CONSENSUS_ABLATION = 4  # candidates averaged by the consensus variant when the reference takes the argmax
 
@@ -42,10 +43,7 @@ class Variant(NamedTuple):
     refs: Sequence[str]
     mode: str  # threshold mode
     world: World
-    consensus: int
-    intent_check: bool
-    min_passing: int
-    allocation: str
+    rules: DecisionRules
 
 
 @dataclass(frozen=True)
@@ -74,50 +72,28 @@ def _row(name: str, changes: str, outcomes, learners: Sequence[str]) -> Ablation
     )
 
 
-def run_team_ablations(
+def team_ablation_variants(
     world: World,
-    build: BuildImitator,
     models: Sequence[str],
-    seeds: Sequence[int],
+    rules: DecisionRules = PAPERS,
+    intent_checkable: bool = True,
     paper_loss_models: Sequence[str] = (),
-    scenarios: int = 30,
-    world_seed: int = 0,
-    candidates: int = 256,
     noise_factors: Sequence[float] = DEFAULT_NOISE_FACTORS,
-    consensus: int = PAPER,
-    intent_check: bool | None = False,
-    min_passing: int = 1,
-    allocation: str = BEST_V,
-    on_variant: Callable[[str], None] | None = None,
-) -> list[AblationRow]:
-    """One row per variant, the reference first; `models` and `paper_loss_models` hold one reference per seed.
-    `consensus` is the reference's choice of the executed motion (`iail_models.imitation.consensus`),
-    `intent_check` whether it passes only candidates read as the demonstration (None: the bundles cannot check, they
-    carry no calibration intents, so there is no row for the other way), `min_passing` the fewest passing candidates
-    with which a robot takes part (above 1, a row without the minimum), `allocation` how Eq. 11 gives a step to one
-    robot (other than the paper's, a row with the paper's)."""
-    learners = list(world.file.teams["learner"])
-
-    def protocol(refs: Sequence[str], mode: str, in_world: World, chosen_by: int, checked: bool, least: int, to: str):
-        imitators = {
-            seed: build(seed, ref, mode, chosen_by, checked, least, to) for seed, ref in zip(seeds, refs, strict=True)
-        }
-        return run_team_protocol(in_world, imitators, scenarios, world_seed, candidates)
-
-    executes = "the best candidate" if consensus == PAPER else f"the mean of the best {consensus} candidates"
-    checked = ", with the intent check" if intent_check else ""
-    if min_passing > 1:
-        checked += f", each robot taking part only with at least {min_passing} passing candidates"
-    if allocation == MOST_PASSING:
-        checked += ", each step going to the robot with the most passing candidates"
+) -> list[Variant]:
+    """The variants, the reference first: `models` (one reference per seed) deciding by `rules`, then one change
+    each. The other way to pass candidates needs bundles that carry the intents to check by: without
+    `intent_checkable`, a reference without the check gets no row for it. A rule that is not the paper's gets a row
+    with the paper's; `paper_loss_models` (one per seed), a row with them."""
 
     def variant(name: str, changes: str, **change) -> Variant:
-        same = Variant(name, changes, models, "stored", world, consensus, bool(intent_check), min_passing, allocation)
-        return same._replace(**change)
+        return Variant(name, changes, models, "stored", world, rules)._replace(**change)
 
-    reference = f"our bundle as stored (improved loss, calibrated thresholds), default noise, executing {executes}"
+    def ruled(name: str, changes: str, **rule) -> Variant:
+        return variant(name, changes, rules=replace(rules, **rule))
+
+    reference = "our bundle as stored (improved loss, calibrated thresholds), default noise, " + rules.describe()
     variants = [
-        variant("reference", reference + checked),
+        variant("reference", reference),
         variant("fixed thresholds", "the paper's one fixed threshold pair for every robot", mode="fixed"),
         variant(
             "pair-calibrated thresholds",
@@ -125,36 +101,53 @@ def run_team_ablations(
             mode="pairs",
         ),
     ]
-    if consensus == PAPER:
+    if rules.consensus == PAPER:
         changes = (
             f"the chosen robot executes the mean of {CONSENSUS_ABLATION} of its best passing candidates, those nearest "
             "their medoid"
         )
-        variants.append(variant(f"consensus of {CONSENSUS_ABLATION}", changes, consensus=CONSENSUS_ABLATION))
+        variants.append(ruled(f"consensus of {CONSENSUS_ABLATION}", changes, consensus=CONSENSUS_ABLATION))
     else:
         changes = "the chosen robot executes its best candidate alone (the paper's Eq. 10)"
-        variants.append(variant("argmax", changes, consensus=PAPER))
-    if intent_check:
+        variants.append(ruled("argmax", changes, consensus=PAPER))
+    if rules.intent_check:
         changes = "every valid and aligned candidate passes, whatever it reads as (the paper's Eq. 8)"
-        variants.append(variant("no intent check", changes, intent_check=False))
-    elif intent_check is not None:
+        variants.append(ruled("no intent check", changes, intent_check=False))
+    elif intent_checkable:
         changes = "only candidates that read as the demonstration's intent pass (`intent_check`)"
-        variants.append(variant("intent check", changes, intent_check=True))
-    if min_passing > 1:
+        variants.append(ruled("intent check", changes, intent_check=True))
+    if rules.min_passing > 1:
         changes = "a robot takes part with any number of passing candidates, one will do (the paper's rule)"
-        variants.append(variant("no minimum of passing candidates", changes, min_passing=1))
-    if allocation != BEST_V:
+        variants.append(ruled("no minimum of passing candidates", changes, min_passing=1))
+    if rules.allocation != BEST_V:
         changes = "each step goes to the robot of the best V over all learners' passing candidates (the paper's Eq. 11)"
-        variants.append(variant("best V over all learners", changes, allocation=BEST_V))
+        variants.append(ruled("best V over all learners", changes, allocation=BEST_V))
     if paper_loss_models:
         changes = "intention space trained with the paper's loss (Eqs. 2-5)"
         variants.append(variant("paper loss", changes, refs=paper_loss_models))
     for factor in noise_factors:
         noisy = world.with_noise(sensor=world.sensor_noise * factor, actuator=world.actuator_noise * factor)
         variants.append(variant(f"noise x{factor:g}", f"sensor and actuator noise x{factor:g}", world=noisy))
+    return variants
+
+
+def run_team_ablations(
+    world: World,
+    build: BuildImitator,
+    variants: Sequence[Variant],
+    seeds: Sequence[int],
+    scenarios: int = 30,
+    world_seed: int = 0,
+    candidates: int = 256,
+    on_variant: Callable[[str], None] | None = None,
+) -> list[AblationRow]:
+    """One row per variant (`team_ablation_variants`), each the team protocol on the same scenarios with one imitator
+    per seed."""
+    learners = list(world.file.teams["learner"])
     rows = []
     for v in variants:
-        outcomes = protocol(v.refs, v.mode, v.world, v.consensus, v.intent_check, v.min_passing, v.allocation)
+        imitators = {seed: build(seed, ref, v.mode, v.rules) for seed, ref in zip(seeds, v.refs, strict=True)}
+        outcomes = run_team_protocol(v.world, imitators, scenarios, world_seed, candidates)
         rows.append(_row(v.name, v.changes, outcomes, learners))
         if on_variant is not None:
             on_variant(v.name)

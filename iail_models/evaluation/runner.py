@@ -21,7 +21,7 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.situations import load_situations
 from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
-from iail_models.evaluation.ablations import DEFAULT_NOISE_FACTORS, run_team_ablations
+from iail_models.evaluation.ablations import run_team_ablations, team_ablation_variants
 from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import (
@@ -41,8 +41,8 @@ from iail_models.evaluation.team_metrics import (
     step_table,
     team_tables,
 )
-from iail_models.imitation.association import BEST_V, MOST_PASSING, check_allocation, check_min_passing
-from iail_models.imitation.consensus import check_consensus
+from iail_models.imitation.association import MOST_PASSING
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import load_bundle
@@ -84,10 +84,7 @@ class EvalRequest:
     paper_loss_models: list[str] = field(default_factory=list)  # the ablation's bundles, one per seed
     heldout: list[Path] = field(default_factory=list)  # held-out simulated datasets: the generators' check
     situation_runs: int = 10  # rollouts of each Fig. 3D situation per seed
-    consensus: int = 1  # IAIL executes the mean of the chosen robot's best M passing candidates (1: the argmax)
-    intent_check: bool = False  # IAIL passes only candidates that read as the demonstration (`intent_check`)
-    min_passing: int = 1  # a learner takes part only with at least this many passing candidates (`check_min_passing`)
-    allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
+    rules: DecisionRules = PAPERS  # how IAIL's imitators decide (`DecisionRules`)
 
     def reproduce_command(self) -> str:
         """The exact `iail eval` command line that asks for this evaluation again."""
@@ -117,15 +114,8 @@ class EvalRequest:
             str(self.world_seed),
             "--situation-runs",
             str(self.situation_runs),
-            "--consensus",
-            str(self.consensus),
+            *self.rules.options(),
         ]
-        if self.intent_check:
-            args += ["--intent-check"]
-        if self.min_passing > 1:
-            args += ["--min-passing", str(self.min_passing)]
-        if self.allocation != BEST_V:
-            args += ["--allocation", self.allocation]
         if self.baseline_steps is not None:
             args += ["--baseline-steps", str(self.baseline_steps)]
         for ref in self.paper_loss_models:
@@ -155,9 +145,6 @@ class EvalRequest:
             raise IailError(f"--generator {stray[0]}:ROBOT=REF: seed {stray[0]} is not the seed of any --model")
         if self.situation_runs < 1:
             raise IailError(f"--situation-runs must be >= 1 (got {self.situation_runs})")
-        check_consensus(self.consensus, "--consensus")
-        check_min_passing(self.min_passing, "--min-passing")
-        check_allocation(self.allocation, "--allocation")
         if self.runs < 2 or self.scenarios < 1:
             raise IailError(f"--runs must be >= 2 and --scenarios >= 1 (got {self.runs} and {self.scenarios})")
         if self.paper_loss_models and len(self.paper_loss_models) != len(self.models):
@@ -185,23 +172,24 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
-    if request.consensus > 1:
+    rules = request.rules
+    if rules.consensus > 1:
         inputs.notes.append(
-            f"IAIL executes the mean of {request.consensus} of the chosen robot's best passing candidates, those "
-            f"nearest their medoid (`--consensus {request.consensus}`), not its best alone; the ablations' argmax row "
+            f"IAIL executes the mean of {rules.consensus} of the chosen robot's best passing candidates, those "
+            f"nearest their medoid (`--consensus {rules.consensus}`), not its best alone; the ablations' argmax row "
             "is the paper's Eq. 10."
         )
-    if request.intent_check:
+    if rules.intent_check:
         inputs.notes.append(
             "IAIL passes only candidates that read as the demonstration's intent (`--intent-check`, not the paper's); "
             "the ablations' row without it is the paper's Eq. 8."
         )
-    if request.min_passing > 1:
+    if rules.min_passing > 1:
         inputs.notes.append(
-            f"A learner takes part in a decision only when at least {request.min_passing} of its candidates pass "
-            f"(`--min-passing {request.min_passing}`, not the paper's); the ablations' row without it lets one do."
+            f"A learner takes part in a decision only when at least {rules.min_passing} of its candidates pass "
+            f"(`--min-passing {rules.min_passing}`, not the paper's); the ablations' row without it lets one do."
         )
-    if request.allocation == MOST_PASSING:
+    if rules.allocation == MOST_PASSING:
         inputs.notes.append(
             "Eq. 11 gives each step to the learner with the most passing candidates, then its best V "
             "(`--allocation most-passing`, not the paper's); the ablations' row with the best V over all learners is."
@@ -234,10 +222,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                     request.generators_for(seed),
                     request.registry_uri,
                     settings,
-                    consensus=request.consensus,
-                    intent_check=request.intent_check,
-                    min_passing=request.min_passing,
-                    allocation=request.allocation,
+                    rules=rules,
                 )
                 per_seed.append(models)
                 inputs.models.update(versions)
@@ -259,10 +244,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         imitators = {}
         for seed, ref in zip(seeds, request.models, strict=True):
             generators = request.generators_for(seed)
-            imitators[seed], _ = build_imitator(
-                ref, learners, generators, request.registry_uri, consensus=request.consensus,
-                intent_check=request.intent_check, min_passing=request.min_passing, allocation=request.allocation,
-            )  # fmt: skip
+            imitators[seed], _ = build_imitator(ref, learners, generators, request.registry_uri, rules=rules)
             inputs.thresholds[seed] = {"learners": learners, **imitators[seed].thresholds.to_dict()}
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
             for robot in learners:
@@ -314,37 +296,29 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
         world = load_world("team")
         learners = list(world.file.teams["learner"])
 
-        def build(seed: int, ref: str, mode: str, consensus: int, intent_check: bool, min_passing: int, to: str):
+        def build(seed: int, ref: str, mode: str, rules: DecisionRules):
             generators = request.generators_for(seed)
-            return build_imitator(
-                ref, learners, generators, request.registry_uri, threshold_mode=mode, consensus=consensus,
-                intent_check=intent_check, min_passing=min_passing, allocation=to,
-            )[0]  # fmt: skip
+            return build_imitator(ref, learners, generators, request.registry_uri, threshold_mode=mode, rules=rules)[0]
 
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
         # With the check off, its row needs bundles that carry the intents to check by (calibrated ones).
-        checked = request.intent_check or (False if first.extra.get(KNOWN_INTENTS) else None)
-        # reference, fixed thresholds, pair-calibrated thresholds, the other executed motion, the other intent check,
-        # without the minimum of passing candidates, the paper's allocation, the paper's loss, each noise factor
-        variants = (
-            4 + (checked is not None) + (request.min_passing > 1) + (request.allocation != BEST_V)
-            + len(DEFAULT_NOISE_FACTORS) + (1 if request.paper_loss_models else 0)
-        )  # fmt: skip
-        with stage(f"ablations: {variants} variants x {request.scenarios} team scenarios", variants) as bar:
+        variants = team_ablation_variants(
+            world,
+            request.models,
+            rules,
+            intent_checkable=bool(first.extra.get(KNOWN_INTENTS)),
+            paper_loss_models=request.paper_loss_models,
+        )
+        with stage(f"ablations: {len(variants)} variants x {request.scenarios} team scenarios", len(variants)) as bar:
             inputs.ablations = run_team_ablations(
                 world,
                 build,
-                request.models,
+                variants,
                 seeds,
-                request.paper_loss_models,
                 request.scenarios,
                 request.world_seed,
                 request.candidates,
-                consensus=request.consensus,
-                intent_check=checked,
-                min_passing=request.min_passing,
-                allocation=request.allocation,
                 on_variant=lambda _n: bar.advance(1),
             )
     if request.heldout:

@@ -13,7 +13,7 @@ from iail_models.baselines.description import DescriptionBaseline, DescriptionCo
 from iail_models.data import LabelledDataset, load_labelled_dataset
 from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.protocols import SeedModels
-from iail_models.imitation.association import BEST_V
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.from_registry import build_imitator
 
 
@@ -48,16 +48,11 @@ def build_seed_models(
     registry_uri: str | None = None,
     settings: BaselineSettings = BaselineSettings(),
     on_trained: Callable[[str], None] | None = None,
-    consensus: int = 1,
-    intent_check: bool = False,
-    min_passing: int = 1,
-    allocation: str = BEST_V,
+    rules: DecisionRules = PAPERS,
 ) -> tuple[SeedModels, dict[str, str]]:
-    """IAIL's imitator for the robots, plus each requested baseline trained with this seed; and what was used."""
-    imitator, bundle = build_imitator(
-        bundle_ref, list(robots), generators, registry_uri, consensus=consensus, intent_check=intent_check,
-        min_passing=min_passing, allocation=allocation,
-    )  # fmt: skip
+    """IAIL's imitator for the robots, deciding by `rules`, plus each requested baseline trained with this seed; and
+    what was used."""
+    imitator, bundle = build_imitator(bundle_ref, list(robots), generators, registry_uri, rules=rules)
     provenance = bundle.extra.get("provenance", {})
     versions = {f"seed {seed} intention bundle": _describe(bundle_ref, provenance)}
     for robot in robots:

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from iail_models.bundle import IntentionBundle
-from iail_models.imitation.association import BEST_V
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.imitator import ImitationError, Imitator
 from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
@@ -55,16 +55,11 @@ def build_imitator(
     generators: dict[str, str | Path] | None = None,
     registry_uri: str | None = None,
     threshold_mode: str = "stored",
-    consensus: int = 1,
-    intent_check: bool = False,
-    min_passing: int = 1,
-    allocation: str = BEST_V,
+    rules: DecisionRules = PAPERS,
 ) -> tuple[Imitator, IntentionBundle]:
     """`threshold_mode`: `stored` (what the bundle carries: calibrated when calibrated), `pairs` (the aligned
     thresholds calibrated on expert pairs, where calibration on decisions replaced them), or `fixed` (the paper's).
-    `intent_check`: pass only candidates that read as the demonstration (`intent_check`; needs a calibrated bundle).
-    `min_passing`: a learner takes part only with at least that many passing candidates (`check_min_passing`);
-    `allocation`: how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)."""
+    `rules`: how a step's candidates become a decision (`DecisionRules`; its intent check needs a calibrated bundle)."""
     bundle = load_bundle(bundle_ref, registry_uri=registry_uri)
     for robot in learners:
         bundle.encoder(robot)  # one clear line when the bundle does not know a learner
@@ -90,8 +85,8 @@ def build_imitator(
         raise ImitationError(f"threshold mode {threshold_mode!r}: use 'stored', 'pairs' or 'fixed'")
     imitator = Imitator(
         gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds,
-        consensus=consensus, min_passing=min_passing, allocation=allocation,
+        consensus=rules.consensus, min_passing=rules.min_passing, allocation=rules.allocation,
     )  # fmt: skip
-    if intent_check:
+    if rules.intent_check:
         imitator.intent_check = IntentCheck.from_bundle(bundle)
     return imitator, bundle

@@ -17,7 +17,7 @@ from iail_data.errors import IailError
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import load_scenarios
 from iail_data.sim.team_world import TeamWorld
-from iail_models.imitation.association import BEST_V
+from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.imitation.team import TeamRollout, imitate_scenario
 
@@ -164,10 +164,7 @@ def rollout_for(
     registry_uri: str | None,
     candidates: int,
     seed: int,
-    consensus: int = 1,
-    intent_check: bool = False,
-    min_passing: int = 1,
-    allocation: str = BEST_V,
+    rules: DecisionRules = PAPERS,
 ) -> tuple[TeamWorld, TeamRollout]:
     world = load_world("team")
     scenarios = load_scenarios(scenario_file)
@@ -175,10 +172,7 @@ def rollout_for(
         raise RolloutViewError(f"{scenario_file}: no scenario {index} (it has {len(scenarios)})")
     scenario = scenarios[index]
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
-    imitator, _ = build_imitator(
-        bundle_ref, learners, generators, registry_uri, consensus=consensus, intent_check=intent_check,
-        min_passing=min_passing, allocation=allocation,
-    )  # fmt: skip
+    imitator, _ = build_imitator(bundle_ref, learners, generators, registry_uri, rules=rules)
     return world, imitate_scenario(world, imitator, scenario, seed=seed, candidates=candidates)
 
 
@@ -191,20 +185,14 @@ def save_rollout_view(
     registry_uri: str | None = None,
     candidates: int = 256,
     seed: int = 0,
-    consensus: int = 1,
-    intent_check: bool = False,
-    min_passing: int = 1,
-    allocation: str = BEST_V,
+    rules: DecisionRules = PAPERS,
 ) -> RolloutViewSummary:
-    """Imitate one scenario and write its recording to `out` (.rrd) atomically; `consensus`, `intent_check`,
-    `min_passing` and `allocation` as in `iail imitate`."""
+    """Imitate one scenario, deciding by `rules` (as `iail imitate` does), and write its recording to `out` (.rrd)
+    atomically."""
     out = Path(out)
     if out.suffix != ".rrd":
         raise RolloutViewError(f"{out}: a recording file must end in .rrd")
-    world, rollout = rollout_for(
-        bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, consensus, intent_check,
-        min_passing, allocation,
-    )  # fmt: skip
+    world, rollout = rollout_for(bundle_ref, scenario_file, index, generators, registry_uri, candidates, seed, rules)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".rrd", dir=out.parent)
     os.close(fd)
