@@ -255,6 +255,18 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
     lines += ["### Table 1", ""] + _table(
         ["", "scenarios", "mean achieved", "rate", "paper scenarios", "paper mean", "paper rate"], rows
     )
+    ceiling = team.open_loop_ceiling
+    if ceiling is not None and ceiling.rate is not None:
+        lost = ", ".join(f"{step} {n}" for step, n in sorted(ceiling.lost_steps.items(), key=lambda kv: -kv[1]))
+        lines += [
+            f"Open-loop ceiling: a perfect imitator (each step by the robot the learner team's expert chain gives "
+            f"it, executing its own expert's motion planned without noise from the world as it is) executed open "
+            f"loop under the world's noise, as imitation executes, succeeds in {ceiling.succeeded} of "
+            f"{ceiling.runs} runs ({ceiling.rate:.0%}; {ceiling.runs_per_scenario} runs per feasible scenario). "
+            f"Steps lost on the way: {lost or 'none'}. Above it, a learner would need motions that withstand the "
+            "noise better than its own expert's.",
+            "",
+        ]
 
     def share(v: float | None) -> str:
         return "–" if v is None else f"{v:.0%}"
@@ -301,6 +313,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "instruction_agreement": team.instruction_agreement,
         "instruction_agreement_imitated": team.instruction_agreement_imitated,
         "instruction_agreement_scenarios": team.instruction_agreement_scenarios,
+        "open_loop_ceiling": None if team.open_loop_ceiling is None else team.open_loop_ceiling.to_dict(),
         "seeds": team.seeds,
     }
     sections = (
@@ -475,9 +488,11 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
             )
     if inputs.team is not None:
         rows = {r.name: r for r in inputs.team.table1}
+        ceiling = inputs.team.open_loop_ceiling
+        within = "" if ceiling is None or ceiling.rate is None else f"; open-loop ceiling {ceiling.rate:.0%}"
         checks.append(
             (
-                f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%)",
+                f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%{within})",
                 rows["Task success"].rate >= 0.95,
             )
         )

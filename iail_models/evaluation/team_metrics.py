@@ -19,10 +19,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from iail_data.errors import IailError
+
+if TYPE_CHECKING:  # the ceiling's module runs the world's scenarios, which these tables never need to import
+    from iail_models.evaluation.team_ceiling import TeamCeiling
 
 SITUATIONS = ("same_item", "same_class", "infeasible")
 # What the team did with one demonstrated step: what imitation accepts of the demonstrated intent (the place, or the
@@ -118,6 +122,9 @@ class TeamTables:
     instruction_agreement_scenarios: float | None = None
     # Fig. 3D's situations, each rolled out many times (`iail_models.evaluation.situations`; empty: not run).
     situations: list = field(default_factory=list)
+    # The task success a perfect imitator reaches executing open loop (`iail_models.evaluation.team_ceiling`;
+    # None: not measured).
+    open_loop_ceiling: TeamCeiling | None = None
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:

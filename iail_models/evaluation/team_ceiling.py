@@ -1,0 +1,94 @@
+"""The team task's open-loop ceiling: the task success a perfect imitator would reach in this world. Every step goes
+to the robot the learner team's expert chain gives it (`learner_chain`), and that robot executes its own expert's
+motion, planned by the closed-loop expert without noise from the world as it actually is at that step, then
+executed open loop under the world's noise (how imitation executes a chosen candidate), step after step.
+
+Imitation executes open loop, so this bounds Table 1's task success from the world's side: a step the expert's own
+motion loses open loop is lost to the world's execution, not to the models. In the team world that is mostly Pepper's
+picks (its hand must meet the item within the grasp radius after a drive whose heading noise grows with distance)
+and Diablo's handover preparations. No models are involved: it costs a few seconds of simulation."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from iail_data.errors import IailError
+from iail_data.intent import Intent
+from iail_data.sim.scenarios import learner_chain, learner_start, sample_scenarios
+from iail_data.sim.state import DELIVERED, WorldState
+from iail_data.sim.world import World
+from iail_models.evaluation.protocols import stable_seed
+from iail_models.imitation.calibration import acceptance_key
+
+PLAN_TRIES = 8  # expert draws per step (`learner_chain` finds the chain with 2; a ceiling may look further)
+
+
+@dataclass(frozen=True)
+class TeamCeiling:
+    runs: int  # feasible scenarios x runs per scenario
+    succeeded: int  # runs that delivered an item of the demonstrated class to the destination
+    runs_per_scenario: int
+    # "phase by robot" -> runs in which that chain step did not achieve its intent (a run may lose several)
+    lost_steps: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def rate(self) -> float | None:
+        return self.succeeded / self.runs if self.runs else None
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "rate": self.rate}
+
+
+def open_loop_ceiling(world: World, scenarios: int, world_seed: int, runs_per_scenario: int = 3) -> TeamCeiling:
+    """Each feasible scenario among `sample_scenarios(world, scenarios, world_seed)` run `runs_per_scenario` times,
+    each run under its own execution noise. A step that fails leaves the world as it left it and the chain goes on,
+    as the team protocol does; success is Table 1's: an item of the demonstrated class delivered to the destination."""
+    if runs_per_scenario < 1:
+        raise IailError(f"open-loop ceiling: runs per scenario must be >= 1 (got {runs_per_scenario})")
+    planner = world.with_noise(sensor=0.0, actuator=0.0)
+    runs = succeeded = 0
+    lost: Counter[str] = Counter()
+    for scenario in sample_scenarios(world, scenarios, world_seed):
+        chain = learner_chain(world, scenario)
+        if not chain:
+            continue
+        wanted = world.catalogue.get(scenario.demo_item).item_class
+        for run in range(runs_per_scenario):
+            noise = np.random.default_rng(stable_seed("open-loop ceiling", world_seed, scenario.id, run))
+            ws = learner_start(world, scenario)
+            for k, step in enumerate(chain):
+                plan = _plan(planner, step.robot, ws, step.intent, stable_seed("open-loop plan", scenario.id, run, k))
+                if plan is None:  # from where the world now is, the expert finds no motion that does it
+                    lost[f"{step.phase} by {step.robot}"] += 1
+                    continue
+                execution = world.execute(step.robot, ws, plan, noise)
+                achieved = execution.intent
+                if not (achieved.is_task and acceptance_key(achieved) == acceptance_key(step.intent)):
+                    lost[f"{step.phase} by {step.robot}"] += 1
+                ws = execution.world_state
+            runs += 1
+            succeeded += _delivered(world, ws, scenario.destination, wanted)
+    return TeamCeiling(runs, succeeded, runs_per_scenario, dict(sorted(lost.items())))
+
+
+def _plan(planner: World, robot: str, ws: WorldState, intent: Intent, seed: int) -> np.ndarray | None:
+    """The expert's actions for `intent` from `ws` that achieve it without noise: the expert draws its route at
+    random, so a few tries, as `learner_chain` gives them; None when none does or the expert cannot start."""
+    for k in range(PLAN_TRIES):
+        try:
+            episode, execution = planner.expert_episode(robot, ws, np.random.default_rng([seed, k]), intent)
+        except IailError:
+            return None
+        if execution.intent.is_task and acceptance_key(execution.intent) == acceptance_key(intent):
+            return episode.action
+    return None
+
+
+def _delivered(world: World, ws: WorldState, destination: str, item_class: str) -> bool:
+    return any(
+        it.status == DELIVERED and it.place == destination and world.catalogue.get(it.instance).item_class == item_class
+        for it in ws.items
+    )
