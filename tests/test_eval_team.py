@@ -230,6 +230,15 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["ranked_imitates"] == pytest.approx(sum(step.ranked_imitates for step in mine) / len(mine))
+    # Every step's ceiling: the chain robot's own expert motion, replayed open loop with the step's noise. Without
+    # actuator noise the experts' plans achieve every step of a chain they found; the untrained models do not.
+    assert all(isinstance(step.expert_open_loop, bool) for step in steps)
+    for phase, row in table.items():
+        mine = [step for step in steps if step.phase == phase]
+        assert row["expert_open_loop"] == pytest.approx(sum(step.expert_open_loop for step in mine) / len(mine))
+    quiet = run_team_step_protocol(world.with_noise(actuator=0.0), {0: imitator}, 4, candidates=8, instructions=False)
+    assert all(step.expert_open_loop for row in quiet for step in row)
+    assert not all(step.result == "imitated" for row in quiet for step in row)
     plain = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8, instructions=False)
     assert [[(s.phase, s.result) for s in row] for row in plain] == [
         [(s.phase, s.result) for s in row] for row in alone

@@ -15,6 +15,7 @@ import time
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -33,6 +34,9 @@ from iail_models.evaluation.team_metrics import RANKED_CANDIDATES, Assignment, S
 from iail_models.imitation.calibration import acceptance_key
 from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.instructions import equivalent_instruction
+
+if TYPE_CHECKING:
+    from iail_data.sim.scenarios import ChainStep
 
 MAX_EXPERT_TRIES = 20
 
@@ -439,6 +443,7 @@ def run_team_step_protocol(
     if not imitators:
         raise IailError("team step protocol: no imitators (one per training seed)")
     labels = LabelGenerator(load_vocabulary(), variants=0)
+    planner = world.with_noise(sensor=0.0, actuator=0.0)
     out = []
     for scenario in sample_scenarios(world, scenarios, world_seed):
         chain = {step.phase: step for step in learner_chain(world, scenario)}
@@ -470,6 +475,7 @@ def run_team_step_protocol(
                     step_result(shown.intent, achieved),
                     read_right=reading.names(shown.intent),
                     ranked_imitates=ranked,
+                    expert_open_loop=_expert_open_loop(world, planner, intact, shown.intent, args[-1]),
                 )
                 if instructions:
                     instruction = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
@@ -513,6 +519,20 @@ def _imitate_once(
         return None, None, held
     noise = np.random.default_rng(seed)
     return result.decision.robot, world.execute(result.decision.robot, before, result.actions, noise).intent, held
+
+
+def _expert_open_loop(world: World, planner: World, step: ChainStep, demonstrated: Intent, seed: int) -> bool:
+    """Whether the chain robot's own expert motion for the step, planned in `planner` (the world without noise) from
+    the step's world, imitates the demonstrated intent when executed open loop with the noise of `seed`, as
+    `_imitate_once` executes the imitation's choice."""
+    # Imported here: team_ceiling takes stable_seed from this module.
+    from iail_models.evaluation.team_ceiling import expert_plan
+
+    plan = expert_plan(planner, step.robot, step.before, step.intent, seed)
+    if plan is None:
+        return False
+    executed = world.execute(step.robot, step.before, plan, np.random.default_rng(seed))
+    return step_result(demonstrated, executed.intent) == "imitated"
 
 
 def _same_intent(a: Intent | None, b: Intent | None) -> bool:

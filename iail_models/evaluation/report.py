@@ -339,7 +339,10 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "could have meant; a step whose demonstration is read wrong is lost before any learner is asked. "
             f"One of the {RANKED_CANDIDATES} best imitates: some candidate among each learner's "
             f"{RANKED_CANDIDATES} best (passing first, then by V), executed, does what imitation accepts; a step "
-            "lost with one there was lost by the ranking of the candidates, not by the generators.",
+            "lost with one there was lost by the ranking of the candidates, not by the generators. Expert open loop: "
+            "the chain robot's own expert motion, planned without noise from the same world, executed open loop with "
+            "the same noise, achieves the step; the step's ceiling (the open-loop ceiling below Table 1, step by "
+            "step).",
         ),
     )
     for key, title, text in sections:
@@ -380,7 +383,9 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
     told = all("instruction_agrees" in row for row in steps.values())
     read = all("read_right" in row for row in steps.values())
     ranked = all("ranked_imitates" in row for row in steps.values())
+    replayed = all("expert_open_loop" in row for row in steps.values())
     extra = (["read right"] if read else []) + ([f"one of the {RANKED_CANDIDATES} best imitates"] if ranked else [])
+    extra += ["expert open loop"] if replayed else []
     extra += ["instruction imitated", "instruction agrees"] if told else []
     return _table(
         ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive", *extra],
@@ -391,6 +396,7 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
                 *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
                 *((f"{row['read_right']:.0%}",) if read else ()),
                 *((f"{row['ranked_imitates']:.0%}",) if ranked else ()),
+                *((f"{row['expert_open_loop']:.0%}",) if replayed else ()),
                 *((f"{row['instruction_imitated']:.0%}", f"{row['instruction_agrees']:.0%}") if told else ()),
             ]
             for phase, row in steps.items()

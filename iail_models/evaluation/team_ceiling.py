@@ -60,7 +60,9 @@ def open_loop_ceiling(world: World, scenarios: int, world_seed: int, runs_per_sc
             noise = np.random.default_rng(stable_seed("open-loop ceiling", world_seed, scenario.id, run))
             ws = learner_start(world, scenario)
             for k, step in enumerate(chain):
-                plan = _plan(planner, step.robot, ws, step.intent, stable_seed("open-loop plan", scenario.id, run, k))
+                plan = expert_plan(
+                    planner, step.robot, ws, step.intent, stable_seed("open-loop plan", scenario.id, run, k)
+                )
                 if plan is None:  # from where the world now is, the expert finds no motion that does it
                     lost[f"{step.phase} by {step.robot}"] += 1
                     continue
@@ -74,9 +76,9 @@ def open_loop_ceiling(world: World, scenarios: int, world_seed: int, runs_per_sc
     return TeamCeiling(runs, succeeded, runs_per_scenario, dict(sorted(lost.items())))
 
 
-def _plan(planner: World, robot: str, ws: WorldState, intent: Intent, seed: int) -> np.ndarray | None:
-    """The expert's actions for `intent` from `ws` that achieve it without noise: the expert draws its route at
-    random, so a few tries, as `learner_chain` gives them; None when none does or the expert cannot start."""
+def expert_plan(planner: World, robot: str, ws: WorldState, intent: Intent, seed: int) -> np.ndarray | None:
+    """The expert's actions for `intent` from `ws` that achieve it in `planner` (a world without noise): the expert
+    draws its route at random, so a few tries; None when none does or the expert cannot start."""
     for k in range(PLAN_TRIES):
         try:
             episode, execution = planner.expert_episode(robot, ws, np.random.default_rng([seed, k]), intent)

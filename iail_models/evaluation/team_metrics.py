@@ -64,6 +64,9 @@ class StepOutcome:
     # Whether some candidate among each learner's RANKED_CANDIDATES best (passing first, then by V) imitates the
     # step when executed (None: not tried): a step lost with one there was lost by the ranking, not the generators.
     ranked_imitates: bool | None = None
+    # Whether the chain robot's own expert motion, planned without noise from the same world and executed open loop
+    # with the same noise, achieves the step (`team_ceiling.expert_plan`; None: not tried): the step's ceiling.
+    expert_open_loop: bool | None = None
 
     def __post_init__(self) -> None:
         for result in (self.result, self.instruction):
@@ -182,7 +185,8 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
     """Per demonstrated phase: {"steps": n, result: share for each of STEP_RESULTS}, over every scenario's steps;
     the phases named in `order` first, in that order, then the rest as first met. Steps imitated from an instruction
     as well add "instruction_imitated" and "instruction_agrees" (shares of those steps), steps whose demonstration
-    was read add "read_right", steps whose best candidates were executed add "ranked_imitates"."""
+    was read add "read_right", steps whose best candidates were executed add "ranked_imitates", steps whose expert
+    motion was replayed open loop add "expert_open_loop"."""
     by_phase: dict[str, list[StepOutcome]] = {phase: [] for phase in order}
     for steps in step_lists:
         for step in steps:
@@ -203,6 +207,9 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
         ranked = [s for s in found if s.ranked_imitates is not None]
         if ranked:
             row["ranked_imitates"] = sum(bool(s.ranked_imitates) for s in ranked) / len(ranked)
+        replayed = [s for s in found if s.expert_open_loop is not None]
+        if replayed:
+            row["expert_open_loop"] = sum(bool(s.expert_open_loop) for s in replayed) / len(replayed)
         table[phase] = row
     return table
 
