@@ -358,10 +358,20 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "imitate --world team --scenario datasets/worlds/team-situations.json:N`), imitated afresh each run: "
             "new demonstration, sensing, candidates and execution noise. Reproduced: the team did what the figure "
             "shows; task success: Table 1's verdict. Chain: the robots chosen step by step (- inactive), the most "
-            "common one and how often.",
+            "common one and how often. Experts open loop: the task success of the learner team's experts executing "
+            "their own motions open loop in as many runs (the open-loop ceiling under Table 1; - where their chain "
+            "does not deliver).",
             "",
             *_table(
-                ["situation", "the paper (Fig. 3D)", "reproduced when", "reproduced", "task success", "chain"],
+                [
+                    "situation",
+                    "the paper (Fig. 3D)",
+                    "reproduced when",
+                    "reproduced",
+                    "task success",
+                    "experts open loop",
+                    "chain",
+                ],
                 [
                     [
                         r.id,
@@ -369,6 +379,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                         r.criterion,
                         f"{r.reproduced}/{r.runs}",
                         f"{r.task_success}/{r.runs}",
+                        "-" if r.open_loop_ceiling is None else f"{r.open_loop_ceiling}/{r.runs}",
                         f"{r.chain} ({r.chain_count}/{r.runs})",
                     ]
                     for r in team.situations

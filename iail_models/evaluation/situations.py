@@ -13,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iail_data.sim.scenarios import Scenario, demonstration
+from iail_data.sim.scenarios import Scenario, demonstration, learner_chain
 from iail_data.sim.situations import situation
 from iail_data.sim.team_world import TeamWorld
 from iail_models.evaluation.protocols import stable_seed
+from iail_models.evaluation.team_ceiling import chain_run
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.team import TeamRollout, imitate_scenario
 
@@ -75,6 +76,9 @@ class SituationResult:
     task_success: int  # the demonstrated item or one of its class delivered (Table 1's verdict)
     chain: str  # the most common sequence of chosen robots ("-" inactive), with its count
     chain_count: int
+    # Of as many runs, how many the learner team's experts deliver in with their own motions executed open loop
+    # (`team_ceiling.chain_run`): the task success ceiling. None where the learners' chain does not deliver.
+    open_loop_ceiling: int | None = None
 
     @property
     def rate(self) -> float:
@@ -123,5 +127,19 @@ def run_situations(
         chain, count = chains.most_common(1)[0]
         paper = situation(scenario.id).paper
         total = runs * len(imitators)
-        results.append(SituationResult(scenario.id, paper, criterion, total, reproduced, success, chain, count))
+        ceiling = _open_loop_ceiling(world, scenario, total)
+        results.append(
+            SituationResult(scenario.id, paper, criterion, total, reproduced, success, chain, count, ceiling)
+        )
     return results
+
+
+def _open_loop_ceiling(world: TeamWorld, scenario: Scenario, runs: int) -> int | None:
+    chain = learner_chain(world, scenario)
+    if not chain or chain[-1].phase != "delivery":
+        return None
+    return sum(
+        chain_run(world, scenario, chain, np.random.default_rng(stable_seed("situation ceiling", scenario.id, r)),
+                  ("situation", scenario.id, r))[0]
+        for r in range(runs)
+    )  # fmt: skip

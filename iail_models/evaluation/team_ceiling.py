@@ -17,7 +17,7 @@ import numpy as np
 
 from iail_data.errors import IailError
 from iail_data.intent import Intent
-from iail_data.sim.scenarios import learner_chain, learner_start, sample_scenarios
+from iail_data.sim.scenarios import ChainStep, Scenario, learner_chain, learner_start, sample_scenarios
 from iail_data.sim.state import DELIVERED, WorldState
 from iail_data.sim.world import World
 from iail_models.evaluation.protocols import stable_seed
@@ -43,37 +43,45 @@ class TeamCeiling:
 
 
 def open_loop_ceiling(world: World, scenarios: int, world_seed: int, runs_per_scenario: int = 3) -> TeamCeiling:
-    """Each feasible scenario among `sample_scenarios(world, scenarios, world_seed)` run `runs_per_scenario` times,
-    each run under its own execution noise. A step that fails leaves the world as it left it and the chain goes on,
-    as the team protocol does; success is Table 1's: an item of the demonstrated class delivered to the destination."""
+    """Each feasible scenario among `sample_scenarios(world, scenarios, world_seed)` run `runs_per_scenario` times
+    (`chain_run`), each run under its own execution noise."""
     if runs_per_scenario < 1:
         raise IailError(f"open-loop ceiling: runs per scenario must be >= 1 (got {runs_per_scenario})")
-    planner = world.with_noise(sensor=0.0, actuator=0.0)
     runs = succeeded = 0
     lost: Counter[str] = Counter()
     for scenario in sample_scenarios(world, scenarios, world_seed):
         chain = learner_chain(world, scenario)
-        if not chain:
-            continue
-        wanted = world.catalogue.get(scenario.demo_item).item_class
-        for run in range(runs_per_scenario):
+        for run in range(runs_per_scenario if chain else 0):
             noise = np.random.default_rng(stable_seed("open-loop ceiling", world_seed, scenario.id, run))
-            ws = learner_start(world, scenario)
-            for k, step in enumerate(chain):
-                plan = expert_plan(
-                    planner, step.robot, ws, step.intent, stable_seed("open-loop plan", scenario.id, run, k)
-                )
-                if plan is None:  # from where the world now is, the expert finds no motion that does it
-                    lost[f"{step.phase} by {step.robot}"] += 1
-                    continue
-                execution = world.execute(step.robot, ws, plan, noise)
-                achieved = execution.intent
-                if not (achieved.is_task and acceptance_key(achieved) == acceptance_key(step.intent)):
-                    lost[f"{step.phase} by {step.robot}"] += 1
-                ws = execution.world_state
+            delivered, missed = chain_run(world, scenario, chain, noise, (scenario.id, run))
             runs += 1
-            succeeded += _delivered(world, ws, scenario.destination, wanted)
+            succeeded += delivered
+            lost.update(missed)
     return TeamCeiling(runs, succeeded, runs_per_scenario, dict(sorted(lost.items())))
+
+
+def chain_run(
+    world: World, scenario: Scenario, chain: list[ChainStep], noise: np.random.Generator, plan_key: tuple
+) -> tuple[bool, list[str]]:
+    """One run of the perfect imitator through `chain` (the scenario's `learner_chain`) under `noise`, the experts
+    drawing their routes from `plan_key`: whether it delivered (Table 1's success: an item of the demonstrated class
+    at the destination) and the steps it lost ("phase by robot"). A lost step leaves the world as it left it and the
+    chain goes on, as the team protocol does."""
+    planner = world.with_noise(sensor=0.0, actuator=0.0)
+    ws = learner_start(world, scenario)
+    lost = []
+    for k, step in enumerate(chain):
+        plan = expert_plan(planner, step.robot, ws, step.intent, stable_seed("open-loop plan", *plan_key, k))
+        if plan is None:  # from where the world now is, the expert finds no motion that does it
+            lost.append(f"{step.phase} by {step.robot}")
+            continue
+        execution = world.execute(step.robot, ws, plan, noise)
+        achieved = execution.intent
+        if not (achieved.is_task and acceptance_key(achieved) == acceptance_key(step.intent)):
+            lost.append(f"{step.phase} by {step.robot}")
+        ws = execution.world_state
+    wanted = world.catalogue.get(scenario.demo_item).item_class
+    return _delivered(world, ws, scenario.destination, wanted), lost
 
 
 def expert_plan(planner: World, robot: str, ws: WorldState, intent: Intent, seed: int) -> np.ndarray | None:
