@@ -3,10 +3,13 @@ to the robot the learner team's expert chain gives it (`learner_chain`), and tha
 motion, planned by the closed-loop expert without noise from the world as it actually is at that step, then
 executed open loop under the world's noise (how imitation executes a chosen candidate), step after step.
 
-Imitation executes open loop, so this bounds Table 1's task success from the world's side: a step the expert's own
-motion loses open loop is lost to the world's execution, not to the models. In the team world that is mostly Pepper's
-picks (its hand must meet the item within the grasp radius after a drive whose heading noise grows with distance)
-and Diablo's handover preparations. No models are involved: it costs a few seconds of simulation."""
+Imitation executes open loop too, so this is Table 1's yardstick from the world's side: a step the expert's own
+motion loses open loop is lost to the world's execution, not to the models. It is not a strict bound (imitation may
+choose another robot, or a motion that happens to withstand the noise better), but above it lies only what the
+experts themselves do not reach. In the team world the losses are mostly Pepper's picks (its hand must meet the item
+within the grasp radius after a drive whose heading noise grows with distance) and Diablo's handover preparations.
+No models are involved: it costs a few seconds of simulation; Fig. 3D's situations use the same runs
+(`chain_run`)."""
 
 from __future__ import annotations
 
