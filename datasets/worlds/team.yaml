@@ -13,6 +13,9 @@ floor: [0.0, 0.0, 8.0, 6.0]
 ceiling: 3.0
 hold_frames: 5
 noise: {sensor: 1.0, actuator: 1.0, actuator_std: 0.03}
+# Robots run a planned action sequence (a chosen candidate) through a trajectory-tracking driver: each step it closes
+# half of the error between the sensed state and where the plan would be without noise (`Driver` in world_file.py).
+driver: {tracking_gain: 0.5}
 teams:
   demonstrator: [tello, dual_arm, spark]
   learner: [cuboat, single_arm, pepper, diablo]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
@@ -27,6 +28,12 @@ class Embodiment(ABC):
     kind: ClassVar[str] = ""
     state_names: ClassVar[tuple[str, ...]] = ()
     action_names: ClassVar[tuple[str, ...]] = ()
+    # What a tracking driver corrects: (state index, action index) pairs where the state integrates the command (an
+    # end effector, a joint, a head's pitch, a gripper), the state indices that are angles, and whether the first three
+    # states and two commands are a unicycle base (x, y, theta; v, omega), which has its own law (`unicycle_tracking`).
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ()
+    angle_states: ClassVar[tuple[int, ...]] = ()
+    unicycle_base: ClassVar[bool] = False
 
     @abstractmethod
     def integrate(self, state: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
@@ -46,19 +53,72 @@ class Embodiment(ABC):
     def action_limits(self) -> np.ndarray:
         """(action_dim,) symmetric bounds on every command; actions beyond are saturated by `step`."""
 
-    def rollout(
-        self, state0: np.ndarray, actions: np.ndarray, dt: float, noise: np.ndarray | None = None
+    def track(
+        self, measured: np.ndarray, reference: np.ndarray, planned: np.ndarray, dt: float, gain: float
     ) -> np.ndarray:
-        """States (B, H+1, ds) from start states (B, ds) under actions (B, H, da); `noise` is added to commands."""
+        """Commands (B, da) of a driver tracking a plan: the planned commands plus feedback that closes `gain` of the
+        error between the sensed states (B, ds) and the plan's reference states (B, ds) in one step."""
+        command = self.saturate(np.asarray(planned, dtype=float))
+        error = reference - measured
+        for s in self.angle_states:
+            error[:, s] = wrap_angle(error[:, s])
+        for s, a in self.tracked:
+            command[:, a] += gain * error[:, s] / dt
+        if self.unicycle_base:
+            command[:, 0], command[:, 1] = unicycle_tracking(
+                measured, reference, command[:, 0], command[:, 1], dt, gain
+            )
+        return command
+
+    def rollout(
+        self,
+        state0: np.ndarray,
+        actions: np.ndarray,
+        dt: float,
+        noise: np.ndarray | None = None,
+        tracking_gain: float = 0.0,
+        sense: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """States (B, H+1, ds) from start states (B, ds) under actions (B, H, da); `noise` is added to commands.
+
+        With a tracking gain, a driver tracks the states the actions reach without noise (`track`), from the states
+        `sense` reports (the true ones when it is None). Without noise there is nothing to correct: open loop."""
         b, h, _ = actions.shape
         out = np.empty((b, h + 1, state0.shape[-1]))
         out[:, 0] = state0
-        applied = actions if noise is None else actions + noise
         limits = self.action_limits()
-        applied = np.clip(applied, -limits, limits)
+        if noise is None or tracking_gain == 0:
+            applied = np.clip(actions if noise is None else actions + noise, -limits, limits)
+            for t in range(h):
+                out[:, t + 1] = self.integrate(out[:, t], applied[:, t], dt)
+            return out
+        reference = self.rollout(state0, actions, dt)
         for t in range(h):
-            out[:, t + 1] = self.integrate(out[:, t], applied[:, t], dt)
+            measured = out[:, t] if sense is None else sense(out[:, t])
+            command = self.saturate(self.track(measured, reference[:, t], actions[:, t], dt, tracking_gain))
+            out[:, t + 1] = self.integrate(out[:, t], np.clip(command + noise[:, t], -limits, limits), dt)
         return out
+
+
+# How far ahead a tracking unicycle aims to have closed a sideways error: it cannot move sideways, so it steers.
+TRACKING_LOOKAHEAD = 0.3  # metres
+
+
+def unicycle_tracking(
+    measured: np.ndarray, reference: np.ndarray, v_ref: np.ndarray, w_ref: np.ndarray, dt: float, gain: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(v, omega) that track a unicycle's reference pose (x, y, theta in the first three states) from its sensed one.
+
+    The error is taken in the body frame (the Kanayama et al. form): the along-track part is closed with speed, the
+    heading and the sideways part with turning, steering toward the path in the direction of travel."""
+    dx = reference[:, 0] - measured[:, 0]
+    dy = reference[:, 1] - measured[:, 1]
+    c, s = np.cos(measured[:, 2]), np.sin(measured[:, 2])
+    along, sideways = c * dx + s * dy, -s * dx + c * dy
+    heading = wrap_angle(reference[:, 2] - measured[:, 2])
+    v = v_ref * np.cos(heading) + gain * along / dt
+    w = w_ref + gain * (heading + np.sign(v_ref) * np.arctan2(sideways, TRACKING_LOOKAHEAD)) / dt
+    return v, w
 
 
 def _unicycle(x, y, th, v, w, dt):
@@ -72,6 +132,8 @@ class Drone(Embodiment):
     kind: ClassVar[str] = "drone"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "z", "yaw")
     action_names: ClassVar[tuple[str, ...]] = ("vx", "vy", "vz", "yaw_rate")
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((0, 0), (1, 1), (2, 2), (3, 3))
+    angle_states: ClassVar[tuple[int, ...]] = (3,)
     max_speed: float = 3.0
     max_climb: float = 1.5
     max_yaw_rate: float = 3.0
@@ -99,6 +161,13 @@ class Boat(Embodiment):
     def action_limits(self) -> np.ndarray:
         return np.array([1.0, 1.0])
 
+    def track(self, measured, reference, planned, dt, gain):
+        planned = self.saturate(np.asarray(planned, dtype=float))
+        v_ref = self.max_speed * (planned[:, 0] + planned[:, 1]) / 2
+        w_ref = self.max_turn_rate * (planned[:, 1] - planned[:, 0]) / 2
+        v, w = unicycle_tracking(measured, reference, v_ref, w_ref, dt, gain)
+        return np.stack([v / self.max_speed - w / self.max_turn_rate, v / self.max_speed + w / self.max_turn_rate], 1)
+
     def integrate(self, state, a, dt):
         v = self.max_speed * (a[:, 0] + a[:, 1]) / 2
         w = self.max_turn_rate * (a[:, 1] - a[:, 0]) / 2
@@ -112,6 +181,7 @@ class WheeledBase(Embodiment):
     kind: ClassVar[str] = "wheeled_base"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
     action_names: ClassVar[tuple[str, ...]] = ("v", "omega")
+    unicycle_base: ClassVar[bool] = True
     max_speed: float = 1.5
     max_turn_rate: float = 3.0
 
@@ -139,6 +209,8 @@ class WheeledBiped(Embodiment):
     kind: ClassVar[str] = "wheeled_biped"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "height")
     action_names: ClassVar[tuple[str, ...]] = ("v", "omega", "dheight")
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((3, 2),)
+    unicycle_base: ClassVar[bool] = True
     max_speed: float = 2.0
     max_turn_rate: float = 3.0
     max_height_rate: float = 0.6
@@ -170,6 +242,8 @@ class HeadCameraBase(Embodiment):
     kind: ClassVar[str] = "head_camera_base"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "head_pitch")
     action_names: ClassVar[tuple[str, ...]] = ("v", "omega", "head_pitch_rate")
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((3, 2),)
+    unicycle_base: ClassVar[bool] = True
     max_speed: float = 1.0
     max_turn_rate: float = 2.0
     max_pitch_rate: float = 1.5
@@ -199,6 +273,8 @@ class MobileManipulator(Embodiment):
     kind: ClassVar[str] = "mobile_manipulator"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "hand_x", "hand_y", "hand_z", "grip", "holding")
     action_names: ClassVar[tuple[str, ...]] = ("v", "omega", "hand_dx", "hand_dy", "hand_dz", "dgrip")
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((3, 2), (4, 3), (5, 4), (6, 5))
+    unicycle_base: ClassVar[bool] = True
     max_speed: float = 1.5
     max_turn_rate: float = 2.5
     max_hand_speed: float = 0.8
@@ -227,6 +303,7 @@ class FixedArm(Embodiment):
     kind: ClassVar[str] = "fixed_arm"
     state_names: ClassVar[tuple[str, ...]] = ("ee_x", "ee_y", "ee_z", "grip", "holding")
     action_names: ClassVar[tuple[str, ...]] = ("dx", "dy", "dz", "dgrip")
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((0, 0), (1, 1), (2, 2), (3, 3))
     max_ee_speed: float = 1.0
     grip_rate: float = 6.0
     shoulder: tuple[float, float, float] = (0.0, 0.0, 0.2)
@@ -272,6 +349,9 @@ class DualArm(Embodiment):
         "right_dz",
         "right_dgrip",
     )
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = tuple(
+        (s, a) for s0, a0 in ((0, 0), (5, 4)) for s, a in zip(range(s0, s0 + 4), range(a0, a0 + 4), strict=True)
+    )
     max_ee_speed: float = 1.0
     grip_rate: float = 6.0
     left_shoulder: tuple[float, float, float] = (-0.2, 0.0, 0.4)
@@ -315,6 +395,8 @@ class UR5Arm(Embodiment):
         "wrist_3_vel",
         "gripper_cmd",
     )
+    # The gripper command is an opening to move toward, not a rate: it corrects itself. The joints are tracked.
+    tracked: ClassVar[tuple[tuple[int, int], ...]] = tuple((j, j) for j in range(6))
     max_joint_speed: float = 3.15  # rad/s, the UR5's rated joint speed
     joint_limit: float = 2 * np.pi
     grip_rate: float = 8.0

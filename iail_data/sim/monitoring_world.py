@@ -103,21 +103,17 @@ class MonitoringWorld(World):
                 reasons.append("no target stayed in view")
         return intents, reasons
 
-    def _rollout(self, robot: str, s0: np.ndarray, actions: np.ndarray, rng, actuator_noise: float) -> np.ndarray:
-        noise = self.actuator_noise_for(robot, rng, actions.shape, actuator_noise)
-        return self.embodiments[robot].rollout(s0, actions, self.dt(robot), noise)
-
     def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
         actions = np.asarray(actions, dtype=float)
         if actions.ndim != 3 or actions.shape[2] != self.spec(robot).action_dim:
             raise SimError(f"{robot}: execute_batch wants (B, H, {self.spec(robot).action_dim}), got {actions.shape}")
         s0 = np.broadcast_to(ws.robot_state(robot), (actions.shape[0], self.spec(robot).state_dim))
-        states = self._rollout(robot, s0, actions, rng, self.actuator_noise)
+        states = self.tracked_rollout(robot, s0, actions, rng)
         intents, reasons = self.judge(robot, states)
         return BatchExecution(robot, intents, states, reasons)
 
     def execute(self, robot, ws, actions, rng=None) -> Execution:
-        """Open-loop execution through the vectorised rollout (the same numbers as a batch of one)."""
+        """Execution through the vectorised rollout (the same numbers as a batch of one)."""
         actions = self._check_actions(robot, actions)
         batch = self.execute_batch(robot, ws, actions[None], rng)
         states = batch.states[0]

@@ -144,16 +144,14 @@ class PickingWorld(World):
         if actions.ndim != 3 or actions.shape[2] != self.spec(robot).action_dim:
             raise SimError(f"{robot}: execute_batch wants (B, H, {self.spec(robot).action_dim}), got {actions.shape}")
         s0 = np.broadcast_to(ws.robot_state(robot), (actions.shape[0], self.spec(robot).state_dim))
-        noise = self.actuator_noise_for(robot, rng, actions.shape, self.actuator_noise)
-        states = self.embodiments[robot].rollout(s0, actions, self.dt(robot), noise)
+        states = self.tracked_rollout(robot, s0, actions, rng)
         intents, reasons, _ = self.judge(robot, ws, states)
         return BatchExecution(robot, intents, states, reasons)
 
     def execute(self, robot, ws, actions, rng=None) -> Execution:
-        """Open-loop execution through the vectorised rollout (the same numbers as a batch of one)."""
+        """Execution through the vectorised rollout (the same numbers as a batch of one)."""
         actions = self._check_actions(robot, actions)
-        noise = self.actuator_noise_for(robot, rng, (1, *actions.shape), self.actuator_noise)
-        states = self.embodiments[robot].rollout(ws.robot_state(robot)[None], actions[None], self.dt(robot), noise)
+        states = self.tracked_rollout(robot, ws.robot_state(robot)[None], actions[None], rng)
         intents, reasons, which = self.judge(robot, ws, states)
         return Execution(robot, intents[0], states[0], self._after(robot, ws, states[0], which[0]), reasons[0])
 

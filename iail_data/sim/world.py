@@ -77,6 +77,7 @@ class World(ABC):
         }
         self.sensor_noise = file.noise.sensor
         self.actuator_noise = file.noise.actuator
+        self.tracking_gain = file.driver.tracking_gain
 
     # -- description ------------------------------------------------------------------------------------------------
     @property
@@ -106,6 +107,15 @@ class World(ABC):
             clone.sensor_noise = sensor
         if actuator is not None:
             clone.actuator_noise = actuator
+        return clone
+
+    def with_driver(self, tracking_gain: float) -> World:
+        """A copy of this world whose drivers track planned action sequences with this gain (0: open loop)."""
+        if not 0 <= tracking_gain <= 1:
+            raise SimError(f"tracking gain {tracking_gain} is outside [0, 1]")
+        clone = object.__new__(type(self))
+        clone.__dict__.update(self.__dict__)
+        clone.tracking_gain = tracking_gain
         return clone
 
     # -- the interface each world implements ----------------------------------------------------------------------
@@ -167,10 +177,37 @@ class World(ABC):
     def execute(
         self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
     ) -> Execution:
-        """Execute an action sequence (H, action_dim) open loop from `ws`; the oracle says what it achieved."""
+        """Execute an action sequence (H, action_dim) from `ws` through the robot's driver (`driver` in the world file:
+        open loop, or tracking what the plan does without noise); the oracle says what it achieved."""
         actions = self._check_actions(robot, actions)
-        _, _, execution = self._simulate(robot, ws, lambda t, s: actions[t], rng, self.actuator_noise)
+        _, _, execution = self._simulate(robot, ws, self._driver(robot, ws, actions, rng), rng, self.actuator_noise)
         return execution
+
+    def _driver(self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None) -> Policy:
+        """The policy that sends a planned sequence: as it is, or tracking the states the plan reaches without noise
+        from the states the robot senses. Without actuator noise both are the same, so noise-free runs stay exact."""
+        if self.tracking_gain == 0 or rng is None or self.actuator_noise == 0:
+            return lambda t, s: actions[t]
+        # The reference is the world's own noise-free run of the plan, so walls and grasps shape it as they shape the
+        # real run, and the driver does not push against them.
+        reference = self._simulate(robot, ws, lambda t, s: actions[t], None, 0.0)[0]
+        emb, dt, gain = self.embodiments[robot], self.dt(robot), self.tracking_gain
+
+        def track(t: int, state: np.ndarray) -> np.ndarray:
+            sensed = self._noisy_state(robot, state, rng)[None]
+            return emb.track(sensed, reference[t][None], actions[t][None], dt, gain)[0]
+
+        return track
+
+    def tracked_rollout(
+        self, robot: str, s0: np.ndarray, actions: np.ndarray, rng: np.random.Generator | None
+    ) -> np.ndarray:
+        """States (B, H+1, ds) of B planned sequences (B, H, da) run through the driver, for worlds whose runs are the
+        embodiment's rollout alone (no walls or events change them)."""
+        noise = self.actuator_noise_for(robot, rng, actions.shape, self.actuator_noise)
+        return self.embodiments[robot].rollout(
+            s0, actions, self.dt(robot), noise, self.tracking_gain, lambda s: self._noisy_state(robot, s, rng)
+        )
 
     def execute_batch(
         self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None

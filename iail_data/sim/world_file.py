@@ -33,6 +33,17 @@ class NoiseLevels(_Strict):
     actuator_std: float = Field(0.03, ge=0)  # fraction of each command's limit
 
 
+class Driver(_Strict):
+    """How a robot's low-level driver executes a planned action sequence (a candidate, a replayed demonstration).
+
+    `tracking_gain` 0 sends the plan as it is, open loop, so actuator noise accumulates over the horizon. Above 0 the
+    driver tracks the states the plan reaches without noise, closing that fraction of the error it senses each step,
+    as a real robot's trajectory controller does. Closed-loop experts are not affected: they correct by themselves.
+    """
+
+    tracking_gain: float = Field(0.0, ge=0, le=1)
+
+
 class Sight(_Strict):
     """The camera used to watch a place or target: how far, how wide, and how high above the robot's base."""
 
@@ -111,6 +122,7 @@ class WorldFile(_Strict):
     floor: list[float] = Field(default_factory=lambda: [0.0, 0.0, 8.0, 6.0], min_length=4, max_length=4)
     ceiling: float = 3.0
     noise: NoiseLevels = Field(default_factory=NoiseLevels)
+    driver: Driver = Field(default_factory=Driver)
     robots: dict[str, RobotEntry]
     areas: dict[str, Area] = Field(default_factory=dict)
     obstacles: list[Obstacle] = Field(default_factory=list)
