@@ -26,7 +26,7 @@ def _plan(rng: np.random.Generator, limits: np.ndarray, batch: int, horizon: int
 
 
 def _pose_error(emb, states: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Per run, the largest error at the end of the horizon in the states the driver tracks (a unicycle's x, y, theta too)."""
+    """Per run, the largest error at the horizon's end in the states the driver tracks (a base's x, y, theta too)."""
     tracked = [s for s, _ in emb.tracked] + ([0, 1, 2] if emb.unicycle_base else [])
     if emb.kind == "boat":
         tracked = [0, 1, 2]
