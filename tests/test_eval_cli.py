@@ -163,6 +163,7 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
         "pair-calibrated thresholds",
         "consensus of 4",
         "paper loss",
+        "open-loop driver",
         "noise x0",
         "noise x2",
     ]

@@ -230,14 +230,14 @@ def test_each_step_on_its_own_follows_the_learners_chain():
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
         assert row["ranked_imitates"] == pytest.approx(sum(step.ranked_imitates for step in mine) / len(mine))
-    # Every step's ceiling: the chain robot's own expert motion, replayed open loop with the step's noise. Without
+    # Every step's ceiling: the chain robot's own expert motion, replayed with the step's noise. Without
     # actuator noise the experts' plans achieve every step of a chain they found; the untrained models do not.
-    assert all(isinstance(step.expert_open_loop, bool) for step in steps)
+    assert all(isinstance(step.expert_plan, bool) for step in steps)
     for phase, row in table.items():
         mine = [step for step in steps if step.phase == phase]
-        assert row["expert_open_loop"] == pytest.approx(sum(step.expert_open_loop for step in mine) / len(mine))
+        assert row["expert_plan"] == pytest.approx(sum(step.expert_plan for step in mine) / len(mine))
     quiet = run_team_step_protocol(world.with_noise(actuator=0.0), {0: imitator}, 4, candidates=8, instructions=False)
-    assert all(step.expert_open_loop for row in quiet for step in row)
+    assert all(step.expert_plan for row in quiet for step in row)
     assert not all(step.result == "imitated" for row in quiet for step in row)
     plain = run_team_step_protocol(world, {0: imitator}, scenarios=4, candidates=8, instructions=False)
     assert [[(s.phase, s.result) for s in row] for row in plain] == [
@@ -280,6 +280,7 @@ def test_ablations_change_one_thing_each_against_the_reference():
         "consensus of 4",
         "intent check",
         "paper loss",
+        "open-loop driver",
         "noise x0",
     ]
     assert calls == [
@@ -290,6 +291,7 @@ def test_ablations_change_one_thing_each_against_the_reference():
         (0, "ours", "stored", 1, True, 1, BEST_V),
         (0, "paper", "stored", 1, False, 1, BEST_V),
         (0, "ours", "stored", 1, False, 1, BEST_V),
+        (0, "ours", "stored", 1, False, 1, BEST_V),
     ]
     # A reference that executes a consensus gets the paper's argmax as the other choice; one that checks intents,
     # a row without the check; one that asks for a minimum of passing candidates, a row without it; one that gives a
@@ -298,16 +300,18 @@ def test_ablations_change_one_thing_each_against_the_reference():
     calls.clear()
     rows = ablations(DecisionRules(consensus=8, intent_check=True, min_passing=3, allocation=MOST_PASSING))
     names = [r.name for r in rows]
-    assert names[-4:] == ["argmax", "no intent check", "no minimum of passing candidates", "best V over all learners"]
-    assert [c[3:] for c in calls[-4:]] == [
+    assert names[-5:-1] == ["argmax", "no intent check", "no minimum of passing candidates", "best V over all learners"]
+    assert [c[3:] for c in calls[-5:-1]] == [
         (1, True, 3, MOST_PASSING), (8, False, 3, MOST_PASSING), (8, True, 1, MOST_PASSING), (8, True, 3, BEST_V)
     ]  # fmt: skip
-    assert [c[3:] for c in calls[:-4]] == [(8, True, 3, MOST_PASSING)] * 3
+    assert [c[3:] for c in calls[:-5]] == [(8, True, 3, MOST_PASSING)] * 3
     assert "mean of the best 8" in rows[0].changes and "with the intent check" in rows[0].changes
     assert "at least 3 passing candidates" in rows[0].changes and "the most passing candidates" in rows[0].changes
     calls.clear()
     rows = ablations(checkable=False)
-    assert [r.name for r in rows] == ["reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4"]
+    assert [r.name for r in rows] == [
+        "reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4", "open-loop driver"
+    ]  # fmt: skip
     # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
     ours = {0: build(0, "ours", "stored", PAPERS)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)

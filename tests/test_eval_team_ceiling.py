@@ -1,4 +1,4 @@
-"""The team task's open-loop ceiling: the experts' own motions, executed open loop, in the real team world."""
+"""The team task's expert-plan ceiling: the experts' own motions, planned without noise, executed under it."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from iail_data.errors import IailError
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import learner_chain, sample_scenarios
-from iail_models.evaluation.team_ceiling import open_loop_ceiling
+from iail_models.evaluation.team_ceiling import expert_plan_ceiling
 
 SCENARIOS = 8
 
@@ -23,7 +23,7 @@ def _feasible(world) -> list:
 
 def test_without_actuator_noise_every_chain_that_delivers_succeeds_and_no_step_is_lost(world):
     chains = [c for c in _feasible(world) if c]
-    quiet = open_loop_ceiling(world.with_noise(actuator=0.0), SCENARIOS, 0, runs_per_scenario=1)
+    quiet = expert_plan_ceiling(world.with_noise(actuator=0.0), SCENARIOS, 0, runs_per_scenario=1)
     assert quiet.runs == len(chains) > 0
     assert quiet.lost_steps == {}
     # A chain the learners' experts can finish ends in a delivery; one that cannot (the item out of every learner's
@@ -32,16 +32,17 @@ def test_without_actuator_noise_every_chain_that_delivers_succeeds_and_no_step_i
 
 
 def test_execution_noise_loses_steps_and_the_counts_add_up(world):
-    quiet = open_loop_ceiling(world.with_noise(actuator=0.0), SCENARIOS, 0, runs_per_scenario=2)
-    noisy = open_loop_ceiling(world.with_noise(actuator=4.0), SCENARIOS, 0, runs_per_scenario=2)
+    quiet = expert_plan_ceiling(world.with_noise(actuator=0.0), SCENARIOS, 0, runs_per_scenario=2)
+    # The world's tracking driver withstands four times its noise in these scenarios; eight times it does not.
+    noisy = expert_plan_ceiling(world.with_noise(actuator=8.0), SCENARIOS, 0, runs_per_scenario=2)
     assert noisy.runs == quiet.runs and noisy.runs_per_scenario == 2
     assert noisy.succeeded < quiet.succeeded and noisy.rate == noisy.succeeded / noisy.runs
     assert sum(noisy.lost_steps.values()) >= quiet.succeeded - noisy.succeeded  # each lost run lost some step
     assert all(" by " in step for step in noisy.lost_steps)
     # Seeded by scenario and run: the same call gives the same ceiling.
-    assert open_loop_ceiling(world.with_noise(actuator=4.0), SCENARIOS, 0, runs_per_scenario=2) == noisy
+    assert expert_plan_ceiling(world.with_noise(actuator=8.0), SCENARIOS, 0, runs_per_scenario=2) == noisy
 
 
 def test_a_bad_number_of_runs_is_one_clear_line(world):
     with pytest.raises(IailError, match="runs per scenario must be >= 1"):
-        open_loop_ceiling(world, SCENARIOS, 0, runs_per_scenario=0)
+        expert_plan_ceiling(world, SCENARIOS, 0, runs_per_scenario=0)

@@ -64,9 +64,9 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     # Every counted step is imitated from its label as an instruction too; the share agreeing is a goal of issue 8.
     assert summary["team.instruction_agreement"] == pytest.approx(results["team"]["instruction_agreement"], abs=1e-4)
     assert "instruction agrees" in text and any("(issue 8)" in g["goal"] for g in results["goals"])
-    # Beside Table 1, what a perfect imitator executing open loop would reach in the same scenarios.
-    ceiling = results["team"]["open_loop_ceiling"]
-    assert summary["team.open_loop_ceiling"] == pytest.approx(ceiling["rate"], abs=1e-4)
+    # Beside Table 1, what a perfect imitator executing its experts' plans would reach in the same scenarios.
+    ceiling = results["team"]["expert_plan_ceiling"]
+    assert summary["team.expert_plan_ceiling"] == pytest.approx(ceiling["rate"], abs=1e-4)
     assert f"succeeds in {ceiling['succeeded']} of {ceiling['runs']} runs" in text
     # Fig. 3D's four situations, rolled out twice each at this size; the summary carries each one's rate.
     situations = results["team"]["situations"]

@@ -12,7 +12,7 @@ from iail_data.sim import list_worlds, load_world, load_world_from
 from iail_data.sim.geometry import wrap_angle
 from iail_data.sim.world import SimError
 from iail_data.sim.world_file import WorldFileError, worlds_dir
-from iail_models.evaluation.team_ceiling import open_loop_ceiling
+from iail_models.evaluation.team_ceiling import expert_plan_ceiling
 
 
 def _plan(rng: np.random.Generator, limits: np.ndarray, batch: int, horizon: int = 20) -> np.ndarray:
@@ -72,8 +72,8 @@ def test_noise_free_execution_is_the_same_with_any_driver():
 def test_the_team_worlds_driver_lets_the_experts_plans_deliver_more_often():
     team = load_world("team")
     assert team.tracking_gain == 0.5  # the shipped world file's setting
-    tracked = open_loop_ceiling(team, 10, 0, 2)
-    open_loop = open_loop_ceiling(team.with_driver(0.0), 10, 0, 2)
+    tracked = expert_plan_ceiling(team, 10, 0, 2)
+    open_loop = expert_plan_ceiling(team.with_driver(0.0), 10, 0, 2)
     assert tracked.runs == open_loop.runs
     assert tracked.succeeded > open_loop.succeeded
 

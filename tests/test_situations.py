@@ -144,13 +144,13 @@ def test_situations_run_under_every_seed_and_are_seeded(world, shipped):
         assert len(r.chain.split(" > ")) == 5  # the team world's five demonstrated steps
     # Thresholds every candidate passes: the team acts at every step, so it never stays inactive.
     assert results[2].id == "no-item-of-class" and results[2].reproduced == 0 and "-" not in results[2].chain
-    # Beside each, the learner team's experts with their own motions, open loop, in as many runs: none where their
+    # Beside each, the learner team's experts with their own motions' plans, in as many runs: none where their
     # chain cannot deliver (no item of the class); without actuator noise they deliver in every run.
-    ceilings = {r.id: r.open_loop_ceiling for r in results}
+    ceilings = {r.id: r.expert_plan_ceiling for r in results}
     assert ceilings["no-item-of-class"] is None
     assert all(0 <= c <= 4 for k, c in ceilings.items() if k != "no-item-of-class")
     quiet = run_situations(world.with_noise(actuator=0.0), {0: imitator, 1: imitator}, scenarios, runs=2, candidates=4)
-    assert [r.open_loop_ceiling for r in quiet] == [4, 4, None, 4]
+    assert [r.expert_plan_ceiling for r in quiet] == [4, 4, None, 4]
     again = run_situations(world, {0: imitator, 1: imitator}, scenarios, runs=2, candidates=4)
     assert again == results
 

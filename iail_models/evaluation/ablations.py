@@ -10,8 +10,8 @@ uses it, with it when not and the bundles carry the intents to check by: `iail_m
 robot taking part whatever its number of passing candidates, when the reference asks for a minimum
 (`iail_models.imitation.association.check_min_passing`); Eq. 11's best V over all learners when the reference gives
 a step to the learner with the most passing candidates (`iail_models.imitation.association.ALLOCATIONS`); a bundle
-trained with the paper's loss (Eqs. 2-5), when one is given; and the world's sensor and actuator noise scaled by each
-factor.
+trained with the paper's loss (Eqs. 2-5), when one is given; chosen motions run open loop, when the world's driver
+tracks them (`driver` in the world file); and the world's sensor and actuator noise scaled by each factor.
 """
 
 from __future__ import annotations
@@ -125,6 +125,11 @@ def team_ablation_variants(
     if paper_loss_models:
         changes = "intention space trained with the paper's loss (Eqs. 2-5)"
         variants.append(variant("paper loss", changes, refs=paper_loss_models))
+    if world.tracking_gain > 0:
+        changes = (
+            f"the chosen motions run open loop, not through the world's tracking driver (gain {world.tracking_gain:g})"
+        )
+        variants.append(variant("open-loop driver", changes, world=world.with_driver(0.0)))
     for factor in noise_factors:
         noisy = world.with_noise(sensor=world.sensor_noise * factor, actuator=world.actuator_noise * factor)
         variants.append(variant(f"noise x{factor:g}", f"sensor and actuator noise x{factor:g}", world=noisy))

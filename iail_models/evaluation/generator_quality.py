@@ -9,11 +9,11 @@ candidate with the highest V = V_aligned + V_valid (Eqs. 6-10, thresholds aside)
 knows every candidate's outcome. A large gap between "some candidate does it" and "the chosen one does" says the
 intention space, not the generator, is what loses the task.
 
-It also replays each held-out expert's own recorded actions open loop from the same start, without and with the
-world's actuator noise: what a generator that reproduced the expert exactly would achieve. The recorded actions came
-from a closed-loop expert that corrected its own noise on the way, so even they can fail open loop (Pepper's picks:
-the hand must meet the item within 6 cm after a drive whose heading noise grows with distance); that share of the
-failures is the open-loop execution's, not the generator's."""
+It also replays each held-out expert's own recorded actions through the robot's driver from the same start, without
+and with the world's actuator noise: what a generator that reproduced the expert exactly would achieve. The recorded
+actions came from a closed-loop expert that corrected its own noise on the way, so even they can fail when replayed
+(with an open-loop driver, Pepper's picks: the hand must meet the item within 6 cm after a drive whose heading noise
+grows with distance); that share of the failures is the execution's, not the generator's."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ class GeneratorQuality:
     oracle_rate: float | None = None  # some sample achieves what imitation accepts (acceptance_key) of the expert's
     chosen_rate: float | None = None  # the sample with the highest V does
     selection_auc: float | None = None  # P(V of an accepted sample > V of a rejected one), states with both
-    # The held-out expert's recorded actions replayed open loop achieve its exact intent: noise-free as the samples
+    # The held-out expert's recorded actions replayed achieve its exact intent: noise-free as the samples
     # above, and under the world's actuator noise as the team protocol executes (a file before these: None).
     replay_rate: float | None = None
     replay_noisy_rate: float | None = None
@@ -117,7 +117,7 @@ def _posterior_rate(generator, executor: WorldExecutor, traj, idx: np.ndarray, e
 
 
 def _replay(executor: WorldExecutor, traj, idx: np.ndarray, expert: list[Intent], seed: int) -> dict[str, float]:
-    """Each held-out episode's recorded actions executed open loop from its rebuilt start, without and with noise."""
+    """Each held-out episode's recorded actions run through the driver from its rebuilt start, noise-free and noisy."""
     rng = np.random.default_rng(seed)
     clean, noisy = [], []
     for i, intent in zip(idx, expert, strict=True):

@@ -475,7 +475,7 @@ def run_team_step_protocol(
                     step_result(shown.intent, achieved),
                     read_right=reading.names(shown.intent),
                     ranked_imitates=ranked,
-                    expert_open_loop=_expert_open_loop(world, planner, intact, shown.intent, args[-1]),
+                    expert_plan=_expert_plan_imitates(world, planner, intact, shown.intent, args[-1]),
                 )
                 if instructions:
                     instruction = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
@@ -521,9 +521,9 @@ def _imitate_once(
     return result.decision.robot, world.execute(result.decision.robot, before, result.actions, noise).intent, held
 
 
-def _expert_open_loop(world: World, planner: World, step: ChainStep, demonstrated: Intent, seed: int) -> bool:
+def _expert_plan_imitates(world: World, planner: World, step: ChainStep, demonstrated: Intent, seed: int) -> bool:
     """Whether the chain robot's own expert motion for the step, planned in `planner` (the world without noise) from
-    the step's world, imitates the demonstrated intent when executed open loop with the noise of `seed`, as
+    the step's world, imitates the demonstrated intent when executed through the driver with the noise of `seed`, as
     `_imitate_once` executes the imitation's choice."""
     # Imported here: team_ceiling takes stable_seed from this module.
     from iail_models.evaluation.team_ceiling import expert_plan

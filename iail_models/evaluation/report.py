@@ -255,13 +255,13 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
     lines += ["### Table 1", ""] + _table(
         ["", "scenarios", "mean achieved", "rate", "paper scenarios", "paper mean", "paper rate"], rows
     )
-    ceiling = team.open_loop_ceiling
+    ceiling = team.expert_plan_ceiling
     if ceiling is not None and ceiling.rate is not None:
         lost = ", ".join(f"{step} {n}" for step, n in sorted(ceiling.lost_steps.items(), key=lambda kv: -kv[1]))
         lines += [
-            f"Open-loop ceiling: a perfect imitator (each step by the robot the learner team's expert chain gives "
-            f"it, executing its own expert's motion planned without noise from the world as it is) executed open "
-            f"loop under the world's noise, as imitation executes, succeeds in {ceiling.succeeded} of "
+            f"Expert-plan ceiling: a perfect imitator (each step by the robot the learner team's expert chain gives "
+            f"it, executing its own expert's motion planned without noise from the world as it is) executed through "
+            f"the robot's driver under the world's noise, as imitation executes, succeeds in {ceiling.succeeded} of "
             f"{ceiling.runs} runs ({ceiling.rate:.0%}; {ceiling.runs_per_scenario} runs per feasible scenario). "
             f"Steps lost on the way: {lost or 'none'}. Above it, a learner would need motions that withstand the "
             "noise better than its own expert's.",
@@ -313,7 +313,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "instruction_agreement": team.instruction_agreement,
         "instruction_agreement_imitated": team.instruction_agreement_imitated,
         "instruction_agreement_scenarios": team.instruction_agreement_scenarios,
-        "open_loop_ceiling": None if team.open_loop_ceiling is None else team.open_loop_ceiling.to_dict(),
+        "expert_plan_ceiling": None if team.expert_plan_ceiling is None else team.expert_plan_ceiling.to_dict(),
         "seeds": team.seeds,
     }
     sections = (
@@ -339,10 +339,10 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "could have meant; a step whose demonstration is read wrong is lost before any learner is asked. "
             f"One of the {RANKED_CANDIDATES} best imitates: some candidate among each learner's "
             f"{RANKED_CANDIDATES} best (passing first, then by V), executed, does what imitation accepts; a step "
-            "lost with one there was lost by the ranking of the candidates, not by the generators. Expert open loop: "
-            "the chain robot's own expert motion, planned without noise from the same world, executed open loop with "
-            "the same noise, achieves the step; the step's ceiling (the open-loop ceiling below Table 1, step by "
-            "step).",
+            "lost with one there was lost by the ranking of the candidates, not by the generators. Expert's plan: "
+            "the chain robot's own expert motion, planned without noise from the same world, executed through its "
+            "driver with the same noise, achieves the step; the step's ceiling (the expert-plan ceiling below Table "
+            "1, step by step).",
         ),
     )
     for key, title, text in sections:
@@ -358,9 +358,9 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "imitate --world team --scenario datasets/worlds/team-situations.json:N`), imitated afresh each run: "
             "new demonstration, sensing, candidates and execution noise. Reproduced: the team did what the figure "
             "shows; task success: Table 1's verdict. Chain: the robots chosen step by step (- inactive), the most "
-            "common one and how often. Experts open loop: the task success of the learner team's experts executing "
-            "their own motions open loop in as many runs (the open-loop ceiling under Table 1; - where their chain "
-            "does not deliver).",
+            "common one and how often. Experts' plans: the task success of the learner team's experts' own motions, "
+            "planned without noise and executed under it, in as many runs (the expert-plan ceiling under Table 1; "
+            "- where their chain does not deliver).",
             "",
             *_table(
                 [
@@ -369,7 +369,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                     "reproduced when",
                     "reproduced",
                     "task success",
-                    "experts open loop",
+                    "experts' plans",
                     "chain",
                 ],
                 [
@@ -379,7 +379,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                         r.criterion,
                         f"{r.reproduced}/{r.runs}",
                         f"{r.task_success}/{r.runs}",
-                        "-" if r.open_loop_ceiling is None else f"{r.open_loop_ceiling}/{r.runs}",
+                        "-" if r.expert_plan_ceiling is None else f"{r.expert_plan_ceiling}/{r.runs}",
                         f"{r.chain} ({r.chain_count}/{r.runs})",
                     ]
                     for r in team.situations
@@ -394,9 +394,9 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
     told = all("instruction_agrees" in row for row in steps.values())
     read = all("read_right" in row for row in steps.values())
     ranked = all("ranked_imitates" in row for row in steps.values())
-    replayed = all("expert_open_loop" in row for row in steps.values())
+    replayed = all("expert_plan" in row for row in steps.values())
     extra = (["read right"] if read else []) + ([f"one of the {RANKED_CANDIDATES} best imitates"] if ranked else [])
-    extra += ["expert open loop"] if replayed else []
+    extra += ["expert's plan"] if replayed else []
     extra += ["instruction imitated", "instruction agrees"] if told else []
     return _table(
         ["demonstrated phase", "steps", "imitated", "another task", "no task", "inactive", *extra],
@@ -407,7 +407,7 @@ def _step_rows(steps: dict[str, dict[str, float]]) -> list[str]:
                 *(f"{row[r]:.0%}" for r in ("imitated", "other_task", "no_task", "inactive")),
                 *((f"{row['read_right']:.0%}",) if read else ()),
                 *((f"{row['ranked_imitates']:.0%}",) if ranked else ()),
-                *((f"{row['expert_open_loop']:.0%}",) if replayed else ()),
+                *((f"{row['expert_plan']:.0%}",) if replayed else ()),
                 *((f"{row['instruction_imitated']:.0%}", f"{row['instruction_agrees']:.0%}") if told else ()),
             ]
             for phase, row in steps.items()
@@ -505,8 +505,8 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
             )
     if inputs.team is not None:
         rows = {r.name: r for r in inputs.team.table1}
-        ceiling = inputs.team.open_loop_ceiling
-        within = "" if ceiling is None or ceiling.rate is None else f"; open-loop ceiling {ceiling.rate:.0%}"
+        ceiling = inputs.team.expert_plan_ceiling
+        within = "" if ceiling is None or ceiling.rate is None else f"; expert-plan ceiling {ceiling.rate:.0%}"
         checks.append(
             (
                 f"team: task success {rows['Task success'].rate:.0%} >= 95% (paper 92%{within})",
@@ -577,8 +577,8 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
         "imitation accepts (the oracle), how often the one with the highest V does, and the AUC of V between the "
         "samples that do and those that do not (0.5 is chance). A chosen rate far below the oracle's points at the "
         "intention space, not the generator. Expert replayed: the held-out expert's own recorded actions executed "
-        "open loop from the same start, without and with the world's actuator noise (as the team protocol executes): "
-        "what a generator reproducing the expert exactly would achieve; below 100% the open-loop execution, not the "
+        "through the driver from the same start, without and with the world's actuator noise (as the team protocol "
+        "executes): what a generator reproducing the expert exactly would achieve; below 100% the execution, not the "
         "generator, loses the task. Posterior decode: the held-out expert's trajectory encoded and decoded with the "
         "posterior's mean z, executed: how precise the decoder is once z is right; far above the exact-intent rate of "
         "the prior samples, the prior's z, not the decoder, loses the task.",

@@ -35,7 +35,7 @@ from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, hi
 from iail_models.evaluation.scores import METHODS
 from iail_models.evaluation.seed_models import BaselineSettings, build_seed_models, load_robot_datasets
 from iail_models.evaluation.situations import run_situations
-from iail_models.evaluation.team_ceiling import open_loop_ceiling
+from iail_models.evaluation.team_ceiling import expert_plan_ceiling
 from iail_models.evaluation.team_metrics import (
     instruction_agreement,
     instruction_agreement_by_scenario,
@@ -260,8 +260,8 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 on_scenario=lambda _k: bar.advance(1),
             )
         inputs.team = team_tables(outcomes, learners)
-        with stage(f"team: the open-loop ceiling, {request.scenarios} scenarios", 1) as bar:
-            inputs.team.open_loop_ceiling = open_loop_ceiling(world, request.scenarios, request.world_seed)
+        with stage(f"team: the expert-plan ceiling, {request.scenarios} scenarios", 1) as bar:
+            inputs.team.expert_plan_ceiling = expert_plan_ceiling(world, request.scenarios, request.world_seed)
             bar.advance(1)
         with stage(f"team: each step on its own, {request.scenarios} scenarios", 1) as bar:
             alone = run_team_step_protocol(world, imitators, request.scenarios, request.world_seed, request.candidates)
@@ -373,8 +373,8 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.task_success"] = round(rows["Task success"].rate, 4)
         out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
-        if inputs.team.open_loop_ceiling is not None and inputs.team.open_loop_ceiling.rate is not None:
-            out["team.open_loop_ceiling"] = round(inputs.team.open_loop_ceiling.rate, 4)
+        if inputs.team.expert_plan_ceiling is not None and inputs.team.expert_plan_ceiling.rate is not None:
+            out["team.expert_plan_ceiling"] = round(inputs.team.expert_plan_ceiling.rate, 4)
         if inputs.team.instruction_agreement is not None:
             out["team.instruction_agreement"] = round(inputs.team.instruction_agreement, 4)
         if inputs.team.instruction_agreement_imitated is not None:

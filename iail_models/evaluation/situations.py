@@ -76,9 +76,9 @@ class SituationResult:
     task_success: int  # the demonstrated item or one of its class delivered (Table 1's verdict)
     chain: str  # the most common sequence of chosen robots ("-" inactive), with its count
     chain_count: int
-    # Of as many runs, how many the learner team's experts deliver in with their own motions executed open loop
-    # (`team_ceiling.chain_run`): the task success ceiling. None where the learners' chain does not deliver.
-    open_loop_ceiling: int | None = None
+    # Of as many runs, how many the learner team's experts deliver in with their own motions, planned without noise
+    # and executed under it (`team_ceiling.chain_run`), the ceiling; None where their chain cannot deliver.
+    expert_plan_ceiling: int | None = None
 
     @property
     def rate(self) -> float:
@@ -127,14 +127,14 @@ def run_situations(
         chain, count = chains.most_common(1)[0]
         paper = situation(scenario.id).paper
         total = runs * len(imitators)
-        ceiling = _open_loop_ceiling(world, scenario, total)
+        ceiling = _expert_plan_ceiling(world, scenario, total)
         results.append(
             SituationResult(scenario.id, paper, criterion, total, reproduced, success, chain, count, ceiling)
         )
     return results
 
 
-def _open_loop_ceiling(world: TeamWorld, scenario: Scenario, runs: int) -> int | None:
+def _expert_plan_ceiling(world: TeamWorld, scenario: Scenario, runs: int) -> int | None:
     chain = learner_chain(world, scenario)
     if not chain or chain[-1].phase != "delivery":
         return None

@@ -1,15 +1,16 @@
-"""The team task's open-loop ceiling: the task success a perfect imitator would reach in this world. Every step goes
+"""The team task's expert-plan ceiling: the task success a perfect imitator would reach in this world. Every step goes
 to the robot the learner team's expert chain gives it (`learner_chain`), and that robot executes its own expert's
 motion, planned by the closed-loop expert without noise from the world as it actually is at that step, then
-executed open loop under the world's noise (how imitation executes a chosen candidate), step after step.
+executed through the robot's driver under the world's noise (how imitation executes a chosen candidate: `World.execute`,
+open loop or tracking the plan, as the world file's `driver` says), step after step.
 
-Imitation executes open loop too, so this is Table 1's yardstick from the world's side: a step the expert's own
-motion loses open loop is lost to the world's execution, not to the models. It is not a strict bound (imitation may
-choose another robot, or a motion that happens to withstand the noise better), but above it lies only what the
-experts themselves do not reach. In the team world the losses are mostly Pepper's picks (its hand must meet the item
-within the grasp radius after a drive whose heading noise grows with distance) and Diablo's handover preparations.
-No models are involved: it costs a few seconds of simulation; Fig. 3D's situations use the same runs
-(`chain_run`)."""
+So this is Table 1's yardstick from the world's side: a step the expert's own plan loses is lost to the world's
+execution, not to the models. It is not a strict bound (imitation may choose another robot, or a motion that happens
+to withstand the noise better), but above it lies only what the experts themselves do not reach. With the open-loop
+driver the team world lost mostly Pepper's picks (its hand must meet the item within the grasp radius after a drive
+whose heading noise grows with distance) and Diablo's handover preparations: 82% over world seeds 0-2; the tracking
+driver of the shipped world file reaches 93%. No models are involved: it costs a few seconds of simulation; Fig. 3D's
+situations use the same runs (`chain_run`)."""
 
 from __future__ import annotations
 
@@ -45,13 +46,14 @@ class TeamCeiling:
         return {**asdict(self), "rate": self.rate}
 
 
-def open_loop_ceiling(world: World, scenarios: int, world_seed: int, runs_per_scenario: int = 3) -> TeamCeiling:
+def expert_plan_ceiling(world: World, scenarios: int, world_seed: int, runs_per_scenario: int = 3) -> TeamCeiling:
     """Each feasible scenario among `sample_scenarios(world, scenarios, world_seed)` run `runs_per_scenario` times
     (`chain_run`), each run under its own execution noise."""
     if runs_per_scenario < 1:
-        raise IailError(f"open-loop ceiling: runs per scenario must be >= 1 (got {runs_per_scenario})")
+        raise IailError(f"expert-plan ceiling: runs per scenario must be >= 1 (got {runs_per_scenario})")
     runs = succeeded = 0
     lost: Counter[str] = Counter()
+    # The seed labels date from when the driver was open loop; kept, so that runs stay comparable across versions.
     for scenario in sample_scenarios(world, scenarios, world_seed):
         chain = learner_chain(world, scenario)
         for run in range(runs_per_scenario if chain else 0):

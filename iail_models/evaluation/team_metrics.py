@@ -64,9 +64,9 @@ class StepOutcome:
     # Whether some candidate among each learner's RANKED_CANDIDATES best (passing first, then by V) imitates the
     # step when executed (None: not tried): a step lost with one there was lost by the ranking, not the generators.
     ranked_imitates: bool | None = None
-    # Whether the chain robot's own expert motion, planned without noise from the same world and executed open loop
-    # with the same noise, achieves the step (`team_ceiling.expert_plan`; None: not tried): the step's ceiling.
-    expert_open_loop: bool | None = None
+    # Whether the chain robot's own expert motion, planned without noise from the same world and executed through the
+    # driver with the same noise, achieves the step (`team_ceiling.expert_plan`; None: not tried): the step's ceiling.
+    expert_plan: bool | None = None
 
     def __post_init__(self) -> None:
         for result in (self.result, self.instruction):
@@ -125,9 +125,9 @@ class TeamTables:
     instruction_agreement_scenarios: float | None = None
     # Fig. 3D's situations, each rolled out many times (`iail_models.evaluation.situations`; empty: not run).
     situations: list = field(default_factory=list)
-    # The task success a perfect imitator reaches executing open loop (`iail_models.evaluation.team_ceiling`;
+    # The task success a perfect imitator reaches executing its experts' plans (`iail_models.evaluation.team_ceiling`;
     # None: not measured).
-    open_loop_ceiling: TeamCeiling | None = None
+    expert_plan_ceiling: TeamCeiling | None = None
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
@@ -186,7 +186,7 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
     the phases named in `order` first, in that order, then the rest as first met. Steps imitated from an instruction
     as well add "instruction_imitated" and "instruction_agrees" (shares of those steps), steps whose demonstration
     was read add "read_right", steps whose best candidates were executed add "ranked_imitates", steps whose expert
-    motion was replayed open loop add "expert_open_loop"."""
+    motion was replayed add "expert_plan"."""
     by_phase: dict[str, list[StepOutcome]] = {phase: [] for phase in order}
     for steps in step_lists:
         for step in steps:
@@ -207,9 +207,9 @@ def step_table(step_lists: Iterable[Sequence[StepOutcome]], order: Sequence[str]
         ranked = [s for s in found if s.ranked_imitates is not None]
         if ranked:
             row["ranked_imitates"] = sum(bool(s.ranked_imitates) for s in ranked) / len(ranked)
-        replayed = [s for s in found if s.expert_open_loop is not None]
+        replayed = [s for s in found if s.expert_plan is not None]
         if replayed:
-            row["expert_open_loop"] = sum(bool(s.expert_open_loop) for s in replayed) / len(replayed)
+            row["expert_plan"] = sum(bool(s.expert_plan) for s in replayed) / len(replayed)
         table[phase] = row
     return table
 
