@@ -121,7 +121,10 @@ class QuickstartSettings:
         # 28.8% -> 31.8% (4,096 candidates), 27.3% -> 34.8% and 35.2% -> 38.9% (1,024 candidates, world seeds 0 and
         # 1), with the plain mean of the 4 best; the medoid's mode: task success 59.1%, 38.9%, 68.2% -> 59.1%, 50.0%,
         # 77.3% at world seeds 0-2 on seed 0's training. The report's ablation row keeps the argmax. Measured at this
-        # size only (at the default size task success is 0% either way).
+        # size only (at the default size task success is 0% either way). 16 of the 32 best since robots run their
+        # motions through the team world's tracking driver: seed 0's training at world seeds 0-2, instruction
+        # agreement over scenarios 86%, 94%, 91% -> 95%, 100%, 91%, task success 68.2%, 72.2%, 68.2% -> 72.7%, 66.7%,
+        # 63.6% (a scenario is 4.5 points), Pepper's picks on their own 161 -> 185 of 200 noisy runs at world seed 0.
         # Pepper draws 16,000 executed "unknown" samples, not 4,000: its near misses of a pick are what its motion
         # encoder must learn to reject. On the three large trainings (4,096 candidates, world seeds 0, 1, 2): task
         # success 47.0%, 40.7%, 51.5% -> 59.1%, 40.7%, 53.0%, instruction agreement 83.1%, 84.6%, 83.1% -> 83.1%,
@@ -151,7 +154,7 @@ class QuickstartSettings:
             intention_steps=12000,
             rollout=True,
             candidates=4096,
-            consensus=4,
+            consensus=16,
             intent_check=True,
             min_passing=8,
             allocation=MOST_PASSING,
