@@ -10,6 +10,8 @@ floor: [-4.0, -4.0, 4.0, 4.0]
 ceiling: 2.5
 hold_frames: 5
 noise: {sensor: 1.0, actuator: 1.0, actuator_std: 0.03}
+# Chosen motions run through a trajectory-tracking driver, as in the team world (`Driver` in world_file.py).
+driver: {tracking_gain: 0.5}
 obstacles:
   - {name: table, rect: [-0.6, -0.4, 0.6, 0.4], z: [0.2, 0.8]}
 targets:

@@ -7,6 +7,8 @@ name: picking
 kind: picking
 description: Three UR5 arms pick one of four items placed on the table in front of them.
 noise: {sensor: 1.0, actuator: 1.0, actuator_std: 0.01}
+# Chosen motions run through a trajectory-tracking driver, as in the team world (`Driver` in world_file.py).
+driver: {tracking_gain: 0.5}
 table: {x: [-0.62, -0.32], y: [-0.3, 0.3], surface_z: 0.0, grasp_height: 0.04, items_per_episode: 4,
         min_separation: 0.11}
 robots:
