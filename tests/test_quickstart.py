@@ -151,7 +151,7 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert not default.matches({**older, "episodes_per_robot": 60})
     # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
     assert large.candidates == 4096 and default.candidates == 256
-    assert (large.consensus, default.consensus) == (4, 1)
+    assert (large.consensus, default.consensus) == (16, 1)
     assert (large.intent_check, default.intent_check) == (True, False)
     assert (large.min_passing, default.min_passing) == (8, 1)
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")

@@ -144,14 +144,14 @@ class PickingWorld(World):
         if actions.ndim != 3 or actions.shape[2] != self.spec(robot).action_dim:
             raise SimError(f"{robot}: execute_batch wants (B, H, {self.spec(robot).action_dim}), got {actions.shape}")
         s0 = np.broadcast_to(ws.robot_state(robot), (actions.shape[0], self.spec(robot).state_dim))
-        states = self.tracked_rollout(robot, s0, actions, rng)
+        states = self.driven_rollout(robot, s0, actions, rng)
         intents, reasons, _ = self.judge(robot, ws, states)
         return BatchExecution(robot, intents, states, reasons)
 
     def execute(self, robot, ws, actions, rng=None) -> Execution:
         """Execution through the vectorised rollout (the same numbers as a batch of one)."""
         actions = self._check_actions(robot, actions)
-        states = self.tracked_rollout(robot, ws.robot_state(robot)[None], actions[None], rng)
+        states = self.driven_rollout(robot, ws.robot_state(robot)[None], actions[None], rng)
         intents, reasons, which = self.judge(robot, ws, states)
         return Execution(robot, intents[0], states[0], self._after(robot, ws, states[0], which[0]), reasons[0])
 

@@ -199,7 +199,7 @@ class World(ABC):
 
         return track
 
-    def tracked_rollout(
+    def driven_rollout(
         self, robot: str, s0: np.ndarray, actions: np.ndarray, rng: np.random.Generator | None
     ) -> np.ndarray:
         """States (B, H+1, ds) of B planned sequences (B, H, da) run through the driver, for worlds whose runs are the
