@@ -16,9 +16,14 @@ from iail_data.sim.generate import expert_dataset_episode
 EPISODES = int(os.environ.get("IAIL_BENCH_SIM_EPISODES", "300"))
 
 
-def _executions_per_minute(world_name: str, robot: str, batch: int = 512, repeats: int = 4) -> tuple[float, float]:
-    """(batched, one-by-one) executions per minute on one core for random action sequences."""
+def _executions_per_minute(
+    world_name: str, robot: str, tracking_gain: float | None = None, batch: int = 512, repeats: int = 4
+) -> tuple[float, float]:
+    """(batched, one-by-one) executions per minute on one core for random action sequences, through the world file's
+    driver or one with `tracking_gain` (0: open loop)."""
     world = load_world(world_name)
+    if tracking_gain is not None:
+        world = world.with_driver(tracking_gain)
     rng = np.random.default_rng(0)
     ws = world.initial_state(rng)
     limits = world.embodiments[robot].action_limits()
@@ -66,6 +71,12 @@ def main() -> None:
         print(
             f"  execute {world_name}/{robot}: {batched:10.0f}/min batched, {single:8.0f}/min one by one "
             f"(goal 40,000/min; batched/single {batched / single:.1f}x)"
+        )
+        # What the world file's tracking driver costs against sending the plan open loop, measured side by side.
+        open_batched, open_single = _executions_per_minute(world_name, robot, tracking_gain=0.0)
+        print(
+            f"    open-loop driver: {open_batched:10.0f}/min batched, {open_single:8.0f}/min one by one "
+            f"(tracking costs {open_batched / batched:.2f}x batched, {open_single / single:.2f}x one by one)"
         )
 
 

@@ -60,10 +60,11 @@ class Embodiment(ABC):
         error between the sensed states (B, ds) and the plan's reference states (B, ds) in one step."""
         command = self.saturate(np.asarray(planned, dtype=float))
         error = reference - measured
-        for s in self.angle_states:
-            error[:, s] = wrap_angle(error[:, s])
-        for s, a in self.tracked:
-            command[:, a] += gain * error[:, s] / dt
+        if self.angle_states:
+            error[:, self.angle_states] = wrap_angle(error[:, self.angle_states])
+        if self.tracked:
+            states, commands = zip(*self.tracked, strict=True)
+            command[:, commands] += gain * error[:, states] / dt
         if self.unicycle_base:
             command[:, 0], command[:, 1] = unicycle_tracking(
                 measured, reference, command[:, 0], command[:, 1], dt, gain

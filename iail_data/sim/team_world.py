@@ -162,6 +162,16 @@ class TeamWorld(World):
             state[:2] = pool.clip(state[:2], self.entry(robot).radius)
         return state
 
+    def plan_states(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
+        if self.embodiments[robot].kind != "boat":
+            return super().plan_states(robot, ws, actions)
+        emb, dt = self.embodiments[robot], self.dt(robot)
+        states = np.empty((len(actions) + 1, self.spec(robot).state_dim))
+        states[0] = ws.robot_state(robot)
+        for t, action in enumerate(actions):  # step by step: the wall stops the hull before the next command
+            states[t + 1] = self.constrain(robot, emb.step(states[t][None], action[None], dt)[0])
+        return states
+
     def sees(self, robot: str, states: np.ndarray) -> dict[str, np.ndarray]:
         """Per monitoring point, whether it is in view at each of the states (..., ds): range, field of view."""
         sight = self.entry(robot).sight

@@ -188,9 +188,7 @@ class World(ABC):
         from the states the robot senses. Without actuator noise both are the same, so noise-free runs stay exact."""
         if self.tracking_gain == 0 or rng is None or self.actuator_noise == 0:
             return lambda t, s: actions[t]
-        # The reference is the world's own noise-free run of the plan, so walls and grasps shape it as they shape the
-        # real run, and the driver does not push against them.
-        reference = self._simulate(robot, ws, lambda t, s: actions[t], None, 0.0)[0]
+        reference = self.plan_states(robot, ws, actions)
         emb, dt, gain = self.embodiments[robot], self.dt(robot), self.tracking_gain
 
         def track(t: int, state: np.ndarray) -> np.ndarray:
@@ -198,6 +196,13 @@ class World(ABC):
             return emb.track(sensed, reference[t][None], actions[t][None], dt, gain)[0]
 
         return track
+
+    def plan_states(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
+        """The states (H+1, ds) a plan (H, da) reaches from `ws` without noise: what a tracking driver tracks. Here
+        the body's kinematics alone; a world whose walls stop a body overrides this, so that the driver does not push
+        against a wall. The world's events are left out: a grasp changes only passive state entries, which no driver
+        tracks."""
+        return self.embodiments[robot].rollout(ws.robot_state(robot)[None], actions[None], self.dt(robot))[0]
 
     def driven_rollout(
         self, robot: str, s0: np.ndarray, actions: np.ndarray, rng: np.random.Generator | None
