@@ -20,7 +20,7 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed; the same seed
 
 @app.command()
 def worlds(as_json: JsonFlag = False) -> None:
-    """List the worlds with their robots and areas."""
+    """List the worlds with their robots, areas, noise and how their robots' drivers execute a planned motion."""
     from iail_data.sim import list_worlds, load_world
 
     rows = []
@@ -32,14 +32,17 @@ def worlds(as_json: JsonFlag = False) -> None:
                 "robots": world.robots,
                 "areas": list(world.file.areas) or list(world.file.targets),
                 "description": world.file.description,
+                "noise": world.file.noise.model_dump(),
+                "tracking_gain": world.tracking_gain,
             }
         )
     if as_json:
         print_json(rows)
         return
-    table = Table("world", "robots", "areas / targets")
+    table = Table("world", "robots", "areas / targets", "driver")
     for row in rows:
-        table.add_row(row["world"], ", ".join(row["robots"]), ", ".join(row["areas"]) or "-")
+        driver = f"tracking, gain {row['tracking_gain']:g}" if row["tracking_gain"] else "open loop"
+        table.add_row(row["world"], ", ".join(row["robots"]), ", ".join(row["areas"]) or "-", driver)
     console.print(table)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -72,6 +73,8 @@ def test_cli_worlds_and_unknown_world():
     result = run_iail("sim", "worlds", "--json")
     assert result.exit_code == 0
     assert "single_arm" in result.stdout and "monitor_carter" in result.stdout
+    rows = {row["world"]: row for row in json.loads(result.stdout)}
+    assert rows["team"]["tracking_gain"] == 0.5 and rows["team"]["noise"]["actuator_std"] == 0.03
     bad = run_iail("sim", "generate", "--world", "mars", "-n", "1")
     assert bad.exit_code == 2
     assert bad.stderr.strip() == "error: unknown world 'mars' (known: team, monitoring, picking)"
