@@ -68,6 +68,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     ceiling = results["team"]["expert_plan_ceiling"]
     assert summary["team.expert_plan_ceiling"] == pytest.approx(ceiling["rate"], abs=1e-4)
     assert f"succeeds in {ceiling['succeeded']} of {ceiling['runs']} runs" in text
+    # The team world's robots run chosen motions through its tracking driver, and the report says so.
+    assert results["team"]["tracking_gain"] == 0.5 and "through a tracking driver, gain 0.5" in text
     # Fig. 3D's four situations, rolled out twice each at this size; the summary carries each one's rate.
     situations = results["team"]["situations"]
     assert [s["id"] for s in situations] == ["same-item", "pepper-substitute", "no-item-of-class", "cuboat-removed"]

@@ -229,12 +229,20 @@ def _world_section(scores: WorldScores, figure_dir: Path, results: dict) -> tupl
     return lines, files
 
 
+def _driver_sentence(team: TeamTables) -> str:
+    if team.tracking_gain is None:
+        return ""
+    if team.tracking_gain == 0:
+        return " Chosen motions run open loop (the world file's `driver`)."
+    return f" Chosen motions run through a tracking driver, gain {team.tracking_gain:g} (the world file's `driver`)."
+
+
 def _team_section(team: TeamTables, results: dict) -> list[str]:
     lines = [
         "## Team world (Tables 1 and 2)",
         "",
         f"Seeds {team.seeds}. Every learner used in some scenario: {'yes' if team.every_learner_used else 'no'}; "
-        f"feasible assignments: {team.feasible_assignment_rate:.0%} (paper 100%).",
+        f"feasible assignments: {team.feasible_assignment_rate:.0%} (paper 100%).{_driver_sentence(team)}",
         "",
     ]
     by_name = {r.name: r for r in paper.TABLE1}
@@ -314,6 +322,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "instruction_agreement_imitated": team.instruction_agreement_imitated,
         "instruction_agreement_scenarios": team.instruction_agreement_scenarios,
         "expert_plan_ceiling": None if team.expert_plan_ceiling is None else team.expert_plan_ceiling.to_dict(),
+        "tracking_gain": team.tracking_gain,
         "seeds": team.seeds,
     }
     sections = (

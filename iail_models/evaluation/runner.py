@@ -260,6 +260,7 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 on_scenario=lambda _k: bar.advance(1),
             )
         inputs.team = team_tables(outcomes, learners)
+        inputs.team.tracking_gain = world.tracking_gain
         with stage(f"team: the expert-plan ceiling, {request.scenarios} scenarios", 1) as bar:
             inputs.team.expert_plan_ceiling = expert_plan_ceiling(world, request.scenarios, request.world_seed)
             bar.advance(1)

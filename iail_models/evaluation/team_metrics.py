@@ -128,6 +128,8 @@ class TeamTables:
     # The task success a perfect imitator reaches executing its experts' plans (`iail_models.evaluation.team_ceiling`;
     # None: not measured).
     expert_plan_ceiling: TeamCeiling | None = None
+    # How the world's robots ran the chosen motions: its driver's tracking gain (0: open loop; None: not recorded).
+    tracking_gain: float | None = None
 
 
 def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int], which, hit) -> CountRow:
