@@ -19,7 +19,8 @@ START_TOLERANCE = 0.05
 
 
 class WorldExecutor:
-    """Executes generated action sequences open loop from the world state their source episode started in.
+    """Executes generated action sequences without noise (so any driver gives the same) from the world state their
+    source episode started in.
 
     Expert episodes record the seed of their random stream (`episode_seed`); the world draws the start state from it
     first (`sample_task`), so the same call rebuilds it. The rebuilt robot state is checked against the dataset's
