@@ -154,16 +154,20 @@ class TeamWorld(World):
             ok &= ~rect.contains(xy, entry.radius + margin)
         return ok
 
+    def _walled(self, robot: str) -> bool:
+        """Whether walls stop this robot's body (`constrain`): only the boat's hull, at the pool's."""
+        return self.embodiments[robot].kind == "boat"
+
     def constrain(self, robot: str, state: np.ndarray) -> np.ndarray:
         """The boat's hull stops at the pool walls: it cannot leave the water."""
-        if self.embodiments[robot].kind == "boat":
+        if self._walled(robot):
             pool = Rect(*self.entry(robot).workspace)
             state = state.copy()
             state[:2] = pool.clip(state[:2], self.entry(robot).radius)
         return state
 
     def plan_states(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
-        if self.embodiments[robot].kind != "boat":
+        if not self._walled(robot):
             return super().plan_states(robot, ws, actions)
         emb, dt = self.embodiments[robot], self.dt(robot)
         states = np.empty((len(actions) + 1, self.spec(robot).state_dim))
