@@ -93,13 +93,13 @@ class QuickstartSettings:
     def large(cls) -> QuickstartSettings:
         """Sixteen times the data (9,600 episodes per robot), generators twice as wide trained four times as long,
         six times the intention steps, 4,000 executed "unknown" samples per robot, rollout encoders and 4,096
-        candidates, the chosen robot executing the mean of its 4 best, Pepper drawing 16,000 "unknown" samples, the
-        intent check on, a learner taking part only with 8 passing candidates and the step going to the one with the
-        most; about 20 min on 2 cores. Over three training seeds against the default's: task success 0% -> 59%, best
-        adaptation 21% -> 62%, instruction agreement 69% -> 89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55
-        -> 3.90
-        (README, "Scale"; 47% and 50%, separation 3.63, with Pepper's 4,000 samples; 32% and 40% before Pepper's
-        deliveries were trained from where its pick ends)."""
+        candidates, the chosen robot executing the mean of 16 of its 32 best, Pepper drawing 16,000 "unknown"
+        samples, the intent check on, a learner taking part only with 8 passing candidates and the step going to the
+        one with the most; about 20 min on 2 cores. Against the default's, over three training seeds (the open-loop
+        driver, a consensus of 4): task success 0% -> 59%, best adaptation 21% -> 62%, instruction agreement 69% ->
+        89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90. With the tracking driver and a consensus of
+        16, on seed 0's training at world seeds 0-2: task success 68%, best adaptation 70%, instruction agreement 95%
+        (README, "Scale")."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
         # steps, constant rate): the VAE's decodes were what lost Pepper's and Diablo's steps. Even the posterior
         # mean of Pepper's own training picks missed the item 28 of 32 times (the hand passes the item, the grip
