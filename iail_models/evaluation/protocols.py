@@ -525,14 +525,11 @@ def _expert_plan_imitates(world: World, planner: World, step: ChainStep, demonst
     """Whether the chain robot's own expert motion for the step, planned in `planner` (the world without noise) from
     the step's world, imitates the demonstrated intent when executed through the driver with the noise of `seed`, as
     `_imitate_once` executes the imitation's choice."""
-    # Imported here: team_ceiling takes stable_seed from this module.
-    from iail_models.evaluation.team_ceiling import expert_plan
+    # Imported here: team_ceiling takes stable_seed and step_result from this module.
+    from iail_models.evaluation.team_ceiling import expert_step
 
-    plan = expert_plan(planner, step.robot, step.before, step.intent, seed)
-    if plan is None:
-        return False
-    executed = world.execute(step.robot, step.before, plan, np.random.default_rng(seed))
-    return step_result(demonstrated, executed.intent) == "imitated"
+    executed = expert_step(world, planner, step.robot, step.before, step.intent, seed, np.random.default_rng(seed))
+    return executed is not None and step_result(demonstrated, executed.intent) == "imitated"
 
 
 def _same_intent(a: Intent | None, b: Intent | None) -> bool:

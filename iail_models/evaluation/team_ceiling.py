@@ -23,8 +23,8 @@ from iail_data.errors import IailError
 from iail_data.intent import Intent
 from iail_data.sim.scenarios import ChainStep, Scenario, learner_chain, learner_start, sample_scenarios
 from iail_data.sim.state import DELIVERED, WorldState
-from iail_data.sim.world import World
-from iail_models.evaluation.protocols import stable_seed
+from iail_data.sim.world import Execution, World
+from iail_models.evaluation.protocols import stable_seed, step_result
 from iail_models.imitation.calibration import acceptance_key
 
 PLAN_TRIES = 8  # expert draws per step (`learner_chain` finds the chain with 2; a ceiling may look further)
@@ -76,17 +76,30 @@ def chain_run(
     ws = learner_start(world, scenario)
     lost = []
     for k, step in enumerate(chain):
-        plan = expert_plan(planner, step.robot, ws, step.intent, stable_seed("open-loop plan", *plan_key, k))
-        if plan is None:  # from where the world now is, the expert finds no motion that does it
+        plan_seed = stable_seed("open-loop plan", *plan_key, k)
+        execution = expert_step(world, planner, step.robot, ws, step.intent, plan_seed, noise)
+        if execution is None or step_result(step.intent, execution.intent) != "imitated":
             lost.append(f"{step.phase} by {step.robot}")
-            continue
-        execution = world.execute(step.robot, ws, plan, noise)
-        achieved = execution.intent
-        if not (achieved.is_task and acceptance_key(achieved) == acceptance_key(step.intent)):
-            lost.append(f"{step.phase} by {step.robot}")
-        ws = execution.world_state
+        if execution is not None:  # else from where the world now is, the expert finds no motion that does it
+            ws = execution.world_state
     wanted = world.catalogue.get(scenario.demo_item).item_class
     return _delivered(world, ws, scenario.destination, wanted), lost
+
+
+def expert_step(
+    world: World,
+    planner: World,
+    robot: str,
+    ws: WorldState,
+    intent: Intent,
+    plan_seed: int,
+    noise: np.random.Generator,
+) -> Execution | None:
+    """`robot`'s own expert motion for `intent`, planned in `planner` (the world without noise) from `ws`, executed in
+    `world` through the robot's driver under `noise`, as imitation executes a chosen candidate; None when the expert
+    finds no plan."""
+    plan = expert_plan(planner, robot, ws, intent, plan_seed)
+    return None if plan is None else world.execute(robot, ws, plan, noise)
 
 
 def expert_plan(planner: World, robot: str, ws: WorldState, intent: Intent, seed: int) -> np.ndarray | None:
