@@ -19,9 +19,9 @@ def quickstart(
         typer.Option(
             "--size",
             help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (16x the data, wider "
-            "generators, rollout encoders, 6x the intention steps, 16x the candidates executed as a consensus of 4, "
-            "the intent check, a minimum of 8 passing candidates, each step to the learner with the most; ~20 min on 2 "
-            "cores).",
+            "generators, rollout encoders, 6x the intention steps, 16x the candidates, the mean of 16 of the 32 best "
+            "executed, the intent check, a minimum of 8 passing candidates, each step to the learner with the most; "
+            "~20 min on 2 cores).",
         ),
     ] = "default",
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,
