@@ -170,14 +170,6 @@ def intention(
         ),
     ] = None,
     angle_features: AnglesOpt = None,
-    item_blind_negatives: Annotated[
-        bool | None,
-        typer.Option(
-            "--item-blind-negatives/--all-negatives",
-            help="Labels of other deliveries to the same place are not a delivery's negatives (any item is accepted "
-            "there); needs datasets that store their episodes' intents.",
-        ),
-    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -194,7 +186,7 @@ def intention(
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
-                     angle_features=angle_features, item_blind_negatives=item_blind_negatives)  # fmt: skip
+                     angle_features=angle_features)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_intention_training(

@@ -11,7 +11,6 @@ import torch
 from iail_data.annotation import annotation_set_version, read_episode_labels
 from iail_data.annotation.unknown import UNKNOWN_METADATA_KEY
 from iail_data.errors import IailError
-from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_data.trajectory import Normalizer, Trajectories, load_trajectories
 
 DEFAULT_UNKNOWN_TEXT = "unknown"
@@ -66,8 +65,6 @@ class RobotTrajectories:
     # (N,) bool: the row's frames are a run's, recorded as it went (expert episodes, executed "unknown" samples);
     # None: the expert rows only
     frames_recorded: np.ndarray | None = None
-    # (N,) each row's item-blind task (`item_blind_task`) or None; None for the whole list: no row stores an intent
-    item_blind_tasks: list[tuple | None] | None = None
 
     def recorded_rows(self) -> np.ndarray:
         """(N,) bool: rows whose state frames a dynamics model may learn from."""
@@ -87,7 +84,6 @@ class RobotTrajectories:
             self.normalizer,
             None if self.state_frames is None else self.state_frames[idx],
             self.recorded_rows()[rows],
-            None if self.item_blind_tasks is None else [self.item_blind_tasks[int(i)] for i in rows],
         )
 
 
@@ -146,7 +142,6 @@ def build_corpus(
             normalizers[d.robot],
             None if t.state_frames is None else torch.as_tensor(t.state_frames),
             _frames_recorded(d),
-            _item_blind_tasks(d),
         )
         order = rng.permutation(len(t))
         n_hold = int(round(holdout_fraction * len(t))) if len(t) > 1 else 0
@@ -172,36 +167,7 @@ def concat_rows(parts: list[RobotTrajectories]) -> RobotTrajectories:
         first.normalizer,
         None if any(p.state_frames is None for p in parts) else torch.cat([p.state_frames for p in parts]),
         np.concatenate([p.recorded_rows() for p in parts]),
-        None if all(p.item_blind_tasks is None for p in parts) else [k for p in parts for k in _blind_or_none(p)],
     )
-
-
-# Tasks that imitation accepts with any item (`acceptance_key`: the place alone): monitoring a place, delivering to
-# one. What a robot delivers was settled when it picked, so the intention space need not tell deliveries of two
-# items to one place apart (`ImprovedLoss` with row groups).
-ITEM_BLIND_PHASES = ("monitoring", "delivery")
-
-
-def item_blind_task(intent: Intent | None) -> tuple | None:
-    """(phase, place) for an item-blind task (ITEM_BLIND_PHASES), None for anything else or no intent."""
-    if intent is None or intent.phase not in ITEM_BLIND_PHASES or (intent.place is None and intent.target is None):
-        return None
-    return (intent.phase, intent.place or intent.target)
-
-
-def _item_blind_tasks(d: LabelledDataset) -> list[tuple | None] | None:
-    """Each episode's item-blind task from its stored intent; None when no episode stores one (ingested data) and
-    for "unknown" samples, whose label is "unknown" whatever executing them achieved."""
-    if d.unknown:
-        return None
-    stored = [md.get(INTENT_METADATA_KEY) for md in d.trajectories.metadata]
-    if all(x is None for x in stored):
-        return None
-    return [None if x is None else item_blind_task(Intent.from_dict(x)) for x in stored]
-
-
-def _blind_or_none(rows: RobotTrajectories) -> list[tuple | None]:
-    return rows.item_blind_tasks if rows.item_blind_tasks is not None else [None] * len(rows)
 
 
 def _frames_recorded(d: LabelledDataset) -> np.ndarray:

@@ -25,7 +25,6 @@ class IntentionBatch:
     row_labels: torch.Tensor | None = (
         None  # (rows, L) every label id of each row (-1 padded), for multi-positive losses
     )
-    row_groups: torch.Tensor | None = None  # (rows,) item-blind task ids, -1 for none (`ImprovedLoss`)
 
 
 class IntentionModel(nn.Module):
@@ -68,5 +67,4 @@ class IntentionModel(nn.Module):
         motion, text = gather_rows(dist, motion), gather_rows(dist, text)
         ids = gather_rows(dist, batch.text_ids, with_grad=False)
         sets = None if batch.row_labels is None else gather_rows(dist, batch.row_labels, with_grad=False)
-        groups = None if batch.row_groups is None else gather_rows(dist, batch.row_groups, with_grad=False)
-        return self.loss_fn(motion, text, ids, sets, groups)
+        return self.loss_fn(motion, text, ids, sets)

@@ -28,10 +28,8 @@ class PaperLoss(nn.Module):
         text: torch.Tensor,
         text_ids: torch.Tensor,
         row_labels: torch.Tensor | None = None,
-        row_groups: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """`row_labels` and `row_groups` are accepted for a common signature and ignored: the paper has one positive
-        per row and every other row a negative."""
+        """`row_labels` is accepted for a common signature and ignored: the paper has one positive per row."""
         logits = motion @ text.T
         target = torch.arange(motion.shape[0], device=motion.device)
         return F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target)
@@ -53,11 +51,6 @@ class ImprovedLoss(nn.Module):
     run from detailed to concise ("pick up the blue glue gun from the main table" ... "pick up a glue gun"), and another
     row's draw of the concise label must not be pushed away from this row: without this, the hierarchy of labels
     fights itself and the detailed distinctions are lost.
-
-    With `row_groups` (N,) -- an id per item-blind task (`iail_models.data.ITEM_BLIND_PHASES`: a delivery to one
-    place), -1 for rows of none -- a text drawn by a row of the same group that is not among a row's own labels is
-    neither a positive nor a negative of it: "deliver the yellow tape to D2" does not push a delivery of a cup to D2
-    away, since imitation accepts either there. Its detailed labels still pull it toward its own item.
     """
 
     def __init__(self, init_temperature: float = 0.1, max_scale: float = 100.0):
@@ -75,7 +68,6 @@ class ImprovedLoss(nn.Module):
         text: torch.Tensor,
         text_ids: torch.Tensor,
         row_labels: torch.Tensor | None = None,
-        row_groups: torch.Tensor | None = None,
     ) -> torch.Tensor:
         unique_ids, column = torch.unique(text_ids, sorted=True, return_inverse=True)
         # One representative encoding per distinct text: the first row carrying it (all rows hold the same vector).
@@ -86,15 +78,7 @@ class ImprovedLoss(nn.Module):
         logits = scale * motion @ columns.T  # (N, U)
         drawn = F.one_hot(column, unique_ids.shape[0]).bool()  # (N, U)
         positives = drawn if row_labels is None else drawn | _label_columns(row_labels, unique_ids)
-        ignored = None
-        if row_groups is not None:
-            # A column's group: the groups of the rows that drew it (a text drawn only outside groups has none).
-            in_group = F.one_hot(row_groups.clamp(min=0), int(row_groups.max()) + 1).bool() & (row_groups >= 0)[:, None]
-            column_groups = (drawn.T.float() @ in_group.float()) > 0  # (U, G)
-            ignored = (in_group.float() @ column_groups.T.float() > 0) & ~positives  # (N, U)
-        return _positive_set_nll(logits, positives, ignored) + _positive_set_nll(
-            logits.T, positives.T, None if ignored is None else ignored.T
-        )
+        return _positive_set_nll(logits, positives) + _positive_set_nll(logits.T, positives.T)
 
 
 def _label_columns(row_labels: torch.Tensor, unique_ids: torch.Tensor) -> torch.Tensor:
@@ -110,13 +94,9 @@ def _label_columns(row_labels: torch.Tensor, unique_ids: torch.Tensor) -> torch.
     return hits.scatter_(1, columns, True)[:, :-1]
 
 
-def _positive_set_nll(
-    logits: torch.Tensor, positives: torch.Tensor, ignored: torch.Tensor | None = None
-) -> torch.Tensor:
-    """Mean over rows of -log(softmax mass on the row's positive set), over the columns not `ignored`; every row has
-    at least one positive (never ignored)."""
-    kept = logits if ignored is None else logits.masked_fill(ignored, -torch.inf)
-    return (torch.logsumexp(kept, dim=1) - torch.logsumexp(logits.masked_fill(~positives, -torch.inf), dim=1)).mean()
+def _positive_set_nll(logits: torch.Tensor, positives: torch.Tensor) -> torch.Tensor:
+    """Mean over rows of -log(softmax mass on the row's positive set); every row has at least one positive."""
+    return (torch.logsumexp(logits, dim=1) - torch.logsumexp(logits.masked_fill(~positives, -torch.inf), dim=1)).mean()
 
 
 def make_loss(name: str, init_temperature: float = 0.1) -> PaperLoss | ImprovedLoss:

@@ -73,8 +73,6 @@ class QuickstartSettings:
     allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
-    # Other deliveries' labels to the same place are not a delivery's negatives (`--item-blind-negatives`)
-    item_blind_negatives: bool = False
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
     seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
 
@@ -338,9 +336,7 @@ def run_quickstart(
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
             steps, rollout = settings.intention_steps, settings.rollout
-            config = IntentionTrainConfig(
-                steps=steps, seed=seed, loss=loss, rollout=rollout, item_blind_negatives=settings.item_blind_negatives
-            )
+            config = IntentionTrainConfig(steps=steps, seed=seed, loss=loss, rollout=rollout)
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
         @functools.cache

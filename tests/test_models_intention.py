@@ -12,7 +12,7 @@ from iail_data.trajectory import load_trajectories
 from iail_models.bundle import BundleMismatchError, IntentionBundle
 from iail_models.data import build_corpus, load_labelled_dataset
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
-from iail_models.training.intention_training import IntentionTrainConfig, build_intention_model, train_intention
+from iail_models.training.intention_training import IntentionTrainConfig, train_intention
 from iail_models.training.runs import bundle_from_run
 from tests.goal_datasets import (
     goal_episode,
@@ -131,40 +131,3 @@ def test_fine_tuned_backbone_trains_and_travels_with_the_bundle(team, tmp_path):
     loaded = IntentionBundle.load(bundle.save(tmp_path / "ft"))
     text = ["go to the far corner"]  # not in the vocabulary: goes through the fine-tuned backbone
     assert torch.allclose(loaded.encode_text(text), bundle.encode_text(text), atol=1e-6)
-
-
-def test_corpus_groups_simulated_deliveries_by_place_alone(tmp_path):
-    """Deliveries and monitoring (item-blind tasks) are grouped by their place from the episodes' stored intents;
-    picks and handovers are not grouped; data without stored intents cannot ask for item-blind negatives."""
-    from iail_data.intent import INTENT_METADATA_KEY, Intent
-    from iail_data.sim import generate_datasets
-    from iail_models.data import TrainingDataError, item_blind_task
-    from iail_models.training.intention_training import JointBatcher, check_trainable
-
-    generate_datasets("team", 24, 2, tmp_path, robots=["pepper"])
-    dataset = load_labelled_dataset(tmp_path / "pepper")
-    corpus = build_corpus([dataset], holdout_fraction=0.0, seed=0)
-    rows = corpus.train["pepper"]
-    # With nothing held out the corpus keeps the dataset's order.
-    intents = [Intent.from_dict(md[INTENT_METADATA_KEY]) for md in dataset.trajectories.metadata]
-    tasks = rows.item_blind_tasks
-    assert tasks == [item_blind_task(i) for i in intents]
-    items_at: dict[tuple, set[str]] = {}
-    for task, intent in zip(tasks, intents, strict=True):
-        if intent.phase == "delivery":
-            assert task == ("delivery", intent.place)
-            items_at.setdefault(task, set()).add(intent.item.instance)
-        elif intent.phase in ("picking", "complete_handover", "prepare_handover"):
-            assert task is None
-    assert any(len(items) > 1 for items in items_at.values()), "a group holds deliveries of several items"
-    stack = build_intention_model(corpus, IntentionTrainConfig(steps=1)).stack
-    groups = JointBatcher(corpus.train, stack, item_blind=True).row_groups
-    assert groups is not None and int(groups.max()) + 1 == len({k for k in tasks if k is not None})
-    assert JointBatcher(corpus.train, stack).row_groups is None  # the paper's negatives unless asked
-    check_trainable(corpus, IntentionTrainConfig(item_blind_negatives=True))
-
-    # A dataset whose episodes store no intent (an ingested one) has nothing to group by: one clear error.
-    plain = build_corpus([load_labelled_dataset(write_goal_dataset(tmp_path / "plain", "cuboat", 6, seed=1))])
-    assert plain.train["cuboat"].item_blind_tasks is None
-    with pytest.raises(TrainingDataError, match="item_blind_negatives"):
-        check_trainable(plain, IntentionTrainConfig(item_blind_negatives=True))

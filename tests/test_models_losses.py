@@ -86,31 +86,3 @@ def test_label_columns_equal_a_rows_by_vocabulary_mask():
         mask[i, ids] = True
     unique_ids = torch.unique(torch.randint(0, vocabulary, (30,), generator=g))
     assert torch.equal(_label_columns(row_labels, unique_ids), mask[:, unique_ids])
-
-
-def test_item_blind_groups_take_same_place_texts_out_of_a_rows_negatives():
-    # Rows 0 and 1 deliver two items to one place (group 0), row 2 picks (no group). Texts: each row's own.
-    g = torch.Generator().manual_seed(6)
-    text = _unit(torch.randn(3, 8, generator=g))
-    m = _unit(torch.randn(3, 8, generator=g))
-    ids = torch.arange(3)
-    groups = torch.tensor([0, 0, -1])
-    loss = ImprovedLoss(init_temperature=0.2)
-    s = loss.scale
-    logits = s * m @ text.T
-    got = float(loss(m, text, ids, None, groups).detach())
-
-    def nll(row: torch.Tensor, positive: int, kept: list[int]) -> float:
-        return float(torch.logsumexp(row[kept], 0) - row[positive])
-
-    # Motion -> text: a delivery's denominator leaves out the other delivery's text; the pick keeps all three.
-    to_text = [nll(logits[0], 0, [0, 2]), nll(logits[1], 1, [1, 2]), nll(logits[2], 2, [0, 1, 2])]
-    # Text -> motion: a delivery text scores its own row and the pick's, not the other delivery's.
-    to_motion = [nll(logits[:, 0], 0, [0, 2]), nll(logits[:, 1], 1, [1, 2]), nll(logits[:, 2], 2, [0, 1, 2])]
-    assert math.isclose(got, sum(to_text) / 3 + sum(to_motion) / 3, rel_tol=1e-5)
-    # Without groups every other text is a negative: the loss is larger.
-    assert float(loss(m, text, ids).detach()) > got
-    # A group of rows that share one text changes nothing (it is their positive, never ignored).
-    same = torch.tensor([0, 0, 1])
-    shared = float(loss(m, text[same], same, None, torch.tensor([0, 0, -1])).detach())
-    assert math.isclose(shared, float(loss(m, text[same], same).detach()), rel_tol=1e-6)

@@ -52,10 +52,6 @@ class IntentionTrainConfig:
     # Give the encoders sin and cos of the state's angle columns (`iail_models.angle_features`); False: the paper's
     # raw state only.
     angle_features: bool = True
-    # Labels of other deliveries to the same place (item-blind tasks, `iail_models.data.ITEM_BLIND_PHASES`) are not
-    # negatives of a delivery: the space need not tell what was delivered where any item is accepted. Needs datasets
-    # that store their episodes' intents; False: every other text of the batch is a negative (the paper's).
-    item_blind_negatives: bool = False
 
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
@@ -83,10 +79,9 @@ class JointBatcher:
     Motion inputs are normalised once here (the normalisers are fixed), so a step only gathers rows.
     """
 
-    def __init__(self, rows: dict[str, RobotTrajectories], stack: StackedMotionEncoders, item_blind: bool = False):
+    def __init__(self, rows: dict[str, RobotTrajectories], stack: StackedMotionEncoders):
         self.robots = sorted(rows)
         parts = [rows[r] for r in self.robots]
-        self.row_groups = _item_blind_groups(parts) if item_blind else None
         with torch.no_grad():
             self.inputs = torch.cat([stack.normalized_inputs(p.robot, p.states, p.actions) for p in parts])
         self.robot_of = torch.cat([torch.full((len(p),), stack.index[p.robot], dtype=torch.long) for p in parts])
@@ -113,17 +108,7 @@ class JointBatcher:
         return rows, self.label_flat[self.label_start[rows] + pick]
 
     def batch(self, rows: torch.Tensor, text_ids: torch.Tensor, texts: list[str] | None) -> IntentionBatch:
-        groups = None if self.row_groups is None else self.row_groups[rows]
-        return IntentionBatch(self.inputs[rows], self.robot_of[rows], text_ids, texts, self.row_labels[rows], groups)
-
-
-def _item_blind_groups(parts: list[RobotTrajectories]) -> torch.Tensor | None:
-    """(rows,) an id per item-blind task shared across robots, -1 for rows of none; None when no row has one."""
-    tasks = [k for p in parts for k in (p.item_blind_tasks or [None] * len(p))]
-    ids = {k: i for i, k in enumerate(sorted({k for k in tasks if k is not None}))}
-    if not ids:
-        return None
-    return torch.tensor([-1 if k is None else ids[k] for k in tasks], dtype=torch.long)
+        return IntentionBatch(self.inputs[rows], self.robot_of[rows], text_ids, texts, self.row_labels[rows])
 
 
 def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig) -> IntentionModel:
@@ -194,14 +179,6 @@ def _optimizer(model: IntentionModel, config: IntentionTrainConfig) -> torch.opt
     return torch.optim.Adam(groups, fused=True)
 
 
-def check_trainable(corpus: IntentionCorpus, config: IntentionTrainConfig) -> None:
-    """What the config asks of the data, checked before any run is recorded."""
-    if config.item_blind_negatives and _item_blind_groups([corpus.train[r] for r in corpus.robots]) is None:
-        raise TrainingDataError(
-            "item_blind_negatives: no training episode stores an intent (with a place to monitor or deliver to)"
-        )
-
-
 def train_intention(
     corpus: IntentionCorpus,
     config: IntentionTrainConfig,
@@ -213,7 +190,6 @@ def train_intention(
     stop_after: int | None = None,
 ) -> IntentionRun:
     """Symmetric contrastive training (the `paper` or `improved` loss) of every encoder at once."""
-    check_trainable(corpus, config)
     dist = dist or DistContext()
     tracker = tracker or MemoryTracker()
     model = build_intention_model(corpus, config)
@@ -234,7 +210,7 @@ def train_intention(
             | {"robots": ",".join(corpus.robots), "vocabulary_size": len(corpus.vocabulary)}
         )
     net = DistributedDataParallel(model) if dist.enabled else model
-    batcher = JointBatcher(corpus.train, model.stack, config.item_blind_negatives)
+    batcher = JointBatcher(corpus.train, model.stack)
     texts = corpus.vocabulary if config.finetune_backbone else None
     losses: list[float] = []
     end = config.steps if stop_after is None else min(config.steps, stop_after)

@@ -26,7 +26,7 @@ from iail_models.registry.tracking import MlflowTracker
 from iail_models.training.checkpoint import latest_checkpoint
 from iail_models.training.distributed import DistContext, init_distributed
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
-from iail_models.training.intention_training import IntentionTrainConfig, check_trainable, train_intention
+from iail_models.training.intention_training import IntentionTrainConfig, train_intention
 from iail_models.training.tracker import MemoryTracker, Tracker
 
 GENERATOR_EXPERIMENT = "iail-generators"
@@ -213,7 +213,6 @@ def run_intention_training(
     dist = init_distributed()
     datasets = [load_labelled_dataset(p) for p in data] + [load_labelled_dataset(p, unknown=True) for p in unknown]
     corpus = build_corpus(datasets, config.holdout_fraction, config.seed, config.unknown_text)
-    check_trainable(corpus, config)
     run_dir = Path(run_dir or default_run_dir("intention", "-".join(corpus.robots)[:80], config.seed))
     registry = Registry(registry_uri) if register and dist.is_main else None
     tracker = _tracker(dist, registry, INTENTION_EXPERIMENT, "intention", run_dir, resume)
