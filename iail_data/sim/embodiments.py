@@ -5,7 +5,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -42,29 +41,13 @@ class Embodiment(ABC):
 
     def saturate(self, action: np.ndarray) -> np.ndarray:
         """Commands clipped to the limits, as a robot's driver passes them on (and as the datasets record them)."""
-        # minimum(maximum()) is np.clip's result, without its per-call overhead: the team world's executor clips
-        # twice per frame of every run, one run at a time.
-        upper = self._upper
-        return np.minimum(np.maximum(action, -upper), upper)
+        limits = self.action_limits()
+        return np.clip(action, -limits, limits)
 
     def step(self, state: np.ndarray, action: np.ndarray, dt: float) -> np.ndarray:
         """Next states (B, ds) under commands (B, da) held for dt seconds; commands beyond the limits saturate."""
-        return self.integrate(state, self.saturate(action), dt)
-
-    @cached_property
-    def _upper(self) -> np.ndarray:
-        """`action_limits()`, built once: a body's parameters are frozen."""
         limits = self.action_limits()
-        limits.flags.writeable = False
-        return limits
-
-    @cached_property
-    def _tracked_columns(self) -> tuple[list[int], list[int]]:
-        """`tracked` as (state indices, action indices), for fancy indexing."""
-        if not self.tracked:
-            return [], []
-        states, commands = zip(*self.tracked, strict=True)
-        return list(states), list(commands)
+        return self.integrate(state, np.clip(action, -limits, limits), dt)
 
     @abstractmethod
     def action_limits(self) -> np.ndarray:
@@ -80,7 +63,7 @@ class Embodiment(ABC):
         if self.angle_states:
             error[:, self.angle_states] = wrap_angle(error[:, self.angle_states])
         if self.tracked:
-            states, commands = self._tracked_columns
+            states, commands = zip(*self.tracked, strict=True)
             command[:, commands] += gain * error[:, states] / dt
         if self.unicycle_base:
             command[:, 0], command[:, 1] = unicycle_tracking(
