@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 
 from iail_data.paths import PROJECT_ROOT
 from iail_models.generator import Generator
@@ -19,16 +18,7 @@ from iail_models.registry.store import Registry
 from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.runs import TrainingDataError, register_trained, run_generator_training
 from tests.goal_datasets import write_goal_dataset
-
-
-def _where(i: int, scale: float) -> tuple[float, int, int]:
-    return i * scale, os.getpid(), torch.get_num_threads()
-
-
-def _fails_on_two(i: int) -> int:
-    if i == 2:
-        raise ValueError(f"job {i} failed")
-    return i
+from tests.parallel_jobs import fails_on_two, where
 
 
 def test_jobs_run_in_other_processes_and_come_back_in_order():
@@ -37,8 +27,8 @@ def test_jobs_run_in_other_processes_and_come_back_in_order():
     jobs = [(i, 0.5) for i in range(4)]
     finished = []
     with worker_pool(2) as pool:
-        results = run_per_robot(_where, jobs, on_done=finished.append, pool=pool)
-        again = run_per_robot(_where, [(i, 2.0) for i in range(4)], pool=pool)
+        results = run_per_robot(where, jobs, on_done=finished.append, pool=pool)
+        again = run_per_robot(where, [(i, 2.0) for i in range(4)], pool=pool)
         processes = list(pool._processes.values())  # the executor's own record of the workers it started
     assert [r[0] for r in results] == [0.0, 0.5, 1.0, 1.5] and [r[0] for r in again] == [0.0, 2.0, 4.0, 6.0]
     assert os.getpid() not in {r[1] for r in results} and {r[2] for r in results} == {1}  # one torch thread each
@@ -46,14 +36,14 @@ def test_jobs_run_in_other_processes_and_come_back_in_order():
     assert sorted(finished) == [0, 1, 2, 3]
     with worker_pool(1) as none:
         assert none is None  # one worker: every job runs in this process
-    sequential = run_per_robot(_where, jobs, workers=1)
+    sequential = run_per_robot(where, jobs, workers=1)
     assert [r[0] for r in sequential] == [r[0] for r in results] and {r[1] for r in sequential} == {os.getpid()}
     assert default_workers(1) == 1 and 1 <= default_workers(64) <= (os.cpu_count() or 1)
 
 
 def test_a_failing_job_raises_in_the_caller():
     with pytest.raises(ValueError, match="job 2 failed"):
-        run_per_robot(_fails_on_two, [(i,) for i in range(4)], workers=2)
+        run_per_robot(fails_on_two, [(i,) for i in range(4)], workers=2)
 
 
 def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(tmp_path):
@@ -84,8 +74,8 @@ def test_a_script_without_a_main_guard_gets_one_clear_line(tmp_path):
     script = tmp_path / "unguarded.py"
     script.write_text(
         "from iail_models.parallel import run_per_robot\n"
-        "from tests.test_parallel import _where\n"
-        "run_per_robot(_where, [(1, 1.0), (2, 1.0)], workers=2)\n"
+        "from tests.parallel_jobs import where\n"
+        "run_per_robot(where, [(1, 1.0), (2, 1.0)], workers=2)\n"
     )
     env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
