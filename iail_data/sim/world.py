@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -101,8 +102,7 @@ class World(ABC):
 
     def with_noise(self, sensor: float | None = None, actuator: float | None = None) -> World:
         """A copy of this world with other sensor/actuator noise multipliers (0 turns noise off)."""
-        clone = object.__new__(type(self))
-        clone.__dict__.update(self.__dict__)
+        clone = copy.copy(self)  # shallow: the copy shares the world file, bodies and geometry
         if sensor is not None:
             clone.sensor_noise = sensor
         if actuator is not None:
@@ -113,8 +113,7 @@ class World(ABC):
         """A copy of this world whose drivers track planned action sequences with this gain (0: open loop)."""
         if not 0 <= tracking_gain <= 1:
             raise SimError(f"tracking gain {tracking_gain} is outside [0, 1]")
-        clone = object.__new__(type(self))
-        clone.__dict__.update(self.__dict__)
+        clone = copy.copy(self)
         clone.tracking_gain = tracking_gain
         return clone
 
