@@ -398,42 +398,47 @@ def run_quickstart(
             )
         return generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
 
-    # One pool for every seed's per-robot stages: its workers import this module once, not once per stage.
+    # One pool for every seed's per-robot stages and the evaluation's background parts: its workers import this module
+    # once, not once per stage.
     with worker_pool(workers) as pool:
         trained_seeds = [train_seed(k) for k in range(settings.seeds)]
-    generator_refs, bundle_ref, _ = trained_seeds[0]
+        generator_refs, bundle_ref, _ = trained_seeds[0]
 
-    # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
-    report_dir = out / "report"
-    # An evaluation recorded before a field existed ran with its default (as `matches` reads the training's).
-    evaluated_as = {**QuickstartSettings().evaluation(), **state.get("evaluate", {}).get("settings", {})}
-    models = [bundle for _, bundle, _ in trained_seeds]
-    # Re-run when a stage before it was redone (a bundle calibrated again): the report must be of these models.
-    evaluated = state.get("evaluate", {}).get("models")
-    if not have("evaluate", report_dir / "report.md") or evaluated_as != settings.evaluation() or evaluated != models:
-        request = EvalRequest(
-            what="all",
-            models=models,
-            seeds=list(range(settings.seeds)),
-            out=report_dir,
-            seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
-            scenarios=settings.scenarios,
-            candidates=settings.candidates,
-            rules=settings.rules,
-            registry_uri=registry_uri,
-            world_seed=settings.seed,
-            situation_runs=settings.situation_runs,
-            paper_loss_models=[paper for _, _, paper in trained_seeds],
-            heldout=[heldout_dir / r for r in robots],
-        )
-        _, summary = run_evaluation(request, stage)
-        done(
-            "evaluate",
-            report=str(report_dir / "report.md"),
-            summary=summary,
-            settings=settings.evaluation(),
-            models=models,
-        )
+        # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
+        report_dir = out / "report"
+        # An evaluation recorded before a field existed ran with its default (as `matches` reads the training's).
+        evaluated_as = {**QuickstartSettings().evaluation(), **state.get("evaluate", {}).get("settings", {})}
+        models = [bundle for _, bundle, _ in trained_seeds]
+        # Re-run when a stage before it was redone (a bundle calibrated again): the report must be of these models.
+        evaluated = state.get("evaluate", {}).get("models")
+        if (
+            not have("evaluate", report_dir / "report.md")
+            or evaluated_as != settings.evaluation()
+            or evaluated != models
+        ):
+            request = EvalRequest(
+                what="all",
+                models=models,
+                seeds=list(range(settings.seeds)),
+                out=report_dir,
+                seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
+                scenarios=settings.scenarios,
+                candidates=settings.candidates,
+                rules=settings.rules,
+                registry_uri=registry_uri,
+                world_seed=settings.seed,
+                situation_runs=settings.situation_runs,
+                paper_loss_models=[paper for _, _, paper in trained_seeds],
+                heldout=[heldout_dir / r for r in robots],
+            )
+            _, summary = run_evaluation(request, stage, pool)
+            done(
+                "evaluate",
+                report=str(report_dir / "report.md"),
+                summary=summary,
+                settings=settings.evaluation(),
+                models=models,
+            )
 
     # 8. a Rerun recording of one team rollout
     recording = out / "team-rollout.rrd"

@@ -41,6 +41,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         "### Fig. 3D's situations",
         "## Latent",
         "## Ablations (team world)",
+        "## Generators at held-out states",
         "## Goals (issues 6 and 8)",
     ):
         assert section in text
@@ -54,6 +55,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         "pepper",
         "diablo",
     ]
+    # The ablations and the generators' check ran in a worker process beside the protocols: their results came back.
+    assert len(results["generators"]) == 7 and {g["robot"] for g in results["generators"]} >= {"pepper", "tello"}
     names = [r["name"] for r in results["ablations"]][:6]
     # The bundle is calibrated, so it carries the intents to check by: the ablations try the intent check.
     assert names == [

@@ -27,12 +27,12 @@ from safetensors.torch import save_file
 from torch import nn
 
 from iail_data.errors import IailError
-from iail_models.baselines.threads import single_thread
 from iail_models.generator import Generator
 from iail_models.imitation.imitator import Demonstration
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, load_weights, read_model_config
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor
+from iail_models.threads import single_thread
 
 DENSITY_KIND = "iail-density-baseline"
 

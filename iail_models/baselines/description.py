@@ -23,12 +23,12 @@ from torch import nn
 
 from iail_data.errors import IailError
 from iail_data.trajectory import Normalizer
-from iail_models.baselines.threads import single_thread
 from iail_models.bundle import IntentionBundle
 from iail_models.imitation.imitator import Demonstration
 from iail_models.model_files import CONFIG_FILE, WEIGHTS_FILE, load_weights, read_model_config
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor
+from iail_models.threads import single_thread
 
 POLICY_KIND = "iail-language-policy"
 

@@ -8,6 +8,7 @@ seven robots gets the team protocol and the latent metrics, and so on.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, Future
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -21,7 +22,7 @@ from iail_data.sim.loader import load_world
 from iail_data.sim.situations import load_situations
 from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
-from iail_models.evaluation.ablations import run_team_ablations, team_ablation_variants
+from iail_models.evaluation.ablations import AblationRow, run_team_ablations, team_ablation_variants
 from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import (
@@ -47,6 +48,7 @@ from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.from_registry import build_imitator, load_learner_generators
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import load_bundle
+from iail_models.threads import single_thread
 
 WHATS = ("monitoring", "picking", "team", "latent", "ablations", "all")
 WORLD_PAIRS = {"monitoring": paper.MONITOR_PAIRS, "picking": paper.PICKING_PAIRS}
@@ -166,13 +168,50 @@ def _worlds_for(what: str, robots: set[str]) -> list[str]:
     return out
 
 
-def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[ReportFiles, dict[str, Any]]:
-    """Run what `request` asks for and write the report into `request.out`; returns the files and a summary."""
+def run_evaluation(
+    request: EvalRequest, stage: Stage = _no_progress, pool: Executor | None = None
+) -> tuple[ReportFiles, dict[str, Any]]:
+    """Run what `request` asks for and write the report into `request.out`; returns the files and a summary.
+
+    With `pool` (`iail_models.parallel.worker_pool`, as the quickstart's), the ablations and the generators' check,
+    which need no other part's results, run in one of its workers while this process runs the protocols."""
     request.check()
     seeds = request.seeds or list(range(len(request.models)))
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
+    intent_checkable = bool(first.extra.get(KNOWN_INTENTS))
+    # With a pool, one worker runs the ablations and the generators' check while this process, on one torch thread
+    # (two threads beside a busy worker contend on 2 cores), runs the protocols.
+    background: Future | None = None
+    threads = nullcontext()
+    if pool is not None and ("ablations" in parts or request.heldout):
+        background = pool.submit(_background_parts, request, "ablations" in parts, intent_checkable)
+        threads = single_thread()
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
+    with threads:
+        _run_protocols(request, parts, inputs, seeds, first, stage)
+    if "ablations" in parts:
+        for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
+            inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
+    if background is not None:
+        with stage("ablations and the generators' check (in a worker, beside the protocols)", 1) as bar:
+            ablations, generators = background.result()
+            bar.advance(1)
+    else:
+        ablations = _ablation_rows(request, intent_checkable, stage) if "ablations" in parts else []
+        generators = check_generators(request, stage, first) if request.heldout else []
+    inputs.ablations, inputs.generators = ablations, generators
+    files = write_report(inputs, request.out)
+    summary = summarise(inputs, files)
+    if request.attach:
+        summary["attached_to"] = attach_results(request.models, summary, request.registry_uri)
+    return files, summary
+
+
+def _run_protocols(
+    request: EvalRequest, parts: list[str], inputs: ReportInputs, seeds: list[int], first, stage: Stage
+) -> None:
+    """Every part but the ablations and the generators' check, into `inputs`; `first` is the first seed's bundle."""
     rules = request.rules
     if rules.consensus > 1:
         inputs.notes.append(
@@ -297,47 +336,45 @@ def run_evaluation(request: EvalRequest, stage: Stage = _no_progress) -> tuple[R
                 bar.advance(1)
         inputs.latent = summarise_seeds(per_seed)
         inputs.tsne = tsne
-    if "ablations" in parts:
-        world = load_world("team")
-        learners = list(world.file.teams["learner"])
-
-        def build(seed: int, ref: str, mode: str, rules: DecisionRules):
-            generators = request.generators_for(seed)
-            return build_imitator(ref, learners, generators, request.registry_uri, threshold_mode=mode, rules=rules)[0]
-
-        for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
-            inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-        # With the check off, its row needs bundles that carry the intents to check by (calibrated ones).
-        variants = team_ablation_variants(
-            world,
-            request.models,
-            rules,
-            intent_checkable=bool(first.extra.get(KNOWN_INTENTS)),
-            paper_loss_models=request.paper_loss_models,
-        )
-        with stage(f"ablations: {len(variants)} variants x {request.scenarios} team scenarios", len(variants)) as bar:
-            inputs.ablations = run_team_ablations(
-                world,
-                build,
-                variants,
-                seeds,
-                request.scenarios,
-                request.world_seed,
-                request.candidates,
-                on_variant=lambda _n: bar.advance(1),
-            )
-    if request.heldout:
-        inputs.generators = check_generators(request, stage, first)
-    files = write_report(inputs, request.out)
-    summary = summarise(inputs, files)
-    if request.attach:
-        summary["attached_to"] = attach_results(request.models, summary, request.registry_uri)
-    return files, summary
 
 
-def check_generators(request: EvalRequest, stage: Stage, bundle=None) -> list[GeneratorQuality]:
+def _background_parts(
+    request: EvalRequest, ablations: bool, intent_checkable: bool
+) -> tuple[list[AblationRow], list[GeneratorQuality]]:
+    """The ablations (when asked) and the generators' check (when the request has held-out data), in a worker."""
+    rows = _ablation_rows(request, intent_checkable) if ablations else []
+    return rows, check_generators(request) if request.heldout else []
+
+
+def _ablation_rows(request: EvalRequest, intent_checkable: bool, stage: Stage = _no_progress) -> list[AblationRow]:
+    """The team protocol once per ablation variant (`team_ablation_variants`); module-level, so that a worker can run
+    it. `intent_checkable`: the bundles carry the intents to check by (calibrated ones), needed by the row without
+    the check."""
+    world = load_world("team")
+    learners = list(world.file.teams["learner"])
+    seeds = request.seeds or list(range(len(request.models)))
+
+    def build(seed: int, ref: str, mode: str, rules: DecisionRules):
+        generators = request.generators_for(seed)
+        return build_imitator(ref, learners, generators, request.registry_uri, threshold_mode=mode, rules=rules)[0]
+
+    variants = team_ablation_variants(
+        world, request.models, request.rules, intent_checkable=intent_checkable,
+        paper_loss_models=request.paper_loss_models,
+    )  # fmt: skip
+    with stage(f"ablations: {len(variants)} variants x {request.scenarios} team scenarios", len(variants)) as bar:
+        return run_team_ablations(
+            world, build, variants, seeds, request.scenarios, request.world_seed, request.candidates,
+            on_variant=lambda _n: bar.advance(1),
+        )  # fmt: skip
+
+
+def check_generators(request: EvalRequest, stage: Stage = _no_progress, bundle=None) -> list[GeneratorQuality]:
     """Each held-out dataset's robot's generator (given, or the registry's production one), executed at its states;
-    with `bundle` (the first seed's intention bundle), association's choice among the samples too."""
+    with `bundle` (the first seed's intention bundle; loaded here when not given and the request has models),
+    association's choice among the samples too."""
+    if bundle is None and request.models:
+        bundle = load_bundle(request.models[0], registry_uri=request.registry_uri)
     out = []
     with stage(
         f"generators: prior samples at held-out states of {len(request.heldout)} datasets", len(request.heldout)

@@ -1,6 +1,9 @@
-"""Baseline training runs on one intra-op thread: its MLPs are tiny, and on a shared CPU more threads only contend.
+"""Blocks that run on one torch intra-op thread: where the MLPs are tiny, or another process has the other core,
+more threads only contend.
 
-Measured here (2 cores under load): 300 steps of the density translators took 7 s on one thread and 154 s on two.
+Measured here (2 cores under load): 300 steps of the density baseline's translators took 7 s on one thread and 154 s
+on two; the quickstart's team protocol beside a worker running the ablations took 29 s on two threads against 6 s
+alone.
 """
 
 from __future__ import annotations
