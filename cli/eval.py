@@ -60,6 +60,15 @@ HeldoutOpt = Annotated[
     typer.Option("--heldout", help="Held-out simulated dataset: execute its robot's generator there (repeat)."),
 ]
 AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
+WorkersOpt = Annotated[
+    int,
+    typer.Option(
+        "--workers",
+        min=1,
+        help="2 or more: the ablations and the generators' check (--heldout) run in a worker process beside the "
+        "protocols (its start-up costs about 20 s). Changes the time taken, not the results.",
+    ),
+]
 
 
 def _generators(values: list[str] | None) -> tuple[dict[str, str], dict[int, dict[str, str]]]:
@@ -82,6 +91,7 @@ def _run(what: str, options: dict) -> None:
     """`options`: the command's parameters by name (see `_command`), so that they are listed once, in its signature."""
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
     from iail_models.imitation.decision_rules import DecisionRules
+    from iail_models.parallel import worker_pool
 
     o = options
     generators, seed_generators = _generators(o["generator"])
@@ -107,7 +117,11 @@ def _run(what: str, options: dict) -> None:
         heldout=list(o["heldout"] or []),
     )
     as_json = o["as_json"]
-    files, summary = run_evaluation(request, lambda desc, total: progress_bar(desc, total, enabled=not as_json))
+    # The background parts are one job (`run_evaluation`): a pool of any size starts one worker for it.
+    with worker_pool(o["workers"]) as pool:
+        files, summary = run_evaluation(
+            request, lambda desc, total: progress_bar(desc, total, enabled=not as_json), pool
+        )
     if as_json:
         print_json(summary)
         return
@@ -141,6 +155,7 @@ def _command(what: str, doc: str):
         attach: AttachOpt = True,
         paper_loss_model: PaperLossOpt = None,
         heldout: HeldoutOpt = None,
+        workers: WorkersOpt = 1,
         as_json: JsonFlag = False,
     ) -> None:
         _run(what, dict(locals()))

@@ -32,8 +32,8 @@ def quickstart(
         typer.Option(
             "--workers",
             min=1,
-            help="Processes for the per-robot stages (data, generators, unknown samples); "
-            "default one per core. Changes the time taken, not the results.",
+            help="Processes for the per-robot stages (data, generators, unknown samples) and for the evaluation's "
+            "ablations beside its protocols; default one per core. Changes the time taken, not the results.",
         ),
     ] = None,
     seeds: Annotated[

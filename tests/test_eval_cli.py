@@ -173,3 +173,12 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
     text = (out / "report.md").read_text()
     assert "## Ablations (team world)" in text and "--paper-loss-model" in text
     assert "## Team world" not in text  # only what was asked for
+
+    # With --workers 2 the ablations run in a worker process beside the protocols: the same rows come back.
+    beside = tmp_path / "ablations-in-a-worker"
+    again = run_iail(
+        "eval", "ablations", "--model", str(bundle), "--paper-loss-model", str(bundle), *gen_args, "--scenarios", "1",
+        "--candidates", "8", "--out", str(beside), "--no-attach", "--json", "--workers", "2",
+    )  # fmt: skip
+    assert again.exit_code == 0, again.stderr
+    assert json.loads((beside / "results.json").read_text())["ablations"] == results["ablations"]
