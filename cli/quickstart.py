@@ -18,10 +18,10 @@ def quickstart(
         str,
         typer.Option(
             "--size",
-            help="fast (a smoke test of every stage, ~1 min), default (~5 min) or large (16x the data, wider "
-            "generators, rollout encoders, 6x the intention steps, 16x the candidates, the mean of 16 of the 32 best "
-            "executed, the intent check, a minimum of 8 passing candidates, each step to the learner with the most; "
-            "~20 min on 2 cores).",
+            help="fast (a smoke test of every stage, ~1 min), default (~5-6 min on 2 cores) or large (16x the "
+            "data, wider generators, rollout encoders, 6x the intention steps, 16x the candidates, the mean of 16 of "
+            "the 32 best executed, the intent check, a minimum of 8 passing candidates, each step to the learner with "
+            "the most; ~20 min on 2 cores).",
         ),
     ] = "default",
     fast: Annotated[bool, typer.Option("--fast", help="The same as --size fast.")] = False,
@@ -82,3 +82,8 @@ def quickstart(
         if isinstance(value, int | float):
             console.print(f"  {key:30s} {value}")
     console.print(f"  recording       {st['rollout']['recording']}  (open with: rerun {st['rollout']['recording']})")
+    times = result.stage_times()
+    if times:
+        spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
+        reused = "" if len(times) == len(st) else "; the other stages were reused"
+        console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")

@@ -196,9 +196,14 @@ class QuickstartSettings:
 class QuickstartResult:
     out: Path
     stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+    ran: list[str] = field(default_factory=list)  # the stages this call ran (not reused), in order
 
     def to_dict(self) -> dict[str, Any]:
-        return {"out": str(self.out), "stages": self.stages}
+        return {"out": str(self.out), "stages": self.stages, "ran": self.ran}
+
+    def stage_times(self) -> dict[str, float]:
+        """Wall-clock seconds of each stage this call ran (a stage's own `seconds`: from the previous stage's end)."""
+        return {name: self.stages[name]["seconds"] for name in self.ran if "seconds" in self.stages[name]}
 
 
 Stage = Callable[[str, int], Any]  # (description, total) -> progress context with .advance()
@@ -263,9 +268,16 @@ def run_quickstart(
     workers = workers or default_workers(len(robots))
     data_dir, heldout_dir = out / "datasets", out / "heldout"
 
+    clock = [time.perf_counter()]  # when the last stage ended (or this call began)
+    ran: list[str] = []
+
     def done(name: str, **outputs: Any) -> None:
-        state[name] = {**outputs, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        # A stage's time runs from the previous one's end: what it costs, registering its models included.
+        seconds = round(time.perf_counter() - clock[0], 1)
+        state[name] = {**outputs, "finished": time.strftime("%Y-%m-%dT%H:%M:%S"), "seconds": seconds}
         _save_state(out, state)
+        ran.append(name)
+        clock[0] = time.perf_counter()
 
     def have(name: str, *paths: Path) -> bool:
         return name in state and all(p.exists() for p in paths)
@@ -461,7 +473,7 @@ def run_quickstart(
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)
 
-    return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"})
+    return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"}, ran)
 
 
 # -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------

@@ -33,6 +33,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert first.exit_code == 0, first.stderr
     stages = json.loads(first.stdout)["stages"]
     assert set(STAGES) <= set(stages)
+    # Every stage ran, in order, and says how long it took.
+    assert json.loads(first.stdout)["ran"] == list(STAGES) and all(stages[s]["seconds"] > 0 for s in STAGES)
 
     text = (out / "report" / "report.md").read_text()
     for section in (
@@ -98,6 +100,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert again.exit_code == 0, again.stderr
     reused = json.loads(again.stdout)["stages"]
     assert all(reused[s]["finished"] == stages[s]["finished"] for s in STAGES)  # nothing was redone
+    assert json.loads(again.stdout)["ran"] == []
 
     # A second training seed: its own generators, "unknown" samples and intention spaces, seed 0's stages kept; the
     # report pools both seeds, each with its own generators.
