@@ -58,18 +58,19 @@ def run_per_robot[T](
     job: Callable[..., T],
     arguments: Sequence[tuple[Any, ...]],
     workers: int = 1,
-    on_done: Callable[[int], None] | None = None,
+    on_done: Callable[[int, T], None] | None = None,
     pool: Executor | None = None,
 ) -> list[T]:
     """`job(*arguments[i])` for every i, in order; in `pool`'s processes when given (`worker_pool`), else with
     `workers` > 1 in that many processes spawned for this call (`job` must be a module-level function and its
-    arguments picklable). `on_done(i)` runs in this process as each one finishes; the first job to fail raises here."""
+    arguments picklable). `on_done(i, result)` runs in this process as each one finishes, while the others still run
+    (the quickstart registers each trained model there); the first job to fail raises here."""
     if len(arguments) <= 1 or (pool is None and workers <= 1):
         results = []
         for i, args in enumerate(arguments):
             results.append(job(*args))
             if on_done is not None:
-                on_done(i)
+                on_done(i, results[-1])
         return results
     if pool is not None:
         return _run_in(pool, job, arguments, on_done)
@@ -79,15 +80,19 @@ def run_per_robot[T](
 
 
 def _run_in[T](
-    pool: Executor, job: Callable[..., T], arguments: Sequence[tuple[Any, ...]], on_done: Callable[[int], None] | None
+    pool: Executor,
+    job: Callable[..., T],
+    arguments: Sequence[tuple[Any, ...]],
+    on_done: Callable[[int, T], None] | None,
 ) -> list[T]:
     out: dict[int, T] = {}
     futures = {pool.submit(job, *args): i for i, args in enumerate(arguments)}
     try:
         for future in as_completed(futures):
-            out[futures[future]] = future.result()
+            i = futures[future]
+            out[i] = future.result()
             if on_done is not None:
-                on_done(futures[future])
+                on_done(i, out[i])
     except BrokenProcessPool:
         raise IailError(
             "worker processes died before finishing (out of memory, or a script without "

@@ -326,12 +326,15 @@ def run_quickstart(
                 beta_kl=settings.generator_beta_kl,
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
-            with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
-                outcomes = run_per_robot(_train_generator, jobs, workers, lambda _i: bar.advance(1), pool)
             aliases = ["production"] if k == 0 else [f"seed{k}"]
-            for robot, outcome in zip(robots, outcomes, strict=True):
-                refs[robot] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
-            done(f"generators{tag}", refs=refs)
+            with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
+
+                def register(i: int, outcome: TrainingOutcome) -> None:  # here, while the other robots still train
+                    refs[robots[i]] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
+                    bar.advance(1)
+
+                run_per_robot(_train_generator, jobs, workers, register, pool)
+            done(f"generators{tag}", refs={r: refs[r] for r in robots})
         generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
 
         # 4. "unknown" samples, labelled by what they do when executed in the world
@@ -343,7 +346,7 @@ def run_quickstart(
                 for r, d in zip(robots, unknown_dirs, strict=True)
             ]
             with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
-                run_per_robot(_draw_unknown, jobs, workers, lambda _i: bar.advance(1), pool)
+                run_per_robot(_draw_unknown, jobs, workers, lambda _i, _r: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
@@ -376,7 +379,9 @@ def run_quickstart(
         if jobs:
             names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
             with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
-                trained = run_per_robot(_train_intention, list(jobs.values()), workers, lambda _i: bar.advance(1), pool)
+                trained = run_per_robot(
+                    _train_intention, list(jobs.values()), workers, lambda _i, _r: bar.advance(1), pool
+                )
             outcomes = dict(zip(jobs, trained, strict=True))
             if "intention" in outcomes:
                 outcome = register_trained(outcomes["intention"], registry_uri, aliases=[f"candidate{suffix}"])

@@ -27,13 +27,13 @@ def test_jobs_run_in_other_processes_and_come_back_in_order():
     jobs = [(i, 0.5) for i in range(4)]
     finished = []
     with worker_pool(2) as pool:
-        results = run_per_robot(where, jobs, on_done=finished.append, pool=pool)
+        results = run_per_robot(where, jobs, on_done=lambda i, result: finished.append((i, result)), pool=pool)
         again = run_per_robot(where, [(i, 2.0) for i in range(4)], pool=pool)
         processes = list(pool._processes.values())  # the executor's own record of the workers it started
     assert [r[0] for r in results] == [0.0, 0.5, 1.0, 1.5] and [r[0] for r in again] == [0.0, 2.0, 4.0, 6.0]
     assert os.getpid() not in {r[1] for r in results} and {r[2] for r in results} == {1}  # one torch thread each
     assert len({r[1] for r in results + again}) <= 2 and not any(p.is_alive() for p in processes)
-    assert sorted(finished) == [0, 1, 2, 3]
+    assert sorted(finished) == list(enumerate(results))  # each job's own result, as it finished
     with worker_pool(1) as none:
         assert none is None  # one worker: every job runs in this process
     sequential = run_per_robot(where, jobs, workers=1)
