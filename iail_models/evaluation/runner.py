@@ -129,6 +129,10 @@ class EvalRequest:
             args += ["--registry-uri", self.registry_uri]
         return shlex.join(args + ["--out", str(self.out)])
 
+    def training_seeds(self) -> list[int]:
+        """The training seed of each model, in order: those given, else 0, 1, ..."""
+        return list(self.seeds) or list(range(len(self.models)))
+
     def generators_for(self, seed: int) -> dict[str, str]:
         """The generators named for one training seed: its own, then those given for every seed."""
         return {**self.generators, **self.seed_generators.get(seed, {})}
@@ -143,7 +147,7 @@ class EvalRequest:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or "iail" not in self.methods:
             raise IailError(f"--methods {','.join(self.methods)}: must include iail, from {', '.join(METHODS)}")
-        stray = sorted(set(self.seed_generators) - set(self.seeds or range(len(self.models))))
+        stray = sorted(set(self.seed_generators) - set(self.training_seeds()))
         if stray:
             raise IailError(f"--generator {stray[0]}:ROBOT=REF: seed {stray[0]} is not the seed of any --model")
         if self.situation_runs < 1:
@@ -176,7 +180,7 @@ def run_evaluation(
     With `pool` (`iail_models.parallel.worker_pool`, as the quickstart's), the ablations and the generators' check,
     which need no other part's results, run in one of its workers while this process runs the protocols."""
     request.check()
-    seeds = request.seeds or list(range(len(request.models)))
+    seeds = request.training_seeds()
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
     intent_checkable = bool(first.extra.get(KNOWN_INTENTS))
@@ -352,7 +356,7 @@ def _ablation_rows(request: EvalRequest, intent_checkable: bool, stage: Stage = 
     the check."""
     world = load_world("team")
     learners = list(world.file.teams["learner"])
-    seeds = request.seeds or list(range(len(request.models)))
+    seeds = request.training_seeds()
 
     def build(seed: int, ref: str, mode: str, rules: DecisionRules):
         generators = request.generators_for(seed)
@@ -385,7 +389,7 @@ def check_generators(request: EvalRequest, stage: Stage = _no_progress, bundle=N
             if world_name is None:
                 raise IailError(f"--heldout {root}: robot {robot!r} belongs to no simulated world to execute in")
             world = load_world(world_name)
-            first_seed = (request.seeds or [0])[0]  # the seed whose bundle `bundle` is
+            first_seed = request.training_seeds()[0]  # the seed whose bundle `bundle` is
             generators = request.generators_for(first_seed)
             generator = load_learner_generators([robot], generators, request.registry_uri)[robot]
             knows = bundle is not None and robot in bundle.robots
