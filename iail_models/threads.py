@@ -2,8 +2,8 @@
 more threads only contend.
 
 Measured here (2 cores under load): 300 steps of the density baseline's translators took 7 s on one thread and 154 s
-on two; the quickstart's team protocol beside a worker running the ablations took 29 s on two threads against 6 s
-alone.
+on two; the quickstart's team protocol beside two busy workers (the ablations, the generators' check) took 29 s on
+two threads against 6 s alone.
 """
 
 from __future__ import annotations
