@@ -3,23 +3,29 @@
 
 Why processes and one torch thread each: a generator is a small MLP whose steps torch cannot spread over two cores
 (measured here: 1,500 Pepper steps took 7.3 s on one thread and 6.7 s on two), and the simulated executions are
-plain Python; two robots side by side on one thread each finish in about the time of one. Workers are spawned, not
-forked, so that no torch thread pool of the parent is copied into them. Workers must not write to the model
-registry (a sqlite store takes one writer at a time): the caller registers what they return.
+plain Python; two robots side by side on one thread each finish in about the time of one. Workers must not write to
+the model registry (a sqlite store takes one writer at a time): the caller registers what they return.
 
-A stage costs a pool's start-up as well as its jobs: each spawned worker imports the job's module, and
-`iail_models.quickstart` pulls in lerobot (about 30 s on this 2-core machine, most of it lerobot's own imports of
-transformers, datasets and torchvision). So a caller with several stages opens one `worker_pool` and passes it to each
-`run_per_robot`, and its workers import once.
+How workers start. On Linux they are forked: a forked worker has everything the caller imported, so it starts at
+once. A spawned worker imports the job's module again, and `iail_models.quickstart` pulls in lerobot (20-30 s on
+this 2-core machine, most of it lerobot's own imports of transformers, datasets and torchvision): two spawned workers
+cost the quickstart's first per-robot stage about 25 s before any job ran. Forking after torch has run on several
+threads is safe once the child sets one thread before its first parallel op, which the initializer does (torch's own
+DataLoader workers do the same). Elsewhere (macOS, where forking is unsafe) and once CUDA is initialised in the
+caller (a forked child cannot use it), workers are spawned; a spawned worker imports the caller's main module again,
+so a script that calls this (or `run_quickstart`) there needs the usual `if __name__ == "__main__":` guard, or
+`workers=1`; without it the pool breaks, and the error says so. `IAIL_WORKER_START=spawn` asks for spawned workers
+anywhere.
 
-Spawned workers import the caller's main module again, so a script that calls this (or `run_quickstart`) needs the
-usual `if __name__ == "__main__":` guard, or `workers=1`; without it the pool breaks, and the error says so.
+Either way a caller with several stages opens one `worker_pool` and passes it to each `run_per_robot`, so that the
+workers start once.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -40,14 +46,35 @@ def _one_torch_thread() -> None:
     torch.set_num_threads(1)
 
 
+START_METHODS = ("fork", "spawn")
+
+
+def worker_start_method() -> str:
+    """`fork` where it is safe and fast (Linux, CUDA not initialised here), else `spawn`; the module's docstring
+    says why. `IAIL_WORKER_START` overrides it."""
+    asked = os.environ.get("IAIL_WORKER_START", "").strip()
+    if asked:
+        if asked not in START_METHODS:
+            raise IailError(f"IAIL_WORKER_START must be one of {', '.join(START_METHODS)}, got {asked!r}")
+        return asked
+    if not sys.platform.startswith("linux"):
+        return "spawn"
+    torch = sys.modules.get("torch")  # not imported: nothing of it to inherit
+    if torch is not None and torch.cuda.is_initialized():
+        return "spawn"
+    return "fork"
+
+
 @contextmanager
 def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
-    """`workers` spawned processes (one torch thread each) for several `run_per_robot` calls, started as jobs arrive
-    and shut down on leaving; None when `workers` <= 1, which runs every job in this process."""
+    """`workers` processes (one torch thread each) for several `run_per_robot` calls, started as jobs arrive (forked
+    or spawned: `worker_start_method`) and shut down on leaving; None when `workers` <= 1, which runs every job in this
+    process."""
     if workers <= 1:
         yield None
         return
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_one_torch_thread)
+    context = multiprocessing.get_context(worker_start_method())
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_one_torch_thread)
     try:
         yield pool
     finally:

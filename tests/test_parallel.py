@@ -9,10 +9,11 @@ import sys
 import numpy as np
 import pytest
 
+from iail_data.errors import IailError
 from iail_data.paths import PROJECT_ROOT
 from iail_models.generator import Generator
 from iail_models.loading import load_generator
-from iail_models.parallel import default_workers, run_per_robot, worker_pool
+from iail_models.parallel import default_workers, run_per_robot, worker_pool, worker_start_method
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.store import Registry
 from iail_models.training.generator_training import GeneratorTrainConfig
@@ -70,14 +71,35 @@ def test_a_generator_trained_without_the_registry_is_registered_like_a_live_run(
         register_trained(unfinished, uri)
 
 
-def test_a_script_without_a_main_guard_gets_one_clear_line(tmp_path):
+def test_a_script_without_a_main_guard_runs_with_forked_workers_and_spawned_ones_say_what_it_needs(tmp_path):
+    """On Linux workers are forked and need no `__main__` guard; spawned ones (macOS, or `IAIL_WORKER_START=spawn`)
+    import the script again, and without the guard the caller gets one line saying what to add."""
     script = tmp_path / "unguarded.py"
     script.write_text(
+        "import os\n"
         "from iail_models.parallel import run_per_robot\n"
         "from tests.parallel_jobs import where\n"
-        "run_per_robot(where, [(1, 1.0), (2, 1.0)], workers=2)\n"
+        "results = run_per_robot(where, [(1, 1.0), (2, 1.0)], workers=2)\n"
+        "print([r[0] for r in results], os.getpid() in {r[1] for r in results})\n"
     )
     env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
-    assert done.returncode != 0
-    assert 'if __name__ == "__main__":' in done.stderr.strip().splitlines()[-1]
+    env.pop("IAIL_WORKER_START", None)
+    forked = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
+    assert forked.returncode == 0, forked.stderr
+    assert forked.stdout.strip() == "[1.0, 2.0] False"  # each job's result, computed in another process
+    spawned = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env={**env, "IAIL_WORKER_START": "spawn"},
+        timeout=300,
+    )  # fmt: skip
+    assert spawned.returncode != 0
+    assert 'if __name__ == "__main__":' in spawned.stderr.strip().splitlines()[-1]
+
+
+def test_the_start_method_is_fork_on_linux_unless_asked_and_a_bad_request_is_one_line(monkeypatch):
+    monkeypatch.delenv("IAIL_WORKER_START", raising=False)
+    assert worker_start_method() == ("fork" if sys.platform.startswith("linux") else "spawn")
+    monkeypatch.setenv("IAIL_WORKER_START", "spawn")
+    assert worker_start_method() == "spawn"
+    monkeypatch.setenv("IAIL_WORKER_START", "forkserver")
+    with pytest.raises(IailError, match="IAIL_WORKER_START must be one of fork, spawn, got 'forkserver'"):
+        worker_start_method()
