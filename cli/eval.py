@@ -61,12 +61,14 @@ HeldoutOpt = Annotated[
 ]
 AttachOpt = Annotated[bool, typer.Option("--attach/--no-attach", help="Tag the registry versions with the results.")]
 WorkersOpt = Annotated[
-    int,
+    int | None,
     typer.Option(
         "--workers",
         min=1,
         help="2 or more: the ablations and the generators' check (--heldout) run in a worker process beside the "
-        "protocols (its start-up costs about 20 s). Changes the time taken, not the results.",
+        "protocols; 1: everything in this process. Default: 2 on a machine with 2 cores or more. Changes the time "
+        "taken, not the results.",
+        show_default=False,
     ),
 ]
 
@@ -91,7 +93,7 @@ def _run(what: str, options: dict) -> None:
     """`options`: the command's parameters by name (see `_command`), so that they are listed once, in its signature."""
     from iail_models.evaluation.runner import EvalRequest, run_evaluation
     from iail_models.imitation.decision_rules import DecisionRules
-    from iail_models.parallel import worker_pool
+    from iail_models.parallel import default_workers, worker_pool
 
     o = options
     generators, seed_generators = _generators(o["generator"])
@@ -118,7 +120,7 @@ def _run(what: str, options: dict) -> None:
     )
     as_json = o["as_json"]
     # The background parts are one job (`run_evaluation`): a pool of any size starts one worker for it.
-    with worker_pool(o["workers"]) as pool:
+    with worker_pool(o["workers"] or default_workers(2)) as pool:
         files, summary = run_evaluation(
             request, lambda desc, total: progress_bar(desc, total, enabled=not as_json), pool
         )
@@ -155,7 +157,7 @@ def _command(what: str, doc: str):
         attach: AttachOpt = True,
         paper_loss_model: PaperLossOpt = None,
         heldout: HeldoutOpt = None,
-        workers: WorkersOpt = 1,
+        workers: WorkersOpt = None,
         as_json: JsonFlag = False,
     ) -> None:
         _run(what, dict(locals()))

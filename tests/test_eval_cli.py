@@ -152,6 +152,8 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
         str(out),
         "--no-attach",
         "--json",
+        "--workers",
+        "1",
     )
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
@@ -174,11 +176,12 @@ def test_reduced_ablations_write_one_row_per_variant(tmp_path):
     assert "## Ablations (team world)" in text and "--paper-loss-model" in text
     assert "## Team world" not in text  # only what was asked for
 
-    # With --workers 2 the ablations run in a worker process beside the protocols: the same rows come back.
+    # By default (2 workers on these 2-core machines) the ablations run in a worker process beside the protocols;
+    # --workers 1 above ran them here: the same rows come back.
     beside = tmp_path / "ablations-in-a-worker"
     again = run_iail(
         "eval", "ablations", "--model", str(bundle), "--paper-loss-model", str(bundle), *gen_args, "--scenarios", "1",
-        "--candidates", "8", "--out", str(beside), "--no-attach", "--json", "--workers", "2",
+        "--candidates", "8", "--out", str(beside), "--no-attach", "--json",
     )  # fmt: skip
     assert again.exit_code == 0, again.stderr
     assert json.loads((beside / "results.json").read_text())["ablations"] == results["ablations"]
