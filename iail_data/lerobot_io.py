@@ -16,30 +16,34 @@ from lerobot.datasets.compute_stats import (  # noqa: E402
     aggregate_stats,
     compute_episode_stats,
 )
-from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # noqa: E402
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION, LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.feature_utils import get_hf_features_from_features  # noqa: E402
-from lerobot.datasets.io_utils import write_info, write_stats  # noqa: E402
+from lerobot.datasets.io_utils import load_info, load_stats, write_info, write_stats  # noqa: E402
 from lerobot.datasets.language import (  # noqa: E402
     LANGUAGE_PERSISTENT,
     language_feature_info,
     language_persistent_arrow_type,
 )
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
-from lerobot.datasets.utils import update_chunk_file_indices  # noqa: E402
+from lerobot.datasets.utils import check_version_compatibility, update_chunk_file_indices  # noqa: E402
 from lerobot.utils.utils import flatten_dict  # noqa: E402
 
 __all__ = [
+    "CODEBASE_VERSION",
     "DEFAULT_QUANTILES",
     "LANGUAGE_PERSISTENT",
     "LeRobotDataset",
     "LeRobotDatasetMetadata",
     "aggregate_feature_stats",
     "aggregate_stats",
+    "check_version_compatibility",
     "compute_episode_stats",
     "flatten_dict",
     "get_hf_features_from_features",
     "language_feature_info",
     "language_persistent_arrow_type",
+    "load_info",
+    "load_stats",
     "update_chunk_file_indices",
     "write_info",
     "write_stats",

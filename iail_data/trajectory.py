@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -13,9 +13,6 @@ import pyarrow.parquet as pq
 from iail_data.episode_metadata import episode_metadata_by_index
 from iail_data.errors import IailError
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpecError, get_robot_spec
-
-if TYPE_CHECKING:
-    from iail_data.lerobot_io import LeRobotDatasetMetadata
 
 
 class TrajectoryError(IailError):
@@ -158,17 +155,52 @@ def load_trajectories(root: Path | str, horizon: int | None = None, repo_id: str
     )
 
 
-def _open_meta(root: Path, repo_id: str | None) -> LeRobotDatasetMetadata:
+@dataclass(frozen=True)
+class _DatasetMeta:
+    """What the loader reads of a dataset's `meta/`: lerobot's typed info and stats, and the episodes table's
+    non-stats columns as an Arrow table."""
+
+    info: Any  # lerobot's DatasetInfo
+    stats: dict[str, dict[str, np.ndarray]] | None
+    episodes: pa.Table
+
+    @property
+    def features(self) -> dict[str, dict]:
+        return self.info.features
+
+    @property
+    def robot_type(self) -> str | None:
+        return self.info.robot_type
+
+    @property
+    def data_path(self) -> str:
+        return self.info.data_path
+
+
+def _open_meta(root: Path, repo_id: str | None) -> _DatasetMeta:
+    """The dataset's metadata through lerobot's own readers (info, version check, stats), except the episodes table.
+
+    Why not `LeRobotDatasetMetadata`: it loads `meta/episodes` as a `datasets.Dataset` of every column, the per-episode
+    stats included, and drops those afterwards. Building that Dataset's features took 0.51 of a 0.52 s open here
+    (the quickstart opens datasets about a hundred times); reading the few columns the loader needs with pyarrow takes
+    a few ms, and gives the same values (`tests/test_trajectory.py` checks them against LeRobotDataset's)."""
     # Imported here, not at the top: the motion encoder and the bundle import this module for `Normalizer`, and
     # loading a model should not wait about 20 s for lerobot's imports when it reads no dataset.
-    from iail_data.lerobot_io import LeRobotDatasetMetadata
+    from iail_data.lerobot_io import CODEBASE_VERSION, check_version_compatibility, load_info, load_stats
 
     if not (root / "meta" / "info.json").exists():
         raise TrajectoryError(f"{root}: not a LeRobot dataset (no meta/info.json)")
-    return LeRobotDatasetMetadata(repo_id or f"local/{root.name}", root=root)
+    info = load_info(root)
+    check_version_compatibility(repo_id or f"local/{root.name}", info.codebase_version, CODEBASE_VERSION)
+    files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    if info.total_episodes < 1 or not files:
+        raise TrajectoryError(f"{root}: the dataset has no episodes (meta/episodes is empty)")
+    names = [n for n in pq.read_schema(files[0]).names if not n.startswith("stats/")]
+    episodes = pa.concat_tables([pq.read_table(f, columns=names) for f in files])
+    return _DatasetMeta(info, load_stats(root), episodes)
 
 
-def _read_frames(root: Path, meta: LeRobotDatasetMetadata, columns: list[str]) -> dict[str, np.ndarray]:
+def _read_frames(root: Path, meta: _DatasetMeta, columns: list[str]) -> dict[str, np.ndarray]:
     """Read the needed columns of every data file directly with pyarrow (the same values LeRobotDataset returns)."""
     episodes = _episode_columns(meta, ["data/chunk_index", "data/file_index"])
     locations = zip(episodes["data/chunk_index"], episodes["data/file_index"], strict=True)
@@ -188,19 +220,16 @@ def _read_frames(root: Path, meta: LeRobotDatasetMetadata, columns: list[str]) -
     return {c: v[order] for c, v in out.items()}
 
 
-def _episode_columns(meta: LeRobotDatasetMetadata, names: list[str]) -> dict[str, list]:
-    """Columns of lerobot's episodes table as Python lists, read through Arrow: indexing the `datasets.Dataset` by
-    column formats every row one at a time (4 s of a 31 s load of fourteen 2,400-episode datasets)."""
-    table = meta.episodes.with_format("arrow")
-    return {name: table[name].to_pylist() for name in names}
+def _episode_columns(meta: _DatasetMeta, names: list[str]) -> dict[str, list]:
+    return {name: meta.episodes.column(name).to_pylist() for name in names}
 
 
-def _episode_tasks(meta: LeRobotDatasetMetadata) -> dict[int, str]:
+def _episode_tasks(meta: _DatasetMeta) -> dict[int, str]:
     eps = _episode_columns(meta, ["episode_index", "tasks"])
     return {int(i): (t[0] if t else "") for i, t in zip(eps["episode_index"], eps["tasks"], strict=True)}
 
 
-def _normalizer(meta: LeRobotDatasetMetadata, has_context: bool) -> Normalizer:
+def _normalizer(meta: _DatasetMeta, has_context: bool) -> Normalizer:
     stats = meta.stats or {}
 
     def mean_std(key: str, dim: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,6 +30,33 @@ def test_states_and_actions_come_from_the_episodes(tmp_path):
     assert traj.state_names[: spec.state_dim] == list(spec.state.names)
 
 
+def test_what_the_loader_reads_equals_what_lerobots_own_classes_read(tmp_path):
+    """The loader reads `meta/` and the data files with pyarrow rather than through LeRobotDatasetMetadata (why:
+    `iail_data.trajectory._open_meta`); lerobot's classes must read the same episodes, tasks, frames and stats."""
+    from iail_data.lerobot_io import LeRobotDataset
+
+    spec = get_robot_spec("pepper")
+    episodes = make_episodes(spec, 6, length=spec.horizon)
+    for i, ep in enumerate(episodes):
+        ep.task = f"task {i % 3}"
+    root = tmp_path / "pepper"
+    write_episodes(spec, episodes, root)
+    traj = load_trajectories(root)
+    dataset = LeRobotDataset("local/pepper", root=root)
+    rows = dataset.meta.episodes
+    assert traj.episode_index.tolist() == list(rows["episode_index"])
+    assert traj.tasks == [tasks[0] for tasks in rows["tasks"]]
+    for i, start in enumerate(rows["dataset_from_index"]):
+        frame = dataset[int(start)]
+        np.testing.assert_array_equal(traj.states[i, : spec.state_dim], frame["observation.state"].numpy())
+        np.testing.assert_array_equal(traj.actions[i, 0], frame["action"].numpy())
+    stats = dataset.meta.stats
+    np.testing.assert_allclose(traj.normalizer.action_mean, stats["action"]["mean"], rtol=1e-6)
+    np.testing.assert_allclose(
+        traj.normalizer.state_mean[: spec.state_dim], stats["observation.state"]["mean"], rtol=1e-6
+    )
+
+
 def test_normaliser_uses_the_datasets_own_stats(tmp_path):
     spec = get_robot_spec("tello")
     root = tmp_path / "tello"
