@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
+from iail_data.dataset_meta import DatasetMeta, open_dataset_meta, read_parquet
 from iail_data.episode_metadata import episode_metadata_by_index
 from iail_data.errors import IailError
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpecError, get_robot_spec
@@ -155,60 +154,20 @@ def load_trajectories(root: Path | str, horizon: int | None = None, repo_id: str
     )
 
 
-@dataclass(frozen=True)
-class _DatasetMeta:
-    """What the loader reads of a dataset's `meta/`: lerobot's typed info and stats, and the episodes table's
-    non-stats columns as an Arrow table."""
-
-    info: Any  # lerobot's DatasetInfo
-    stats: dict[str, dict[str, np.ndarray]] | None
-    episodes: pa.Table
-
-    @property
-    def features(self) -> dict[str, dict]:
-        return self.info.features
-
-    @property
-    def robot_type(self) -> str | None:
-        return self.info.robot_type
-
-    @property
-    def data_path(self) -> str:
-        return self.info.data_path
-
-
-def _open_meta(root: Path, repo_id: str | None) -> _DatasetMeta:
-    """The dataset's metadata through lerobot's own readers (info, version check, stats), except the episodes table.
-
-    Why not `LeRobotDatasetMetadata`: it loads `meta/episodes` as a `datasets.Dataset` of every column, the per-episode
-    stats included, and drops those afterwards. Building that Dataset's features took 0.51 of a 0.52 s open here
-    (the quickstart opens datasets about a hundred times); reading the few columns the loader needs with pyarrow takes
-    a few ms, and gives the same values (`tests/test_trajectory.py` checks them against LeRobotDataset's)."""
-    # Imported here, not at the top: the motion encoder and the bundle import this module for `Normalizer`, and
-    # loading a model should not wait about 20 s for lerobot's imports when it reads no dataset.
-    from iail_data.lerobot_io import CODEBASE_VERSION, check_version_compatibility, load_info, load_stats
-
+def _open_meta(root: Path, repo_id: str | None) -> DatasetMeta:
     if not (root / "meta" / "info.json").exists():
         raise TrajectoryError(f"{root}: not a LeRobot dataset (no meta/info.json)")
-    info = load_info(root)
-    check_version_compatibility(repo_id or f"local/{root.name}", info.codebase_version, CODEBASE_VERSION)
-    files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
-    if info.total_episodes < 1 or not files:
+    meta = open_dataset_meta(root, repo_id)
+    if meta.episodes.num_rows == 0:
         raise TrajectoryError(f"{root}: the dataset has no episodes (meta/episodes is empty)")
-    names = [n for n in pq.read_schema(files[0]).names if not n.startswith("stats/")]
-    episodes = pa.concat_tables([pq.read_table(f, columns=names) for f in files])
-    return _DatasetMeta(info, load_stats(root), episodes)
+    return meta
 
 
-def _read_frames(root: Path, meta: _DatasetMeta, columns: list[str]) -> dict[str, np.ndarray]:
+def _read_frames(root: Path, meta: DatasetMeta, columns: list[str]) -> dict[str, np.ndarray]:
     """Read the needed columns of every data file directly with pyarrow (the same values LeRobotDataset returns)."""
-    episodes = _episode_columns(meta, ["data/chunk_index", "data/file_index"])
-    locations = zip(episodes["data/chunk_index"], episodes["data/file_index"], strict=True)
-    files = sorted({(int(c), int(f)) for c, f in locations})
     parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
-    for chunk, file in files:
-        path = root / meta.data_path.format(chunk_index=chunk, file_index=file)
-        table = pq.read_table(path, columns=columns)
+    for path in meta.data_files(root):
+        table = read_parquet(path, columns=columns)
         for c in columns:
             col = table.column(c).combine_chunks()
             if pa.types.is_fixed_size_list(col.type):
@@ -220,16 +179,13 @@ def _read_frames(root: Path, meta: _DatasetMeta, columns: list[str]) -> dict[str
     return {c: v[order] for c, v in out.items()}
 
 
-def _episode_columns(meta: _DatasetMeta, names: list[str]) -> dict[str, list]:
-    return {name: meta.episodes.column(name).to_pylist() for name in names}
+def _episode_tasks(meta: DatasetMeta) -> dict[int, str]:
+    return {
+        int(i): (t[0] if t else "") for i, t in zip(meta.column("episode_index"), meta.column("tasks"), strict=True)
+    }
 
 
-def _episode_tasks(meta: _DatasetMeta) -> dict[int, str]:
-    eps = _episode_columns(meta, ["episode_index", "tasks"])
-    return {int(i): (t[0] if t else "") for i, t in zip(eps["episode_index"], eps["tasks"], strict=True)}
-
-
-def _normalizer(meta: _DatasetMeta, has_context: bool) -> Normalizer:
+def _normalizer(meta: DatasetMeta, has_context: bool) -> Normalizer:
     stats = meta.stats or {}
 
     def mean_std(key: str, dim: int) -> tuple[np.ndarray, np.ndarray]:

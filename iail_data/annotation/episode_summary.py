@@ -8,11 +8,10 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from iail_data.annotation.store import AnnotationError
+from iail_data.dataset_meta import DatasetMeta, open_dataset_meta, read_parquet
 from iail_data.episode_metadata import episode_metadata_by_index
-from iail_data.lerobot_io import LeRobotDatasetMetadata
 from iail_data.robot_spec import STATE_KEY
 
 _POSITION_NAMES = ("x", "y", "z")
@@ -59,7 +58,7 @@ def episode_summaries(root: Path | str) -> list[EpisodeSummary]:
     root = Path(root)
     if not (root / "meta" / "info.json").exists():
         raise AnnotationError(f"{root}: not a LeRobot dataset (no meta/info.json)")
-    meta = LeRobotDatasetMetadata(f"local/{root.name}", root=root)
+    meta = open_dataset_meta(root)
     if STATE_KEY not in meta.features:
         raise AnnotationError(f"{root}: dataset has no {STATE_KEY!r} feature to summarise")
     ft = meta.features[STATE_KEY]
@@ -95,14 +94,10 @@ def episode_summaries(root: Path | str) -> list[EpisodeSummary]:
     return out
 
 
-def _read_states(root: Path, meta: LeRobotDatasetMetadata) -> tuple[np.ndarray, np.ndarray]:
-    eps = meta.episodes
-    pairs = sorted({(int(c), int(f)) for c, f in zip(eps["data/chunk_index"], eps["data/file_index"], strict=True)})
+def _read_states(root: Path, meta: DatasetMeta) -> tuple[np.ndarray, np.ndarray]:
     ep_parts, state_parts = [], []
-    for chunk, file in pairs:
-        # ParquetFile, not pq.read_table: a row group per episode makes the dataset API four times slower.
-        path = root / meta.data_path.format(chunk_index=chunk, file_index=file)
-        table = pq.ParquetFile(path).read(columns=["episode_index", STATE_KEY])
+    for path in meta.data_files(root):
+        table = read_parquet(path, columns=["episode_index", STATE_KEY])
         ep_parts.append(table.column("episode_index").to_numpy())
         col = table.column(STATE_KEY).combine_chunks()
         if pa.types.is_fixed_size_list(col.type):

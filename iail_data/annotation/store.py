@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from iail_data.dataset_meta import read_parquet
 from iail_data.errors import IailError
 
 # lerobot's column name for persistent language rows (`lerobot.datasets.language.LANGUAGE_PERSISTENT`), spelled here
@@ -176,16 +177,10 @@ def _episode_tasks(root: Path) -> dict[int, list[str]]:
     """
     out: dict[int, list[str]] = {}
     for path in sorted((root / "meta" / "episodes").rglob("*.parquet")):
-        table = _read_parquet(path, columns=["episode_index", "tasks"])
+        table = read_parquet(path, columns=["episode_index", "tasks"])
         for i, tasks in zip(table.column("episode_index").to_pylist(), table.column("tasks").to_pylist(), strict=True):
             out[int(i)] = [str(t) for t in (tasks or [])]
     return out
-
-
-def _read_parquet(path: Path, columns: list[str] | None = None) -> pa.Table:
-    """One parquet file, read through `ParquetFile`: `pq.read_table` goes through the dataset API, whose per-row-group
-    overhead made reading a data file with one row group per episode four times slower (measured)."""
-    return pq.ParquetFile(path).read(columns=columns)
 
 
 def _dataset_task_labels(root: Path) -> dict[int, list[Label]]:
@@ -304,7 +299,7 @@ def _rewrite_dataset(staging: Path, n: int, labels: Mapping[int, list[Label]]) -
 
     per_episode = _language_lists(labels, n)
     for path in sorted((staging / "data").rglob("*.parquet")):
-        table = _read_parquet(path)
+        table = read_parquet(path)
         episodes = table.column("episode_index").to_numpy()
         task_index = pa.array(episode_task_index[episodes], type=pa.int64())
         language = per_episode.take(pa.array(episodes))
@@ -377,7 +372,7 @@ def _language_lists(labels: Mapping[int, list[Label]], n: int) -> pa.ListArray:
 
 def _rewrite_episode_tables(staging: Path, task_texts: list[str], episode_task_index: np.ndarray) -> None:
     for path in sorted((staging / "meta" / "episodes").rglob("*.parquet")):
-        table = _read_parquet(path)
+        table = read_parquet(path)
         ep = table.column("episode_index").to_numpy()
         replaced: dict[str, pa.Array] = {
             "tasks": pa.array([[task_texts[i]] for i in ep], type=table.schema.field("tasks").type)
@@ -423,7 +418,7 @@ def _rewrite_task_index_stats(staging: Path, episode_task_index: np.ndarray) -> 
 def _episode_lengths(root: Path) -> list[int]:
     lengths: dict[int, int] = {}
     for path in sorted((root / "meta" / "episodes").rglob("*.parquet")):
-        table = _read_parquet(path, columns=["episode_index", "length"])
+        table = read_parquet(path, columns=["episode_index", "length"])
         lengths.update(zip(table.column("episode_index").to_pylist(), table.column("length").to_pylist(), strict=True))
     return [lengths[i] for i in sorted(lengths)]
 
