@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_data.errors import IailError
+from iail_models import text_cache
 from iail_models.nets import mlp
 
 BACKBONE_NAME = "sentence-transformers/all-MiniLM-L6-v2"
@@ -79,11 +80,21 @@ def load_backbone():
 
 @torch.no_grad()
 def embed_texts(texts: Sequence[str], batch_size: int = 64) -> torch.Tensor:
-    """Backbone sentence embeddings (N, 384) of `texts` with the frozen backbone."""
+    """Backbone sentence embeddings (N, 384) of `texts` with the frozen backbone; texts embedded before on this
+    machine come from the on-disk cache (`iail_models.text_cache`), and the backbone loads only for the others."""
+    identity = backbone_identity()
     if not texts:
-        return torch.zeros(0, backbone_identity()["dim"])
-    out = load_backbone().encode(list(texts), batch_size=batch_size, convert_to_tensor=True, show_progress_bar=False)
-    return out.float().cpu()
+        return torch.zeros(0, identity["dim"])
+    path = text_cache.cache_path(identity["weights_sha256"])
+    found = text_cache.cached(path, texts, identity["dim"]) if path is not None else {}
+    missing = [t for t in dict.fromkeys(texts) if t not in found]
+    if missing:
+        out = load_backbone().encode(missing, batch_size=batch_size, convert_to_tensor=True, show_progress_bar=False)
+        out = out.float().cpu()
+        if path is not None:
+            text_cache.store(path, missing, out)
+        found.update(zip(missing, out, strict=True))
+    return torch.stack([found[t] for t in texts])
 
 
 @dataclass(frozen=True)

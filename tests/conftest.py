@@ -9,6 +9,9 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Off for the whole session (module-scoped fixtures included), so that no test's numbers depend on which texts an
+# earlier test embedded (`iail_models.text_cache`); tests/test_text_cache.py turns it on where it tests it.
+os.environ["IAIL_TEXT_CACHE"] = "off"
 
 
 @pytest.fixture(autouse=True)

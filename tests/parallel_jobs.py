@@ -18,3 +18,13 @@ def fails_on_two(i: int) -> int:
     if i == 2:
         raise ValueError(f"job {i} failed")
     return i
+
+
+def store_texts(path: str, texts: list[str], value: float) -> int:
+    """Store one constant vector per text in the text embedding cache at `path` (`tests/test_text_cache.py`)."""
+    from pathlib import Path
+
+    from iail_models import text_cache
+
+    text_cache.store(Path(path), texts, torch.full((len(texts), 384), value))
+    return len(texts)
