@@ -13,12 +13,10 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from iail_data.annotation import read_episode_labels
 from iail_data.annotation.auto import auto_annotate
 from iail_data.annotation.sim_executor import WorldExecutor
 from iail_data.annotation.unknown import draw_unknown_samples
@@ -27,9 +25,6 @@ from iail_data.paths import iail_home
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
-from iail_models import text_cache
-from iail_models.annotation_encoder import backbone_identity, embed_texts
-from iail_models.data import DEFAULT_UNKNOWN_TEXT
 from iail_models.evaluation.runner import EvalRequest, run_evaluation
 from iail_models.generator import Generator
 from iail_models.imitation.association import BEST_V, MOST_PASSING
@@ -320,8 +315,6 @@ def run_quickstart(
         suffix = "" if k == 0 else f"-seed{k}"
 
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
-        label_texts: Future | None = None
-        heldout = [heldout_dir / r for r in robots]
         if not have(f"generators{tag}"):
             refs = {}
             config = GeneratorTrainConfig(
@@ -334,15 +327,6 @@ def run_quickstart(
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             aliases = ["production"] if k == 0 else [f"seed{k}"]
-            if k == 0 and not have("intention") and _text_cache_on():
-                # Every label text into the on-disk cache, by one worker while the generators train (7 jobs on 2
-                # workers leave one idle for a job's time); both intention trainings then find them there. Done here
-                # without a pool too, so that the texts are embedded in the same batches whatever the workers.
-                roots = [*(data_dir / r for r in robots), *heldout]
-                if pool is not None:
-                    label_texts = pool.submit(_embed_label_texts, roots)
-                else:
-                    _embed_label_texts(roots)
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
 
                 def register(i: int, outcome: TrainingOutcome) -> None:  # here, while the other robots still train
@@ -378,6 +362,7 @@ def run_quickstart(
         def calibrate(ref: str, aliases: list[str]):
             """Pair calibration, then each robot's aligned threshold on decisions in the team world (the best of K
             of its own generator's candidates, executed: `decision_calibration`)."""
+            heldout = [heldout_dir / r for r in robots]
             return register_calibrated_bundle(
                 ref, heldout, unknown_dirs, registry_uri=registry_uri, aliases=aliases, seed=seed,
                 decisions=decision_settings(),
@@ -391,8 +376,6 @@ def run_quickstart(
         if not have(f"paper_loss{tag}"):
             jobs["paper_loss"] = intention_job("paper", "intention-paper-loss")
         paper_ref = None
-        if label_texts is not None:
-            label_texts.result()  # the cache is filled (and a failure to read the labels raises here)
         if jobs:
             names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
             with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
@@ -501,18 +484,6 @@ def run_quickstart(
 # -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
 def _train_generator(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
     return run_generator_training(robot, data, config, run_dir=run_dir, register=False)
-
-
-def _text_cache_on() -> bool:
-    return text_cache.cache_path(backbone_identity()["weights_sha256"]) is not None
-
-
-def _embed_label_texts(roots: list[Path]) -> int:
-    """Every label text of these datasets, and the "unknown" label, embedded into the on-disk cache
-    (`iail_models.text_cache`); returns how many texts."""
-    texts = {lb.text for root in roots for labels in read_episode_labels(root).values() for lb in labels}
-    embed_texts(sorted(texts | {DEFAULT_UNKNOWN_TEXT}))
-    return len(texts) + 1
 
 
 def _train_intention(data: list[Path], config: IntentionTrainConfig, unknown: list[Path], run_dir: Path):
