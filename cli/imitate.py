@@ -31,6 +31,21 @@ class ImitateArgumentError(IailError):
     """The command line names demonstrations, learners or scenarios that cannot be used together."""
 
 
+def _check_learners(team: list[str], sim, scen) -> None:
+    """Every learner must be in the world, and in a scenario in its learner team (less a removed robot): one line
+    naming the robot, before any model loads."""
+    if sim is None:
+        return
+    if scen is None:
+        allowed, where = list(sim.robots), f"a robot of the {sim.name} world"
+    else:
+        allowed = [r for r in sim.file.teams.get("learner", []) if r != scen.removed]
+        where = f"in scenario {scen.id}'s learner team" + (f" ({scen.removed} removed)" if scen.removed else "")
+    for robot in team:
+        if robot not in allowed:
+            raise ImitateArgumentError(f"--learners: {robot!r} is not {where} ({', '.join(allowed)})")
+
+
 def _parse_episode_ref(text: str) -> tuple[Path, int]:
     path, sep, index = text.rpartition(":")
     if not sep or not index.isdigit():
@@ -200,6 +215,7 @@ def _run(
         if sim is None:
             raise ImitateArgumentError("--learners is required outside a world")
         team = [r for r in sim.file.teams.get("learner", []) if scen is None or r != scen.removed]
+    _check_learners(team, sim, scen)
     imitator, bundle = build_imitator(
         model,
         team,

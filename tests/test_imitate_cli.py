@@ -142,7 +142,12 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
     tmp, _, scenarios = team_models
     for args, needle in (
         (["--world", "team", "--scenario", f"{scenarios}:9"], "N < 3"),
-        (["--world", "team", "--learners", "r2d2", "--instruction", "x"], "r2d2"),
+        (["--world", "team", "--learners", "r2d2", "--instruction", "x"], "'r2d2' is not a robot of the team world"),
+        # A demonstrator is not a learner in a scenario (it was a KeyError traceback)
+        (
+            ["--world", "team", "--scenario", f"{scenarios}:0", "--learners", "cuboat,tello", "--instruction", "x"],
+            "'tello' is not in scenario s000's learner team (cuboat, single_arm, pepper, diablo)",
+        ),
         (["--learners", "pepper", "--demo", "nowhere"], "expected DATASET:EPISODE"),
         (["--world", "team", "--learners", "cuboat", "--demo", f"{tmp / 'data' / 'tello'}:7"], "has no episode 7"),
         (["--learners", "pepper", "--instruction", "x", "--demo", f"{tmp / 'data' / 'tello'}:0"], "not both"),
