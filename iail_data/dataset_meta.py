@@ -52,7 +52,9 @@ class DatasetMeta:
         return self.episodes.column(name).to_pylist()
 
     def data_files(self, root: Path) -> list[Path]:
-        """The data parquet files the episodes live in, in (chunk, file) order."""
+        """The data parquet files the episodes live in, in (chunk, file) order; none when there are no episodes."""
+        if self.episodes.num_rows == 0:
+            return []
         pairs = zip(self.column("data/chunk_index"), self.column("data/file_index"), strict=True)
         return [
             root / self.data_path.format(chunk_index=c, file_index=f)

@@ -61,6 +61,8 @@ def episode_summaries(root: Path | str) -> list[EpisodeSummary]:
     meta = open_dataset_meta(root)
     if STATE_KEY not in meta.features:
         raise AnnotationError(f"{root}: dataset has no {STATE_KEY!r} feature to summarise")
+    if meta.episodes.num_rows == 0:
+        raise AnnotationError(f"{root}: the dataset has no episodes (meta/episodes is empty)")
     ft = meta.features[STATE_KEY]
     names = tuple(ft.get("names") or [f"state_{i}" for i in range(ft["shape"][0])])
     episodes, states = _read_states(root, meta)
