@@ -26,6 +26,17 @@ def read_parquet(path: Path, columns: list[str] | None = None) -> pa.Table:
     return pq.ParquetFile(path).read(columns=columns)
 
 
+def column_array(column: pa.ChunkedArray) -> np.ndarray:
+    """One data column as numpy: a LeRobot vector feature (a fixed-size list) as (rows, size), a variable-size list
+    of numbers as float32 (rows, size), a plain column as (rows,)."""
+    col = column.combine_chunks()
+    if pa.types.is_fixed_size_list(col.type):
+        return col.flatten().to_numpy().reshape(len(col), col.type.list_size)
+    if pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
+        return np.asarray(col.to_pylist(), dtype=np.float32)
+    return col.to_numpy(zero_copy_only=False)
+
+
 @dataclass(frozen=True)
 class DatasetMeta:
     info: Any  # lerobot's DatasetInfo
@@ -60,6 +71,15 @@ class DatasetMeta:
             root / self.data_path.format(chunk_index=c, file_index=f)
             for c, f in sorted({(int(c), int(f)) for c, f in pairs})
         ]
+
+    def read_columns(self, root: Path, columns: list[str]) -> dict[str, np.ndarray]:
+        """These columns of every data file (`column_array`), concatenated in file order."""
+        parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
+        for path in self.data_files(root):
+            table = read_parquet(path, columns=columns)
+            for c in columns:
+                parts[c].append(column_array(table.column(c)))
+        return {c: np.concatenate(v) for c, v in parts.items()}
 
 
 def open_dataset_meta(root: Path, repo_id: str | None = None) -> DatasetMeta:

@@ -6,9 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 
-from iail_data.dataset_meta import DatasetMeta, open_dataset_meta, read_parquet
+from iail_data.dataset_meta import DatasetMeta, open_dataset_meta
 from iail_data.episode_metadata import episode_metadata_by_index
 from iail_data.errors import IailError
 from iail_data.robot_spec import ACTION_KEY, CONTEXT_KEY, STATE_KEY, RobotSpecError, get_robot_spec
@@ -164,17 +163,9 @@ def _open_meta(root: Path, repo_id: str | None) -> DatasetMeta:
 
 
 def _read_frames(root: Path, meta: DatasetMeta, columns: list[str]) -> dict[str, np.ndarray]:
-    """Read the needed columns of every data file directly with pyarrow (the same values LeRobotDataset returns)."""
-    parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
-    for path in meta.data_files(root):
-        table = read_parquet(path, columns=columns)
-        for c in columns:
-            col = table.column(c).combine_chunks()
-            if pa.types.is_fixed_size_list(col.type):
-                parts[c].append(col.flatten().to_numpy().reshape(len(col), col.type.list_size))
-            else:
-                parts[c].append(col.to_numpy(zero_copy_only=False))
-    out = {c: np.concatenate(v) for c, v in parts.items()}
+    """The needed columns of every data file, read with pyarrow (the same values LeRobotDataset returns), in episode
+    order."""
+    out = meta.read_columns(root, columns)
     order = np.argsort(out["episode_index"], kind="stable")
     return {c: v[order] for c, v in out.items()}
 

@@ -7,10 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 
 from iail_data.annotation.store import AnnotationError
-from iail_data.dataset_meta import DatasetMeta, open_dataset_meta, read_parquet
+from iail_data.dataset_meta import DatasetMeta, open_dataset_meta
 from iail_data.episode_metadata import episode_metadata_by_index
 from iail_data.robot_spec import STATE_KEY
 
@@ -97,13 +96,5 @@ def episode_summaries(root: Path | str) -> list[EpisodeSummary]:
 
 
 def _read_states(root: Path, meta: DatasetMeta) -> tuple[np.ndarray, np.ndarray]:
-    ep_parts, state_parts = [], []
-    for path in meta.data_files(root):
-        table = read_parquet(path, columns=["episode_index", STATE_KEY])
-        ep_parts.append(table.column("episode_index").to_numpy())
-        col = table.column(STATE_KEY).combine_chunks()
-        if pa.types.is_fixed_size_list(col.type):
-            state_parts.append(col.flatten().to_numpy().reshape(len(col), col.type.list_size))
-        else:
-            state_parts.append(np.asarray(col.to_pylist(), dtype=np.float32))
-    return np.concatenate(ep_parts), np.concatenate(state_parts).astype(np.float32)
+    columns = meta.read_columns(root, ["episode_index", STATE_KEY])
+    return columns["episode_index"], columns[STATE_KEY].astype(np.float32)
