@@ -13,6 +13,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -314,7 +315,15 @@ def run_quickstart(
         tag, seed = ("" if k == 0 else f"@seed{k}"), settings.seed + k
         suffix = "" if k == 0 else f"-seed{k}"
 
+        unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
+
+        def unknown_job(robot: str, generator_ref: str) -> tuple[Any, ...]:
+            folder, provenance = model_folder(generator_ref, registry_uri)  # the registry is read here only
+            count, out_dir = settings.unknown_count(robot), unknown_dirs[robots.index(robot)]
+            return (robot, data_dir / robot, folder, provenance, count, seed, out_dir)
+
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
+        early_unknown: dict[str, Future] = {}
         if not have(f"generators{tag}"):
             refs = {}
             config = GeneratorTrainConfig(
@@ -327,26 +336,33 @@ def run_quickstart(
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             aliases = ["production"] if k == 0 else [f"seed{k}"]
+            draw_early = pool is not None and not have(f"unknown{tag}")
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
 
                 def register(i: int, outcome: TrainingOutcome) -> None:  # here, while the other robots still train
-                    refs[robots[i]] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
+                    robot = robots[i]
+                    refs[robot] = register_trained(outcome, registry_uri, aliases=aliases).model_ref
                     bar.advance(1)
+                    if draw_early:
+                        # Its "unknown" samples need this generator only. Queued behind the other robots' trainings,
+                        # they run in the worker that the last round of trainings leaves idle (7 jobs on 2 workers).
+                        early_unknown[robot] = pool.submit(_draw_unknown, *unknown_job(robot, refs[robot]))
 
                 run_per_robot(_train_generator, jobs, workers, register, pool)
             done(f"generators{tag}", refs={r: refs[r] for r in robots})
         generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
 
-        # 4. "unknown" samples, labelled by what they do when executed in the world
-        unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
+        # 4. "unknown" samples, labelled by what they do when executed in the world (started by the generators'
+        # stage when it had a pool)
         if not have(f"unknown{tag}", *unknown_dirs):
-            folders = {r: model_folder(generator_refs[r], registry_uri) for r in robots}  # the registry read here only
-            jobs = [
-                (r, data_dir / r, *folders[r], settings.unknown_count(r), seed, d)
-                for r, d in zip(robots, unknown_dirs, strict=True)
-            ]
             with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
-                run_per_robot(_draw_unknown, jobs, workers, lambda _i, _r: bar.advance(1), pool)
+                if early_unknown:
+                    for future in as_completed(early_unknown.values()):
+                        future.result()  # a failed draw raises here
+                        bar.advance(1)
+                else:
+                    jobs = [unknown_job(r, generator_refs[r]) for r in robots]
+                    run_per_robot(_draw_unknown, jobs, workers, lambda _i, _r: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
