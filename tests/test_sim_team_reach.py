@@ -240,3 +240,30 @@ def test_pepper_delivers_some_items_from_where_its_own_pick_left_them(world):
         _, execution = world.expert_episode("pepper", ws, rng, intent)
         assert execution.intent.to_dict() == intent.to_dict()
     assert starts[False] > 5 and starts[True] > 5
+
+
+@pytest.mark.parametrize("noisy", [False, True], ids=["noise-free", "noisy-tracking"])
+def test_batched_execution_is_execute_run_after_run(world, noisy):
+    """execute_batch steps all runs together, but each run must be exactly the one `execute` makes in turn (the same
+    draws of noise from the same generator): states, outcome and reason. Expert plans bring grasps, handovers,
+    deliveries and drops; perturbed and random ones collisions and nothing achieved."""
+    rng = np.random.default_rng(12)
+    phases = Counter()
+    for robot in world.robots:
+        limits = world.embodiments[robot].action_limits()
+        tasks = [world.sample_task(robot, rng) for _ in range(3)]
+        plans = [world.expert_episode(robot, ws, rng, intent)[0].action.astype(float) for ws, intent in tasks]
+        plan = plans[0]
+        perturbed = plan + rng.normal(size=plan.shape) * limits * 0.1
+        batch = np.stack([plan, perturbed, rng.uniform(-1, 1, plan.shape) * limits, *plans[1:]])
+        ws = tasks[0][0]
+        batched = world.execute_batch(robot, ws, batch, np.random.default_rng(5) if noisy else None)
+        one_rng = np.random.default_rng(5) if noisy else None
+        for k, actions in enumerate(batch):
+            single = world.execute(robot, ws, actions, one_rng)
+            np.testing.assert_array_equal(batched.states[k], single.states, err_msg=f"{robot} run {k}")
+            assert (batched.intents[k], batched.reasons[k]) == (single.intent, single.reason), (robot, k)
+            phases[single.intent.phase] += 1
+    assert {"picking", "delivery", "monitoring", "invalid", "none"} <= set(phases), phases
+    with pytest.raises(SimError, match=r"wants \(B, \d+, 4\)"):
+        world.execute_batch("tello", world.initial_state(rng), np.zeros((2, 40, 3)))

@@ -13,7 +13,7 @@ from iail_data.sim.state import CARRIED, DELIVERED, HELD, PLACED, ItemState, Wor
 from iail_data.sim.team_demo import DemoStep, team_demonstration
 from iail_data.sim.team_experts import team_controller
 from iail_data.sim.team_tasks import sample_team_task, team_intents_in
-from iail_data.sim.world import Execution, Policy, SimError, World, invalid_intent, none_intent
+from iail_data.sim.world import BatchExecution, Execution, Policy, SimError, World, invalid_intent, none_intent
 
 GRASP_RADIUS = 0.06  # gripper centre to item centre when the fingers close
 BASKET_RADIUS = 0.22  # horizontal distance from the basket centre for a release to land in it
@@ -33,6 +33,17 @@ class Hand:
     frame: str  # "base" (fixed arm) or "body" (mobile manipulator)
     shoulder: np.ndarray
     reach: float
+
+
+class _Runs:
+    """What the executor tracks per run besides its states: the world as its events left it, the items it grasped
+    and handed over, and why it became invalid (the first reason)."""
+
+    def __init__(self, ws: WorldState, n: int):
+        self.worlds = [ws] * n  # a WorldState is immutable: an event replaces a run's entry
+        self.grasped: list[list[str]] = [[] for _ in range(n)]
+        self.handed: list[list[str]] = [[] for _ in range(n)]
+        self.invalid: list[str | None] = [None] * n
 
 
 class TeamWorld(World):
@@ -224,32 +235,136 @@ class TeamWorld(World):
         states[0] = ws.robot_state(robot)
         actions = np.empty((h, spec.action_dim))
         noise = self.actuator_noise_for(robot, rng, actions.shape, actuator_noise)
-        cur = ws
-        invalid: str | None = None
-        grasped: list[str] = []  # uids picked up during the episode
-        handed: list[str] = []  # uids released into a basket
+        runs = _Runs(ws, 1)
         for t in range(h):
             # Recorded as sent: a P-controller's 11 rad/s turn and the 3 rad/s the limit lets through do the same, and
             # a generator trained on the raw number would spend its capacity on values that have no effect.
             actions[t] = emb.saturate(policy(t, states[t]))
             applied = actions[t] if noise is None else actions[t] + noise[t]
-            s = self.constrain(robot, emb.step(states[t][None], applied[None], dt)[0])
-            cur, s, event = self._hand_events(robot, cur, states[t], s)
+            s = self._constrain_all(robot, emb.step(states[t][None], applied[None], dt))
+            self._frame_events(robot, runs, t, states[t][None], s)
+            states[t + 1] = s[0]
+        return states, actions, self._finish(robot, ws, runs, 0, states)
+
+    def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
+        """Execute B sequences from one start, all B stepped together: the same numbers as B `execute` calls in turn,
+        noise included (each run draws its noise from `rng` in the order `execute` would). Only the frames where a
+        grip opens or closes, or a body collides, go through per-run Python; those are few."""
+        actions = np.asarray(actions, dtype=float)
+        spec = self.spec(robot)
+        h = spec.horizon
+        if actions.ndim != 3 or actions.shape[2] != spec.action_dim or actions.shape[1] < h:
+            raise SimError(f"{robot}: execute_batch wants (B, {h}, {spec.action_dim}), got {actions.shape}")
+        if not np.isfinite(actions).all():
+            raise SimError(f"{robot}: actions contain non-finite values")
+        b = len(actions)
+        emb, dt = self.embodiments[robot], self.dt(robot)
+        noise, sensed = self._batch_noise(robot, b, rng)
+        tracking = sensed is not None
+        reference = self._plan_states_all(robot, ws, actions[:, :h]) if tracking else None
+        states = np.empty((b, h + 1, spec.state_dim))
+        states[:, 0] = ws.robot_state(robot)
+        runs = _Runs(ws, b)
+        for t in range(h):
+            if tracking:
+                command = emb.track(states[:, t] + sensed[:, t], reference[:, t], actions[:, t], dt, self.tracking_gain)
+            else:
+                command = actions[:, t]
+            applied = emb.saturate(command)
+            if noise is not None:
+                applied = applied + noise[:, t]
+            s = self._constrain_all(robot, emb.step(states[:, t], applied, dt))
+            self._frame_events(robot, runs, t, states[:, t], s)
+            states[:, t + 1] = s
+        executions = [self._finish(robot, ws, runs, k, states[k]) for k in range(b)]
+        return BatchExecution(robot, [e.intent for e in executions], states, [e.reason for e in executions])
+
+    def _batch_noise(self, robot: str, b: int, rng) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Actuator noise (B, H, da) and, with a tracking driver, sensing noise (B, H, ds), drawn run by run in the
+        order `execute` draws them (its actuator noise first, then one sensed state per frame), so that a batch's
+        runs are the runs `execute` makes one after another."""
+        spec = self.spec(robot)
+        h = spec.horizon
+        if rng is None or self.actuator_noise == 0:
+            return None, None
+        tracking = self.tracking_gain != 0
+        sense = tracking and self.sensor_noise != 0
+        noise = np.empty((b, h, spec.action_dim))
+        sensed = np.zeros((b, h, spec.state_dim)) if tracking else None
+        for k in range(b):
+            noise[k] = self.actuator_noise_for(robot, rng, (h, spec.action_dim), self.actuator_noise)
+            if sense:
+                sensed[k] = rng.normal(scale=0.003 * self.sensor_noise, size=(h, spec.state_dim))
+        return noise, sensed
+
+    def _plan_states_all(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
+        """`plan_states` of B plans (B, H, da) at once: (B, H+1, ds)."""
+        emb, dt = self.embodiments[robot], self.dt(robot)
+        s0 = np.broadcast_to(ws.robot_state(robot), (len(actions), self.spec(robot).state_dim))
+        if not self._walled(robot):
+            return emb.rollout(s0, actions, dt)
+        states = np.empty((len(actions), actions.shape[1] + 1, s0.shape[1]))
+        states[:, 0] = s0
+        for t in range(actions.shape[1]):
+            states[:, t + 1] = self._constrain_all(robot, emb.step(states[:, t], actions[:, t], dt))
+        return states
+
+    def _constrain_all(self, robot: str, states: np.ndarray) -> np.ndarray:
+        """`constrain` of states (B, ds)."""
+        if not self._walled(robot):
+            return states
+        out = states.copy()
+        out[:, :2] = Rect(*self.entry(robot).workspace).clip(states[:, :2], self.entry(robot).radius)
+        return out
+
+    def _may_collide(self, robot: str, states: np.ndarray) -> np.ndarray:
+        """Which of the states (B, ds) `collision` finds invalid: the same tests, vectorised, so that only those
+        states go through it for the reason."""
+        entry = self.entry(robot)
+        kind = self.embodiments[robot].kind
+        hit = np.zeros(len(states), dtype=bool)
+        if entry.base is not None or kind == "boat":
+            return hit
+        xy = states[:, :2]
+        if kind == "drone":
+            z = states[:, 2]
+            hit |= ~self.floor.contains(xy) | (z < 0.15) | (z > self.file.ceiling)
+            for _, rect, water in self.obstacles:
+                if not water:
+                    hit |= rect.contains(xy, entry.radius) & (z < rect.z_high + 0.1)
+            return hit
+        if entry.workspace is not None:
+            hit |= ~Rect(*entry.workspace).contains(xy)
+        for _, rect, _ in self.obstacles:
+            hit |= rect.contains(xy, entry.radius)
+        return hit
+
+    def _frame_events(self, robot: str, runs: _Runs, t: int, before: np.ndarray, after: np.ndarray) -> None:
+        """Frame t's grasps, handovers, drops and collisions of every run (states (B, ds) before and after the step;
+        `after` is updated in place where an event changes a run's state)."""
+        changed = np.zeros(len(after), dtype=bool)
+        for hand in self.hands[robot]:
+            changed |= (before[:, hand.grip] > 0.5) != (after[:, hand.grip] > 0.5)
+        for k in np.flatnonzero(changed):
+            runs.worlds[k], after[k], event = self._hand_events(robot, runs.worlds[k], before[k], after[k])
             if event is not None:
                 kind, uid = event
                 if kind == "grasp":
-                    grasped.append(uid)
+                    runs.grasped[k].append(uid)
                 elif kind == "handover":
-                    handed.append(uid)
-                elif invalid is None:
-                    invalid = f"dropped the {cur.item(uid).instance} at frame {t + 1}"
-            reason = self.collision(robot, s)
-            if reason is not None and invalid is None:
-                invalid = f"{reason} at frame {t + 1}"
-            states[t + 1] = s
-        cur = self._carry_held_items(robot, cur.with_robot(robot, states[-1]), states[-1])
-        intent, cur, reason = self._judge(robot, ws, cur, states, grasped, handed, invalid)
-        return states, actions, Execution(robot, intent, states, cur, reason)
+                    runs.handed[k].append(uid)
+                elif runs.invalid[k] is None:
+                    runs.invalid[k] = f"dropped the {runs.worlds[k].item(uid).instance} at frame {t + 1}"
+        for k in np.flatnonzero(self._may_collide(robot, after)):
+            reason = self.collision(robot, after[k])
+            if reason is not None and runs.invalid[k] is None:
+                runs.invalid[k] = f"{reason} at frame {t + 1}"
+
+    def _finish(self, robot: str, start: WorldState, runs: _Runs, k: int, states: np.ndarray) -> Execution:
+        """Run k's execution once its frames are done: held items follow the hands, and the oracle's verdict."""
+        cur = self._carry_held_items(robot, runs.worlds[k].with_robot(robot, states[-1]), states[-1])
+        intent, cur, reason = self._judge(robot, start, cur, states, runs.grasped[k], runs.handed[k], runs.invalid[k])
+        return Execution(robot, intent, states, cur, reason)
 
     def _hand_events(self, robot: str, ws: WorldState, before: np.ndarray, after: np.ndarray):
         """Grip closing next to a free item picks it up; opening over an empty basket hands it over; else drops."""
