@@ -264,6 +264,12 @@ def test_batched_execution_is_execute_run_after_run(world, noisy):
             np.testing.assert_array_equal(batched.states[k], single.states, err_msg=f"{robot} run {k}")
             assert (batched.intents[k], batched.reasons[k]) == (single.intent, single.reason), (robot, k)
             phases[single.intent.phase] += 1
+        if noisy:  # every plan under one draw of noise, as `execute` makes it from a fresh generator of the seed
+            alike = world.execute_alike(robot, ws, batch, 7)
+            for k, actions in enumerate(batch):
+                single = world.execute(robot, ws, actions, np.random.default_rng(7))
+                np.testing.assert_array_equal(alike.states[k], single.states, err_msg=f"{robot} run {k}")
+                assert (alike.intents[k], alike.reasons[k]) == (single.intent, single.reason), (robot, k)
     assert {"picking", "delivery", "monitoring", "invalid", "none"} <= set(phases), phases
     with pytest.raises(SimError, match=r"wants \(B, \d+, 4\)"):
         world.execute_batch("tello", world.initial_state(rng), np.zeros((2, 40, 3)))

@@ -250,16 +250,38 @@ class TeamWorld(World):
         """Execute B sequences from one start, all B stepped together: the same numbers as B `execute` calls in turn,
         noise included (each run draws its noise from `rng` in the order `execute` would). Only the frames where a
         grip opens or closes, or a body collides, go through per-run Python; those are few."""
+        actions = self._check_batch(robot, actions)
+        noise, sensed = self._batch_noise(robot, len(actions), rng)
+        return self._execute_all(robot, ws, actions, noise, sensed)
+
+    def execute_alike(self, robot, ws, actions, seed: int) -> BatchExecution:
+        """Execute B sequences, each as `execute` would with a fresh `np.random.default_rng(seed)`: alternative plans
+        compared under one and the same disturbance. Stepped together, as `execute_batch`."""
+        actions = self._check_batch(robot, actions)
+        noise, sensed = self._batch_noise(robot, 1, np.random.default_rng(seed))
+        b = len(actions)
+        if noise is not None:
+            noise = np.broadcast_to(noise, (b, *noise.shape[1:]))
+        if sensed is not None:
+            sensed = np.broadcast_to(sensed, (b, *sensed.shape[1:]))
+        return self._execute_all(robot, ws, actions, noise, sensed)
+
+    def _check_batch(self, robot: str, actions: np.ndarray) -> np.ndarray:
         actions = np.asarray(actions, dtype=float)
         spec = self.spec(robot)
-        h = spec.horizon
-        if actions.ndim != 3 or actions.shape[2] != spec.action_dim or actions.shape[1] < h:
-            raise SimError(f"{robot}: execute_batch wants (B, {h}, {spec.action_dim}), got {actions.shape}")
+        if actions.ndim != 3 or actions.shape[2] != spec.action_dim or actions.shape[1] < spec.horizon:
+            raise SimError(f"{robot}: execute_batch wants (B, {spec.horizon}, {spec.action_dim}), got {actions.shape}")
         if not np.isfinite(actions).all():
             raise SimError(f"{robot}: actions contain non-finite values")
+        return actions
+
+    def _execute_all(self, robot, ws, actions, noise, sensed) -> BatchExecution:
+        """The batched executor: runs (B, H, da) from `ws` with actuator noise (B, H, da) and, for a tracking driver,
+        sensing noise (B, H, ds) (None: none)."""
+        spec = self.spec(robot)
+        h = spec.horizon
         b = len(actions)
         emb, dt = self.embodiments[robot], self.dt(robot)
-        noise, sensed = self._batch_noise(robot, b, rng)
         tracking = sensed is not None
         reference = self._plan_states_all(robot, ws, actions[:, :h]) if tracking else None
         states = np.empty((b, h + 1, spec.state_dim))

@@ -53,6 +53,10 @@ class BatchExecution:
     reasons: list[str] = field(default_factory=list)
 
 
+def _batch_of(robot: str, runs: list[Execution]) -> BatchExecution:
+    return BatchExecution(robot, [r.intent for r in runs], np.stack([r.states for r in runs]), [r.reason for r in runs])
+
+
 def none_intent() -> Intent:
     return Intent(phase=NO_OUTCOME)
 
@@ -220,10 +224,15 @@ class World(ABC):
         actions = np.asarray(actions, dtype=float)
         if actions.ndim != 3:
             raise SimError(f"{robot}: execute_batch wants actions of shape (B, H, action_dim), got {actions.shape}")
-        runs = [self.execute(robot, ws, a, rng) for a in actions]
-        return BatchExecution(
-            robot, [r.intent for r in runs], np.stack([r.states for r in runs]), [r.reason for r in runs]
-        )
+        return _batch_of(robot, [self.execute(robot, ws, a, rng) for a in actions])
+
+    def execute_alike(self, robot: str, ws: WorldState, actions: np.ndarray, seed: int) -> BatchExecution:
+        """Execute B sequences (B, H, action_dim), each as `execute` would with a fresh `np.random.default_rng(seed)`:
+        alternative plans compared under one and the same disturbance. Worlds override this with vectorised code."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim != 3:
+            raise SimError(f"{robot}: execute_alike wants actions of shape (B, H, action_dim), got {actions.shape}")
+        return _batch_of(robot, [self.execute(robot, ws, a, np.random.default_rng(seed)) for a in actions])
 
     def outcome(
         self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None

@@ -506,17 +506,16 @@ def _imitate_once(
     result = imitator.step(target, states, candidates=candidates, seed=seed, top_k=ranked)
     held = None
     if demonstrated is not None:
-        # The chosen robot's first: its best are the likeliest to imitate, and `any` stops at the first that does
-        # (each candidate runs with the same noise whatever the order, so the answer is the same).
+        # The chosen robot's first: its best are the likeliest to imitate, and `any` stops at the first robot that has
+        # one (each candidate runs with the same noise whatever the order, so the answer is the same).
         robots = sorted(result.decision.top, key=lambda r: r != result.decision.robot)
         held = any(
-            step_result(
-                demonstrated,
-                world.execute(r, before, result.candidates[r][c.index], np.random.default_rng(seed)).intent,
-            )
-            == "imitated"
+            step_result(demonstrated, intent) == "imitated"
             for r in robots
-            for c in result.decision.top[r]
+            if result.decision.top[r]
+            for intent in world.execute_alike(
+                r, before, result.candidates[r][[c.index for c in result.decision.top[r]]], seed
+            ).intents
         )
     if result.decision.inactive:
         return None, None, held
