@@ -139,3 +139,22 @@ def test_cli_scenarios(tmp_path):
     assert len(load_scenarios(out)) == 6
     bad = run_iail("sim", "scenarios", "--world", "monitoring", "--count", "3", "--out", str(tmp_path / "m.json"))
     assert bad.exit_code == 2 and "team world only" in bad.stderr
+
+
+def test_noise_free_answers_are_computed_once_and_hold_for_every_noise_level(world, scenarios):
+    """Scenarios and learner chains are found by running experts noise-free: a fresh world computes the same ones,
+    the world's noise and driver copies get them from the shared memo, and a caller changing its list changes
+    nothing kept."""
+    fresh = load_world("team")
+    noisy = fresh.with_noise(sensor=3.0, actuator=3.0).with_driver(0.0)
+    assert noisy.noise_free_memo is fresh.noise_free_memo
+    drawn = sample_scenarios(noisy, 30, seed=0)
+    assert drawn == scenarios  # computed in the noisy copy, the same as the module world's
+    assert ("scenarios", 30, 0) in fresh.noise_free_memo
+    feasible = next(s for s in drawn if s.category != INFEASIBLE)
+    chain = learner_chain(noisy, feasible)
+    assert chain and learner_chain(fresh, feasible) == chain
+    assert [c.robot for c in chain] == [c.robot for c in learner_chain(world, feasible)]
+    drawn.clear()
+    chain.clear()
+    assert sample_scenarios(fresh, 30, seed=0) == scenarios and learner_chain(fresh, feasible)

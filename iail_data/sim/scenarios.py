@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,9 +67,23 @@ def _require_team(world: World) -> TeamWorld:
     return world
 
 
+def _noise_free(world: TeamWorld, key: tuple, compute: Callable[[], list]) -> list:
+    """`compute()`, once per world file: for answers found by running experts noise-free, which are the same for
+    every noise level and driver of the world (`TeamWorld.noise_free_memo`). An evaluation asks for the same 30
+    scenarios and their chains a dozen times (each protocol, each ablation variant)."""
+    memo = world.noise_free_memo
+    if key not in memo:
+        memo[key] = compute()
+    return list(memo[key])
+
+
 def sample_scenarios(world: World, count: int, seed: int) -> list[Scenario]:
     """`count` scenarios with the paper's variations, each categorised by executing the learner team's experts."""
     world = _require_team(world)
+    return _noise_free(world, ("scenarios", count, seed), lambda: _sample_scenarios(world, count, seed))
+
+
+def _sample_scenarios(world: TeamWorld, count: int, seed: int) -> list[Scenario]:
     rng = np.random.default_rng(seed)
     learners = world.file.teams["learner"]
     removed_at = set(rng.choice(count, size=count // 3, replace=False).tolist()) if count >= 3 else set()
@@ -197,6 +212,11 @@ def learner_chain(world: World, scenario: Scenario) -> list[ChainStep]:
     world = _require_team(world).with_noise(sensor=0.0, actuator=0.0)
     if scenario.category == INFEASIBLE or not scenario.deliverable:
         return []
+    key = ("learner chain", json.dumps(scenario.to_dict(), sort_keys=True))
+    return _noise_free(world, key, lambda: _learner_chain(world, scenario))
+
+
+def _learner_chain(world: TeamWorld, scenario: Scenario) -> list[ChainStep]:
     ws = learner_start(world, scenario)
     watch = Intent(phase="monitoring", place=scenario.user_location)
     wanted = scenario.demo_item if scenario.demo_item in scenario.deliverable else scenario.deliverable[0]

@@ -60,6 +60,9 @@ class TeamWorld(World):
         self.basket_robots = [r for r, e in f.robots.items() if e.carrier == "basket"]
         self.arms = [r for r, e in f.robots.items() if e.handover_spot is not None]
         self.hands = {r: self._hands_of(r) for r in self.robots}
+        # What is computed noise-free from the world file alone (scenarios and their expert chains, `scenarios.py`):
+        # the copies `with_noise` and `with_driver` make share this dict, and the answers hold for them too.
+        self.noise_free_memo: dict[tuple, object] = {}
 
     def _hands_of(self, robot: str) -> list[Hand]:
         emb = self.embodiments[robot]

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 from iail_data.sim.world import World
-from iail_models.evaluation.protocols import run_team_protocol
+from iail_models.evaluation.protocols import TeamCase, run_team_protocol, team_cases
 from iail_models.evaluation.team_metrics import team_tables
 from iail_models.imitation.association import BEST_V
 from iail_models.imitation.consensus import PAPER
@@ -150,9 +150,12 @@ def run_team_ablations(
     per seed."""
     learners = list(world.file.teams["learner"])
     rows = []
+    cases: dict[int, list[TeamCase]] = {}  # by world: the variants that keep the reference's world share its cases
     for v in variants:
         imitators = {seed: build(seed, ref, v.mode, v.rules) for seed, ref in zip(seeds, v.refs, strict=True)}
-        outcomes = run_team_protocol(v.world, imitators, scenarios, world_seed, candidates)
+        if id(v.world) not in cases:
+            cases[id(v.world)] = team_cases(v.world, scenarios, world_seed)
+        outcomes = run_team_protocol(v.world, imitators, scenarios, world_seed, candidates, cases=cases[id(v.world)])
         rows.append(_row(v.name, v.changes, outcomes, learners))
         if on_variant is not None:
             on_variant(v.name)

@@ -36,7 +36,8 @@ from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.instructions import equivalent_instruction
 
 if TYPE_CHECKING:
-    from iail_data.sim.scenarios import ChainStep
+    from iail_data.sim.scenarios import ChainStep, Scenario
+    from iail_data.sim.team_demo import DemoStep
 
 MAX_EXPERT_TRIES = 20
 
@@ -381,6 +382,25 @@ def step_result(demonstrated: Intent, achieved: Intent | None) -> str:
     return "imitated" if acceptance_key(achieved) == acceptance_key(demonstrated) else "other_task"
 
 
+@dataclass(frozen=True)
+class TeamCase:
+    """A team protocol's scenario with the demonstrator team's steps for it, as every protocol shows them."""
+
+    scenario: Scenario
+    demo: list[DemoStep]
+
+
+def team_cases(world: World, scenarios: int, world_seed: int) -> list[TeamCase]:
+    """The `scenarios` drawn with `world_seed` and their demonstrations in this world (its noise): what the team
+    protocols share, so that the protocols and ablation variants that run in one world draw them once."""
+    from iail_data.sim.scenarios import demonstration, sample_scenarios
+
+    return [
+        TeamCase(s, demonstration(world, s, np.random.default_rng(stable_seed("team-demo", world_seed, s.id))))
+        for s in sample_scenarios(world, scenarios, world_seed)
+    ]
+
+
 def run_team_protocol(
     world: World,
     imitators: dict[int, Imitator],
@@ -388,17 +408,17 @@ def run_team_protocol(
     world_seed: int = 0,
     candidates: int = 256,
     on_scenario: Callable[[int], None] | None = None,
+    cases: Sequence[TeamCase] | None = None,
 ) -> list[ScenarioOutcome]:
-    """The same `scenarios` (drawn with `world_seed`) imitated under every training seed's imitator."""
-    from iail_data.sim.scenarios import demonstration, sample_scenarios
+    """The same `scenarios` (drawn with `world_seed`) imitated under every training seed's imitator; `cases`:
+    `team_cases(world, scenarios, world_seed)`, when the caller has them already."""
     from iail_models.imitation.team import imitate_scenario
 
     if not imitators:
         raise IailError("team protocol: no imitators (one per training seed)")
-    drawn = sample_scenarios(world, scenarios, world_seed)
     outcomes = []
-    for k, scenario in enumerate(drawn):
-        demo = demonstration(world, scenario, np.random.default_rng(stable_seed("team-demo", world_seed, scenario.id)))
+    for k, case in enumerate(cases if cases is not None else team_cases(world, scenarios, world_seed)):
+        scenario, demo = case.scenario, case.demo
         for seed, imitator in imitators.items():
             rollout = imitate_scenario(
                 world,
@@ -421,6 +441,7 @@ def run_team_step_protocol(
     world_seed: int = 0,
     candidates: int = 256,
     instructions: bool = True,
+    cases: Sequence[TeamCase] | None = None,
 ) -> list[tuple[StepOutcome, ...]]:
     """Each demonstrated step of every feasible scenario imitated on its own, from the world the learner team's
     experts reach before that step (`learner_chain`), under every training seed's imitator: how good each phase is
@@ -434,10 +455,11 @@ def run_team_step_protocol(
 
     Every step also records whether its demonstration was read right (`read_demonstration`): whether the
     demonstrator's embedding lies nearest a label of the demonstrated intent (at imitation's acceptance level) among
-    the intents the demonstrator could have meant from where it stood; a step lost on that side no learner can win."""
+    the intents the demonstrator could have meant from where it stood; a step lost on that side no learner can win.
+    `cases`: `team_cases(world, scenarios, world_seed)`, when the caller has them already."""
     from iail_data.annotation.labels import LabelGenerator
     from iail_data.annotation.vocabulary import load_vocabulary
-    from iail_data.sim.scenarios import demonstration, learner_chain, sample_scenarios
+    from iail_data.sim.scenarios import learner_chain
     from iail_models.imitation.team import demonstration_of, observe_learners, read_demo_step
 
     if not imitators:
@@ -445,11 +467,11 @@ def run_team_step_protocol(
     labels = LabelGenerator(load_vocabulary(), variants=0)
     planner = world.with_noise(sensor=0.0, actuator=0.0)
     out = []
-    for scenario in sample_scenarios(world, scenarios, world_seed):
+    for case in cases if cases is not None else team_cases(world, scenarios, world_seed):
+        scenario, demo = case.scenario, case.demo
         chain = {step.phase: step for step in learner_chain(world, scenario)}
         if not chain:
             continue
-        demo = demonstration(world, scenario, np.random.default_rng(stable_seed("team-demo", world_seed, scenario.id)))
         learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
         for seed, imitator in imitators.items():
             rng = np.random.default_rng(stable_seed("team-step", seed, scenario.id))

@@ -31,6 +31,7 @@ from iail_models.evaluation.protocols import (
     run_team_protocol,
     run_team_step_protocol,
     run_world_protocol,
+    team_cases,
 )
 from iail_models.evaluation.report import ReportFiles, ReportInputs, TsneMap, highlighted_average, write_report
 from iail_models.evaluation.scores import METHODS
@@ -178,31 +179,38 @@ def run_evaluation(
     """Run what `request` asks for and write the report into `request.out`; returns the files and a summary.
 
     With `pool` (`iail_models.parallel.worker_pool`, as the quickstart's), the ablations and the generators' check,
-    which need no other part's results, run in one of its workers while this process runs the protocols."""
+    which need no other part's results, run in its workers (a job each) while this process runs the protocols."""
     request.check()
     seeds = request.training_seeds()
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
     intent_checkable = bool(first.extra.get(KNOWN_INTENTS))
-    # With a pool, one worker runs the ablations and the generators' check while this process, on one torch thread
-    # (two threads beside a busy worker contend on 2 cores), runs the protocols.
-    background: Future | None = None
+    # With a pool, its workers run the ablations and the generators' check, each its own job, while this process, on
+    # one torch thread (two threads beside busy workers contend on 2 cores), runs the protocols.
+    ablations_job: Future | None = None
+    generators_job: Future | None = None
     threads = nullcontext()
-    if pool is not None and ("ablations" in parts or request.heldout):
-        background = pool.submit(_background_parts, request, "ablations" in parts, intent_checkable)
-        threads = single_thread()
+    if pool is not None:
+        if "ablations" in parts:
+            ablations_job = pool.submit(_ablation_rows, request, intent_checkable)
+        if request.heldout:
+            generators_job = pool.submit(check_generators, request)
+        if ablations_job or generators_job:
+            threads = single_thread()
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
     with threads:
         _run_protocols(request, parts, inputs, seeds, first, stage)
     if "ablations" in parts:
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-    if background is not None:
-        with stage("ablations and the generators' check (in a worker, beside the protocols)", 1) as bar:
-            ablations, generators = background.result()
+    if ablations_job or generators_job:
+        with stage("ablations and the generators' check (in workers, beside the protocols)", 1) as bar:
+            ablations = ablations_job.result() if ablations_job else None
+            generators = generators_job.result() if generators_job else None
             bar.advance(1)
-    else:
+    if ablations_job is None:
         ablations = _ablation_rows(request, intent_checkable, stage) if "ablations" in parts else []
+    if generators_job is None:
         generators = check_generators(request, stage, first) if request.heldout else []
     inputs.ablations, inputs.generators = ablations, generators
     files = write_report(inputs, request.out)
@@ -293,6 +301,7 @@ def _run_protocols(
             inputs.models[f"seed {seed} intention bundle"] = str(ref)
             for robot in learners:
                 inputs.models[f"seed {seed} generator {robot}"] = str(generators.get(robot, f"iail-generator-{robot}"))
+        cases = team_cases(world, request.scenarios, request.world_seed)
         with stage(f"team: {request.scenarios} scenarios x {len(seeds)} seeds", request.scenarios) as bar:
             outcomes = run_team_protocol(
                 world,
@@ -301,6 +310,7 @@ def _run_protocols(
                 request.world_seed,
                 request.candidates,
                 on_scenario=lambda _k: bar.advance(1),
+                cases=cases,
             )
         inputs.team = team_tables(outcomes, learners)
         inputs.team.tracking_gain = world.tracking_gain
@@ -308,7 +318,9 @@ def _run_protocols(
             inputs.team.expert_plan_ceiling = expert_plan_ceiling(world, request.scenarios, request.world_seed)
             bar.advance(1)
         with stage(f"team: each step on its own, {request.scenarios} scenarios", 1) as bar:
-            alone = run_team_step_protocol(world, imitators, request.scenarios, request.world_seed, request.candidates)
+            alone = run_team_step_protocol(
+                world, imitators, request.scenarios, request.world_seed, request.candidates, cases=cases
+            )
             inputs.team.steps_alone = step_table(alone, order=list(inputs.team.steps))
             inputs.team.instruction_agreement = instruction_agreement(alone)
             inputs.team.instruction_agreement_imitated = instruction_agreement(alone, imitated_only=True)
@@ -340,14 +352,6 @@ def _run_protocols(
                 bar.advance(1)
         inputs.latent = summarise_seeds(per_seed)
         inputs.tsne = tsne
-
-
-def _background_parts(
-    request: EvalRequest, ablations: bool, intent_checkable: bool
-) -> tuple[list[AblationRow], list[GeneratorQuality]]:
-    """The ablations (when asked) and the generators' check (when the request has held-out data), in a worker."""
-    rows = _ablation_rows(request, intent_checkable) if ablations else []
-    return rows, check_generators(request) if request.heldout else []
 
 
 def _ablation_rows(request: EvalRequest, intent_checkable: bool, stage: Stage = _no_progress) -> list[AblationRow]:
