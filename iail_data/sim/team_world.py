@@ -244,9 +244,10 @@ class TeamWorld(World):
             # a generator trained on the raw number would spend its capacity on values that have no effect.
             actions[t] = emb.saturate(policy(t, states[t]))
             applied = actions[t] if noise is None else actions[t] + noise[t]
-            s = self._constrain_all(robot, emb.step(states[t][None], applied[None], dt))
-            self._frame_events(robot, runs, t, states[t][None], s)
-            states[t + 1] = s[0]
+            s = self.constrain(robot, emb.step(states[t][None], applied[None], dt)[0])
+            s = self._run_events(robot, runs, 0, t, states[t], s)
+            self._run_collision(robot, runs, 0, t, s)
+            states[t + 1] = s
         return states, actions, self._finish(robot, ws, runs, 0, states)
 
     def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
@@ -366,24 +367,34 @@ class TeamWorld(World):
 
     def _frame_events(self, robot: str, runs: _Runs, t: int, before: np.ndarray, after: np.ndarray) -> None:
         """Frame t's grasps, handovers, drops and collisions of every run (states (B, ds) before and after the step;
-        `after` is updated in place where an event changes a run's state)."""
+        `after` is updated in place where an event changes a run's state). Only the runs whose grip opened or closed,
+        or whose body may collide, go through the per-run checks."""
         changed = np.zeros(len(after), dtype=bool)
         for hand in self.hands[robot]:
             changed |= (before[:, hand.grip] > 0.5) != (after[:, hand.grip] > 0.5)
         for k in np.flatnonzero(changed):
-            runs.worlds[k], after[k], event = self._hand_events(robot, runs.worlds[k], before[k], after[k])
-            if event is not None:
-                kind, uid = event
-                if kind == "grasp":
-                    runs.grasped[k].append(uid)
-                elif kind == "handover":
-                    runs.handed[k].append(uid)
-                elif runs.invalid[k] is None:
-                    runs.invalid[k] = f"dropped the {runs.worlds[k].item(uid).instance} at frame {t + 1}"
+            after[k] = self._run_events(robot, runs, k, t, before[k], after[k])
         for k in np.flatnonzero(self._may_collide(robot, after)):
-            reason = self.collision(robot, after[k])
-            if reason is not None and runs.invalid[k] is None:
-                runs.invalid[k] = f"{reason} at frame {t + 1}"
+            self._run_collision(robot, runs, k, t, after[k])
+
+    def _run_events(self, robot: str, runs: _Runs, k: int, t: int, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """Run k's grasp, handover or drop at frame t, if any (states (ds,) before and after the step): its state
+        after the event."""
+        runs.worlds[k], after, event = self._hand_events(robot, runs.worlds[k], before, after)
+        if event is not None:
+            kind, uid = event
+            if kind == "grasp":
+                runs.grasped[k].append(uid)
+            elif kind == "handover":
+                runs.handed[k].append(uid)
+            elif runs.invalid[k] is None:
+                runs.invalid[k] = f"dropped the {runs.worlds[k].item(uid).instance} at frame {t + 1}"
+        return after
+
+    def _run_collision(self, robot: str, runs: _Runs, k: int, t: int, state: np.ndarray) -> None:
+        reason = self.collision(robot, state)
+        if reason is not None and runs.invalid[k] is None:
+            runs.invalid[k] = f"{reason} at frame {t + 1}"
 
     def _finish(self, robot: str, start: WorldState, runs: _Runs, k: int, states: np.ndarray) -> Execution:
         """Run k's execution once its frames are done: held items follow the hands, and the oracle's verdict."""
