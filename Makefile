@@ -10,6 +10,9 @@ STAMP   := $(VENV)/.iail-setup-stamp
 # of torch that PyPI serves is several GB, and pip unpacks it serially.
 UV_VERSION := 0.13.14
 # The stamp holds a hash of every file that decides what gets installed, so a second `make test` installs nothing.
+# compileall: these machines set PYTHONDONTWRITEBYTECODE=1, so without .pyc files written at set-up every process
+# compiles every module it imports from source again (importing the quickstart's modules: 23.5 s against 10.0 s).
+# uv's --compile-bytecode does the same but only when it installs something; an unchanged venv would miss it.
 DEPS_HASH = $(shell cat pyproject.toml requirements.lock Makefile | sha256sum | cut -c1-16)
 
 export HF_HUB_OFFLINE := 1
@@ -46,6 +49,8 @@ setup:
 	  if [ ! -x $(PY) ]; then py312=$$($(find_python312)); echo "creating $(VENV) with $$py312"; "$$py312" -m venv $(VENV); fi; \
 	  $(PY) -m pip install --quiet --disable-pip-version-check "uv==$(UV_VERSION)"; \
 	  $(VENV)/bin/uv pip install --python $(PY) --quiet -c requirements.lock -e '.[dev]'; \
+	  $(PY) -m compileall -q -j 0 "$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
+	    iail_data iail_models cli bench tests > /dev/null; \
 	  echo "$(DEPS_HASH)" > $(STAMP); \
 	  echo "set-up done: $$($(PY) --version) in $(VENV)"; \
 	fi

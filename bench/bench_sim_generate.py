@@ -66,7 +66,11 @@ def main() -> None:
         f"(1 worker / 2 workers {total_s / parallel_s:.2f}x)"
     )
     print(f"  dataset writing share:        {max(total_s - sim_s, 0) / total_s:7.0%} of generate time")
-    for world_name, robot in (("monitoring", "monitor_drone"), ("picking", "ur5_center"), ("team", "tello")):
+    # Tello and Cuboat only drive; Pepper grasps and Dual-Arm hands over, which the batched team executor checks run
+    # by run.
+    runs = [("monitoring", "monitor_drone"), ("picking", "ur5_center")]
+    runs += [("team", robot) for robot in ("tello", "cuboat", "pepper", "dual_arm")]
+    for world_name, robot in runs:
         batched, single = _executions_per_minute(world_name, robot)
         print(
             f"  execute {world_name}/{robot}: {batched:10.0f}/min batched, {single:8.0f}/min one by one "
