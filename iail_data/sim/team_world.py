@@ -132,28 +132,34 @@ class TeamWorld(World):
     # -- geometry checks -------------------------------------------------------------------------------------------
     def collision(self, robot: str, state: np.ndarray) -> str | None:
         """Why this state is invalid (a collision, leaving the workspace), or None."""
+        return next((reason for reason, hit in self._collision_tests(robot, np.asarray(state)[None]) if hit[0]), None)
+
+    def _collision_tests(self, robot: str, states: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """Each way states (B, ds) can be invalid, in the order `collision` names the first: (reason, which ones)."""
         entry = self.entry(robot)
         kind = self.embodiments[robot].kind
         if entry.base is not None or kind == "boat":
-            return None  # bolted down, or held in the water by the pool walls
-        xy = state[:2]
+            return []  # bolted down, or held in the water by the pool walls
+        xy = states[:, :2]
         if kind == "drone":
-            if not self.floor.contains(xy):
-                return "flew out of the room"
-            if state[2] < 0.15:
-                return "hit the floor"
-            if state[2] > self.file.ceiling:
-                return "hit the ceiling"
-            for name, rect, water in self.obstacles:
-                if not water and rect.contains(xy, entry.radius) and state[2] < rect.z_high + 0.1:
-                    return f"collision with {name}"
-            return None
-        if entry.workspace is not None and not Rect(*entry.workspace).contains(xy):
-            return "left its workspace"
-        for name, rect, water in self.obstacles:
-            if rect.contains(xy, entry.radius):
-                return "drove into the pool" if water else f"collision with {name}"
-        return None
+            z = states[:, 2]
+            tests = [
+                ("flew out of the room", ~self.floor.contains(xy)),
+                ("hit the floor", z < 0.15),
+                ("hit the ceiling", z > self.file.ceiling),
+            ]
+            return tests + [
+                (f"collision with {name}", rect.contains(xy, entry.radius) & (z < rect.z_high + 0.1))
+                for name, rect, water in self.obstacles
+                if not water
+            ]
+        tests = []
+        if entry.workspace is not None:
+            tests.append(("left its workspace", ~Rect(*entry.workspace).contains(xy)))
+        return tests + [
+            ("drove into the pool" if water else f"collision with {name}", rect.contains(xy, entry.radius))
+            for name, rect, water in self.obstacles
+        ]
 
     def free_space(self, robot: str, xy: np.ndarray, margin: float = 0.05) -> np.ndarray:
         """Whether a mobile robot may stand at points xy (..., 2) (used by experts when planning paths)."""
@@ -173,21 +179,26 @@ class TeamWorld(World):
         return self.embodiments[robot].kind == "boat"
 
     def constrain(self, robot: str, state: np.ndarray) -> np.ndarray:
-        """The boat's hull stops at the pool walls: it cannot leave the water."""
+        """The boat's hull stops at the pool walls: it cannot leave the water. States (..., ds)."""
         if self._walled(robot):
             pool = Rect(*self.entry(robot).workspace)
             state = state.copy()
-            state[:2] = pool.clip(state[:2], self.entry(robot).radius)
+            state[..., :2] = pool.clip(state[..., :2], self.entry(robot).radius)
         return state
 
     def plan_states(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
-        if not self._walled(robot):
-            return super().plan_states(robot, ws, actions)
+        return self._plan_states_all(robot, ws, np.asarray(actions)[None])[0]
+
+    def _plan_states_all(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
+        """`plan_states` of B plans (B, H, da) at once: (B, H+1, ds)."""
         emb, dt = self.embodiments[robot], self.dt(robot)
-        states = np.empty((len(actions) + 1, self.spec(robot).state_dim))
-        states[0] = ws.robot_state(robot)
-        for t, action in enumerate(actions):  # step by step: the wall stops the hull before the next command
-            states[t + 1] = self.constrain(robot, emb.step(states[t][None], action[None], dt)[0])
+        s0 = np.broadcast_to(ws.robot_state(robot), (len(actions), self.spec(robot).state_dim))
+        if not self._walled(robot):
+            return emb.rollout(s0, actions, dt)
+        states = np.empty((len(actions), actions.shape[1] + 1, s0.shape[1]))
+        states[:, 0] = s0
+        for t in range(actions.shape[1]):  # step by step: the wall stops the hull before the next command
+            states[:, t + 1] = self.constrain(robot, emb.step(states[:, t], actions[:, t], dt))
         return states
 
     def sees(self, robot: str, states: np.ndarray) -> dict[str, np.ndarray]:
@@ -246,14 +257,14 @@ class TeamWorld(World):
             applied = actions[t] if noise is None else actions[t] + noise[t]
             s = self.constrain(robot, emb.step(states[t][None], applied[None], dt)[0])
             s = self._run_events(robot, runs, 0, t, states[t], s)
-            self._run_collision(robot, runs, 0, t, s)
+            self._run_invalid(runs, 0, t, self.collision(robot, s))
             states[t + 1] = s
         return states, actions, self._finish(robot, ws, runs, 0, states)
 
     def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
         """Execute B sequences from one start, all B stepped together: the same numbers as B `execute` calls in turn,
-        noise included (each run draws its noise from `rng` in the order `execute` would). Only the frames where a
-        grip opens or closes, or a body collides, go through per-run Python; those are few."""
+        noise included (each run draws its noise from `rng` in the order `execute` would). Only the runs whose grip
+        opens or closes in a frame, or whose body collides, go through per-run Python there; those are few."""
         actions = self._check_batch(robot, actions)
         noise, sensed = self._batch_noise(robot, len(actions), rng)
         return self._execute_all(robot, ws, actions, noise, sensed)
@@ -299,7 +310,7 @@ class TeamWorld(World):
             applied = emb.saturate(command)
             if noise is not None:
                 applied = applied + noise[:, t]
-            s = self._constrain_all(robot, emb.step(states[:, t], applied, dt))
+            s = self.constrain(robot, emb.step(states[:, t], applied, dt))
             self._frame_events(robot, runs, t, states[:, t], s)
             states[:, t + 1] = s
         executions = [self._finish(robot, ws, runs, k, states[k]) for k in range(b)]
@@ -323,48 +334,6 @@ class TeamWorld(World):
                 sensed[k] = rng.normal(scale=0.003 * self.sensor_noise, size=(h, spec.state_dim))
         return noise, sensed
 
-    def _plan_states_all(self, robot: str, ws: WorldState, actions: np.ndarray) -> np.ndarray:
-        """`plan_states` of B plans (B, H, da) at once: (B, H+1, ds)."""
-        emb, dt = self.embodiments[robot], self.dt(robot)
-        s0 = np.broadcast_to(ws.robot_state(robot), (len(actions), self.spec(robot).state_dim))
-        if not self._walled(robot):
-            return emb.rollout(s0, actions, dt)
-        states = np.empty((len(actions), actions.shape[1] + 1, s0.shape[1]))
-        states[:, 0] = s0
-        for t in range(actions.shape[1]):
-            states[:, t + 1] = self._constrain_all(robot, emb.step(states[:, t], actions[:, t], dt))
-        return states
-
-    def _constrain_all(self, robot: str, states: np.ndarray) -> np.ndarray:
-        """`constrain` of states (B, ds)."""
-        if not self._walled(robot):
-            return states
-        out = states.copy()
-        out[:, :2] = Rect(*self.entry(robot).workspace).clip(states[:, :2], self.entry(robot).radius)
-        return out
-
-    def _may_collide(self, robot: str, states: np.ndarray) -> np.ndarray:
-        """Which of the states (B, ds) `collision` finds invalid: the same tests, vectorised, so that only those
-        states go through it for the reason."""
-        entry = self.entry(robot)
-        kind = self.embodiments[robot].kind
-        hit = np.zeros(len(states), dtype=bool)
-        if entry.base is not None or kind == "boat":
-            return hit
-        xy = states[:, :2]
-        if kind == "drone":
-            z = states[:, 2]
-            hit |= ~self.floor.contains(xy) | (z < 0.15) | (z > self.file.ceiling)
-            for _, rect, water in self.obstacles:
-                if not water:
-                    hit |= rect.contains(xy, entry.radius) & (z < rect.z_high + 0.1)
-            return hit
-        if entry.workspace is not None:
-            hit |= ~Rect(*entry.workspace).contains(xy)
-        for _, rect, _ in self.obstacles:
-            hit |= rect.contains(xy, entry.radius)
-        return hit
-
     def _frame_events(self, robot: str, runs: _Runs, t: int, before: np.ndarray, after: np.ndarray) -> None:
         """Frame t's grasps, handovers, drops and collisions of every run (states (B, ds) before and after the step;
         `after` is updated in place where an event changes a run's state). Only the runs whose grip opened or closed,
@@ -374,8 +343,10 @@ class TeamWorld(World):
             changed |= (before[:, hand.grip] > 0.5) != (after[:, hand.grip] > 0.5)
         for k in np.flatnonzero(changed):
             after[k] = self._run_events(robot, runs, k, t, before[k], after[k])
-        for k in np.flatnonzero(self._may_collide(robot, after)):
-            self._run_collision(robot, runs, k, t, after[k])
+        tests = self._collision_tests(robot, after)
+        if tests:
+            for k in np.flatnonzero(np.logical_or.reduce([hit for _, hit in tests])):
+                self._run_invalid(runs, k, t, next(reason for reason, hit in tests if hit[k]))
 
     def _run_events(self, robot: str, runs: _Runs, k: int, t: int, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """Run k's grasp, handover or drop at frame t, if any (states (ds,) before and after the step): its state
@@ -387,12 +358,13 @@ class TeamWorld(World):
                 runs.grasped[k].append(uid)
             elif kind == "handover":
                 runs.handed[k].append(uid)
-            elif runs.invalid[k] is None:
-                runs.invalid[k] = f"dropped the {runs.worlds[k].item(uid).instance} at frame {t + 1}"
+            else:
+                self._run_invalid(runs, k, t, f"dropped the {runs.worlds[k].item(uid).instance}")
         return after
 
-    def _run_collision(self, robot: str, runs: _Runs, k: int, t: int, state: np.ndarray) -> None:
-        reason = self.collision(robot, state)
+    @staticmethod
+    def _run_invalid(runs: _Runs, k: int, t: int, reason: str | None) -> None:
+        """Run k became invalid at frame t for `reason` (None: it did not); the first reason stays."""
         if reason is not None and runs.invalid[k] is None:
             runs.invalid[k] = f"{reason} at frame {t + 1}"
 
