@@ -39,7 +39,6 @@ from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
 from iail_models.training.runs import (
     TrainingOutcome,
-    embed_intention_texts,
     register_trained,
     run_generator_training,
     run_intention_training,
@@ -396,8 +395,6 @@ def run_quickstart(
         if jobs:
             names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
             with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
-                if pool is not None and len(jobs) > 1:
-                    embed_intention_texts(*next(iter(jobs.values()))[:3])  # here once, not in each training
                 trained = run_per_robot(
                     _train_intention, list(jobs.values()), workers, lambda _i, _r: bar.advance(1), pool
                 )

@@ -9,13 +9,9 @@ import sqlite3
 import pytest
 import torch
 
-from iail_models import annotation_encoder, text_cache
+from iail_models import text_cache
 from iail_models.annotation_encoder import backbone_identity, embed_texts
-from iail_models.data import build_corpus, load_labelled_dataset
 from iail_models.parallel import run_per_robot
-from iail_models.training.intention_training import IntentionTrainConfig, build_intention_model
-from iail_models.training.runs import embed_intention_texts
-from tests.goal_datasets import write_goal_dataset
 from tests.parallel_jobs import store_texts
 
 
@@ -81,24 +77,3 @@ def test_worker_processes_write_one_cache_side_by_side(cache_on):
     assert len(rows) == 1200
     got = text_cache.cached(path, ["text 3-7", "text 0-299", "never stored"], 384)
     assert set(got) == {"text 3-7", "text 0-299"} and float(got["text 3-7"][0]) == 3.0
-
-
-def test_intention_texts_embedded_beforehand_are_what_a_training_embeds(cache_on, tmp_path, monkeypatch):
-    """`embed_intention_texts` (the quickstart's, before its two trainings side by side) caches the corpus's texts in
-    the order a training asks for them: the training then never loads the backbone, and its vocabulary's vectors are
-    exactly those it embeds itself with the cache off."""
-    roots = [write_goal_dataset(tmp_path / r, r, 3, seed=i) for i, r in enumerate(("cuboat", "diablo"))]
-    config = IntentionTrainConfig(steps=1, batch_size=8, seed=0)
-    corpus = build_corpus([load_labelled_dataset(r) for r in roots], config.holdout_fraction, 0, config.unknown_text)
-    assert embed_intention_texts(roots, config) == len(set(corpus.vocabulary)) >= 5
-    assert set(_rows(cache_on)) == set(corpus.vocabulary)
-
-    def no_backbone():
-        raise AssertionError("the backbone was loaded although every text was cached")
-
-    with monkeypatch.context() as patched:
-        patched.setattr(annotation_encoder, "load_backbone", no_backbone)
-        from_cache = build_intention_model(corpus, config).vocabulary_embeddings
-    monkeypatch.setenv("IAIL_TEXT_CACHE", "off")
-    assert embed_intention_texts(roots, config) == 0  # off: nothing to fill
-    assert torch.equal(from_cache, build_intention_model(corpus, config).vocabulary_embeddings)

@@ -15,8 +15,6 @@ import torch
 
 from iail_data.paths import home_subdir
 from iail_data.trajectory import load_trajectories
-from iail_models import text_cache
-from iail_models.annotation_encoder import backbone_identity, embed_texts
 from iail_models.bundle import IntentionBundle, spec_or_none
 from iail_models.data import TrainingDataError, build_corpus, load_labelled_dataset
 from iail_models.imitation.thresholds import Thresholds
@@ -200,25 +198,6 @@ def register_trained(
     return outcome
 
 
-def _intention_corpus(data: Sequence[Path], config: IntentionTrainConfig, unknown: Sequence[Path]):
-    datasets = [load_labelled_dataset(p) for p in data] + [load_labelled_dataset(p, unknown=True) for p in unknown]
-    return datasets, build_corpus(datasets, config.holdout_fraction, config.seed, config.unknown_text)
-
-
-def embed_intention_texts(data: Sequence[Path], config: IntentionTrainConfig, unknown: Sequence[Path] = ()) -> int:
-    """Put every text an intention training on this data embeds into the on-disk text cache, in the order the
-    training asks for them (`AnnotationEncoder.cache_texts`: the same batches, so the same numbers), and return how
-    many there are. Trainings run side by side then read them there instead of each running the text backbone over
-    the same texts on its one thread (the quickstart's two: 17 s each, against 9 s once here on two threads).
-    Nothing is embedded, and 0 returned, when the cache is off (`IAIL_TEXT_CACHE=off`)."""
-    if text_cache.cache_path(backbone_identity()["weights_sha256"]) is None:
-        return 0
-    _, corpus = _intention_corpus(data, config, unknown)
-    texts = list(dict.fromkeys(corpus.vocabulary))
-    embed_texts(texts)
-    return len(texts)
-
-
 def run_intention_training(
     data: Sequence[Path],
     config: IntentionTrainConfig,
@@ -232,7 +211,8 @@ def run_intention_training(
     stop_after: int | None = None,
 ) -> TrainingOutcome:
     dist = init_distributed()
-    datasets, corpus = _intention_corpus(data, config, unknown)
+    datasets = [load_labelled_dataset(p) for p in data] + [load_labelled_dataset(p, unknown=True) for p in unknown]
+    corpus = build_corpus(datasets, config.holdout_fraction, config.seed, config.unknown_text)
     run_dir = Path(run_dir or default_run_dir("intention", "-".join(corpus.robots)[:80], config.seed))
     registry = Registry(registry_uri) if register and dist.is_main else None
     tracker = _tracker(dist, registry, INTENTION_EXPERIMENT, "intention", run_dir, resume)
