@@ -65,7 +65,7 @@ WorkersOpt = Annotated[
     typer.Option(
         "--workers",
         min=1,
-        help="2 or more: the ablations and the generators' check (--heldout) run in worker processes, a job each, "
+        help="2 or more: the ablations and the generators' check (--heldout) run in worker processes "
         "beside the protocols; 1: everything in this process. Default: 2 on a machine with 2 cores or more. Changes "
         "the time taken, not the results.",
         show_default=False,
@@ -119,7 +119,7 @@ def _run(what: str, options: dict) -> None:
         heldout=list(o["heldout"] or []),
     )
     as_json = o["as_json"]
-    # The background parts are two jobs (`run_evaluation`): a pool of 2 runs them side by side.
+    # The background parts are three jobs (`run_evaluation`: the ablations in halves, the check): 2 workers share them.
     with worker_pool(o["workers"] or default_workers(2)) as pool:
         files, summary = run_evaluation(
             request, lambda desc, total: progress_bar(desc, total, enabled=not as_json), pool

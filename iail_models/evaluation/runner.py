@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
+from itertools import zip_longest
 from pathlib import Path
 from typing import Any
 
@@ -179,23 +180,25 @@ def run_evaluation(
     """Run what `request` asks for and write the report into `request.out`; returns the files and a summary.
 
     With `pool` (`iail_models.parallel.worker_pool`, as the quickstart's), the ablations and the generators' check,
-    which need no other part's results, run in its workers (a job each) while this process runs the protocols."""
+    which need no other part's results, run in its workers while this process runs the protocols."""
     request.check()
     seeds = request.training_seeds()
     first = load_bundle(request.models[0], registry_uri=request.registry_uri)
     parts = _worlds_for(request.what, set(first.robots))
     intent_checkable = bool(first.extra.get(KNOWN_INTENTS))
-    # With a pool, its workers run the ablations and the generators' check, each its own job, while this process, on
-    # one torch thread (two threads beside busy workers contend on 2 cores), runs the protocols.
-    ablations_job: Future | None = None
+    # With a pool, its workers run the ablations and the generators' check while this process, on one torch thread
+    # (two threads beside busy workers contend on 2 cores), runs the protocols.
+    ablation_jobs: list[Future] = []
     generators_job: Future | None = None
     threads = nullcontext()
     if pool is not None:
         if "ablations" in parts:
-            ablations_job = pool.submit(_ablation_rows, request, intent_checkable)
+            # Two halves of the variants, so that both workers run ablations while the generators' check waits for
+            # the first to finish: the ablations are most of the background work (at 4,096 candidates, 30 s a variant).
+            ablation_jobs = [pool.submit(_ablation_rows, request, intent_checkable, share=(k, 2)) for k in range(2)]
         if request.heldout:
             generators_job = pool.submit(check_generators, request)
-        if ablations_job or generators_job:
+        if ablation_jobs or generators_job:
             threads = single_thread()
     inputs = ReportInputs(command=request.command or request.reproduce_command(), seeds=seeds)
     with threads:
@@ -203,12 +206,13 @@ def run_evaluation(
     if "ablations" in parts:
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
-    if ablations_job or generators_job:
+    if ablation_jobs or generators_job:
         with stage("ablations and the generators' check (in workers, beside the protocols)", 1) as bar:
-            ablations = ablations_job.result() if ablations_job else None
+            halves = [job.result() for job in ablation_jobs]
             generators = generators_job.result() if generators_job else None
             bar.advance(1)
-    if ablations_job is None:
+        ablations = [row for pair in zip_longest(*halves) for row in pair if row is not None]
+    if not ablation_jobs:
         ablations = _ablation_rows(request, intent_checkable, stage) if "ablations" in parts else []
     if generators_job is None:
         generators = check_generators(request, stage, first) if request.heldout else []
@@ -354,10 +358,12 @@ def _run_protocols(
         inputs.tsne = tsne
 
 
-def _ablation_rows(request: EvalRequest, intent_checkable: bool, stage: Stage = _no_progress) -> list[AblationRow]:
+def _ablation_rows(
+    request: EvalRequest, intent_checkable: bool, stage: Stage = _no_progress, share: tuple[int, int] = (0, 1)
+) -> list[AblationRow]:
     """The team protocol once per ablation variant (`team_ablation_variants`); module-level, so that a worker can run
     it. `intent_checkable`: the bundles carry the intents to check by (calibrated ones), needed by the row without
-    the check."""
+    the check. `share` (k, n): only every n-th variant from the k-th, so that n workers can split them."""
     world = load_world("team")
     learners = list(world.file.teams["learner"])
     seeds = request.training_seeds()
@@ -369,7 +375,7 @@ def _ablation_rows(request: EvalRequest, intent_checkable: bool, stage: Stage = 
     variants = team_ablation_variants(
         world, request.models, request.rules, intent_checkable=intent_checkable,
         paper_loss_models=request.paper_loss_models,
-    )  # fmt: skip
+    )[share[0] :: share[1]]  # fmt: skip
     with stage(f"ablations: {len(variants)} variants x {request.scenarios} team scenarios", len(variants)) as bar:
         return run_team_ablations(
             world, build, variants, seeds, request.scenarios, request.world_seed, request.candidates,
