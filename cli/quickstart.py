@@ -18,7 +18,7 @@ def quickstart(
         str,
         typer.Option(
             "--size",
-            help="fast (a smoke test of every stage, ~1 min), default (3-6 min on 2 cores, with the machine's load) "
+            help="fast (a smoke test of every stage, ~1 min), default (2-4 min on 2 cores, with the machine's load) "
             "or large (16x the data, wider generators, rollout encoders, 6x the intention steps, 16x the candidates, "
             "the mean of 16 of the 32 best executed, the intent check, a minimum of 8 passing candidates, each step to "
             "the learner with the most; ~20 min on 2 cores).",

@@ -206,16 +206,20 @@ def run_evaluation(
     if "ablations" in parts:
         for seed, ref in zip(seeds, request.paper_loss_models, strict=False):
             inputs.models[f"seed {seed} paper-loss bundle (ablation)"] = str(ref)
+    ablations: list[AblationRow] = []
+    generators: list[GeneratorQuality] = []
     if ablation_jobs or generators_job:
         with stage("ablations and the generators' check (in workers, beside the protocols)", 1) as bar:
             halves = [job.result() for job in ablation_jobs]
-            generators = generators_job.result() if generators_job else None
+            if generators_job is not None:
+                generators = generators_job.result()
             bar.advance(1)
+        # variants[0::2] and variants[1::2] back in the variants' order
         ablations = [row for pair in zip_longest(*halves) for row in pair if row is not None]
-    if not ablation_jobs:
-        ablations = _ablation_rows(request, intent_checkable, stage) if "ablations" in parts else []
-    if generators_job is None:
-        generators = check_generators(request, stage, first) if request.heldout else []
+    if "ablations" in parts and not ablation_jobs:
+        ablations = _ablation_rows(request, intent_checkable, stage)
+    if request.heldout and generators_job is None:
+        generators = check_generators(request, stage, first)
     inputs.ablations, inputs.generators = ablations, generators
     files = write_report(inputs, request.out)
     summary = summarise(inputs, files)
