@@ -11,6 +11,7 @@ from iail_data.intent import Intent
 from iail_data.sim import load_world
 from iail_data.sim.generate import expert_dataset_episode
 from iail_data.sim.ur5 import READY_POSE, forward_kinematics, tool_yaw
+from iail_data.sim.world import SimError
 
 PAPER_BLUE_SHARE = {"monitor_pepper": 1.0, "monitor_drone": 0.9, "monitor_biped": 0.1, "monitor_carter": 0.0}
 
@@ -74,6 +75,14 @@ def test_batched_execution_equals_single_execution(monitoring, picking):
             single = world.execute(robot, ws, actions[b])
             assert single.intent == batch.intents[b]
             np.testing.assert_allclose(single.states, batch.states[b], atol=1e-9)
+        # Alternative plans under one disturbance: each as `execute` runs it with a fresh generator of the seed.
+        alike = world.execute_alike(robot, ws, actions[:4], 11)
+        for b in range(4):
+            single = world.execute(robot, ws, actions[b], np.random.default_rng(11))
+            assert single.intent == alike.intents[b]
+            np.testing.assert_array_equal(single.states, alike.states[b])
+        with pytest.raises(SimError, match=r"execute_alike wants actions of shape \(B, H, action_dim\)"):
+            world.execute_alike(robot, ws, actions[0], 11)
 
 
 def test_ur5_forward_kinematics_uses_the_published_dh_parameters():

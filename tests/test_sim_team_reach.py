@@ -271,5 +271,7 @@ def test_batched_execution_is_execute_run_after_run(world, noisy):
                 np.testing.assert_array_equal(alike.states[k], single.states, err_msg=f"{robot} run {k}")
                 assert (alike.intents[k], alike.reasons[k]) == (single.intent, single.reason), (robot, k)
     assert {"picking", "delivery", "monitoring", "invalid", "none"} <= set(phases), phases
-    with pytest.raises(SimError, match=r"wants \(B, \d+, 4\)"):
+    with pytest.raises(SimError, match=r"execute_batch wants \(B, \d+, 4\)"):
         world.execute_batch("tello", world.initial_state(rng), np.zeros((2, 40, 3)))
+    with pytest.raises(SimError, match=r"execute_alike wants \(B, \d+, 4\)"):
+        world.execute_alike("tello", world.initial_state(rng), np.zeros((2, 40, 3)), 7)

@@ -272,7 +272,7 @@ class TeamWorld(World):
     def execute_alike(self, robot, ws, actions, seed: int) -> BatchExecution:
         """Execute B sequences, each as `execute` would with a fresh `np.random.default_rng(seed)`: alternative plans
         compared under one and the same disturbance. Stepped together, as `execute_batch`."""
-        actions = self._check_batch(robot, actions)
+        actions = self._check_batch(robot, actions, "execute_alike")
         noise, sensed = self._batch_noise(robot, 1, np.random.default_rng(seed))
         b = len(actions)
         if noise is not None:
@@ -281,11 +281,11 @@ class TeamWorld(World):
             sensed = np.broadcast_to(sensed, (b, *sensed.shape[1:]))
         return self._execute_all(robot, ws, actions, noise, sensed)
 
-    def _check_batch(self, robot: str, actions: np.ndarray) -> np.ndarray:
+    def _check_batch(self, robot: str, actions: np.ndarray, method: str = "execute_batch") -> np.ndarray:
         actions = np.asarray(actions, dtype=float)
         spec = self.spec(robot)
         if actions.ndim != 3 or actions.shape[2] != spec.action_dim or actions.shape[1] < spec.horizon:
-            raise SimError(f"{robot}: execute_batch wants (B, {spec.horizon}, {spec.action_dim}), got {actions.shape}")
+            raise SimError(f"{robot}: {method} wants (B, {spec.horizon}, {spec.action_dim}), got {actions.shape}")
         if not np.isfinite(actions).all():
             raise SimError(f"{robot}: actions contain non-finite values")
         return actions

@@ -53,6 +53,14 @@ class BatchExecution:
     reasons: list[str] = field(default_factory=list)
 
 
+def _batch_shaped(robot: str, actions: np.ndarray, method: str) -> np.ndarray:
+    """`actions` as a float array of B sequences (B, H, action_dim); one line naming `method` otherwise."""
+    actions = np.asarray(actions, dtype=float)
+    if actions.ndim != 3:
+        raise SimError(f"{robot}: {method} wants actions of shape (B, H, action_dim), got {actions.shape}")
+    return actions
+
+
 def _batch_of(robot: str, runs: list[Execution]) -> BatchExecution:
     return BatchExecution(robot, [r.intent for r in runs], np.stack([r.states for r in runs]), [r.reason for r in runs])
 
@@ -221,17 +229,13 @@ class World(ABC):
         self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
     ) -> BatchExecution:
         """Execute B sequences (B, H, action_dim) from the same start; worlds override this with vectorised code."""
-        actions = np.asarray(actions, dtype=float)
-        if actions.ndim != 3:
-            raise SimError(f"{robot}: execute_batch wants actions of shape (B, H, action_dim), got {actions.shape}")
+        actions = _batch_shaped(robot, actions, "execute_batch")
         return _batch_of(robot, [self.execute(robot, ws, a, rng) for a in actions])
 
     def execute_alike(self, robot: str, ws: WorldState, actions: np.ndarray, seed: int) -> BatchExecution:
         """Execute B sequences (B, H, action_dim), each as `execute` would with a fresh `np.random.default_rng(seed)`:
         alternative plans compared under one and the same disturbance. Worlds override this with vectorised code."""
-        actions = np.asarray(actions, dtype=float)
-        if actions.ndim != 3:
-            raise SimError(f"{robot}: execute_alike wants actions of shape (B, H, action_dim), got {actions.shape}")
+        actions = _batch_shaped(robot, actions, "execute_alike")
         return _batch_of(robot, [self.execute(robot, ws, a, np.random.default_rng(seed)) for a in actions])
 
     def outcome(
