@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -137,3 +138,30 @@ def test_bad_references_are_one_line(tmp_path):
         result = run_iail("registry", "show", ref)
         assert result.exit_code == 2, ref
         assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+
+
+def _open_new_registry(uri: str, barrier, results) -> None:
+    from iail_models.registry.store import Registry
+
+    barrier.wait()
+    try:
+        Registry(uri).experiment_id("iail-train")
+        results.put("ok")
+    except Exception as exc:  # what a second `iail train` on a new home met before the lock
+        results.put(f"{type(exc).__name__}: {str(exc).splitlines()[0]}")
+
+
+def test_commands_opening_a_new_registry_at_once_all_succeed(tmp_path):
+    # Two processes open one new SQLite registry at the same moment, as two trainings started side by side on a fresh
+    # home do. Without the lock around MLflow's table creation one of them failed every time (3 of 3 tries, each
+    # with another alembic or sqlite error).
+    ctx = multiprocessing.get_context("fork")
+    uri = f"sqlite:///{tmp_path / 'home' / 'mlflow.db'}"
+    barrier, results = ctx.Barrier(2), ctx.Queue()
+    workers = [ctx.Process(target=_open_new_registry, args=(uri, barrier, results)) for _ in range(2)]
+    for w in workers:
+        w.start()
+    outcomes = [results.get(timeout=120) for _ in workers]
+    for w in workers:
+        w.join(timeout=60)
+    assert outcomes == ["ok", "ok"], outcomes

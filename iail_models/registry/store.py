@@ -54,9 +54,21 @@ class Registry:
 
         quiet_mlflow()  # importing mlflow configures its loggers again
         self.uri = resolve_registry_uri(uri)
-        if self.uri.startswith("sqlite:///"):
-            Path(self.uri.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-        self.client = MlflowClient(tracking_uri=self.uri, registry_uri=self.uri)
+        if not self.uri.startswith("sqlite:///"):
+            self.client = MlflowClient(tracking_uri=self.uri, registry_uri=self.uri)
+            return
+        # MLflow creates and migrates a SQLite database's tables when a client first opens it. Two commands opening a
+        # new home at once (two trainings started side by side) would both do it, and one would fail ("table
+        # experiments already exists", "duplicate column name"); so the client is made, and both its stores first
+        # used, under a lock file beside the database.
+        from filelock import FileLock
+
+        db = Path(self.uri.removeprefix("sqlite:///"))
+        db.parent.mkdir(parents=True, exist_ok=True)
+        with FileLock(db.with_name(db.name + ".lock")):
+            self.client = MlflowClient(tracking_uri=self.uri, registry_uri=self.uri)
+            self.client.search_experiments(max_results=1)
+            self.client.search_registered_models(max_results=1)
 
     def experiment_id(self, name: str) -> str:
         """The experiment's id, created on first use with its artifacts under the registry's artifact root."""
