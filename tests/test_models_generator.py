@@ -171,8 +171,7 @@ def test_item_selecting_decoder_reads_the_weighted_slots_and_survives_save_and_l
     run = train_generator(traj, GeneratorTrainConfig(steps=20, select_items=True, prior="standard"))
     gen = run.model
     first, slots, width = gen.config.item_slots
-    # The item slots come after the arm's 11 state columns (joints, gripper, tool pose).
-    assert (first, width) == (11, ITEM_SLOT_WIDTH) and traj.state_names[first] == "items_0"
+    assert (first, width) == (7, ITEM_SLOT_WIDTH) and traj.state_names[first] == "items_0"
 
     s_n = gen.normalize(torch.as_tensor(traj.states[:5]))
     z = torch.randn(5, gen.config.latent_dim)

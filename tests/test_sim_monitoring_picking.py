@@ -9,10 +9,8 @@ import pytest
 
 from iail_data.intent import Intent
 from iail_data.sim import load_world
-from iail_data.sim.embodiments import UR5Arm
 from iail_data.sim.generate import expert_dataset_episode
-from iail_data.sim.geometry import wrap_angle
-from iail_data.sim.ur5 import READY_POSE, forward_kinematics, jacobian, tool_yaw
+from iail_data.sim.ur5 import READY_POSE, forward_kinematics, tool_yaw
 from iail_data.sim.world import SimError
 
 PAPER_BLUE_SHARE = {"monitor_pepper": 1.0, "monitor_drone": 0.9, "monitor_biped": 0.1, "monitor_carter": 0.0}
@@ -95,40 +93,6 @@ def test_ur5_forward_kinematics_uses_the_published_dh_parameters():
     assert rot[2, 2] < -0.99  # the ready pose points the tool straight down
 
 
-def test_ur5_jacobian_is_the_forward_kinematics_derivative():
-    q = READY_POSE + np.random.default_rng(0).uniform(-0.3, 0.3, (5, 6))
-    jac, pos, rot = jacobian(q)
-    np.testing.assert_allclose(pos, forward_kinematics(q)[0])
-    eps = 1e-6
-    for j in range(6):
-        p1, r1 = forward_kinematics(q + np.eye(6)[j] * eps)
-        spin = (r1 @ np.swapaxes(rot, 1, 2) - np.eye(3)) / eps  # the skew matrix of the angular velocity
-        np.testing.assert_allclose((p1 - pos) / eps, jac[:, :3, j], atol=1e-5)
-        np.testing.assert_allclose(np.stack([spin[:, 2, 1], spin[:, 0, 2], spin[:, 1, 0]], 1), jac[:, 3:, j], atol=1e-5)
-
-
-def test_a_ur5_commanded_in_tool_space_moves_its_tool_as_told_and_keeps_it_down(picking):
-    arm = picking.embodiments["ur5_center"]
-    assert arm.kind == "ur5_tool"
-    start = np.stack([arm.state_at(READY_POSE + d, 0.0) for d in np.random.default_rng(1).uniform(-0.2, 0.2, (8, 6))])
-    command = np.array([0.2, -0.1, -0.15, 0.8, 1.0])
-    state = start
-    for _ in range(5):
-        state = arm.step(state, np.broadcast_to(command, (8, 5)), 0.1)
-    np.testing.assert_allclose(state[:, 7:10] - start[:, 7:10], np.broadcast_to(command[:3] * 0.5, (8, 3)), atol=2e-3)
-    # The jaw heading turns as told, give or take what righting a tilted start tool turns it by.
-    np.testing.assert_allclose(wrap_angle(state[:, 10] - start[:, 10]), 0.4, atol=0.015)
-    pos, rot = forward_kinematics(state[:, :6])
-    np.testing.assert_allclose(state[:, 7:10], pos)  # the reported pose is the joints' own
-    assert (rot[:, 2, 2] < -0.99).all()
-    assert (state[:, 6] == 1.0).all()  # the gripper reached the commanded opening
-    # The joint-space UR5 (`ur5`, for a world file that wants it) integrates joint velocities as they come.
-    joint_arm = UR5Arm()
-    q = joint_arm.state_at(READY_POSE, 0.0)[None]
-    moved = joint_arm.step(q, np.array([[0.5, -0.2, 0.1, 0.0, 0.3, -1.0, 1.0]]), 0.1)
-    np.testing.assert_allclose(moved[0, :6] - READY_POSE, [0.05, -0.02, 0.01, 0.0, 0.03, -0.1])
-
-
 def test_ur5_experts_pick_their_item_and_misaligned_jaws_do_not(picking):
     rng = np.random.default_rng(4)
     picked = 0
@@ -143,8 +107,7 @@ def test_ur5_experts_pick_their_item_and_misaligned_jaws_do_not(picking):
             assert sum(it.status == "held" for it in execution.world_state.items) == 1
             # The same motion from a wrist turned a quarter turn: the jaws close across the item, not around it.
             start = ws.robot_state(robot)
-            turned = start[:6] + np.eye(6)[5] * np.pi / 2
-            start = picking.embodiments[robot].state_at(turned, start[6])
+            start[5] += np.pi / 2
             assert picking.execute(robot, ws.with_robot(robot, start), episode.action).intent.phase != "picking"
     assert picked >= 10
     ws = picking.initial_state(rng)

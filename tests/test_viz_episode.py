@@ -15,15 +15,15 @@ from rerun.experimental import RrdReader
 
 from iail_data.annotation.store import Label, write_annotation_set
 from iail_data.dataset_writer import Episode, write_episodes
-from iail_data.robot_spec import RobotSpec, get_robot_spec, load_robot_spec
+from iail_data.robot_spec import get_robot_spec
 from iail_models.viz.episode import load_episode, path_groups, save_episode_view
 from tests.cli_runner import run_iail
 
 RERUN = Path(sys.executable).with_name("rerun")
 
 
-def _write(root: Path, robot: str, lengths: list[int], seed: int, spec: RobotSpec | None = None) -> list[Episode]:
-    spec = spec or get_robot_spec(robot)
+def _write(root: Path, robot: str, lengths: list[int], seed: int) -> list[Episode]:
+    spec = get_robot_spec(robot)
     rng = np.random.default_rng(seed)
     episodes = [
         Episode(
@@ -162,22 +162,15 @@ def test_two_arm_paths_in_3d_and_no_path_without_xy(tmp_path):
     cols = [names.index(f"right_{axis}") for axis in "xyz"]
     np.testing.assert_allclose([p[0] for p in right], arms[0].state[:, cols], rtol=1e-6)
 
-    # A UR5 commanded in joint space reports joints alone: nothing to draw a path from.
-    shipped = (Path(__file__).parents[1] / "datasets" / "robots" / "ur5_center.yaml").read_text()
-    joints = shipped.replace("ur5_center", "ur5_joints").replace(", tool_x, tool_y, tool_z, tool_yaw", "")
-    (tmp_path / "ur5_joints.yaml").write_text(joints)
-    _write(tmp_path / "ur5", "ur5_joints", [5], seed=2, spec=load_robot_spec(tmp_path / "ur5_joints.yaml"))
+    _write(tmp_path / "ur5", "ur5_center", [5], seed=2)
     summary = save_episode_view(tmp_path / "ur5", 0, tmp_path / "ur5.rrd")
     assert summary.paths == []
     chunks = _chunks(tmp_path / "ur5.rrd")
     assert not any(e.startswith("/world") for e in chunks)
     assert ("3D", "/world") not in _views(tmp_path / "ur5.rrd") and len(_views(tmp_path / "ur5.rrd")) == 4
     # Without annotations the episode's LeRobot task is its one label, at level 0 from the dataset.
-    assert _flat(chunks["/labels"], "TextLog:text") == ["[level 0] ur5_joints task 0  (dataset)"]
+    assert _flat(chunks["/labels"], "TextLog:text") == ["[level 0] ur5_center task 0  (dataset)"]
     _verify(tmp_path / "ur5.rrd")
-    # The shipped UR5s, commanded in tool space, report the tool's pose: its path is drawn.
-    _write(tmp_path / "ur5_tool", "ur5_center", [5], seed=2)
-    assert save_episode_view(tmp_path / "ur5_tool", 0, tmp_path / "ur5_tool.rrd").paths == ["tool"]
 
 
 def test_path_groups_need_x_and_y_with_a_shared_prefix():

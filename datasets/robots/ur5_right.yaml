@@ -7,9 +7,9 @@ description: >
 fps: 10
 horizon: 20
 state:
-  names: [shoulder_pan, shoulder_lift, elbow, wrist_1, wrist_2, wrist_3, gripper, tool_x, tool_y, tool_z, tool_yaw]
+  names: [shoulder_pan, shoulder_lift, elbow, wrist_1, wrist_2, wrist_3, gripper]
 action:
-  names: [tool_vx, tool_vy, tool_vz, tool_yaw_rate, gripper_cmd]
+  names: [shoulder_pan_vel, shoulder_lift_vel, elbow_vel, wrist_1_vel, wrist_2_vel, wrist_3_vel, gripper_cmd]
 context:
   - name: items
     size: 40

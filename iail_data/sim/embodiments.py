@@ -10,7 +10,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from iail_data.errors import IailError
-from iail_data.sim import ur5
 from iail_data.sim.geometry import wrap_angle
 
 
@@ -409,74 +408,9 @@ class UR5Arm(Embodiment):
     def integrate(self, state, a, dt):
         out = state.copy()
         out[:, 0:6] = np.clip(state[:, 0:6] + a[:, 0:6] * dt, -self.joint_limit, self.joint_limit)
-        out[:, 6] = self._grip(state[:, 6], a[:, 6], dt)
+        target = np.clip(a[:, 6], 0.0, 1.0)
+        out[:, 6] = state[:, 6] + np.clip(target - state[:, 6], -self.grip_rate * dt, self.grip_rate * dt)
         return out
-
-    def _grip(self, grip: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
-        target = np.clip(command, 0.0, 1.0)
-        return grip + np.clip(target - grip, -self.grip_rate * dt, self.grip_rate * dt)
-
-    def state_at(self, joints: np.ndarray, grip: float) -> np.ndarray:
-        """The state vector of the arm at these joint angles (6,) and gripper opening."""
-        return np.concatenate([joints, [grip]])
-
-
-@dataclass(frozen=True)
-class UR5ToolArm(UR5Arm):
-    """A UR5 commanded by tool velocity, as UR's `speedl` takes it: the arm's controller turns each command into joint
-    velocities through the Jacobian (damped least squares, several times per command step, as a real controller runs
-    far faster than the commands come) and keeps the tool pointing down. The state reports the tool's pose beside the
-    joints, as the UR5's `actual_TCP_pose` does.
-
-    Why this and not joint velocities: a generator of joint-velocity commands must learn the arm's inverse kinematics
-    from its episodes to bring the jaws within the grasp radius of an item it sees; in tool space the motion to an item
-    is nearly a straight line from where the tool is, which the team world's end-effector arms show a generator
-    learns well."""
-
-    kind: ClassVar[str] = "ur5_tool"
-    state_names: ClassVar[tuple[str, ...]] = UR5Arm.state_names + ("tool_x", "tool_y", "tool_z", "tool_yaw")
-    action_names: ClassVar[tuple[str, ...]] = ("tool_vx", "tool_vy", "tool_vz", "tool_yaw_rate", "gripper_cmd")
-    tracked: ClassVar[tuple[tuple[int, int], ...]] = ((7, 0), (8, 1), (9, 2), (10, 3))
-    angle_states: ClassVar[tuple[int, ...]] = (10,)
-    max_tool_speed: float = 1.0  # m/s, the UR5's rated tool speed
-    max_yaw_rate: float = 3.15  # rad/s
-    upright_gain: float = 10.0  # 1/s: how fast the controller turns a tilted tool back to pointing down
-    damping: float = 0.02  # damped least squares, so that a pose near a singularity gives bounded joint speeds
-    substeps: int = 5  # controller cycles per command step
-
-    def action_limits(self) -> np.ndarray:
-        return np.array([self.max_tool_speed] * 3 + [self.max_yaw_rate, 1.0])
-
-    def integrate(self, state, a, dt):
-        q = state[:, 0:6].copy()
-        h = dt / self.substeps
-        for _ in range(self.substeps):
-            jac, _, rot = ur5.jacobian(q)
-            # Angular velocity: the commanded yaw rate about the vertical, plus the turn that brings the tool's z axis
-            # back to pointing down (its cross product with straight down is the axis, the sine the angle).
-            z = rot[:, :, 2]  # its cross product with straight down, (-z_y, z_x, 0)
-            spin = np.stack([-z[:, 1], z[:, 0], np.zeros(len(z))], axis=1) * self.upright_gain
-            spin[:, 2] += a[:, 3]
-            twist = np.concatenate([a[:, 0:3], spin], axis=1)
-            jjt = jac @ np.swapaxes(jac, 1, 2) + self.damping**2 * np.eye(6)
-            rates = (np.swapaxes(jac, 1, 2) @ np.linalg.solve(jjt, twist[:, :, None]))[:, :, 0]
-            # The joints' rated speed: slow every joint alike, so that the tool keeps its direction.
-            scale = np.minimum(1.0, self.max_joint_speed / np.maximum(np.abs(rates).max(axis=1), 1e-9))
-            q = np.clip(q + rates * scale[:, None] * h, -self.joint_limit, self.joint_limit)
-        out = state.copy()
-        out[:, 0:6] = q
-        out[:, 6] = self._grip(state[:, 6], a[:, 4], dt)
-        out[:, 7:11] = tool_pose(q)
-        return out
-
-    def state_at(self, joints: np.ndarray, grip: float) -> np.ndarray:
-        return np.concatenate([joints, [grip], tool_pose(joints[None])[0]])
-
-
-def tool_pose(joints: np.ndarray) -> np.ndarray:
-    """(B, 4): the UR5 tool's x, y, z and jaw heading at joint angles (B, 6)."""
-    pos, rot = ur5.forward_kinematics(joints)
-    return np.concatenate([pos, ur5.tool_yaw(rot)[:, None]], axis=1)
 
 
 EMBODIMENTS: dict[str, type[Embodiment]] = {
@@ -493,7 +427,6 @@ EMBODIMENTS: dict[str, type[Embodiment]] = {
         FixedArm,
         DualArm,
         UR5Arm,
-        UR5ToolArm,
     )
 }
 

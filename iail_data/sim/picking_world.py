@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from iail_data.intent import Intent
-from iail_data.sim.embodiments import UR5ToolArm
-from iail_data.sim.geometry import wrap_angle, wrap_half_turn
+from iail_data.sim.geometry import wrap_half_turn
 from iail_data.sim.perception import item_slots_block
 from iail_data.sim.state import PLACED, ItemState, WorldState
 from iail_data.sim.ur5 import READY_POSE, forward_kinematics, inverse_kinematics, tool_yaw
@@ -58,7 +57,7 @@ class PickingWorld(World):
         robots, items = {}, []
         for r in self.robots:
             q = READY_POSE + rng.uniform(-0.2, 0.2, 6)
-            robots[r] = self.embodiments[r].state_at(q, 0.0)
+            robots[r] = np.concatenate([q, [0.0]])
             fixed = scenario.get(r) if isinstance(scenario, dict) else None
             items.extend(self._place_items(r, rng, fixed))
         return WorldState(robots=robots, items=tuple(items))
@@ -193,15 +192,18 @@ class PickingWorld(World):
         if intent.phase != "picking" or not matches:
             raise SimError(f"{robot}: no {intent.key()!r} on its table to pick")
         item = matches[0]
-        if isinstance(self.embodiments[robot], UR5ToolArm):
-            return self._tool_controller(robot, ws, item, rng)
         q0 = ws.robot_state(robot)[:6]
         jaw_yaw = item.yaw + (np.pi if rng.random() < 0.5 else 0.0)  # either way round: the jaws are symmetric
-        (above, grasp, lift), (t_above, t_grasp, t_close) = _pick_waypoints(item, rng)
+        grasp = np.array(item.position) + np.array([0.0, 0.0, rng.uniform(-0.008, 0.008)])
+        above = grasp + np.array([0.0, 0.0, rng.uniform(0.07, 0.14)])
+        lift = grasp + np.array([0.0, 0.0, rng.uniform(0.09, 0.15)])
         q_above, _ = inverse_kinematics(above, jaw_yaw, q0)
         q_grasp, _ = inverse_kinematics(grasp, jaw_yaw, q_above)
         q_lift, _ = inverse_kinematics(lift, jaw_yaw, q_grasp)
         h = self.spec(robot).horizon
+        t_above = int(rng.integers(6, 9))
+        t_grasp = t_above + int(rng.integers(3, 5))
+        t_close = t_grasp + 2
         plan = [(t_above, q_above, 0.0), (t_grasp, q_grasp, 0.0), (t_close, q_grasp, 1.0), (h, q_lift, 1.0)]
         dt = self.dt(robot)
 
@@ -213,34 +215,3 @@ class PickingWorld(World):
             return np.concatenate([np.zeros(6), [1.0]])
 
         return policy
-
-    def _tool_controller(self, robot: str, ws: WorldState, item: ItemState, rng: np.random.Generator) -> Policy:
-        """The same pick for an arm commanded in tool space: straight moves above the item, down to it, close, lift,
-        each closing the remaining gap by the time its segment ends, the jaws turned the short way round."""
-        state = ws.robot_state(robot)
-        jaw_yaw = state[10] + wrap_half_turn(item.yaw - state[10])
-        (above, grasp, lift), (t_above, t_grasp, t_close) = _pick_waypoints(item, rng)
-        h = self.spec(robot).horizon
-        plan = [(t_above, above, 0.0), (t_grasp, grasp, 0.0), (t_close, grasp, 1.0), (h, lift, 1.0)]
-        dt = self.dt(robot)
-
-        def policy(t: int, s: np.ndarray) -> np.ndarray:
-            for end, goal, grip in plan:
-                if t < end:
-                    remaining = max(end - t, 1) * dt
-                    turn = wrap_angle(jaw_yaw - s[10]) / remaining
-                    return np.concatenate([(goal - s[7:10]) / remaining, [turn, grip]])
-            return np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-
-        return policy
-
-
-def _pick_waypoints(item: ItemState, rng: np.random.Generator) -> tuple[tuple[np.ndarray, ...], tuple[int, int, int]]:
-    """Where an expert's pick goes (above the item, at its grasp point, lifted) and the frames by which it is above
-    the item, at the grasp point and closed: drawn afresh for each episode, so that the data covers many ways."""
-    grasp = np.array(item.position) + np.array([0.0, 0.0, rng.uniform(-0.008, 0.008)])
-    above = grasp + np.array([0.0, 0.0, rng.uniform(0.07, 0.14)])
-    lift = grasp + np.array([0.0, 0.0, rng.uniform(0.09, 0.15)])
-    t_above = int(rng.integers(6, 9))
-    t_grasp = t_above + int(rng.integers(3, 5))
-    return (above, grasp, lift), (t_above, t_grasp, t_grasp + 2)

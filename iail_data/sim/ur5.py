@@ -14,60 +14,23 @@ TOOL_LENGTH = 0.15  # flange to the gripper's fingertip centre
 READY_POSE = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 
 
-def _link(angle: np.ndarray, i: int) -> np.ndarray:
-    """DH transform (..., 4, 4) of joint i at `angle` (...)."""
-    ct, st = np.cos(angle), np.sin(angle)
-    ca, sa = np.cos(DH_ALPHA[i]), np.sin(DH_ALPHA[i])
-    a = np.zeros((*np.shape(angle), 4, 4))
-    a[..., 0, 0], a[..., 0, 1], a[..., 0, 2], a[..., 0, 3] = ct, -st * ca, st * sa, DH_A[i] * ct
-    a[..., 1, 0], a[..., 1, 1], a[..., 1, 2], a[..., 1, 3] = st, ct * ca, -ct * sa, DH_A[i] * st
-    a[..., 2, 1], a[..., 2, 2], a[..., 2, 3] = sa, ca, DH_D[i]
-    a[..., 3, 3] = 1.0
-    return a
-
-
 def forward_kinematics(q: np.ndarray, tool_length: float = TOOL_LENGTH) -> tuple[np.ndarray, np.ndarray]:
     """Tool-centre positions (..., 3) and rotations (..., 3, 3) in the base frame for joint angles (..., 6)."""
     q = np.asarray(q, dtype=float)
     shape = q.shape[:-1]
     t = np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy()
     for i in range(6):
-        t = t @ _link(q[..., i], i)
+        ct, st = np.cos(q[..., i]), np.sin(q[..., i])
+        ca, sa = np.cos(DH_ALPHA[i]), np.sin(DH_ALPHA[i])
+        a = np.zeros((*shape, 4, 4))
+        a[..., 0, 0], a[..., 0, 1], a[..., 0, 2], a[..., 0, 3] = ct, -st * ca, st * sa, DH_A[i] * ct
+        a[..., 1, 0], a[..., 1, 1], a[..., 1, 2], a[..., 1, 3] = st, ct * ca, -ct * sa, DH_A[i] * st
+        a[..., 2, 1], a[..., 2, 2], a[..., 2, 3] = sa, ca, DH_D[i]
+        a[..., 3, 3] = 1.0
+        t = t @ a
     rot = t[..., :3, :3]
     pos = t[..., :3, 3] + rot[..., :, 2] * tool_length
     return pos, rot
-
-
-def jacobian(q: np.ndarray, tool_length: float = TOOL_LENGTH) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The geometric Jacobian (..., 6, 6) of the tool centre (linear rows, then angular, in the base frame) at joint
-    angles (..., 6), with the tool's position (..., 3) and rotation (..., 3, 3): one forward pass, since joint i turns
-    about the z axis of DH frame i-1 through that frame's origin."""
-    q = np.asarray(q, dtype=float)
-    shape = q.shape[:-1]
-    t = np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy()
-    axes, origins = [], []
-    for i in range(6):
-        axes.append(t[..., :3, 2])
-        origins.append(t[..., :3, 3])
-        t = t @ _link(q[..., i], i)
-    rot = t[..., :3, :3]
-    pos = t[..., :3, 3] + rot[..., :, 2] * tool_length
-    z = np.stack(axes, axis=-1)  # (..., 3, 6)
-    o = np.stack(origins, axis=-1)
-    linear = _cross(z, pos[..., :, None] - o)
-    return np.concatenate([linear, z], axis=-2), pos, rot
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over axis -2 of (..., 3, n) arrays (np.cross costs several times as much on small arrays)."""
-    return np.stack(
-        [
-            a[..., 1, :] * b[..., 2, :] - a[..., 2, :] * b[..., 1, :],
-            a[..., 2, :] * b[..., 0, :] - a[..., 0, :] * b[..., 2, :],
-            a[..., 0, :] * b[..., 1, :] - a[..., 1, :] * b[..., 0, :],
-        ],
-        axis=-2,
-    )
 
 
 def tool_yaw(rot: np.ndarray) -> np.ndarray:
