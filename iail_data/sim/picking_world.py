@@ -140,11 +140,7 @@ class PickingWorld(World):
         return out
 
     def execute_batch(self, robot, ws, actions, rng=None) -> BatchExecution:
-        actions = np.asarray(actions, dtype=float)
-        if actions.ndim != 3 or actions.shape[2] != self.spec(robot).action_dim:
-            raise SimError(f"{robot}: execute_batch wants (B, H, {self.spec(robot).action_dim}), got {actions.shape}")
-        s0 = np.broadcast_to(ws.robot_state(robot), (actions.shape[0], self.spec(robot).state_dim))
-        states = self.driven_rollout(robot, s0, actions, rng)
+        states = self.driven_batch(robot, ws, actions, rng)
         intents, reasons, _ = self.judge(robot, ws, states)
         return BatchExecution(robot, intents, states, reasons)
 

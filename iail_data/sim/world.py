@@ -225,6 +225,17 @@ class World(ABC):
             s0, actions, self.dt(robot), noise, self.tracking_gain, lambda s: self._noisy_state(robot, s, rng)
         )
 
+    def driven_batch(
+        self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None
+    ) -> np.ndarray:
+        """`driven_rollout` of B sequences (B, H, da) from `ws`, checked for shape first: what the worlds whose runs
+        are the rollout alone execute a batch with."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.ndim != 3 or actions.shape[2] != self.spec(robot).action_dim:
+            raise SimError(f"{robot}: execute_batch wants (B, H, {self.spec(robot).action_dim}), got {actions.shape}")
+        s0 = np.broadcast_to(ws.robot_state(robot), (actions.shape[0], self.spec(robot).state_dim))
+        return self.driven_rollout(robot, s0, actions, rng)
+
     def execute_batch(
         self, robot: str, ws: WorldState, actions: np.ndarray, rng: np.random.Generator | None = None
     ) -> BatchExecution:
