@@ -74,6 +74,7 @@ def test_table1_by_hand():
     assert rows["Task success"].scenarios == 3 and rows["Task success"].mean == pytest.approx(2.5)
     assert rows["Task success"].sd == pytest.approx(np.std([3, 2], ddof=1))
     assert rows["Task success"].rate == pytest.approx(5 / 6)
+    assert rows["Task success"].per_seed == [3, 2]  # in the seeds' order, so one seed can be compared on its own
     assert rows["Best adaptation"].scenarios == 4 and rows["Best adaptation"].rate == pytest.approx(7 / 8)
     assert rows["Same-class item available"].mean == pytest.approx(1.5)
     assert rows["Completion infeasible"].rate == 1.0 and rows["Same item available"].rate == 1.0

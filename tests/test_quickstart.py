@@ -73,6 +73,11 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     ceiling = results["team"]["expert_plan_ceiling"]
     assert summary["team.expert_plan_ceiling"] == pytest.approx(ceiling["rate"], abs=1e-4)
     assert f"succeeds in {ceiling['succeeded']} of {ceiling['runs']} runs" in text
+    # Table 1 gives each seed's count beside the mean, so that one seed can be compared with another run's.
+    task = next(r for r in results["team"]["table1"] if r["name"] == "Task success")
+    assert len(task["per_seed"]) == len(results["team"]["seeds"])
+    assert sum(task["per_seed"]) == round(task["rate"] * task["scenarios"] * len(task["per_seed"]))
+    assert "per seed" in text
     # The team world's robots run chosen motions through its tracking driver, and the report says so.
     assert results["team"]["tracking_gain"] == 0.5 and "through a tracking driver, gain 0.5" in text
     # Fig. 3D's four situations, rolled out twice each at this size; the summary carries each one's rate.

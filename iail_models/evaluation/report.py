@@ -254,6 +254,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                 r.name,
                 str(r.scenarios),
                 f"{r.mean:.2f} ± {r.sd:.2f}",
+                ", ".join(str(n) for n in r.per_seed),
                 f"{r.rate:.0%}",
                 f"{ref.scenarios}" if ref else "-",
                 f"{ref.mean:.2f} ± {ref.sd:.2f}" if ref else "-",
@@ -261,7 +262,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             ]
         )
     lines += ["### Table 1", ""] + _table(
-        ["", "scenarios", "mean achieved", "rate", "paper scenarios", "paper mean", "paper rate"], rows
+        ["", "scenarios", "mean achieved", "per seed", "rate", "paper scenarios", "paper mean", "paper rate"], rows
     )
     ceiling = team.expert_plan_ceiling
     if ceiling is not None and ceiling.rate is not None:

@@ -100,6 +100,9 @@ class CountRow:
     mean: float
     sd: float
     rate: float
+    # What each seed achieved, in the tables' seed order: a one-seed comparison against another run needs its own
+    # seed's count, which the mean and SD do not give back.
+    per_seed: list[int] = field(default_factory=list)
 
 
 @dataclass
@@ -143,6 +146,7 @@ def _count_row(name: str, outcomes: Sequence[ScenarioOutcome], seeds: list[int],
         float(achieved.mean()),
         float(achieved.std(ddof=1)) if len(seeds) > 1 else 0.0,
         float(achieved.sum() / total) if total else 0.0,
+        [int(a) for a in achieved],
     )
 
 
