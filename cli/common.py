@@ -60,6 +60,15 @@ IntentCheckOpt = Annotated[
     ),
 ]
 
+ExactFirstOpt = Annotated[
+    bool,
+    typer.Option(
+        "--exact-first/--no-exact-first",
+        help="With --intent-check: where a demonstration picks an item, prefer the candidates read as picking that "
+        "item itself; its class's take part only where no learner has --min-passing of them.",
+    ),
+]
+
 # `iail imitate` and `iail viz rollout`: which generator each learner samples its candidates from
 GeneratorsOpt = Annotated[
     list[str] | None,

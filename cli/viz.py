@@ -11,6 +11,7 @@ import typer
 from cli.common import (
     AllocationOpt,
     ConsensusOpt,
+    ExactFirstOpt,
     GeneratorsOpt,
     IailTyper,
     IntentCheckOpt,
@@ -119,6 +120,7 @@ def rollout(
     candidates: Annotated[int, typer.Option("--candidates", min=1)] = 256,
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
+    exact_first: ExactFirstOpt = False,
     min_passing: MinPassingOpt = 1,
     allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -136,7 +138,7 @@ def rollout(
     path, _, index = scenario.rpartition(":")
     if not path or not index.isdigit():
         raise IailError(f"--scenario {scenario!r}: expected FILE:N")
-    rules = DecisionRules(consensus, intent_check, min_passing, allocation)
+    rules = DecisionRules(consensus, intent_check, min_passing, allocation, exact_first)
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed, rules)

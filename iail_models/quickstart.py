@@ -47,7 +47,9 @@ from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing", "allocation")
+EVALUATION_ONLY = (
+    "seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first"
+)  # fmt: skip
 WORLD = "team"
 
 
@@ -72,6 +74,7 @@ class QuickstartSettings:
     intent_check: bool = False  # pass only candidates that read as the demonstration (`intent_check`)
     min_passing: int = 1  # a learner takes part only with this many passing candidates (`check_min_passing`)
     allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
+    exact_first: bool = False  # prefer candidates that pick the demonstrated item itself (`decide_exact_first`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
@@ -190,7 +193,7 @@ class QuickstartSettings:
     def rules(self) -> DecisionRules:
         """How the evaluation's and the recording's imitators decide (kept as flat fields above, the way a preset
         states them and the quickstart's record stores them)."""
-        return DecisionRules(self.consensus, self.intent_check, self.min_passing, self.allocation)
+        return DecisionRules(self.consensus, self.intent_check, self.min_passing, self.allocation, self.exact_first)
 
 
 @dataclass

@@ -321,3 +321,13 @@ def test_ablations_change_one_thing_each_against_the_reference():
     assert rows[0].best_adaptation == table1["Best adaptation"].rate
     assert rows[0].feasible_assignments == reference.feasible_assignment_rate
     assert all(0.0 <= r.task_success <= 1.0 and 0.0 <= r.best_adaptation <= 1.0 for r in rows)
+
+
+def test_a_reference_preferring_the_item_itself_gets_a_row_without_it():
+    rules = DecisionRules(consensus=16, intent_check=True, min_passing=8, allocation=MOST_PASSING, exact_first=True)
+    variants = {v.name: v for v in team_ablation_variants(load_world("team"), ["ours"], rules, True, (), ())}
+    assert "preferring candidates that pick the demonstrated item itself" in variants["reference"].changes
+    assert variants["no exact first"].rules == replace(rules, exact_first=False)
+    # Without the intent check there is nothing to refine: that row drops both.
+    assert variants["no intent check"].rules == replace(rules, intent_check=False, exact_first=False)
+    assert all(v.rules.exact_first for name, v in variants.items() if name not in ("no exact first", "no intent check"))

@@ -169,7 +169,7 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert (large.min_passing, default.min_passing) == (8, 1)
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
     evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
-                       "min_passing": 8, "allocation": "most-passing"}  # fmt: skip
+                       "min_passing": 8, "allocation": "most-passing", "exact_first": True}  # fmt: skip
     assert default.matches({**older, **evaluation_only})
     # Pepper draws more "unknown" samples than the others at the large size; a record from before `unknown_for`
     # existed drew the same count for every robot.
@@ -179,7 +179,7 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert not large.matches({k: v for k, v in asdict(large).items() if k != "unknown_for"})
     assert default.evaluation() == {
         "seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1, "intent_check": False, "min_passing": 1,
-        "allocation": "best-v",
+        "allocation": "best-v", "exact_first": False,
     }  # fmt: skip
 
 

@@ -254,6 +254,12 @@ def _run_protocols(
             "Eq. 11 gives each step to the learner with the most passing candidates, then its best V "
             "(`--allocation most-passing`, not the paper's); the ablations' row with the best V over all learners is."
         )
+    if rules.exact_first:
+        inputs.notes.append(
+            "Where a demonstration picks an item, only candidates read as picking that item itself take part unless no "
+            "learner has enough of them, then its class's (`--exact-first`, not the paper's); the ablations' row "
+            "without it passes the class's alike."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(

@@ -183,6 +183,38 @@ def decide(
     return Decision(chosen.robot, chosen.index, chosen, top, passing_count, why + aside, passing, set_aside)
 
 
+def decide_exact_first(
+    robots: list[str],
+    counts: list[int],
+    exp_cos: np.ndarray,
+    thresholds: Thresholds,
+    top_k: int,
+    reads_as_demo: np.ndarray,
+    reads_as_item: np.ndarray,
+    min_passing: int = 1,
+    allocation: str = BEST_V,
+) -> Decision:
+    """`decide` among the candidates that also read as picking the demonstrated item itself (`reads_as_item`, an
+    intent check on `exact_key`s), and only where no learner has `min_passing` of those, among every candidate of
+    its class (`reads_as_demo`).
+
+    Why: the class check passes a same-class substitute as readily as the item, and the allocation then goes by
+    numbers (`MOST_PASSING`) or by V, which tell the two apart by chance. In the team protocol's same-item scenarios
+    (large preset, seed 0) Pepper won the pick with 1,494 passing candidates, none of them the demonstrated red
+    block, against Single-Arm's 660, all of them it: 484 of Pepper's read as the red block's item."""
+    exact = decide(robots, counts, exp_cos, thresholds, top_k, reads_as_demo & reads_as_item, min_passing, allocation)
+    if not exact.inactive:
+        exact.reason += "; exact first: only candidates read as picking the demonstrated item itself took part"
+        return exact
+    decision = decide(robots, counts, exp_cos, thresholds, top_k, reads_as_demo, min_passing, allocation)
+    if not decision.inactive:
+        decision.reason += (
+            "; exact first: no learner had enough candidates read as the demonstrated item itself, so its class's "
+            "took part"
+        )
+    return decision
+
+
 def check_min_passing(n: int, where: str) -> None:
     """A robot takes part in Eq. 11 only when at least n of its candidates pass. Of thousands of draws, a handful
     passing is the tail of its generator reaching the thresholds by chance, not a motion it can do: in Fig. 3D's
@@ -248,16 +280,22 @@ def associate_rows(
     eps_aligned: float,
     reads_as_demo: torch.Tensor | None = None,
     min_passing: int = 1,
+    reads_as_item: torch.Tensor | None = None,
 ) -> BatchDecisions:
     """Eqs. 8-10 row by row without a Python loop: (N, K, D) candidates against (N, D) demonstrations;
     `reads_as_demo` (N, K) bool, from an intent check, keeps only the candidates that read as their row's
-    demonstration; a row with fewer than `min_passing` passing candidates stays inactive (`check_min_passing`)."""
+    demonstration; `reads_as_item` (N, K) bool keeps, in each row with at least `min_passing` such candidates, only
+    those that read as picking the demonstrated item itself (`decide_exact_first`); a row with fewer than
+    `min_passing` passing candidates stays inactive (`check_min_passing`)."""
     with torch.no_grad():
         valid = v_valid(embeddings, unknown)  # (N, K)
         aligned = torch.exp(torch.einsum("nkd,nd->nk", embeddings, demonstrations))
         passing = (valid > eps_valid) & (aligned > eps_aligned)
         if reads_as_demo is not None:
             passing &= reads_as_demo
+        if reads_as_item is not None:
+            exact = passing & reads_as_item
+            passing = torch.where(exact.sum(dim=1, keepdim=True) >= min_passing, exact, passing)
         if min_passing > 1:
             passing &= passing.sum(dim=1, keepdim=True) >= min_passing
         total = torch.where(passing, overall(valid, aligned), torch.full_like(valid, -torch.inf))

@@ -28,6 +28,15 @@ def acceptance_key(intent: Intent) -> tuple:
     return (intent.phase,)
 
 
+def exact_key(intent: Intent) -> tuple:
+    """The demonstration itself rather than what imitation accepts of it: a pick's item instance (the paper scores
+    picking the same item 1 and a same-class item 0.5), every other phase its `acceptance_key`. Not for handovers:
+    a carrier's motion does not show the held item, and what it holds was settled by the pick."""
+    if intent.phase == "picking" and intent.item is not None:
+        return ("picking", intent.item.instance)
+    return acceptance_key(intent)
+
+
 @dataclass
 class EmbeddedSet:
     robot: str

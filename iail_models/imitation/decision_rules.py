@@ -1,5 +1,5 @@
 """The rules by which the imitator turns one step's scored candidates into a decision, beyond the paper's Eqs. 8-11:
-four options, each the paper's by default. They travel together, as one value, from the commands and the
+five options, each the paper's by default. They travel together, as one value, from the commands and the
 quickstart's presets through the evaluation and the ablations down to `build_imitator`, so that a new rule is added
 in one place and every caller carries it."""
 
@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from iail_data.errors import IailError
 from iail_models.imitation.association import BEST_V, MOST_PASSING, check_allocation, check_min_passing
 from iail_models.imitation.consensus import PAPER, check_consensus
 
@@ -19,11 +20,16 @@ class DecisionRules:
     intent_check: bool = False  # pass only candidates read as the demonstration (`intent_check`; calibrated bundles)
     min_passing: int = 1  # a learner takes part only with at least this many passing candidates (`check_min_passing`)
     allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
+    # Prefer the passing candidates read as picking the demonstrated item itself over those of its class
+    # (`association.decide_exact_first`); refines the intent check, so it needs one.
+    exact_first: bool = False
 
     def __post_init__(self) -> None:
         check_consensus(self.consensus, "--consensus")
         check_min_passing(self.min_passing, "--min-passing")
         check_allocation(self.allocation, "--allocation")
+        if self.exact_first and not self.intent_check:
+            raise IailError("--exact-first refines the intent check: add --intent-check")
 
     def options(self) -> list[str]:
         """The command-line options that ask for these rules, for a reproduce command: the consensus always (it says
@@ -31,7 +37,8 @@ class DecisionRules:
         args = ["--consensus", str(self.consensus)]
         args += ["--intent-check"] if self.intent_check else []
         args += ["--min-passing", str(self.min_passing)] if self.min_passing > 1 else []
-        return args + (["--allocation", self.allocation] if self.allocation != BEST_V else [])
+        args += ["--allocation", self.allocation] if self.allocation != BEST_V else []
+        return args + (["--exact-first"] if self.exact_first else [])
 
     def describe(self) -> str:
         """In words, as the ablations' reference row names its setting: what the chosen robot executes, then each
@@ -45,6 +52,8 @@ class DecisionRules:
             words += f", each robot taking part only with at least {self.min_passing} passing candidates"
         if self.allocation == MOST_PASSING:
             words += ", each step going to the robot with the most passing candidates"
+        if self.exact_first:
+            words += ", preferring candidates that pick the demonstrated item itself"
         return words
 
 

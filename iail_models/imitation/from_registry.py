@@ -89,4 +89,6 @@ def build_imitator(
     )  # fmt: skip
     if rules.intent_check:
         imitator.intent_check = IntentCheck.from_bundle(bundle)
+    if rules.exact_first:
+        imitator.exact_check = IntentCheck.from_bundle(bundle, exact=True)
     return imitator, bundle

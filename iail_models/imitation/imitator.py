@@ -21,6 +21,7 @@ from iail_models.imitation.association import (
     check_allocation,
     check_min_passing,
     decide,
+    decide_exact_first,
     exp_cosines,
 )
 from iail_models.imitation.batched import BatchedGroup, build_groups, merge_bodies
@@ -92,6 +93,9 @@ class Imitator:
         check_min_passing(min_passing, "imitation")
         check_allocation(allocation, "imitation")
         self.intent_check: IntentCheck | None = None  # set one to pass only candidates read as the demonstration
+        # With an intent check, one on `exact_key`s prefers the candidates that pick the demonstrated item itself
+        # (`decide_exact_first`).
+        self.exact_check: IntentCheck | None = None
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
         self.min_passing = min_passing  # a robot with fewer passing candidates takes no part (`check_min_passing`)
         self.allocation = allocation  # how Eq. 11 gives a step to one robot (`association.ALLOCATIONS`)
@@ -137,7 +141,11 @@ class Imitator:
         rng = torch.Generator().manual_seed(seed)
         check = self.intent_check
         demo_reading = None if check is None else check.read(target[None])[0]
+        exact = self.exact_check if check is not None else None
+        said = isinstance(demo, Demonstration) and demo.instruction is not None
+        item_reading = None if exact is None else exact.item_reading(target, text=said)  # None: no item to prefer
         reads: list[np.ndarray] = []
+        reads_item: list[np.ndarray] = []
         t_sample = t_encode = t_score = 0.0
         for group in self._groups_for(tuple(learner_states), candidates):
             states = group.stack_states(
@@ -152,6 +160,8 @@ class Imitator:
             scored.append(exp_cosines(emb, target, self.unknown).reshape(-1, 2))
             if check is not None:
                 reads.append(check.reads_as(emb, demo_reading).numpy())
+            if item_reading is not None:
+                reads_item.append(exact.reads_as(emb, item_reading).numpy())
             t_sample += tb - ta
             t_encode += tc - tb
             t_score += time.perf_counter() - tc
@@ -161,10 +171,16 @@ class Imitator:
         t1 = time.perf_counter()
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
         reads_as_demo = None if check is None else np.concatenate(reads)
-        decision = decide(
-            robots, [candidates] * len(robots), exp_cos, thresholds, top_k, reads_as_demo, self.min_passing,
-            self.allocation,
-        )  # fmt: skip
+        counts = [candidates] * len(robots)
+        if item_reading is None:
+            decision = decide(
+                robots, counts, exp_cos, thresholds, top_k, reads_as_demo, self.min_passing, self.allocation
+            )
+        else:
+            decision = decide_exact_first(
+                robots, counts, exp_cos, thresholds, top_k, reads_as_demo, np.concatenate(reads_item),
+                self.min_passing, self.allocation,
+            )  # fmt: skip
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
@@ -229,9 +245,11 @@ class Imitator:
         th = thresholds or self.thresholds
         check = self.intent_check
         reads = None if check is None else check.reads_as_rows(embeddings, demonstrations)
+        exact = self.exact_check if check is not None else None
+        reads_item = None if exact is None else exact.reads_as_item_rows(embeddings, demonstrations)
         return associate_rows(
             embeddings, demonstrations, self.unknown, th.valid_for(learner), th.aligned_for(learner), reads,
-            self.min_passing,
+            self.min_passing, reads_item,
         )  # fmt: skip
 
     def executed_rows(self, actions: np.ndarray, decisions: BatchDecisions) -> np.ndarray:

@@ -19,6 +19,13 @@ data shows.
 
 It is not the paper's (Eqs. 8-10 compare embeddings only) and it is off unless asked for; the candidates are still
 chosen by V among those that pass.
+
+The same rule on `exact_key`s (a pick's item instance, not its class) says which passing candidates pick the
+demonstrated item itself: what `DecisionRules.exact_first` prefers. A label that several keys share ("pick up a wood
+block" is a level of every wood block's labels) tells none of them apart, so it is left out: before, it counted for
+whichever key came first, and every motion nearest it read as the first wood block (Dual-Arm's training picks of
+the red block read as the blue one 108 times in 600; without such labels its picks name their own item 96% of the
+time). Acceptance keys share no labels (none of the 183 of the large preset's intents).
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ import torch
 from iail_data.annotation.labels import LabelGenerator
 from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import INTENT_METADATA_KEY, Intent
-from iail_models.imitation.calibration import acceptance_key
+from iail_models.imitation.calibration import acceptance_key, exact_key
 from iail_models.imitation.imitator import ImitationError
 
 # How much nearer another key's label may be before a candidate counts as read as that other intent. Measured at the
@@ -52,7 +59,8 @@ KNOWN_INTENTS = "known_intents"  # the bundle's extra field: every distinct inte
 
 
 class IntentCheck:
-    """The labels of known intents, embedded once, grouped by what imitation accepts as the same thing."""
+    """The labels of known intents, embedded once, grouped by what imitation accepts as the same thing (or, with
+    `exact_key`, by the demonstration itself)."""
 
     def __init__(
         self,
@@ -61,24 +69,32 @@ class IntentCheck:
         labels: LabelGenerator | None = None,
         margin: float = MARGIN,
         margin_by_phase: dict[str, float] | None = None,
+        key: Callable[[Intent], tuple] = acceptance_key,
     ):
+        """`key` groups the labels: `acceptance_key` (what imitation accepts, the default) or `exact_key`."""
         self.margin = margin
         self.margin_by_phase = dict(MARGIN_BY_PHASE if margin_by_phase is None else margin_by_phase)
         labels = labels or LabelGenerator(load_vocabulary(), variants=0)
-        texts: dict[str, tuple] = {}
+        owners: dict[str, set[tuple]] = {}
         for intent in intents:
             if intent.is_task:
                 for text in labels.levels(intent):
-                    texts.setdefault(text, acceptance_key(intent))
+                    owners.setdefault(text, set()).add(key(intent))
+        texts = {text: next(iter(keys)) for text, keys in owners.items() if len(keys) == 1}
+        shared = [text for text, keys in owners.items() if len(keys) > 1]
         if not texts:
             raise ValueError("an intent check needs at least one intent with a task")
+        self.texts: list[str] = list(texts)  # the labels it reads by, each naming one key
         self.keys: list[tuple] = sorted(set(texts.values()), key=repr)
-        index = {key: i for i, key in enumerate(self.keys)}
-        self._owner = torch.tensor([index[key] for key in texts.values()])
-        # A key's margin: the first element of an acceptance key is its phase.
-        self._margins = torch.tensor([self.margin_by_phase.get(key[0], margin) for key in self.keys])
+        index = {k: i for i, k in enumerate(self.keys)}
+        self._owner = torch.tensor([index[k] for k in texts.values()])
+        # A key's margin: the first element of a key is its phase.
+        self._margins = torch.tensor([self.margin_by_phase.get(k[0], margin) for k in self.keys])
         with torch.no_grad():
-            self._texts = encode_texts(list(texts)).float()  # (T, D)
+            self._texts = encode_texts(self.texts).float()  # (T, D)
+            # The shared labels still say when an instruction names no one item: "pick up a wood block" is nearest
+            # itself, and no item is meant (`item_reading`).
+            self._shared = encode_texts(shared).float() if shared else None
 
     def nearest(self, embeddings: torch.Tensor) -> torch.Tensor:
         """(N, D) unit embeddings -> (N, len(keys)): each one's cosine to the nearest label of every key."""
@@ -108,19 +124,45 @@ class IntentCheck:
         margins = self._margins[wanted][:, None]  # (N, 1): each demonstration's key's
         return near.gather(2, wanted[:, None, None].expand(n, k, 1))[..., 0] >= near.max(dim=2).values - margins
 
+    def item_reading(self, embedding: torch.Tensor, text: bool = False) -> int | None:
+        """(D,) -> on `exact_key`s, the index of the item pick it reads as (what `decide_exact_first` prefers), or
+        None where it reads as another phase. A motion acts on one item, so it names the one whose own labels lie
+        nearest, even where a label its class shares lies nearer still. A `text` (an instruction) names an item only
+        where it lies nearer that item's own labels than any shared one: "pick up a wood block" means any wood block."""
+        key = int(self._item_keys(embedding[None], text)[0])
+        return key if key >= 0 else None
+
+    def reads_as_item_rows(self, embeddings: torch.Tensor, demonstrations: torch.Tensor) -> torch.Tensor:
+        """(N, K, D) candidates, (N, D) demonstrations (motions) -> (N, K) bool: `reads_as_rows` where a row's
+        demonstration names an item pick (`item_reading`), True in every other row (nothing to prefer there)."""
+        picks = self._item_keys(demonstrations, text=False) >= 0
+        return self.reads_as_rows(embeddings, demonstrations) | ~picks[:, None]
+
+    def _item_keys(self, embeddings: torch.Tensor, text: bool) -> torch.Tensor:
+        """(N, D) -> (N,) the key each names as an item pick (`item_reading`), -1 where none."""
+        near = self.nearest(embeddings)
+        best, key = near.max(dim=1)
+        picks = torch.tensor([self.keys[int(k)][0] == "picking" for k in key], dtype=torch.bool)
+        if text and self._shared is not None:
+            with torch.no_grad():
+                picks &= best > (embeddings.float() @ self._shared.T).max(dim=1).values
+        return torch.where(picks, key, torch.full_like(key, -1))
+
     def key_of(self, embedding: torch.Tensor) -> tuple:
         return self.keys[int(self.read(embedding[None])[0])]
 
     @classmethod
-    def from_bundle(cls, bundle, margin: float = MARGIN) -> IntentCheck:
-        """The check on the intents stored with `bundle` at calibration; one line saying how to get them if none."""
+    def from_bundle(cls, bundle, margin: float = MARGIN, exact: bool = False) -> IntentCheck:
+        """The check on the intents stored with `bundle` at calibration, by `exact_key` where `exact`; one line saying
+        how to get them if none."""
         stored = bundle.extra.get(KNOWN_INTENTS) or []
         if not any(Intent.from_dict(d).is_task for d in stored):
             raise ImitationError(
                 "the intent check needs the intents of the bundle's calibration data, and this bundle has none: "
                 "calibrate it (`iail calibrate --model REF --heldout DATASET ...`)"
             )
-        return cls((Intent.from_dict(d) for d in stored), bundle.encode_text, margin=margin)
+        key = exact_key if exact else acceptance_key
+        return cls((Intent.from_dict(d) for d in stored), bundle.encode_text, margin=margin, key=key)
 
 
 def known_intents(metadata: Iterable[dict]) -> list[dict]:
