@@ -201,7 +201,7 @@ def decide_exact_first(
     Why: the class check passes a same-class substitute as readily as the item, and the allocation then goes by
     numbers (`MOST_PASSING`) or by V, which tell the two apart by chance. In the team protocol's same-item scenarios
     (large preset, seed 0) Pepper won the pick with 1,494 passing candidates, none of them the demonstrated red
-    block, against Single-Arm's 660, all of them it: 484 of Pepper's read as the red block's item."""
+    block, against Single-Arm's 660, all of them it. Not in the preset: README, "Scale", "Exact first"."""
     exact = decide(robots, counts, exp_cos, thresholds, top_k, reads_as_demo & reads_as_item, min_passing, allocation)
     if not exact.inactive:
         exact.reason += "; exact first: only candidates read as picking the demonstrated item itself took part"
