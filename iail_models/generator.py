@@ -169,8 +169,8 @@ class Generator(nn.Module):
         their integral; per-step errors that each cost little add up to a miss. Measured on Pepper's held-out picks
         (team world, 9,600 episodes, width 256, 12,000 steps): at the grasp, the posterior mean's hand lay a median
         7.9 cm from the expert's with weight 3, 11.1 cm without, and picked the same item 44% against 23% of the
-        time. The prior's samples gain little (`bench/bench_generator_path.py`; README, "Scale"), so it is off by
-        default.
+        time. The prior's samples gain little (`bench/bench_generator_path.py`; docs/lab-notebook.md, "Scale"), so it
+        is off by default.
         """
         s_n, a_n = self.normalize(states, actions)
         mu, logvar = self.posterior(s_n, a_n)

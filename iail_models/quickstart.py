@@ -103,7 +103,7 @@ class QuickstartSettings:
         driver, a consensus of 4): task success 0% -> 59%, best adaptation 21% -> 62%, instruction agreement 69% ->
         89%, separation ratio 1.73 -> 3.49, alignment ratio 2.55 -> 3.90. With the tracking driver and a consensus of
         16, on seed 0's training at world seeds 0-2: task success 68%, best adaptation 70%, instruction agreement 95%
-        (README, "Scale")."""
+        (docs/lab-notebook.md, "Scale")."""
         # 9,600 episodes and generators 256 wide, 12,000 steps, cosine schedule (was 2,400 episodes, width 128, 6,000
         # steps, constant rate): the VAE's decodes were what lost Pepper's and Diablo's steps. Even the posterior
         # mean of Pepper's own training picks missed the item 28 of 32 times (the hand passes the item, the grip
@@ -143,7 +143,7 @@ class QuickstartSettings:
         # A learner takes part only with at least 8 passing candidates (`check_min_passing`): on seed 0's training
         # (world seeds 0, 1, 2) feasible assignments 86%, 80%, 85% -> 88%, 86%, 90%, task success 59.1%, 50.0%,
         # 77.3% -> 59.1%, 50.0%, 72.7% (one scenario, won by a single passing candidate), instruction agreement the
-        # same, Fig. 3D's no cup 6 -> 17 of 20 runs with the shipped test models (README, "Scale").
+        # same, Fig. 3D's no cup 6 -> 17 of 20 runs with the shipped test models (docs/lab-notebook.md, "Scale").
         # Each step goes to the learner with the most passing candidates (`association.MOST_PASSING`): on the same
         # runs instruction agreement over scenarios 77%, 72%, 73% -> 86%, 89%, 91% (of steps 92.3% -> 97.0% on
         # average), task success 59.1%, 50.0%, 72.7% -> 63.6%, 50.0%, 72.7%, best adaptation 56.7% -> 53.3% at world

@@ -7,10 +7,10 @@ figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts are seeded, s
 machine or always fails there.
 
 Over 20 runs, with the team world's tracking driver and the preset's consensus of 16: the same item 18, Pepper's
-substitute 19 (15 with the open-loop driver and a consensus of 4: Pepper's grasp missed), no cup 16, Cuboat removed
-20 (README, "The robots' driver"). No cup is below issue 8's 90%: in the runs it loses, Pepper acts at the picking
-step (it picks the natural wood block, or misses), with at least the preset's minimum of 8 candidates read as a cup
-pick. Its test asserts the 8 of 10 these models do, so that a change that loses more of it fails (17 of 20 with the
+substitute 19 (15 with the open-loop driver and a consensus of 4: Pepper's grasp missed), no cup 16, Cuboat removed 20
+(docs/lab-notebook.md, "The robots' driver"). No cup is below issue 8's 90%: in the runs it loses, Pepper acts at the
+picking step (it picks the natural wood block, or misses), with at least the preset's minimum of 8 candidates read as a
+cup pick. Its test asserts the 8 of 10 these models do, so that a change that loses more of it fails (17 of 20 with the
 open-loop driver and a consensus of 4; 6 of 20 without the minimum of passing candidates: Diablo prepared a handover
 with nothing to hand over)."""
 

@@ -201,7 +201,7 @@ def decide_exact_first(
     Why: the class check passes a same-class substitute as readily as the item, and the allocation then goes by
     numbers (`MOST_PASSING`) or by V, which tell the two apart by chance. In the team protocol's same-item scenarios
     (large preset, seed 0) Pepper won the pick with 1,494 passing candidates, none of them the demonstrated red
-    block, against Single-Arm's 660, all of them it. Not in the preset: README, "Scale", "Exact first"."""
+    block, against Single-Arm's 660, all of them it. Not in the preset: docs/lab-notebook.md, "Scale", "Exact first"."""
     exact = decide(robots, counts, exp_cos, thresholds, top_k, reads_as_demo & reads_as_item, min_passing, allocation)
     if not exact.inactive:
         exact.reason += "; exact first: only candidates read as picking the demonstrated item itself took part"
@@ -220,7 +220,7 @@ def check_min_passing(n: int, where: str) -> None:
     passing is the tail of its generator reaching the thresholds by chance, not a motion it can do: in Fig. 3D's
     world with no cup, 1-3 of Diablo's 4,096 preparations of a handover pass (with nothing held to hand over); in the
     team protocol at world seed 2, learners acted on 1-4 passing candidates seven times and achieved nothing in six.
-    1 is the paper's rule; the large preset asks for 8 (README, "Scale")."""
+    1 is the paper's rule; the large preset asks for 8 (docs/lab-notebook.md, "Scale")."""
     from iail_data.errors import IailError
 
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:

@@ -31,7 +31,7 @@ class GeneratorTrainConfig:
     batch_size: int = 128
     lr: float = 2e-3
     # `constant`, or `cosine`: annealed to LR_FLOOR x lr over the run, so that a long run ends with small steps
-    # (the large quickstart's wider decoders use it; README, "Scale").
+    # (the large quickstart's wider decoders use it; docs/lab-notebook.md, "Scale").
     lr_schedule: str = "constant"
     seed: int = 0
     latent_dim: int = 8
