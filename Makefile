@@ -64,8 +64,12 @@ demo: setup
 bench: setup
 	$(PY) bench/run.py
 
+# The full protocols: the team world's on the quickstart's bundle, then the two agent-to-agent worlds from scratch over
+# the paper's three training seeds (`iail protocol`; about an hour each on 2 cores).
 eval: setup
 	$(VENV)/bin/iail eval all --model models:/iail-intention@production --out $${IAIL_HOME:-$$HOME/.cache/iail}/reports/eval
+	$(VENV)/bin/iail protocol monitoring --seeds 3
+	$(VENV)/bin/iail protocol picking --seeds 3
 
 lint: setup
 	$(VENV)/bin/ruff check iail_data iail_models cli tests bench

@@ -12,6 +12,7 @@ from cli import eval as evaluation
 from cli.calibrate import calibrate
 from cli.common import IailTyper, JsonFlag, console, print_json
 from cli.imitate import imitate
+from cli.protocol import protocol
 from cli.quickstart import quickstart
 from iail_data.paths import iail_home
 
@@ -29,6 +30,7 @@ app.add_typer(evaluation.app, name="eval")
 app.command(name="imitate")(imitate)
 app.command(name="calibrate")(calibrate)
 app.command(name="quickstart")(quickstart)
+app.command(name="protocol")(protocol)
 
 _COMPONENTS = ("iail", "lerobot", "torch", "rerun-sdk", "mlflow-skinny", "sentence-transformers")
 

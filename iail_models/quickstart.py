@@ -8,10 +8,7 @@ output is still there (unless `force`), so an interrupted quickstart continues w
 from __future__ import annotations
 
 import functools
-import json
-import os
 import shutil
-import time
 from collections.abc import Callable
 from concurrent.futures import Future, as_completed
 from dataclasses import asdict, dataclass, field
@@ -19,8 +16,6 @@ from pathlib import Path
 from typing import Any
 
 from iail_data.annotation.auto import auto_annotate
-from iail_data.annotation.sim_executor import WorldExecutor
-from iail_data.annotation.unknown import draw_unknown_samples
 from iail_data.errors import IailError
 from iail_data.paths import iail_home
 from iail_data.sim.generate import generate_datasets
@@ -32,17 +27,19 @@ from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
 from iail_models.imitation.decision_rules import DecisionRules
 from iail_models.imitation.intent_check import KNOWN_INTENTS
-from iail_models.loading import GeneratorSampler, model_folder
+from iail_models.loading import model_folder
 from iail_models.parallel import default_workers, run_per_robot, worker_pool
+from iail_models.pipeline_stages import (
+    PipelineResult,
+    StageLedger,
+    draw_unknown_job,
+    train_generator_job,
+    train_intention_job,
+)
 from iail_models.registry.refs import INTENTION_MODEL
 from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
-from iail_models.training.runs import (
-    TrainingOutcome,
-    register_trained,
-    run_generator_training,
-    run_intention_training,
-)
+from iail_models.training.runs import TrainingOutcome, register_trained
 from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
@@ -196,19 +193,7 @@ class QuickstartSettings:
         return DecisionRules(self.consensus, self.intent_check, self.min_passing, self.allocation, self.exact_first)
 
 
-@dataclass
-class QuickstartResult:
-    out: Path
-    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
-    ran: list[str] = field(default_factory=list)  # the stages this call ran (not reused), in order
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"out": str(self.out), "stages": self.stages, "ran": self.ran}
-
-    def stage_times(self) -> dict[str, float]:
-        """Wall-clock seconds of each stage this call ran (a stage's own `seconds`: from the previous stage's end)."""
-        return {name: self.stages[name]["seconds"] for name in self.ran if "seconds" in self.stages[name]}
-
+QuickstartResult = PipelineResult  # the name the quickstart's callers know
 
 Stage = Callable[[str, int], Any]  # (description, total) -> progress context with .advance()
 
@@ -232,17 +217,6 @@ def default_out() -> Path:
     return iail_home() / "quickstart"
 
 
-def _load_state(out: Path) -> dict[str, dict[str, Any]]:
-    path = out / STATE_FILE
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
-def _save_state(out: Path, state: dict[str, dict[str, Any]]) -> None:
-    tmp = out / f".{STATE_FILE}.tmp"
-    tmp.write_text(json.dumps(state, indent=2, sort_keys=True))
-    os.replace(tmp, out / STATE_FILE)
-
-
 def run_quickstart(
     out: Path | None = None,
     settings: QuickstartSettings | None = None,
@@ -260,31 +234,18 @@ def run_quickstart(
     if force and out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    state = {} if force else _load_state(out)
-    if state.get("settings") and not settings.matches(state["settings"].get("value", {})):
+    ledger = StageLedger(out / STATE_FILE, fresh=force)
+    if ledger.state.get("settings") and not settings.matches(ledger.state["settings"].get("value", {})):
         log("settings changed since the last run: starting over")
         shutil.rmtree(out)
         out.mkdir(parents=True)
-        state = {}
+        ledger.reset()
+    state, done, have = ledger.state, ledger.done, ledger.have
     state["settings"] = {"value": asdict(settings)}
     world = load_world(WORLD)
     robots = list(world.robots)
     workers = workers or default_workers(len(robots))
     data_dir, heldout_dir = out / "datasets", out / "heldout"
-
-    clock = [time.perf_counter()]  # when the last stage ended (or this call began)
-    ran: list[str] = []
-
-    def done(name: str, **outputs: Any) -> None:
-        # A stage's time runs from the previous one's end: what it costs, registering its models included.
-        seconds = round(time.perf_counter() - clock[0], 1)
-        state[name] = {**outputs, "finished": time.strftime("%Y-%m-%dT%H:%M:%S"), "seconds": seconds}
-        _save_state(out, state)
-        ran.append(name)
-        clock[0] = time.perf_counter()
-
-    def have(name: str, *paths: Path) -> bool:
-        return name in state and all(p.exists() for p in paths)
 
     # 1. datasets (training + a held-out set drawn with another seed for calibration)
     if not have("generate", *(data_dir / r for r in robots), *(heldout_dir / r for r in robots)):
@@ -323,7 +284,7 @@ def run_quickstart(
         def unknown_job(robot: str, generator_ref: str) -> tuple[Any, ...]:
             folder, provenance = model_folder(generator_ref, registry_uri)  # the registry is read here only
             count, out_dir = settings.unknown_count(robot), unknown_dirs[robots.index(robot)]
-            return (robot, data_dir / robot, folder, provenance, count, seed, out_dir)
+            return (WORLD, robot, data_dir / robot, folder, provenance, count, seed, out_dir)
 
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
         early_unknown: dict[str, Future] = {}
@@ -349,9 +310,9 @@ def run_quickstart(
                     if draw_early:
                         # Its "unknown" samples need this generator only. Queued behind the other robots' trainings,
                         # they run in the worker that the last round of trainings leaves idle (7 jobs on 2 workers).
-                        early_unknown[robot] = pool.submit(_draw_unknown, *unknown_job(robot, refs[robot]))
+                        early_unknown[robot] = pool.submit(draw_unknown_job, *unknown_job(robot, refs[robot]))
 
-                run_per_robot(_train_generator, jobs, workers, register, pool)
+                run_per_robot(train_generator_job, jobs, workers, register, pool)
             done(f"generators{tag}", refs={r: refs[r] for r in robots})
         generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
 
@@ -365,7 +326,7 @@ def run_quickstart(
                         bar.advance(1)
                 else:
                     jobs = [unknown_job(r, generator_refs[r]) for r in robots]
-                    run_per_robot(_draw_unknown, jobs, workers, lambda _i, _r: bar.advance(1), pool)
+                    run_per_robot(draw_unknown_job, jobs, workers, lambda _i, _r: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
@@ -399,7 +360,7 @@ def run_quickstart(
             names = " and the paper's loss (ablation)" if "paper_loss" in jobs else ""
             with stage(f"train the intention space{tag}{names}", len(jobs)) as bar:
                 trained = run_per_robot(
-                    _train_intention, list(jobs.values()), workers, lambda _i, _r: bar.advance(1), pool
+                    train_intention_job, list(jobs.values()), workers, lambda _i, _r: bar.advance(1), pool
                 )
             outcomes = dict(zip(jobs, trained, strict=True))
             if "intention" in outcomes:
@@ -497,21 +458,4 @@ def run_quickstart(
             bar.advance(1)
         done("rollout", recording=str(recording), scenarios=str(scenario_file), model=bundle_ref)
 
-    return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"}, ran)
-
-
-# -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
-def _train_generator(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
-    return run_generator_training(robot, data, config, run_dir=run_dir, register=False)
-
-
-def _train_intention(data: list[Path], config: IntentionTrainConfig, unknown: list[Path], run_dir: Path):
-    return run_intention_training(data, config, unknown=unknown, run_dir=run_dir, register=False)
-
-
-def _draw_unknown(
-    robot: str, data: Path, folder: Path, provenance: dict[str, Any], count: int, seed: int, out: Path
-) -> None:
-    sampler = GeneratorSampler(Generator.load(folder), provenance)
-    executor = WorldExecutor(load_world(WORLD), robot)
-    draw_unknown_samples(data, sampler, count, seed=seed, mode="executed", executor=executor, out=out, replace=True)
+    return QuickstartResult(out, {k: v for k, v in state.items() if k != "settings"}, ledger.ran)

@@ -58,7 +58,7 @@ WORLD_PAIRS = {"monitoring": paper.MONITOR_PAIRS, "picking": paper.PICKING_PAIRS
 Stage = Callable[[str, int], AbstractContextManager[Any]]  # (description, total) -> a bar with .advance()
 
 
-def _no_progress(description: str, total: int) -> AbstractContextManager[Any]:
+def no_progress(description: str, total: int) -> AbstractContextManager[Any]:
     class _Silent:
         def advance(self, n: int = 1) -> None:
             return None
@@ -175,7 +175,7 @@ def _worlds_for(what: str, robots: set[str]) -> list[str]:
 
 
 def run_evaluation(
-    request: EvalRequest, stage: Stage = _no_progress, pool: Executor | None = None
+    request: EvalRequest, stage: Stage = no_progress, pool: Executor | None = None
 ) -> tuple[ReportFiles, dict[str, Any]]:
     """Run what `request` asks for and write the report into `request.out`; returns the files and a summary.
 
@@ -369,7 +369,7 @@ def _run_protocols(
 
 
 def _ablation_rows(
-    request: EvalRequest, intent_checkable: bool, stage: Stage = _no_progress, share: tuple[int, int] = (0, 1)
+    request: EvalRequest, intent_checkable: bool, stage: Stage = no_progress, share: tuple[int, int] = (0, 1)
 ) -> list[AblationRow]:
     """The team protocol once per ablation variant (`team_ablation_variants`); module-level, so that a worker can run
     it. `intent_checkable`: the bundles carry the intents to check by (calibrated ones), needed by the row without
@@ -393,7 +393,7 @@ def _ablation_rows(
         )  # fmt: skip
 
 
-def check_generators(request: EvalRequest, stage: Stage = _no_progress, bundle=None) -> list[GeneratorQuality]:
+def check_generators(request: EvalRequest, stage: Stage = no_progress, bundle=None) -> list[GeneratorQuality]:
     """Each held-out dataset's robot's generator (given, or the registry's production one), executed at its states;
     with `bundle` (the first seed's intention bundle; loaded here when not given and the request has models),
     association's choice among the samples too."""

@@ -1,0 +1,78 @@
+"""`iail protocol monitoring|picking`: an agent-to-agent protocol of the paper, from data to report, in one command."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cli.common import JsonFlag, console, print_json, progress_bar
+
+
+def protocol(
+    world: Annotated[str, typer.Argument(help="monitoring (Fig. 4) or picking (Fig. 5).")],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output folder (default: IAIL_HOME/protocols/WORLD).")
+    ] = None,
+    size: Annotated[
+        str,
+        typer.Option(
+            "--size",
+            help="default (the measured settings: monitoring 300 episodes per robot and 30,000 executed 'unknown' "
+            "samples each, picking 3,000 episodes per arm with the item-selecting decoder; about 25 min each per "
+            "seed on 2 cores) or fast (every stage at smoke-test sizes).",
+        ),
+    ] = "default",
+    seeds: Annotated[
+        int,
+        typer.Option("--seeds", min=1, help="Training seeds (the paper: 3); the report pools them (mean ± SD)."),
+    ] = 1,
+    runs: Annotated[
+        int | None, typer.Option("--runs", min=1, help="Runs per pair and seed (default: the paper's 500).")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo every stage instead of reusing what exists.")] = False,
+    registry_uri: Annotated[str | None, typer.Option("--registry-uri", envvar="IAIL_REGISTRY_URI")] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", min=1, help="Processes for the per-robot stages; default one per core."),
+    ] = None,
+    as_json: JsonFlag = False,
+) -> None:
+    """Generate the world's datasets, annotate them, train a generator per robot, draw executed "unknown" samples,
+    train the intention space (registered with alias WORLD, WORLD-seedK for more seeds), then run the protocol
+    against the density and description baselines and write the report beside the paper's numbers. Re-running
+    reuses what is there."""
+    from iail_models.protocol_job import ProtocolSettings, run_protocol_job
+
+    settings = replace(ProtocolSettings.for_world(world, size), seeds=seeds)
+    if runs is not None:
+        settings = replace(settings, runs=runs)
+
+    def stage(description: str, total: int):
+        return progress_bar(description, total, enabled=not as_json)
+
+    result = run_protocol_job(
+        world, out, settings, force=force, registry_uri=registry_uri, stage=stage, log=lambda m: console.print(m),
+        workers=workers,
+    )  # fmt: skip
+    if as_json:
+        print_json(result.to_dict())
+        return
+    st = result.stages
+    console.print(f"\n[bold]{world} protocol done[/bold] in {result.out}")
+    console.print(f"  datasets        {st['generate']['datasets']}")
+    console.print(f"  generators      {', '.join(st['generators']['refs'].values())}")
+    console.print(f"  intention       {st['intention']['ref']} (alias {world})")
+    for k in range(1, seeds):
+        console.print(f"  seed {k}          {st[f'intention@seed{k}']['ref']} (alias {world}-seed{k})")
+    console.print(f"  report          {st['evaluate']['report']}")
+    for key, value in sorted(st["evaluate"].get("summary", {}).items()):
+        if isinstance(value, int | float):
+            console.print(f"  {key:40s} {value}")
+    times = result.stage_times()
+    if times:
+        spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
+        reused = "" if len(times) == len(st) else "; the other stages were reused"
+        console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")

@@ -1,0 +1,97 @@
+"""What the resumable pipelines (`iail quickstart` on the team world, `iail protocol` on the agent-to-agent worlds)
+share: the ledger of their finished stages, and the per-robot jobs their worker processes run.
+
+A pipeline records each finished stage, with what it produced, in a JSON file in its output folder; a re-run reuses
+every stage whose record and outputs are still there, so an interrupted run continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from iail_data.annotation.sim_executor import WorldExecutor
+from iail_data.annotation.unknown import draw_unknown_samples
+from iail_data.sim.loader import load_world
+from iail_models.generator import Generator
+from iail_models.loading import GeneratorSampler
+from iail_models.training.generator_training import GeneratorTrainConfig
+from iail_models.training.intention_training import IntentionTrainConfig
+from iail_models.training.runs import TrainingOutcome, run_generator_training, run_intention_training
+
+
+class StageLedger:
+    """The stages a pipeline finished, kept in `path` (written atomically after each stage), and the ones this call
+    ran, each with its wall-clock seconds counted from the previous stage's end (what it cost, registering its
+    models included)."""
+
+    def __init__(self, path: Path, fresh: bool = False) -> None:
+        self.path = path
+        self.state: dict[str, dict[str, Any]] = {} if fresh or not path.exists() else json.loads(path.read_text())
+        self.ran: list[str] = []
+        self._last = time.perf_counter()  # when the last stage ended (or this call began)
+
+    def reset(self) -> None:
+        """Forget every stage (the caller removed their outputs)."""
+        self.state = {}
+
+    def have(self, name: str, *paths: Path) -> bool:
+        """Whether stage `name` finished and the outputs it names still exist."""
+        return name in self.state and all(p.exists() for p in paths)
+
+    def done(self, name: str, **outputs: Any) -> None:
+        seconds = round(time.perf_counter() - self._last, 1)
+        self.state[name] = {**outputs, "finished": time.strftime("%Y-%m-%dT%H:%M:%S"), "seconds": seconds}
+        self.save()
+        self.ran.append(name)
+        self._last = time.perf_counter()
+
+    def save(self) -> None:
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        tmp.write_text(json.dumps(self.state, indent=2, sort_keys=True))
+        os.replace(tmp, self.path)
+
+
+@dataclass
+class PipelineResult:
+    """Where a pipeline wrote its outputs, every stage's record, and which stages this call ran (not reused)."""
+
+    out: Path
+    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+    ran: list[str] = field(default_factory=list)  # in order
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"out": str(self.out), "stages": self.stages, "ran": self.ran}
+
+    def stage_times(self) -> dict[str, float]:
+        """Wall-clock seconds of each stage this call ran (a stage's own `seconds`: from the previous stage's end)."""
+        return {name: self.stages[name]["seconds"] for name in self.ran if "seconds" in self.stages[name]}
+
+
+# -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
+def train_generator_job(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
+    return run_generator_training(robot, data, config, run_dir=run_dir, register=False)
+
+
+def train_intention_job(data: list[Path], config: IntentionTrainConfig, unknown: list[Path], run_dir: Path):
+    return run_intention_training(data, config, unknown=unknown, run_dir=run_dir, register=False)
+
+
+def draw_unknown_job(
+    world: str,
+    robot: str,
+    data: Path,
+    folder: Path,
+    provenance: dict[str, Any],
+    count: int,
+    seed: int,
+    out: Path,
+) -> None:
+    """`count` samples of the robot's generator, each executed in `world` and labelled by what it achieved."""
+    sampler = GeneratorSampler(Generator.load(folder), provenance)
+    executor = WorldExecutor(load_world(world), robot)
+    draw_unknown_samples(data, sampler, count, seed=seed, mode="executed", executor=executor, out=out, replace=True)

@@ -1,0 +1,249 @@
+"""`iail protocol monitoring|picking`: an agent-to-agent protocol of the paper (Figs. 4 and 5), end to end in one
+command: the world's datasets, their labels, a generator per robot, executed "unknown" samples, the intention space,
+and the protocol's evaluation against both baselines (trained inside it), with the report beside the paper's numbers.
+Each training seed trains its own generators, samples and intention space on the same data; the report pools them.
+
+The stages are the CLI's own (`iail sim generate`, `iail annotate auto`, `iail train generator`, `iail annotate
+unknown --mode executed`, `iail train intention`, `iail eval monitoring|picking`), with the settings measured best
+(docs/lab-notebook.md): they record what they made in `protocol.json` and a re-run reuses it, as the quickstart does.
+IAIL runs with the paper's rules (its fixed thresholds, Eq. 10's argmax), as the protocols' numbers were measured.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from iail_data.annotation.auto import auto_annotate
+from iail_data.errors import IailError
+from iail_data.paths import iail_home
+from iail_data.sim.generate import generate_datasets
+from iail_data.sim.loader import load_world
+from iail_models.evaluation.runner import EvalRequest, Stage, no_progress, run_evaluation
+from iail_models.loading import model_folder
+from iail_models.parallel import default_workers, run_per_robot, worker_pool
+from iail_models.pipeline_stages import (
+    PipelineResult,
+    StageLedger,
+    draw_unknown_job,
+    train_generator_job,
+    train_intention_job,
+)
+from iail_models.training.generator_training import GeneratorTrainConfig
+from iail_models.training.intention_training import IntentionTrainConfig
+from iail_models.training.runs import register_trained
+
+STATE_FILE = "protocol.json"
+WORLDS = ("monitoring", "picking")
+SIZES = ("fast", "default")
+# Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
+EVALUATION_ONLY = ("seeds", "runs", "candidates", "baseline_steps")
+
+
+@dataclass(frozen=True)
+class ProtocolSettings:
+    """Sizes of every stage of one world's protocol; `for_world` gives the measured presets."""
+
+    episodes_per_robot: int
+    unknown_per_robot: int
+    generator_steps: int = 3000
+    generator_select_items: bool = False  # the decoder that picks one perceived item (`iail_models.item_selection`)
+    generator_path_weight: float = 0.0
+    generator_beta_kl: float = 1.0
+    intention_steps: int = 2000
+    runs: int = 500  # per pair and seed, as the paper's
+    candidates: int = 256
+    baseline_steps: int | None = None  # the baselines' training steps inside the evaluation (None: its default)
+    seed: int = 0
+    seeds: int = 1
+
+    @classmethod
+    def for_world(cls, world: str, size: str = "default") -> ProtocolSettings:
+        """The preset of `world` at `size`; one line naming the bad value otherwise.
+
+        monitoring: 300 episodes per robot and 30,000 executed "unknown" samples each. On one set of data and
+        generators (one seed, 500 runs per pair), 300 / 3,000 / 30,000 samples gave average differences over density
+        0.88 / 1.00 / 1.14 (paper 1.40) and over description 0.85 / 0.84 / 0.94 (paper 0.94): the executed samples
+        teach each motion encoder which of its own motions watch which box, and the rare ones (the Drone's red box,
+        6% of its samples) need many draws. About 25 min on 2 cores.
+
+        picking: 3,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
+        and 3,000 executed samples each: average differences 0.86 over density (paper 1.11) and 0.94 over
+        description (paper 0.63), P < 0.001 on every pair (docs/lab-notebook.md, "With ten times the unknown samples
+        too"). About 25 min on 2 cores.
+
+        fast: every stage at smoke-test sizes, for tests (a minute)."""
+        if world not in WORLDS:
+            raise IailError(f"protocol world {world!r} is not one of {', '.join(WORLDS)} (the team world: quickstart)")
+        if size not in SIZES:
+            raise IailError(f"protocol size {size!r} is not one of {', '.join(SIZES)}")
+        if world == "monitoring":
+            preset = cls(episodes_per_robot=300, unknown_per_robot=30_000)
+        else:
+            preset = cls(
+                episodes_per_robot=3000,
+                unknown_per_robot=3000,
+                generator_select_items=True,
+                generator_path_weight=3.0,
+                generator_beta_kl=10.0,
+            )
+        if size == "fast":
+            preset = replace(
+                preset,
+                episodes_per_robot=24,
+                unknown_per_robot=48,
+                generator_steps=60,
+                intention_steps=60,
+                runs=6,
+                baseline_steps=40,
+            )
+        return preset
+
+    def matches(self, stored: dict[str, Any]) -> bool:
+        """Whether a run recorded with `stored` settings trained with these."""
+
+        def stages(d: dict[str, Any]) -> dict[str, Any]:
+            return {k: v for k, v in d.items() if k not in EVALUATION_ONLY}
+
+        return stages(stored) == stages(asdict(self))
+
+    def evaluation(self) -> dict[str, Any]:
+        return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
+
+
+def default_out(world: str) -> Path:
+    return iail_home() / "protocols" / world
+
+
+def seed_alias(world: str, k: int) -> str:
+    """The registry alias of training seed k's models: `monitoring`, `monitoring-seed1`, ... (never `production`,
+    which is the team world's)."""
+    return world if k == 0 else f"{world}-seed{k}"
+
+
+def run_protocol_job(
+    world_name: str,
+    out: Path | None = None,
+    settings: ProtocolSettings | None = None,
+    force: bool = False,
+    registry_uri: str | None = None,
+    stage: Stage = no_progress,
+    log: Callable[[str], None] = lambda _m: None,
+    workers: int | None = None,
+) -> PipelineResult:
+    """Run (or continue) every stage of `world_name`'s protocol. `workers`: processes for the per-robot stages."""
+    settings = settings or ProtocolSettings.for_world(world_name)
+    world = load_world(world_name)
+    if world.file.kind != world_name:
+        raise IailError(f"world {world_name!r} is of kind {world.file.kind!r}, not an agent-to-agent protocol")
+    out = Path(out or default_out(world_name))
+    if force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ledger = StageLedger(out / STATE_FILE, fresh=force)
+    recorded = ledger.state.get("settings", {}).get("value")
+    if recorded is not None and (recorded.get("world") != world_name or not settings.matches(recorded["sizes"])):
+        log("settings changed since the last run: starting over")
+        shutil.rmtree(out)
+        out.mkdir(parents=True)
+        ledger.reset()
+    state, done, have = ledger.state, ledger.done, ledger.have
+    state["settings"] = {"value": {"world": world_name, "sizes": asdict(settings)}}
+    robots = list(world.robots)
+    workers = workers or default_workers(len(robots))
+    data_dir = out / "datasets"
+    datasets = [data_dir / r for r in robots]
+
+    if not have("generate", *datasets):
+        if data_dir.exists():
+            shutil.rmtree(data_dir)
+        with stage(f"generate {world_name}-world datasets", len(robots) * settings.episodes_per_robot) as bar:
+            generate_datasets(
+                world, settings.episodes_per_robot, settings.seed, data_dir, progress=bar.advance, workers=workers
+            )
+        done("generate", datasets=str(data_dir))
+
+    if not have("annotate"):
+        with stage("annotate (automatic, from the world's intents)", len(robots)) as bar:
+            versions = {}
+            for root in datasets:
+                versions[str(root)] = auto_annotate(root, seed=settings.seed).version
+                bar.advance(1)
+        done("annotate", versions=versions)
+
+    def train_seed(k: int, pool) -> tuple[dict[str, str], str]:
+        """Generators, "unknown" samples and the intention space of training seed settings.seed + k."""
+        tag, seed, alias = ("" if k == 0 else f"@seed{k}"), settings.seed + k, seed_alias(world_name, k)
+        suffix = "" if k == 0 else f"-seed{k}"
+        unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
+
+        if not have(f"generators{tag}"):
+            config = GeneratorTrainConfig(
+                steps=settings.generator_steps,
+                seed=seed,
+                select_items=settings.generator_select_items,
+                path_weight=settings.generator_path_weight,
+                beta_kl=settings.generator_beta_kl,
+            )
+            jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
+            refs: dict[str, str] = {}
+            with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
+
+                def register(i: int, outcome) -> None:  # here: workers never write the registry
+                    refs[robots[i]] = register_trained(outcome, registry_uri, aliases=[alias]).model_ref
+                    bar.advance(1)
+
+                run_per_robot(train_generator_job, jobs, workers, register, pool)
+            done(f"generators{tag}", refs={r: refs[r] for r in robots})
+        generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
+
+        if not have(f"unknown{tag}", *unknown_dirs):
+            jobs = []
+            for robot, out_dir in zip(robots, unknown_dirs, strict=True):
+                folder, provenance = model_folder(generator_refs[robot], registry_uri)  # the registry is read here
+                count = settings.unknown_per_robot
+                jobs.append((world_name, robot, data_dir / robot, folder, provenance, count, seed, out_dir))
+            with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
+                run_per_robot(draw_unknown_job, jobs, workers, lambda _i, _r: bar.advance(1), pool)
+            done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
+
+        if not have(f"intention{tag}"):
+            config = IntentionTrainConfig(steps=settings.intention_steps, seed=seed)
+            job = (datasets, config, unknown_dirs, out / "runs" / f"intention{suffix}")
+            with stage(f"train the intention space{tag}", 1) as bar:
+                (outcome,) = run_per_robot(train_intention_job, [job], 1, lambda _i, _r: bar.advance(1), pool)
+            registered = register_trained(outcome, registry_uri, aliases=[alias])
+            done(f"intention{tag}", ref=registered.model_ref, loss=registered.final_loss)
+        return generator_refs, state[f"intention{tag}"]["ref"]
+
+    with worker_pool(workers) as pool:
+        trained = [train_seed(k, pool) for k in range(settings.seeds)]
+
+    report_dir = out / "report"
+    models = [bundle for _, bundle in trained]
+    evaluated = state.get("evaluate", {})
+    if (
+        not have("evaluate", report_dir / "report.md")
+        or evaluated.get("settings") != settings.evaluation()
+        or evaluated.get("models") != models
+    ):
+        request = EvalRequest(
+            what=world_name,
+            models=models,
+            seeds=list(range(settings.seeds)),
+            out=report_dir,
+            data=datasets,
+            seed_generators={k: refs for k, (refs, _) in enumerate(trained)},
+            runs=settings.runs,
+            candidates=settings.candidates,
+            baseline_steps=settings.baseline_steps,
+            registry_uri=registry_uri,
+            world_seed=settings.seed,
+        )
+        _, summary = run_evaluation(request, stage)
+        done("evaluate", report=str(report_dir / "report.md"), summary=summary, settings=settings.evaluation(),
+             models=models)  # fmt: skip
+    return PipelineResult(out, {k: v for k, v in state.items() if k != "settings"}, ledger.ran)

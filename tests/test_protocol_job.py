@@ -1,0 +1,99 @@
+"""`iail protocol monitoring|picking`: an agent-to-agent protocol end to end at smoke-test sizes. Every stage runs,
+the report is the protocol's with both baselines, the models carry the world's alias (never the team's
+`production`), a re-run reuses everything, a changed evaluation setting re-runs the evaluation alone, and a second
+training seed adds its own stages."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from iail_data.errors import IailError
+from iail_models.protocol_job import ProtocolSettings
+from iail_models.registry.models import ModelRegistry
+from iail_models.registry.refs import INTENTION_MODEL
+from tests.cli_runner import run_iail
+
+STAGES = ["generate", "annotate", "generators", "unknown", "intention", "evaluate"]
+MONITORS = ["monitor_pepper", "monitor_drone", "monitor_carter", "monitor_biped"]
+
+
+def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
+    out, uri = tmp_path / "mon", f"sqlite:///{tmp_path / 'registry.db'}"
+    args = ("protocol", "monitoring", "--size", "fast", "--out", str(out), "--registry-uri", uri, "--json")
+    first = run_iail(*args)
+    assert first.exit_code == 0, first.stderr
+    result = json.loads(first.stdout)
+    stages = result["stages"]
+    assert result["ran"] == STAGES and all(stages[s]["seconds"] >= 0 for s in STAGES)
+
+    # The "unknown" samples were executed in the monitoring world and labelled by what they did.
+    for robot, unknown in zip(MONITORS, stages["unknown"]["datasets"], strict=True):
+        assert unknown.endswith(f"{robot}-unknown") and (out / "datasets" / f"{robot}-unknown" / "meta").is_dir()
+
+    text = (out / "report" / "report.md").read_text()
+    for section in ("## Monitoring world", "(table S3)", "(table S4)", "## Goals"):
+        assert section in text
+    results = json.loads((out / "report" / "results.json").read_text())
+    scores = results["monitoring"]
+    assert scores["runs_per_pair"] == 6 and len(scores["pairs"]) == 16
+    assert all({"iail", "density", "description"} <= set(pair) for pair in scores["pairs"])
+    assert set(scores["statistics"]) == {"density", "description"}
+    summary = stages["evaluate"]["summary"]
+    assert summary["monitoring.density.paper_mean_delta"] == 1.4
+
+    # Seed 0's models carry the world's alias; the team world's `production` is left alone.
+    registry = ModelRegistry(uri=uri)
+    bundle = registry.version_info(f"models:/{INTENTION_MODEL}@monitoring")
+    assert bundle.ref == stages["intention"]["ref"] and "production" not in bundle.aliases
+    pepper = registry.version_info("models:/iail-generator-monitor_pepper@monitoring")
+    assert pepper.ref == stages["generators"]["refs"]["monitor_pepper"]
+    assert results["models"]["seed 0 generator monitor_pepper"] == pepper.ref
+
+    again = run_iail(*args)
+    assert again.exit_code == 0, again.stderr
+    assert json.loads(again.stdout)["ran"] == []
+
+    # Fewer runs per pair change what is evaluated, not what is trained: the evaluation alone is redone.
+    fewer = run_iail(*args, "--runs", "4")
+    assert fewer.exit_code == 0, fewer.stderr
+    assert json.loads(fewer.stdout)["ran"] == ["evaluate"]
+    assert json.loads((out / "report" / "results.json").read_text())["monitoring"]["runs_per_pair"] == 4
+
+    # A second training seed: its own generators, samples and intention space, seed 0's stages kept; pooled.
+    two = run_iail(*args, "--runs", "4", "--seeds", "2")
+    assert two.exit_code == 0, two.stderr
+    grown = json.loads(two.stdout)
+    assert grown["ran"] == ["generators@seed1", "unknown@seed1", "intention@seed1", "evaluate"]
+    assert set(grown["stages"]["generators@seed1"]["refs"].values()).isdisjoint(stages["generators"]["refs"].values())
+    assert json.loads((out / "report" / "results.json").read_text())["seeds"] == [0, 1]
+    seed1 = registry.version_info(f"models:/{INTENTION_MODEL}@monitoring-seed1")
+    assert seed1.ref == grown["stages"]["intention@seed1"]["ref"] != bundle.ref
+
+
+def test_the_presets_are_the_measured_settings():
+    monitoring, picking = ProtocolSettings.for_world("monitoring"), ProtocolSettings.for_world("picking")
+    assert (monitoring.episodes_per_robot, monitoring.unknown_per_robot, monitoring.runs) == (300, 30_000, 500)
+    assert not monitoring.generator_select_items
+    assert (picking.episodes_per_robot, picking.unknown_per_robot) == (3000, 3000)
+    assert picking.generator_select_items and (picking.generator_path_weight, picking.generator_beta_kl) == (3.0, 10.0)
+    fast = ProtocolSettings.for_world("picking", "fast")
+    assert fast.generator_select_items and fast.episodes_per_robot < picking.episodes_per_robot
+    with pytest.raises(IailError, match="'team' is not one of monitoring, picking"):
+        ProtocolSettings.for_world("team")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["protocol", "team"], "protocol world 'team' is not one of monitoring, picking (the team world: quickstart)"),
+        (["protocol", "picking", "--size", "large"], "protocol size 'large' is not one of fast, default"),
+    ],
+)
+def test_bad_world_or_size_is_one_line_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "never"
+    result = run_iail(*args, "--out", str(out))
+    assert result.exit_code == 2
+    assert result.stderr.strip() == f"error: {message}"
+    assert not out.exists()
