@@ -29,6 +29,15 @@ def protocol(
         int,
         typer.Option("--seeds", min=1, help="Training seeds (the paper: 3); the report pools them (mean ± SD)."),
     ] = 1,
+    unknown: Annotated[
+        int | None,
+        typer.Option(
+            "--unknown",
+            min=1,
+            help="Executed 'unknown' samples per robot and seed (default: the preset's). Changing it redoes the "
+            "samples, the intention space and the evaluation, and keeps the data and generators.",
+        ),
+    ] = None,
     runs: Annotated[
         int | None, typer.Option("--runs", min=1, help="Runs per pair and seed (default: the paper's 500).")
     ] = None,
@@ -47,6 +56,8 @@ def protocol(
     from iail_models.protocol_job import ProtocolSettings, run_protocol_job
 
     settings = replace(ProtocolSettings.for_world(world, size), seeds=seeds)
+    if unknown is not None:
+        settings = replace(settings, unknown_per_robot=unknown)
     if runs is not None:
         settings = replace(settings, runs=runs)
 

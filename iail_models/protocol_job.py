@@ -41,6 +41,13 @@ WORLDS = ("monitoring", "picking")
 SIZES = ("fast", "default")
 # Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
 EVALUATION_ONLY = ("seeds", "runs", "candidates", "baseline_steps")
+STAGE_INPUTS = {
+    "generate": ("episodes_per_robot", "seed"),
+    "annotate": ("seed",),
+    "generators": ("generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl", "seed"),
+    "unknown": ("unknown_per_robot", "seed"),
+    "intention": ("intention_steps", "seed"),
+}
 
 
 @dataclass(frozen=True)
@@ -102,13 +109,11 @@ class ProtocolSettings:
             )
         return preset
 
-    def matches(self, stored: dict[str, Any]) -> bool:
-        """Whether a run recorded with `stored` settings trained with these."""
-
-        def stages(d: dict[str, Any]) -> dict[str, Any]:
-            return {k: v for k, v in d.items() if k not in EVALUATION_ONLY}
-
-        return stages(stored) == stages(asdict(self))
+    def inputs(self, stage: str) -> dict[str, Any]:
+        """The settings stage `stage` (without its seed tag) is made from: a stage is redone when they change, or
+        when a stage before it was, and reused otherwise (more "unknown" samples keep the data and generators)."""
+        fields = STAGE_INPUTS[stage]
+        return {k: v for k, v in asdict(self).items() if k in fields}
 
     def evaluation(self) -> dict[str, Any]:
         return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
@@ -144,20 +149,27 @@ def run_protocol_job(
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     ledger = StageLedger(out / STATE_FILE, fresh=force)
-    recorded = ledger.state.get("settings", {}).get("value")
-    if recorded is not None and (recorded.get("world") != world_name or not settings.matches(recorded["sizes"])):
-        log("settings changed since the last run: starting over")
-        shutil.rmtree(out)
-        out.mkdir(parents=True)
-        ledger.reset()
-    state, done, have = ledger.state, ledger.done, ledger.have
-    state["settings"] = {"value": {"world": world_name, "sizes": asdict(settings)}}
+    recorded = ledger.state.get("world", {}).get("name")
+    if recorded is not None and recorded != world_name:
+        raise IailError(f"{out}: holds the {recorded} protocol, not {world_name}'s: give another --out, or --force")
+    state = ledger.state
+    state["world"] = {"name": world_name}
+
+    def have(name: str, after: bool, *paths: Path) -> bool:
+        """Stage `name` can be reused: the stages it follows were (`after`), its outputs exist, and it was made from
+        the same settings."""
+        base = name.split("@")[0]
+        return after and ledger.have(name, *paths) and state[name].get("inputs") == settings.inputs(base)
+
+    def done(name: str, **outputs: Any) -> None:
+        ledger.done(name, inputs=settings.inputs(name.split("@")[0]), **outputs)
+
     robots = list(world.robots)
     workers = workers or default_workers(len(robots))
     data_dir = out / "datasets"
     datasets = [data_dir / r for r in robots]
 
-    if not have("generate", *datasets):
+    if not (fresh := have("generate", True, *datasets)):
         if data_dir.exists():
             shutil.rmtree(data_dir)
         with stage(f"generate {world_name}-world datasets", len(robots) * settings.episodes_per_robot) as bar:
@@ -166,7 +178,7 @@ def run_protocol_job(
             )
         done("generate", datasets=str(data_dir))
 
-    if not have("annotate"):
+    if not (fresh := have("annotate", fresh)):
         with stage("annotate (automatic, from the world's intents)", len(robots)) as bar:
             versions = {}
             for root in datasets:
@@ -180,7 +192,8 @@ def run_protocol_job(
         suffix = "" if k == 0 else f"-seed{k}"
         unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
 
-        if not have(f"generators{tag}"):
+        reused = have(f"generators{tag}", fresh)
+        if not reused:
             config = GeneratorTrainConfig(
                 steps=settings.generator_steps,
                 seed=seed,
@@ -200,7 +213,7 @@ def run_protocol_job(
             done(f"generators{tag}", refs={r: refs[r] for r in robots})
         generator_refs: dict[str, str] = state[f"generators{tag}"]["refs"]
 
-        if not have(f"unknown{tag}", *unknown_dirs):
+        if not (reused := have(f"unknown{tag}", reused, *unknown_dirs)):
             jobs = []
             for robot, out_dir in zip(robots, unknown_dirs, strict=True):
                 folder, provenance = model_folder(generator_refs[robot], registry_uri)  # the registry is read here
@@ -210,7 +223,7 @@ def run_protocol_job(
                 run_per_robot(draw_unknown_job, jobs, workers, lambda _i, _r: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
-        if not have(f"intention{tag}"):
+        if not have(f"intention{tag}", reused):
             config = IntentionTrainConfig(steps=settings.intention_steps, seed=seed)
             job = (datasets, config, unknown_dirs, out / "runs" / f"intention{suffix}")
             with stage(f"train the intention space{tag}", 1) as bar:
@@ -226,7 +239,7 @@ def run_protocol_job(
     models = [bundle for _, bundle in trained]
     evaluated = state.get("evaluate", {})
     if (
-        not have("evaluate", report_dir / "report.md")
+        not ledger.have("evaluate", report_dir / "report.md")
         or evaluated.get("settings") != settings.evaluation()
         or evaluated.get("models") != models
     ):
@@ -244,6 +257,6 @@ def run_protocol_job(
             world_seed=settings.seed,
         )
         _, summary = run_evaluation(request, stage)
-        done("evaluate", report=str(report_dir / "report.md"), summary=summary, settings=settings.evaluation(),
-             models=models)  # fmt: skip
-    return PipelineResult(out, {k: v for k, v in state.items() if k != "settings"}, ledger.ran)
+        ledger.done("evaluate", report=str(report_dir / "report.md"), summary=summary,
+                    settings=settings.evaluation(), models=models)  # fmt: skip
+    return PipelineResult(out, {k: v for k, v in state.items() if k != "world"}, ledger.ran)

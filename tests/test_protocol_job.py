@@ -71,6 +71,22 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
     seed1 = registry.version_info(f"models:/{INTENTION_MODEL}@monitoring-seed1")
     assert seed1.ref == grown["stages"]["intention@seed1"]["ref"] != bundle.ref
 
+    # More "unknown" samples keep the data and the generators of both seeds; what is made from the samples is redone.
+    more = run_iail(*args, "--runs", "4", "--seeds", "2", "--unknown", "60")
+    assert more.exit_code == 0, more.stderr
+    assert json.loads(more.stdout)["ran"] == [
+        "unknown", "intention", "unknown@seed1", "intention@seed1", "evaluate"
+    ]  # fmt: skip
+
+    # The folder holds the monitoring protocol: asking it for another world's is one line, and nothing is touched.
+    other = run_iail("protocol", "picking", "--size", "fast", "--out", str(out), "--registry-uri", uri)
+    assert other.exit_code == 2
+    assert (
+        other.stderr.strip()
+        == f"error: {out}: holds the monitoring protocol, not picking's: give another --out, or --force"
+    )
+    assert json.loads((out / "protocol.json").read_text())["world"] == {"name": "monitoring"}
+
 
 def test_the_presets_are_the_measured_settings():
     monitoring, picking = ProtocolSettings.for_world("monitoring"), ProtocolSettings.for_world("picking")
