@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, print_json, progress_bar
+from cli.common import JsonFlag, console, err_console, print_json, progress_bar
 
 
 def protocol(
@@ -65,7 +65,8 @@ def protocol(
         return progress_bar(description, total, enabled=not as_json)
 
     result = run_protocol_job(
-        world, out, settings, force=force, registry_uri=registry_uri, stage=stage, log=lambda m: console.print(m),
+        world, out, settings, force=force, registry_uri=registry_uri, stage=stage,
+        log=lambda m: (err_console if as_json else console).print(m, soft_wrap=True, markup=False),  # stdout: JSON
         workers=workers,
     )  # fmt: skip
     if as_json:

@@ -5,7 +5,8 @@ Each training seed trains its own generators, samples and intention space on the
 
 The stages are the CLI's own (`iail sim generate`, `iail annotate auto`, `iail train generator`, `iail annotate
 unknown --mode executed`, `iail train intention`, `iail eval monitoring|picking`), with the settings measured best
-(docs/lab-notebook.md): they record what they made in `protocol.json` and a re-run reuses it, as the quickstart does.
+(docs/lab-notebook.md). Each stage records what it made, and the settings it was made from, in `protocol.json`; a
+re-run redoes only the stages whose settings changed and those after them, and reuses the rest.
 IAIL runs with the paper's rules (its fixed thresholds, Eq. 10's argmax), as the protocols' numbers were measured.
 """
 
@@ -158,8 +159,13 @@ def run_protocol_job(
     def have(name: str, after: bool, *paths: Path) -> bool:
         """Stage `name` can be reused: the stages it follows were (`after`), its outputs exist, and it was made from
         the same settings."""
-        base = name.split("@")[0]
-        return after and ledger.have(name, *paths) and state[name].get("inputs") == settings.inputs(base)
+        if not (after and ledger.have(name, *paths)):
+            return False
+        made_from, now = state[name].get("inputs", {}), settings.inputs(name.split("@")[0])
+        if made_from != now:
+            changed = ", ".join(f"{k} {made_from.get(k)} -> {v}" for k, v in now.items() if made_from.get(k) != v)
+            log(f"{name}: settings changed ({changed}): redone, and every stage after it")
+        return made_from == now
 
     def done(name: str, **outputs: Any) -> None:
         ledger.done(name, inputs=settings.inputs(name.split("@")[0]), **outputs)

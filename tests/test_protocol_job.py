@@ -74,6 +74,7 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
     # More "unknown" samples keep the data and the generators of both seeds; what is made from the samples is redone.
     more = run_iail(*args, "--runs", "4", "--seeds", "2", "--unknown", "60")
     assert more.exit_code == 0, more.stderr
+    assert "unknown: settings changed (unknown_per_robot 48 -> 60): redone, and every stage after it" in more.stderr
     assert json.loads(more.stdout)["ran"] == [
         "unknown", "intention", "unknown@seed1", "intention@seed1", "evaluate"
     ]  # fmt: skip
