@@ -161,3 +161,12 @@ def progress_bar(description: str, total: int | None, enabled: bool = True) -> I
                 progress.update(task, description=text)
 
         yield _Bar()
+
+
+def print_stage_times(result: Any) -> None:
+    """The time line of a resumable pipeline's summary (`PipelineResult`: the quickstart's, `iail protocol`'s)."""
+    times = result.stage_times()
+    if times:
+        spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
+        reused = "" if len(times) == len(result.stages) else "; the other stages were reused"
+        console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")

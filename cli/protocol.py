@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, err_console, print_json, progress_bar
+from cli.common import JsonFlag, console, err_console, print_json, print_stage_times, progress_bar
 
 
 def protocol(
@@ -83,8 +83,4 @@ def protocol(
     for key, value in sorted(st["evaluate"].get("summary", {}).items()):
         if isinstance(value, int | float):
             console.print(f"  {key:40s} {value}")
-    times = result.stage_times()
-    if times:
-        spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
-        reused = "" if len(times) == len(st) else "; the other stages were reused"
-        console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")
+    print_stage_times(result)

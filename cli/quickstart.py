@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, err_console, print_json, progress_bar
+from cli.common import JsonFlag, console, err_console, print_json, print_stage_times, progress_bar
 from iail_data.errors import IailError
 
 
@@ -83,8 +83,4 @@ def quickstart(
         if isinstance(value, int | float):
             console.print(f"  {key:30s} {value}")
     console.print(f"  recording       {st['rollout']['recording']}  (open with: rerun {st['rollout']['recording']})")
-    times = result.stage_times()
-    if times:
-        spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
-        reused = "" if len(times) == len(st) else "; the other stages were reused"
-        console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")
+    print_stage_times(result)

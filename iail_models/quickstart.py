@@ -21,7 +21,7 @@ from iail_data.paths import iail_home
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import sample_scenarios, save_scenarios
-from iail_models.evaluation.runner import EvalRequest, run_evaluation
+from iail_models.evaluation.runner import EvalRequest, Stage, no_progress, run_evaluation
 from iail_models.generator import Generator
 from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
@@ -195,23 +195,6 @@ class QuickstartSettings:
 
 QuickstartResult = PipelineResult  # the name the quickstart's callers know
 
-Stage = Callable[[str, int], Any]  # (description, total) -> progress context with .advance()
-
-
-class _Silent:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def advance(self, n: int = 1) -> None:
-        return None
-
-
-def _no_progress(description: str, total: int) -> _Silent:
-    return _Silent()
-
 
 def default_out() -> Path:
     return iail_home() / "quickstart"
@@ -222,7 +205,7 @@ def run_quickstart(
     settings: QuickstartSettings | None = None,
     force: bool = False,
     registry_uri: str | None = None,
-    stage: Stage = _no_progress,
+    stage: Stage = no_progress,
     log: Callable[[str], None] = lambda _m: None,
     workers: int | None = None,
 ) -> QuickstartResult:
