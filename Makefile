@@ -65,7 +65,7 @@ bench: setup
 	$(PY) bench/run.py
 
 # The full protocols: the team world's on the quickstart's bundle, then the two agent-to-agent worlds from scratch over
-# the paper's three training seeds (`iail protocol`; about an hour each on 2 cores).
+# the paper's three training seeds (`iail protocol`; one seed took 27 min for monitoring, 11 for picking, on 2 cores).
 eval: setup
 	$(VENV)/bin/iail eval all --model models:/iail-intention@production --out $${IAIL_HOME:-$$HOME/.cache/iail}/reports/eval
 	$(VENV)/bin/iail protocol monitoring --seeds 3
