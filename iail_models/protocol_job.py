@@ -76,12 +76,12 @@ class ProtocolSettings:
         generators (one seed, 500 runs per pair), 300 / 3,000 / 30,000 samples gave average differences over density
         0.88 / 1.00 / 1.14 (paper 1.40) and over description 0.85 / 0.84 / 0.94 (paper 0.94): the executed samples
         teach each motion encoder which of its own motions watch which box, and the rare ones (the Drone's red box,
-        6% of its samples) need many draws. About 25 min on 2 cores.
+        6% of its samples) need many draws. 27 min for one seed on 2 cores.
 
         picking: 3,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         and 3,000 executed samples each: average differences 0.86 over density (paper 1.11) and 0.94 over
         description (paper 0.63), P < 0.001 on every pair (docs/lab-notebook.md, "With ten times the unknown samples
-        too"). About 25 min on 2 cores.
+        too"). 11 min for one seed on 2 cores.
 
         fast: every stage at smoke-test sizes, for tests (a minute)."""
         if world not in WORLDS:
