@@ -170,3 +170,16 @@ def print_stage_times(result: Any) -> None:
         spent = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
         reused = "" if len(times) == len(result.stages) else "; the other stages were reused"
         console.print(f"  time            {spent} ({sum(times.values()):.0f} s{reused})")
+
+
+def pipeline_hooks(as_json: bool) -> tuple[Callable[[str, int], Any], Callable[[str], None]]:
+    """A resumable pipeline's progress bars and message printer (the quickstart's, `iail protocol`'s): no bars with
+    --json, and messages on stderr then, so that stdout holds the JSON alone."""
+
+    def stage(description: str, total: int):
+        return progress_bar(description, total, enabled=not as_json)
+
+    def log(message: str) -> None:
+        (err_console if as_json else console).print(message, soft_wrap=True, markup=False)
+
+    return stage, log

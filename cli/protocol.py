@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, err_console, print_json, print_stage_times, progress_bar
+from cli.common import JsonFlag, console, pipeline_hooks, print_json, print_stage_times
 
 
 def protocol(
@@ -61,13 +61,9 @@ def protocol(
     if runs is not None:
         settings = replace(settings, runs=runs)
 
-    def stage(description: str, total: int):
-        return progress_bar(description, total, enabled=not as_json)
-
+    stage, log = pipeline_hooks(as_json)
     result = run_protocol_job(
-        world, out, settings, force=force, registry_uri=registry_uri, stage=stage,
-        log=lambda m: (err_console if as_json else console).print(m, soft_wrap=True, markup=False),  # stdout: JSON
-        workers=workers,
+        world, out, settings, force=force, registry_uri=registry_uri, stage=stage, log=log, workers=workers
     )  # fmt: skip
     if as_json:
         print_json(result.to_dict())

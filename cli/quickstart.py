@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.common import JsonFlag, console, err_console, print_json, print_stage_times, progress_bar
+from cli.common import JsonFlag, console, pipeline_hooks, print_json, print_stage_times
 from iail_data.errors import IailError
 
 
@@ -57,13 +57,9 @@ def quickstart(
         raise IailError(f"--fast and --size {size} ask for two sizes: give one")
     settings = replace(QuickstartSettings.named("fast" if fast else size), seeds=seeds)
 
-    def stage(description: str, total: int):
-        return progress_bar(description, total, enabled=not as_json)
-
+    stage, log = pipeline_hooks(as_json)
     result = run_quickstart(
-        out, settings, force=force, registry_uri=registry_uri, stage=stage,
-        log=lambda m: (err_console if as_json else console).print(m, soft_wrap=True, markup=False),  # stdout: JSON
-        workers=workers,
+        out, settings, force=force, registry_uri=registry_uri, stage=stage, log=log, workers=workers
     )  # fmt: skip
     if as_json:
         print_json(result.to_dict())
