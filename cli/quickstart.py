@@ -50,7 +50,8 @@ def quickstart(
 ) -> None:
     """Generate the team world's datasets, annotate them, train the generators, draw "unknown" samples, train the
     intention space, calibrate and register it as `production`, run the team-to-team evaluation with the latent
-    metrics, write the report and a Rerun recording of one team rollout. Re-running reuses what is there."""
+    metrics, write the report and a Rerun recording of one team rollout. Re-running reuses every stage whose settings
+    are unchanged; another size or seed count redoes only the stages made from what changed, and says which."""
     from iail_models.quickstart import QuickstartSettings, run_quickstart
 
     if fast and size not in ("default", "fast"):

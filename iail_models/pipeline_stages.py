@@ -1,8 +1,10 @@
 """What the resumable pipelines (`iail quickstart` on the team world, `iail protocol` on the agent-to-agent worlds)
 share: the ledger of their finished stages, and the per-robot jobs their worker processes run.
 
-A pipeline records each finished stage, with what it produced, in a JSON file in its output folder; a re-run reuses
-every stage whose record and outputs are still there, so an interrupted run continues where it stopped.
+A pipeline records each finished stage, with what it produced and the settings it was made from, in a JSON file in
+its output folder. A re-run reuses every stage whose record and outputs are still there and whose settings are the
+same, as long as every stage before it was reused too; so an interrupted run continues where it stopped, and a
+changed setting redoes only the stages made from it and those after them.
 """
 
 from __future__ import annotations
@@ -10,7 +12,8 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +32,9 @@ class StageLedger:
     ran, each with its wall-clock seconds counted from the previous stage's end (what it cost, registering its
     models included)."""
 
-    def __init__(self, path: Path, fresh: bool = False) -> None:
+    def __init__(self, path: Path, fresh: bool = False, log: Callable[[str], None] = lambda _m: None) -> None:
         self.path = path
+        self.log = log  # where `reusable` says which setting changed
         self.state: dict[str, dict[str, Any]] = {} if fresh or not path.exists() else json.loads(path.read_text())
         self.ran: list[str] = []
         self._last = time.perf_counter()  # when the last stage ended (or this call began)
@@ -42,6 +46,19 @@ class StageLedger:
     def have(self, name: str, *paths: Path) -> bool:
         """Whether stage `name` finished and the outputs it names still exist."""
         return name in self.state and all(p.exists() for p in paths)
+
+    def reusable(self, name: str, inputs: dict[str, Any], after: bool, *paths: Path) -> bool:
+        """Whether stage `name` can be reused: every stage it is made from was (`after`), it finished, the outputs it
+        names still exist, and it was made from the same `inputs` (the settings it reads). A changed setting is said
+        in one line; a stage redone because an earlier one was is not (that one's line said so)."""
+        if not (after and self.have(name, *paths)):
+            return False
+        made_from = self.state[name].get("inputs", {})
+        if made_from != inputs:
+            changed = ", ".join(f"{k} {made_from.get(k)} -> {v}" for k, v in inputs.items() if made_from.get(k) != v)
+            self.log(f"{name}: settings changed ({changed}): redone, and every stage after it")
+            return False
+        return True
 
     def done(self, name: str, **outputs: Any) -> None:
         seconds = round(time.perf_counter() - self._last, 1)
@@ -70,6 +87,12 @@ class PipelineResult:
     def stage_times(self) -> dict[str, float]:
         """Wall-clock seconds of each stage this call ran (a stage's own `seconds`: from the previous stage's end)."""
         return {name: self.stages[name]["seconds"] for name in self.ran if "seconds" in self.stages[name]}
+
+
+def stage_inputs(settings: Any, fields: tuple[str, ...]) -> dict[str, Any]:
+    """The named fields of a pipeline's settings dataclass, as a stage records them (JSON's types: a re-read record
+    compares equal)."""
+    return json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k in fields}))
 
 
 # -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------

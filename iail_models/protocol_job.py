@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,7 @@ from iail_models.pipeline_stages import (
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    stage_inputs,
     train_generator_job,
     train_intention_job,
 )
@@ -40,14 +41,15 @@ from iail_models.training.runs import register_trained
 STATE_FILE = "protocol.json"
 WORLDS = ("monitoring", "picking")
 SIZES = ("fast", "default")
-# Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = ("seeds", "runs", "candidates", "baseline_steps")
+# The settings each stage is made from (seed k's stages, `NAME@seedk`, from the same as seed 0's). The evaluation's
+# change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
 STAGE_INPUTS = {
     "generate": ("episodes_per_robot", "seed"),
     "annotate": ("seed",),
     "generators": ("generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl", "seed"),
     "unknown": ("unknown_per_robot", "seed"),
     "intention": ("intention_steps", "seed"),
+    "evaluate": ("seeds", "runs", "candidates", "baseline_steps", "seed"),
 }
 
 
@@ -113,11 +115,7 @@ class ProtocolSettings:
     def inputs(self, stage: str) -> dict[str, Any]:
         """The settings stage `stage` (without its seed tag) is made from: a stage is redone when they change, or
         when a stage before it was, and reused otherwise (more "unknown" samples keep the data and generators)."""
-        fields = STAGE_INPUTS[stage]
-        return {k: v for k, v in asdict(self).items() if k in fields}
-
-    def evaluation(self) -> dict[str, Any]:
-        return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
+        return stage_inputs(self, STAGE_INPUTS[stage])
 
 
 def default_out(world: str) -> Path:
@@ -149,7 +147,7 @@ def run_protocol_job(
     if force and out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    ledger = StageLedger(out / STATE_FILE, fresh=force)
+    ledger = StageLedger(out / STATE_FILE, fresh=force, log=log)
     recorded = ledger.state.get("world", {}).get("name")
     if recorded is not None and recorded != world_name:
         raise IailError(f"{out}: holds the {recorded} protocol, not {world_name}'s: give another --out, or --force")
@@ -157,15 +155,7 @@ def run_protocol_job(
     state["world"] = {"name": world_name}
 
     def have(name: str, after: bool, *paths: Path) -> bool:
-        """Stage `name` can be reused: the stages it follows were (`after`), its outputs exist, and it was made from
-        the same settings."""
-        if not (after and ledger.have(name, *paths)):
-            return False
-        made_from, now = state[name].get("inputs", {}), settings.inputs(name.split("@")[0])
-        if made_from != now:
-            changed = ", ".join(f"{k} {made_from.get(k)} -> {v}" for k, v in now.items() if made_from.get(k) != v)
-            log(f"{name}: settings changed ({changed}): redone, and every stage after it")
-        return made_from == now
+        return ledger.reusable(name, settings.inputs(name.split("@")[0]), after, *paths)
 
     def done(name: str, **outputs: Any) -> None:
         ledger.done(name, inputs=settings.inputs(name.split("@")[0]), **outputs)
@@ -192,8 +182,9 @@ def run_protocol_job(
                 bar.advance(1)
         done("annotate", versions=versions)
 
-    def train_seed(k: int, pool) -> tuple[dict[str, str], str]:
-        """Generators, "unknown" samples and the intention space of training seed settings.seed + k."""
+    def train_seed(k: int, pool) -> tuple[dict[str, str], str, bool]:
+        """Generators, "unknown" samples and the intention space of training seed settings.seed + k; the refs, and
+        whether every stage was reused."""
         tag, seed, alias = ("" if k == 0 else f"@seed{k}"), settings.seed + k, seed_alias(world_name, k)
         suffix = "" if k == 0 else f"-seed{k}"
         unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
@@ -229,33 +220,31 @@ def run_protocol_job(
                 run_per_robot(draw_unknown_job, jobs, workers, lambda _i, _r: bar.advance(1), pool)
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
-        if not have(f"intention{tag}", reused):
+        if not (reused := have(f"intention{tag}", reused)):
             config = IntentionTrainConfig(steps=settings.intention_steps, seed=seed)
             job = (datasets, config, unknown_dirs, out / "runs" / f"intention{suffix}")
             with stage(f"train the intention space{tag}", 1) as bar:
                 (outcome,) = run_per_robot(train_intention_job, [job], 1, lambda _i, _r: bar.advance(1), pool)
             registered = register_trained(outcome, registry_uri, aliases=[alias])
             done(f"intention{tag}", ref=registered.model_ref, loss=registered.final_loss)
-        return generator_refs, state[f"intention{tag}"]["ref"]
+        return generator_refs, state[f"intention{tag}"]["ref"], reused
 
     with worker_pool(workers) as pool:
         trained = [train_seed(k, pool) for k in range(settings.seeds)]
 
     report_dir = out / "report"
-    models = [bundle for _, bundle in trained]
+    models = [bundle for _, bundle, _ in trained]
     evaluated = state.get("evaluate", {})
-    if (
-        not ledger.have("evaluate", report_dir / "report.md")
-        or evaluated.get("settings") != settings.evaluation()
-        or evaluated.get("models") != models
-    ):
+    if "settings" in evaluated and "inputs" not in evaluated:  # recorded before the evaluation kept its inputs
+        evaluated["inputs"] = {**evaluated.pop("settings"), "seed": state["generate"]["inputs"]["seed"]}
+    if not have("evaluate", all(reused for _, _, reused in trained), report_dir / "report.md"):
         request = EvalRequest(
             what=world_name,
             models=models,
             seeds=list(range(settings.seeds)),
             out=report_dir,
             data=datasets,
-            seed_generators={k: refs for k, (refs, _) in enumerate(trained)},
+            seed_generators={k: refs for k, (refs, _, _) in enumerate(trained)},
             runs=settings.runs,
             candidates=settings.candidates,
             baseline_steps=settings.baseline_steps,
@@ -263,6 +252,5 @@ def run_protocol_job(
             world_seed=settings.seed,
         )
         _, summary = run_evaluation(request, stage)
-        ledger.done("evaluate", report=str(report_dir / "report.md"), summary=summary,
-                    settings=settings.evaluation(), models=models)  # fmt: skip
+        done("evaluate", report=str(report_dir / "report.md"), summary=summary, models=models)
     return PipelineResult(out, {k: v for k, v in state.items() if k != "world"}, ledger.ran)

@@ -1,13 +1,16 @@
 """The main job, end to end on the simulated team world: data, labels, generators, "unknown" samples, the intention
 space, calibrated thresholds, the team-to-team evaluation with latent metrics, and a Rerun recording of one rollout.
 
-Each stage records what it produced in `quickstart.json` inside the output folder; a re-run reuses every stage whose
-output is still there (unless `force`), so an interrupted quickstart continues where it stopped.
+Each stage records what it produced, and the settings it was made from, in `quickstart.json` inside the output
+folder; a re-run reuses every stage whose output is still there and whose settings are unchanged (unless `force`), so
+an interrupted quickstart continues where it stopped, and a changed setting redoes only the stages made from it and
+those after them (`STAGE_INPUTS`).
 """
 
 from __future__ import annotations
 
 import functools
+import json
 import shutil
 from collections.abc import Callable
 from concurrent.futures import Future, as_completed
@@ -33,6 +36,7 @@ from iail_models.pipeline_stages import (
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    stage_inputs,
     train_generator_job,
     train_intention_job,
 )
@@ -43,11 +47,26 @@ from iail_models.training.runs import TrainingOutcome, register_trained
 from iail_models.viz.rollout import save_rollout_view
 
 STATE_FILE = "quickstart.json"
-# Settings that change what is evaluated, not what is trained: more seeds add stages and leave the others standing.
-EVALUATION_ONLY = (
-    "seeds", "situation_runs", "candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first"
-)  # fmt: skip
 WORLD = "team"
+# How the imitators decide (`QuickstartSettings.rules`): read by the evaluation and the recording, by no training.
+RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first")
+# The settings each stage is made from (seed k's stages, `NAME@seedk`, are made from the same ones as seed 0's): a
+# stage is redone when one of them changed or a stage before it was redone. More seeds add stages and leave the others
+# standing; they change only what the evaluation pools.
+STAGE_INPUTS = {
+    "generate": ("episodes_per_robot", "heldout_per_robot", "seed"),
+    "annotate": ("seed",),
+    "generators": (
+        "generator_steps", "generator_width", "generator_lr_schedule", "generator_path_weight", "generator_beta_kl",
+        "seed",
+    ),
+    "unknown": ("unknown_per_robot", "unknown_for", "seed"),
+    "intention": ("intention_steps", "rollout", "seed"),
+    "paper_loss": ("intention_steps", "rollout", "seed"),
+    "calibrate": ("seed",),
+    "evaluate": ("seeds", "scenarios", "situation_runs", *RULES, "seed"),
+    "rollout": ("scenarios", *RULES, "seed"),
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -169,22 +188,13 @@ class QuickstartSettings:
             raise IailError(f"quickstart size {size!r} is not one of {', '.join(presets)}")
         return presets[size]()
 
-    def matches(self, stored: dict[str, Any]) -> bool:
-        """Whether a run recorded with `stored` settings used these; a field added since then counts as its
-        default, which is what that run did (so an upgrade does not start a finished quickstart over)."""
-
-        def stages(d: dict[str, Any]) -> dict[str, Any]:
-            return {k: v for k, v in d.items() if k not in EVALUATION_ONLY}
-
-        return stages({**asdict(QuickstartSettings()), **stored}) == stages(asdict(self))
+    def inputs(self, stage: str) -> dict[str, Any]:
+        """The settings stage `stage` (without its seed tag) is made from, as its record keeps them."""
+        return stage_inputs(self, STAGE_INPUTS[stage])
 
     def unknown_count(self, robot: str) -> int:
         """How many "unknown" samples `robot` draws per training seed."""
         return self.unknown_for.get(robot, self.unknown_per_robot)
-
-    def evaluation(self) -> dict[str, Any]:
-        """The fields only the evaluation depends on: a change re-runs it, not the training before it."""
-        return {k: v for k, v in asdict(self).items() if k in EVALUATION_ONLY}
 
     @property
     def rules(self) -> DecisionRules:
@@ -194,6 +204,19 @@ class QuickstartSettings:
 
 
 QuickstartResult = PipelineResult  # the name the quickstart's callers know
+
+
+def record_inputs_of_older_runs(state: dict[str, Any]) -> None:
+    """Give each stage recorded before stages kept their own settings the ones it was made from: the run's settings
+    as then recorded (the evaluation's own, where it kept them), a field added since counting as its default, which
+    is what that run did. So an upgrade neither starts a finished quickstart over nor misses a changed setting."""
+    made_with = {**asdict(QuickstartSettings()), **state.get("settings", {}).get("value", {})}
+    for name, record in state.items():
+        stage = name.split("@")[0]
+        if stage not in STAGE_INPUTS or "inputs" in record:
+            continue
+        used = {**made_with, **record.get("settings", {})} if stage == "evaluate" else made_with
+        record["inputs"] = json.loads(json.dumps({k: used[k] for k in STAGE_INPUTS[stage]}))
 
 
 def default_out() -> Path:
@@ -217,21 +240,26 @@ def run_quickstart(
     if force and out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    ledger = StageLedger(out / STATE_FILE, fresh=force)
-    if ledger.state.get("settings") and not settings.matches(ledger.state["settings"].get("value", {})):
-        log("settings changed since the last run: starting over")
-        shutil.rmtree(out)
-        out.mkdir(parents=True)
-        ledger.reset()
-    state, done, have = ledger.state, ledger.done, ledger.have
-    state["settings"] = {"value": asdict(settings)}
+    ledger = StageLedger(out / STATE_FILE, fresh=force, log=log)
+    state = ledger.state
+    record_inputs_of_older_runs(state)
+    state["settings"] = {"value": asdict(settings)}  # the last run's, for people reading the file
+
+    def have(name: str, after: bool, *paths: Path) -> bool:
+        """Stage `name` can be reused: the stages it is made from were (`after`), its outputs exist, and its
+        settings are unchanged."""
+        return ledger.reusable(name, settings.inputs(name.split("@")[0]), after, *paths)
+
+    def done(name: str, **outputs: Any) -> None:
+        ledger.done(name, inputs=settings.inputs(name.split("@")[0]), **outputs)
+
     world = load_world(WORLD)
     robots = list(world.robots)
     workers = workers or default_workers(len(robots))
     data_dir, heldout_dir = out / "datasets", out / "heldout"
 
     # 1. datasets (training + a held-out set drawn with another seed for calibration)
-    if not have("generate", *(data_dir / r for r in robots), *(heldout_dir / r for r in robots)):
+    if not (fresh := have("generate", True, *(data_dir / r for r in robots), *(heldout_dir / r for r in robots))):
         for d in (data_dir, heldout_dir):
             if d.exists():
                 shutil.rmtree(d)
@@ -247,7 +275,7 @@ def run_quickstart(
         done("generate", datasets=str(data_dir), heldout=str(heldout_dir))
 
     # 2. labels
-    if not have("annotate"):
+    if not (fresh := have("annotate", fresh)):
         with stage("annotate (automatic, from the world's intents)", 2 * len(robots)) as bar:
             versions = {}
             for root in [*(data_dir / r for r in robots), *(heldout_dir / r for r in robots)]:
@@ -255,10 +283,11 @@ def run_quickstart(
                 bar.advance(1)
         done("annotate", versions=versions)
 
-    def train_seed(k: int) -> tuple[dict[str, str], str, str]:
+    def train_seed(k: int) -> tuple[dict[str, str], str, str, bool]:
         """Stages 3-6 for training seed k (settings.seed + k): generators, "unknown" samples, both intention spaces
         and their calibration. Seed 0's stages keep their names and aliases (`production`); seed k's carry `@seedk`,
-        so one folder and one registry hold every seed. Returns (generator refs, bundle ref, paper-loss bundle ref)."""
+        so one folder and one registry hold every seed. Returns (generator refs, bundle ref, paper-loss bundle ref,
+        whether every stage was reused)."""
         tag, seed = ("" if k == 0 else f"@seed{k}"), settings.seed + k
         suffix = "" if k == 0 else f"-seed{k}"
 
@@ -271,7 +300,7 @@ def run_quickstart(
 
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
         early_unknown: dict[str, Future] = {}
-        if not have(f"generators{tag}"):
+        if not (reused := have(f"generators{tag}", fresh)):
             refs = {}
             config = GeneratorTrainConfig(
                 steps=settings.generator_steps,
@@ -283,7 +312,7 @@ def run_quickstart(
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             aliases = ["production"] if k == 0 else [f"seed{k}"]
-            draw_early = pool is not None and not have(f"unknown{tag}")
+            draw_early = pool is not None  # new generators: new samples
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:
 
                 def register(i: int, outcome: TrainingOutcome) -> None:  # here, while the other robots still train
@@ -301,7 +330,7 @@ def run_quickstart(
 
         # 4. "unknown" samples, labelled by what they do when executed in the world (started by the generators'
         # stage when it had a pool)
-        if not have(f"unknown{tag}", *unknown_dirs):
+        if not (reused := have(f"unknown{tag}", reused, *unknown_dirs)):
             with stage(f"draw 'unknown' samples{tag} (executed labelling, {workers} at a time)", len(robots)) as bar:
                 if early_unknown:
                     for future in as_completed(early_unknown.values()):
@@ -334,9 +363,9 @@ def run_quickstart(
         # 5. the intention space, trained jointly on every robot's labelled data plus the unknown samples, side by
         # side with the ablation's: the same data and steps under the paper's loss
         jobs = {}
-        if not have(f"intention{tag}"):
+        if not (intention_reused := have(f"intention{tag}", reused)):
             jobs["intention"] = intention_job("improved", "intention")
-        if not have(f"paper_loss{tag}"):
+        if not (paper_reused := have(f"paper_loss{tag}", reused)):
             jobs["paper_loss"] = intention_job("paper", "intention-paper-loss")
         paper_ref = None
         if jobs:
@@ -354,7 +383,8 @@ def run_quickstart(
 
         # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`. A
         # bundle calibrated before calibration stored the held-out intents (for the intent check) is calibrated again.
-        if not have(f"calibrate{tag}") or not state[f"calibrate{tag}"].get(KNOWN_INTENTS):
+        calibrated_reused = have(f"calibrate{tag}", intention_reused) and state[f"calibrate{tag}"].get(KNOWN_INTENTS)
+        if not calibrated_reused:
             with stage(f"calibrate thresholds on held-out data and decisions{tag}", 1) as bar:
                 calibrated = calibrate(state[f"intention{tag}"]["ref"], ["production" if k == 0 else f"seed{k}"])
                 bar.advance(1)
@@ -367,7 +397,8 @@ def run_quickstart(
 
         # 6b. the ablation's intention space, calibrated the same way (again from its calibrated version, when that
         # was calibrated before the held-out intents were stored)
-        if not have(f"paper_loss{tag}") or not state[f"paper_loss{tag}"].get(KNOWN_INTENTS):
+        paper_reused = paper_reused and state[f"paper_loss{tag}"].get(KNOWN_INTENTS)
+        if not paper_reused:
             with stage(f"calibrate the paper's-loss intention space{tag} (ablation)", 1) as bar:
                 calibrated = calibrate(paper_ref or state[f"paper_loss{tag}"]["ref"], [f"ablation-paper-loss{suffix}"])
                 bar.advance(1)
@@ -376,54 +407,42 @@ def run_quickstart(
                 ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
                 **{KNOWN_INTENTS: True},
             )
-        return generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
+        refs = generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
+        return *refs, bool(calibrated_reused and paper_reused)
 
     # One pool for every seed's per-robot stages and the evaluation's background parts: its workers import this module
     # once, not once per stage.
     with worker_pool(workers) as pool:
         trained_seeds = [train_seed(k) for k in range(settings.seeds)]
-        generator_refs, bundle_ref, _ = trained_seeds[0]
+        generator_refs, bundle_ref, _, seed0_reused = trained_seeds[0]
 
-        # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations
+        # 7. the team-to-team evaluation (Tables 1-2), the latent metrics (Tables 3-5) and the ablations, redone when
+        # a stage before it was (a bundle calibrated again): the report must be of these models
         report_dir = out / "report"
-        # An evaluation recorded before a field existed ran with its default (as `matches` reads the training's).
-        evaluated_as = {**QuickstartSettings().evaluation(), **state.get("evaluate", {}).get("settings", {})}
-        models = [bundle for _, bundle, _ in trained_seeds]
-        # Re-run when a stage before it was redone (a bundle calibrated again): the report must be of these models.
-        evaluated = state.get("evaluate", {}).get("models")
-        if (
-            not have("evaluate", report_dir / "report.md")
-            or evaluated_as != settings.evaluation()
-            or evaluated != models
-        ):
+        models = [bundle for _, bundle, _, _ in trained_seeds]
+        if not have("evaluate", all(reused for *_, reused in trained_seeds), report_dir / "report.md"):
             request = EvalRequest(
                 what="all",
                 models=models,
                 seeds=list(range(settings.seeds)),
                 out=report_dir,
-                seed_generators={k: refs for k, (refs, _, _) in enumerate(trained_seeds)},
+                seed_generators={k: refs for k, (refs, *_) in enumerate(trained_seeds)},
                 scenarios=settings.scenarios,
                 candidates=settings.candidates,
                 rules=settings.rules,
                 registry_uri=registry_uri,
                 world_seed=settings.seed,
                 situation_runs=settings.situation_runs,
-                paper_loss_models=[paper for _, _, paper in trained_seeds],
+                paper_loss_models=[paper for _, _, paper, _ in trained_seeds],
                 heldout=[heldout_dir / r for r in robots],
             )
             _, summary = run_evaluation(request, stage, pool)
-            done(
-                "evaluate",
-                report=str(report_dir / "report.md"),
-                summary=summary,
-                settings=settings.evaluation(),
-                models=models,
-            )
+            done("evaluate", report=str(report_dir / "report.md"), summary=summary, models=models)
 
     # 8. a Rerun recording of one team rollout
     recording = out / "team-rollout.rrd"
-    # Redone when the bundle it shows changed (calibrated again): the recording is of the models in the report.
-    if not have("rollout", recording) or state["rollout"].get("model") != bundle_ref:
+    # Redone when seed 0's bundle or generators were (calibrated again): the recording is of the models in the report.
+    if not have("rollout", seed0_reused, recording):
         scenario_file = out / "scenarios.json"
         save_scenarios(sample_scenarios(world, max(1, settings.scenarios), settings.seed), scenario_file)
         with stage("record one team rollout in Rerun", 1) as bar:

@@ -4,12 +4,12 @@ part, `production` points at the calibrated bundle, and a second run reuses ever
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, fields, replace
 
 import pytest
 
 from iail_data.errors import IailError
-from iail_models.quickstart import QuickstartSettings
+from iail_models.quickstart import STAGE_INPUTS, QuickstartSettings, record_inputs_of_older_runs, run_quickstart
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
 from tests.cli_runner import run_iail
@@ -124,12 +124,15 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert all(s["runs"] == 4 for s in pooled["team"]["situations"])  # 2 runs x 2 seeds
     assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
 
-    # A run recorded before calibration stored the held-out intents (the intent check's): seed 0's two bundles are
-    # calibrated again and the report and the recording redone with them; nothing trained is.
+    # A run recorded before calibration stored the held-out intents (the intent check's), and before each stage kept
+    # the settings it was made from: seed 0's two bundles are calibrated again and the report and the recording
+    # redone with them; nothing trained is, and nothing starts over.
     state_file = out / "quickstart.json"
     state = json.loads(state_file.read_text())
     for name in ("calibrate", "paper_loss"):
         del state[name]["known_intents"]
+    for record in state.values():
+        record.pop("inputs", None)
     state_file.write_text(json.dumps(state))
     upgraded = run_iail("quickstart", "--fast", "--seeds", "2", "--out", str(out), "--registry-uri", uri, "--json")
     assert upgraded.exit_code == 0, upgraded.stderr
@@ -141,9 +144,20 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
         json.loads((out / "report" / "results.json").read_text())["models"]["seed 0 intention bundle"]
         == now["calibrate"]["ref"]
     )
+    assert now["generators@seed1"]["inputs"] == QuickstartSettings.fast().inputs("generators")
+
+    # A setting only the evaluation and the recording read: those two are redone, and the log says why.
+    messages: list[str] = []
+    fewer = replace(QuickstartSettings.fast(), seeds=2, scenarios=3)
+    result = run_quickstart(out, fewer, registry_uri=uri, log=messages.append)
+    assert result.ran == ["evaluate", "rollout"]
+    assert messages == [
+        f"{name}: settings changed (scenarios 4 -> 3): redone, and every stage after it" for name in result.ran
+    ]
+    assert " --scenarios 3 " in (out / "report" / "report.md").read_text()  # the command that reproduces it
 
 
-def test_size_presets_and_settings_recorded_before_a_field_existed():
+def test_size_presets_and_the_settings_each_stage_is_made_from():
     large = QuickstartSettings.named("large")
     default = QuickstartSettings.named("default")
     assert large.rollout and not default.rollout
@@ -153,34 +167,56 @@ def test_size_presets_and_settings_recorded_before_a_field_existed():
     assert QuickstartSettings.named("fast") == QuickstartSettings.fast()
     with pytest.raises(IailError, match="'huge' is not one of fast, default, large"):
         QuickstartSettings.named("huge")
-    # A quickstart recorded before `rollout` existed ran without rollouts: it matches the default, not `large`.
-    older = {k: v for k, v in asdict(default).items() if k != "rollout"}
-    assert default.matches(older) and not large.matches(older)
-    # ...and one recorded before the generators' width and schedule were settings trained them at 128, constant.
-    narrow = {k: v for k, v in asdict(large).items() if k not in ("generator_width", "generator_lr_schedule")}
-    assert not large.matches(narrow) and large.matches(
-        {**narrow, "generator_width": 256, "generator_lr_schedule": "cosine"}
-    )
-    assert not default.matches({**older, "episodes_per_robot": 60})
-    # What only the evaluation reads (seeds to pool, candidates, situation runs) never starts the training over.
     assert large.candidates == 4096 and default.candidates == 256
     assert (large.consensus, default.consensus) == (16, 1)
     assert (large.intent_check, default.intent_check) == (True, False)
     assert (large.min_passing, default.min_passing) == (8, 1)
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
-    evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
-                       "min_passing": 8, "allocation": "most-passing", "exact_first": True}  # fmt: skip
-    assert default.matches({**older, **evaluation_only})
-    # Pepper draws more "unknown" samples than the others at the large size; a record from before `unknown_for`
-    # existed drew the same count for every robot.
+    # Pepper draws more "unknown" samples than the others at the large size.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300
-    assert default.matches({k: v for k, v in asdict(default).items() if k != "unknown_for"})
-    assert not large.matches({k: v for k, v in asdict(large).items() if k != "unknown_for"})
-    assert default.evaluation() == {
-        "seeds": 1, "situation_runs": 10, "candidates": 256, "consensus": 1, "intent_check": False, "min_passing": 1,
-        "allocation": "best-v", "exact_first": False,
-    }  # fmt: skip
+
+    # Every setting is read by some stage, so that no change goes unnoticed.
+    assert set().union(*STAGE_INPUTS.values()) == {f.name for f in fields(QuickstartSettings)}
+    # What only the evaluation reads (seeds to pool, scenarios, candidates, the decision rules) redoes no training.
+    evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
+                       "min_passing": 8, "allocation": "most-passing", "exact_first": True,
+                       "scenarios": 12}  # fmt: skip
+    changed = replace(default, **evaluation_only)
+    trained = ("generate", "annotate", "generators", "unknown", "intention", "paper_loss", "calibrate")
+    assert all(changed.inputs(s) == default.inputs(s) for s in trained)
+    assert changed.inputs("evaluate") != default.inputs("evaluate") and changed.inputs("rollout")["scenarios"] == 12
+    assert default.inputs("evaluate")["seeds"] == 1 and "seeds" not in default.inputs("rollout")
+    # Pepper's count is the samples' setting alone.
+    assert [s for s in STAGE_INPUTS if large.inputs(s) != replace(large, unknown_for={}).inputs(s)] == ["unknown"]
+
+
+def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_from():
+    default, large = QuickstartSettings(), QuickstartSettings.large()
+    # Recorded before `rollout`, the generators' width and schedule, and `unknown_for` were settings: that run used
+    # their defaults (no rollouts, 128 wide, constant, one count for every robot).
+    older = {k: v for k, v in asdict(large).items()
+             if k not in ("rollout", "generator_width", "generator_lr_schedule", "unknown_for")}  # fmt: skip
+    state = {
+        "settings": {"value": older},
+        "generators@seed1": {"refs": {}},
+        "unknown": {"datasets": []},
+        "intention": {"ref": "models:/iail-intention/1"},
+        "evaluate": {"settings": {"candidates": 1024}},  # the evaluation kept its own
+        "rollout": {"inputs": {"scenarios": 5}},  # recorded since: left as it is
+    }
+    record_inputs_of_older_runs(state)
+    assert state["generators@seed1"]["inputs"] == replace(
+        large, generator_width=128, generator_lr_schedule="constant"
+    ).inputs("generators")
+    assert state["unknown"]["inputs"] == replace(large, unknown_for={}).inputs("unknown") != large.inputs("unknown")
+    assert state["intention"]["inputs"] == replace(large, rollout=False).inputs("intention")
+    assert state["evaluate"]["inputs"] == replace(large, candidates=1024).inputs("evaluate")
+    assert state["rollout"]["inputs"] == {"scenarios": 5}
+    # Nothing recorded at all (a first run): nothing to fill in.
+    empty: dict = {}
+    record_inputs_of_older_runs(empty)
+    assert empty == {} and default.inputs("annotate") == {"seed": 0}
 
 
 def test_bad_size_is_one_line_and_writes_nothing(tmp_path):
