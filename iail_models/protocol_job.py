@@ -165,7 +165,7 @@ def run_protocol_job(
     data_dir = out / "datasets"
     datasets = [data_dir / r for r in robots]
 
-    if not (fresh := have("generate", True, *datasets)):
+    if not (data_reused := have("generate", True, *datasets)):
         if data_dir.exists():
             shutil.rmtree(data_dir)
         with stage(f"generate {world_name}-world datasets", len(robots) * settings.episodes_per_robot) as bar:
@@ -174,7 +174,7 @@ def run_protocol_job(
             )
         done("generate", datasets=str(data_dir))
 
-    if not (fresh := have("annotate", fresh)):
+    if not (data_reused := have("annotate", data_reused)):
         with stage("annotate (automatic, from the world's intents)", len(robots)) as bar:
             versions = {}
             for root in datasets:
@@ -189,7 +189,7 @@ def run_protocol_job(
         suffix = "" if k == 0 else f"-seed{k}"
         unknown_dirs = [data_dir / f"{r}-unknown{suffix}" for r in robots]
 
-        reused = have(f"generators{tag}", fresh)
+        reused = have(f"generators{tag}", data_reused)
         if not reused:
             config = GeneratorTrainConfig(
                 steps=settings.generator_steps,

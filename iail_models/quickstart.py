@@ -259,7 +259,7 @@ def run_quickstart(
     data_dir, heldout_dir = out / "datasets", out / "heldout"
 
     # 1. datasets (training + a held-out set drawn with another seed for calibration)
-    if not (fresh := have("generate", True, *(data_dir / r for r in robots), *(heldout_dir / r for r in robots))):
+    if not (data_reused := have("generate", True, *(data_dir / r for r in robots), *(heldout_dir / r for r in robots))):
         for d in (data_dir, heldout_dir):
             if d.exists():
                 shutil.rmtree(d)
@@ -275,7 +275,7 @@ def run_quickstart(
         done("generate", datasets=str(data_dir), heldout=str(heldout_dir))
 
     # 2. labels
-    if not (fresh := have("annotate", fresh)):
+    if not (data_reused := have("annotate", data_reused)):
         with stage("annotate (automatic, from the world's intents)", 2 * len(robots)) as bar:
             versions = {}
             for root in [*(data_dir / r for r in robots), *(heldout_dir / r for r in robots)]:
@@ -300,7 +300,7 @@ def run_quickstart(
 
         # 3. generators, one per robot: trained side by side, then registered here (workers never write the registry)
         early_unknown: dict[str, Future] = {}
-        if not (reused := have(f"generators{tag}", fresh)):
+        if not (reused := have(f"generators{tag}", data_reused)):
             refs = {}
             config = GeneratorTrainConfig(
                 steps=settings.generator_steps,
