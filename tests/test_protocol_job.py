@@ -42,6 +42,17 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
     assert set(scores["statistics"]) == {"density", "description"}
     summary = stages["evaluate"]["summary"]
     assert summary["monitoring.density.paper_mean_delta"] == 1.4
+    # Every candidate of the first seed executed, pair by pair: what the generators offered and how IAIL ranked it.
+    assert "### Every candidate executed (where IAIL's score is lost; first seed, 6 runs per pair" in text
+    audit = scores["candidate_audit"]
+    assert [(a["demonstrator"], a["learner"]) for a in audit] == [
+        (p["demonstrator"], p["learner"]) for p in scores["pairs"]
+    ]
+    for a in audit:
+        assert a["runs"] == 6 and a["candidates"] == 256 and 0.0 <= a["right"] <= a["offered"] <= 1.0
+        assert -1.0 <= a["chosen"] <= 1.0 and (a["chosen"] <= 0 or a["offered"] > 0)  # a right choice was offered
+        assert 0 <= a["passing_right"] + a["passing_wrong"] <= 256
+        assert all(v is None or 0.0 <= v <= 1.0 for v in (a["auc_aligned"], a["auc_valid"]))
 
     # Seed 0's models carry the world's alias; the team world's `production` is left alone.
     registry = ModelRegistry(uri=uri)

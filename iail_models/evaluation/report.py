@@ -19,6 +19,7 @@ from iail_data.errors import IailError
 from iail_models.evaluation import figures
 from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import AblationRow
+from iail_models.evaluation.candidate_audit import CandidateAudit
 from iail_models.evaluation.generator_quality import GeneratorQuality
 from iail_models.evaluation.latent_metrics import SeedStat, SeedSummary
 from iail_models.evaluation.paper_numbers import Pair
@@ -82,6 +83,8 @@ class ReportInputs:
     # training seed -> the team's thresholds as used (`Thresholds.to_dict()` plus the learners they were used for)
     thresholds: dict[int, dict] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    # world -> every pair's candidates executed (`candidate_audit`): where the world's IAIL score is lost
+    audits: dict[str, list[CandidateAudit]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -683,6 +686,41 @@ def _ablation_section(rows: list[AblationRow], results: dict) -> list[str]:
     return lines
 
 
+def _audit_section(world: str, audits: list[CandidateAudit], results: dict) -> list[str]:
+    """Every candidate executed, pair by pair (`iail_models.evaluation.candidate_audit`)."""
+    first = audits[0]
+    lines = [
+        f"### Every candidate executed (where IAIL's score is lost; first seed, {first.runs} runs per pair, "
+        f"{first.candidates} candidates)",
+        "",
+        "All of the learner's candidates run from the protocol's own starts and are scored like its chosen one. "
+        "Offered: runs where some candidate scores above 0; right: candidates that do; passing: candidates per run "
+        "through both thresholds; chosen: Eq. 10's choice's mean score here; AUC: within a run, how often a right "
+        "candidate has the higher V_aligned than one that is not, and a candidate achieving some task the higher "
+        "V_valid than one achieving none (0.5: not told apart).",
+        "",
+    ]
+
+    def auc(value: float | None) -> str:
+        return "-" if value is None else f"{value:.3f}"
+
+    rows = [
+        [
+            Pair(a.demonstrator, a.learner).label(),
+            f"{a.offered:.2f}",
+            f"{a.right:.3f}",
+            f"{a.passing_right:.1f} / {a.passing_wrong:.1f}",
+            f"{a.chosen:.3f}",
+            auc(a.auc_aligned),
+            auc(a.auc_valid),
+        ]
+        for a in audits
+    ]
+    header = ["pair", "offered", "right", "passing right / wrong", "chosen", "AUC V_aligned", "AUC V_valid"]
+    results.setdefault(world, {})["candidate_audit"] = [a.to_dict() for a in audits]
+    return lines + _table(header, rows)
+
+
 def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, list[Path]]:
     """Draw the figures into `directory/figures` and return the markdown text and the results dict."""
     figure_dir = directory / "figures"
@@ -714,6 +752,8 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
             part, drawn = _world_section(scores, figure_dir, results)
             lines += part
             files += drawn
+            if scores.world in inputs.audits:
+                lines += _audit_section(scores.world, inputs.audits[scores.world], results)
     if inputs.team is not None:
         lines += _team_section(inputs.team, results)
     if inputs.latent is not None:

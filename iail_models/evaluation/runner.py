@@ -24,6 +24,7 @@ from iail_data.sim.situations import load_situations
 from iail_data.trajectory import load_trajectories
 from iail_models.evaluation import paper_numbers as paper
 from iail_models.evaluation.ablations import AblationRow, run_team_ablations, team_ablation_variants
+from iail_models.evaluation.candidate_audit import AUDIT_RUNS, audit_candidates
 from iail_models.evaluation.generator_quality import GeneratorQuality, generator_quality
 from iail_models.evaluation.latent_metrics import latent_metrics, summarise_seeds, task_key, tsne_projection
 from iail_models.evaluation.protocols import (
@@ -304,6 +305,13 @@ def _run_protocols(
                 versions=inputs.models,
             )
         setattr(inputs, kind, scores)
+        if per_seed[0].imitator is not None:
+            with stage(f"{kind}: every candidate executed, first seed ({len(pairs)} pairs)", 1) as bar:
+                runs = min(AUDIT_RUNS, request.runs)
+                inputs.audits[kind] = audit_candidates(
+                    world, pairs, per_seed[0].imitator, request.candidates, request.world_seed, runs, seeds[0]
+                )
+                bar.advance(1)
     if "team" in parts:
         world = load_world("team")
         learners = list(world.file.teams["learner"])
