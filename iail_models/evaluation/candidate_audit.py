@@ -25,7 +25,6 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
 from scipy.stats import mannwhitneyu
 
 from iail_data.sim.world import World
@@ -33,6 +32,7 @@ from iail_models.evaluation.paper_numbers import Pair
 from iail_models.evaluation.protocols import (
     Candidates,
     DemoSet,
+    demo_embeddings,
     demonstrations,
     iail_candidates,
     learner_observations,
@@ -110,13 +110,7 @@ def audit_candidates(
             cands = iail_candidates(imitator, pair.learner, states, candidates, seed)
             drawn[pair.learner] = (demos, cands, _executed(world, pair.learner, demos, cands, world_seed))
         _, cands, achieved = drawn[pair.learner]
-        with torch.no_grad():
-            demo_emb = (
-                imitator.motion_encoders[pair.demonstrator]
-                .encode(torch.as_tensor(demos.states), torch.as_tensor(demos.actions))
-                .float()
-            )
-        decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_emb)
+        decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_embeddings(imitator, demos))
         scores = np.array([[score_outcome(demos.intents[r], a) for a in row] for r, row in enumerate(achieved)])
         does_a_task = np.array([[a.is_task for a in row] for row in achieved])
         right, passing = scores > 0, decisions.passing

@@ -155,6 +155,13 @@ def iail_candidates(
     return Candidates(acts.numpy(), emb.reshape(s.shape[0], candidates, -1).float())
 
 
+def demo_embeddings(imitator: Imitator, demos: DemoSet) -> torch.Tensor:
+    """(R, D) the demonstrations embedded by their demonstrator's motion encoder."""
+    encoder = imitator.motion_encoders[demos.robot]
+    with torch.no_grad():
+        return encoder.encode(torch.as_tensor(demos.states), torch.as_tensor(demos.actions)).float()
+
+
 def _iail_actions(
     models: SeedModels,
     pair: Pair,
@@ -173,13 +180,7 @@ def _iail_actions(
         config.candidates,
         stable_seed("iail", pair.learner, models.seed, config.world_seed),
     )
-    with torch.no_grad():
-        demo_emb = (
-            imitator.motion_encoders[pair.demonstrator]
-            .encode(torch.as_tensor(demos.states), torch.as_tensor(demos.actions))
-            .float()
-        )
-    decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_emb)
+    decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_embeddings(imitator, demos))
     return imitator.executed_rows(cands.actions, decisions)
 
 
