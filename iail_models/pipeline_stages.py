@@ -39,10 +39,6 @@ class StageLedger:
         self.ran: list[str] = []
         self._last = time.perf_counter()  # when the last stage ended (or this call began)
 
-    def reset(self) -> None:
-        """Forget every stage (the caller removed their outputs)."""
-        self.state = {}
-
     def have(self, name: str, *paths: Path) -> bool:
         """Whether stage `name` finished and the outputs it names still exist."""
         return name in self.state and all(p.exists() for p in paths)

@@ -42,8 +42,6 @@ def test_the_result_gives_the_time_of_the_stages_this_call_ran(tmp_path):
     result = PipelineResult(tmp_path, ledger.state, ledger.ran)
     assert list(result.stage_times()) == ["generate", "annotate"]
     assert result.to_dict()["ran"] == ["generate", "annotate"]
-    ledger.reset()
-    assert ledger.state == {}
 
 
 def test_a_stage_is_reused_only_with_the_same_settings_and_every_stage_before_it_reused(tmp_path):
