@@ -31,7 +31,22 @@ ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from the new
 UriOpt = Annotated[
     str | None, typer.Option("--registry-uri", help="MLflow URI (default $IAIL_REGISTRY_URI or SQLite).")
 ]  # noqa: E501
-AliasOpt = Annotated[list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.")]
+
+
+def _aliases(values: list[str] | None) -> list[str] | None:
+    """Every --alias checked before training starts: a name MLflow refuses would fail only at registration."""
+    from iail_models.registry.models import check_alias
+    from iail_models.registry.store import RegistryError
+
+    try:
+        return None if values is None else [check_alias(a) for a in values]
+    except RegistryError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
+AliasOpt = Annotated[
+    list[str] | None, typer.Option("--alias", help="Alias(es) for the new version.", callback=_aliases)
+]
 NoRegOpt = Annotated[bool, typer.Option("--no-register", help="Train and save only; log nothing to the registry.")]
 AnglesOpt = Annotated[
     bool | None,

@@ -88,6 +88,21 @@ def test_register_alias_load_lineage(trained, tmp_path):
     assert missing.stderr.count("\n") == 1 and missing.stderr.startswith("error: ")
 
 
+def test_an_alias_mlflow_refuses_is_refused_before_anything_is_trained(trained, tmp_path):
+    data, *_ = trained
+    versions = ModelRegistry().version_info("iail-generator-cuboat").version
+    # `v3` and `latest` name versions in MLflow; `a b` has a character it does not allow.
+    for alias in ("v3", "latest", "a b"):
+        result = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--alias", alias,
+                          "--run-dir", tmp_path / "run")  # fmt: skip
+        assert result.exit_code == 2 and f"alias {alias!r}" in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()  # refused before training: no run folder, no version
+    set_reserved = run_iail("registry", "alias", "set", "iail-generator-cuboat/1", "v2")
+    assert set_reserved.exit_code != 0 and set_reserved.stderr.count("\n") == 1, set_reserved.stderr
+    assert "alias 'v2'" in set_reserved.stderr
+    assert ModelRegistry().version_info("iail-generator-cuboat").version == versions
+
+
 def test_another_process_reads_the_registry(trained, isolated_home, registry_uri):
     env = {**os.environ, "IAIL_HOME": str(isolated_home), "IAIL_REGISTRY_URI": registry_uri, "HF_HUB_OFFLINE": "1"}
     # A fresh interpreter that imports only the registry layer (the full CLI's imports take long on a busy CPU).

@@ -45,6 +45,23 @@ def _mlflow_missing(exc: Exception) -> bool:
     )
 
 
+def check_alias(alias: str) -> str:
+    """`alias` if MLflow would accept it as a model version's alias, else a RegistryError naming it.
+
+    MLflow's own rules (its validators, not a copy of them): letters, digits, '_' and '-', and not `latest` or `vN`,
+    which mean versions. Checked before anything is trained or logged, so a bad alias loses nothing and leaves no
+    version behind without it."""
+    from mlflow.exceptions import MlflowException
+    from mlflow.utils.validation import _validate_alias_name, _validate_alias_name_reserved
+
+    try:
+        _validate_alias_name(alias)
+        _validate_alias_name_reserved(alias)
+    except MlflowException as exc:
+        raise RegistryError(f"alias {alias!r}: {exc.message}") from None
+    return alias
+
+
 class ModelRegistry:
     """IAIL's view of MLflow's model registry."""
 
@@ -63,6 +80,8 @@ class ModelRegistry:
         aliases: list[str] | None = None,
     ) -> VersionInfo:
         """Log `folder` as the run's `model` artifact and register it as the next version of `name`."""
+        for alias in aliases or []:
+            check_alias(alias)
         self.client.log_artifacts(run_id, str(folder), MODEL_ARTIFACT)
         run = self.client.get_run(run_id)
         try:
@@ -83,6 +102,7 @@ class ModelRegistry:
         return self.version_info(ModelRef(name, str(mv.version)))
 
     def set_alias(self, ref: str, alias: str) -> VersionInfo:
+        check_alias(alias)
         info = self.version_info(parse_model_ref(ref))
         self.client.set_registered_model_alias(info.name, alias, str(info.version))
         return self.version_info(ModelRef(info.name, str(info.version)))
