@@ -150,17 +150,28 @@ def progress_bar(description: str, total: int | None, enabled: bool = True) -> I
         disable=not enabled,
         transient=False,
     )
-    with progress:
-        task = progress.add_task(description, total=total)
+    quiet = err_console.quiet
+    try:
+        with progress:
+            task = progress.add_task(description, total=total)
 
-        class _Bar:
-            def advance(self, n: int = 1) -> None:
-                progress.advance(task, n)
+            class _Bar:
+                def advance(self, n: int = 1) -> None:
+                    progress.advance(task, n)
 
-            def describe(self, text: str) -> None:
-                progress.update(task, description=text)
+                def describe(self, text: str) -> None:
+                    progress.update(task, description=text)
 
-        yield _Bar()
+            try:
+                yield _Bar()
+            except BaseException:
+                # The command ends on an error: its one line is all stderr should hold, so the bar is cleared (on a
+                # terminal) or never written (to a file; rich's Progress also ends a file with an empty line).
+                progress.live.transient = True
+                err_console.quiet = True
+                raise
+    finally:
+        err_console.quiet = quiet
 
 
 def print_stage_times(result: Any) -> None:

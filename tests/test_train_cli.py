@@ -23,6 +23,11 @@ def test_generator_config_file_and_resume(tmp_path):
     assert bad.exit_code == 2 and "unknown field 'bogus'" in bad.stderr and bad.stderr.count("\n") == 1
     wrong = run_iail("train", "generator", "--robot", "diablo", "--data", data, "--no-register")
     assert wrong.exit_code == 2 and "holds robot 'cuboat', not 'diablo'" in wrong.stderr
+    # Found inside the progress bar's stage: the bar is not left above the error line.
+    assert wrong.stderr.startswith("error: ") and wrong.stderr.count("\n") == 1, wrong.stderr
+    missing = run_iail("train", "intention", "--data", tmp_path / "nowhere", "--no-register")
+    expected = f"error: {tmp_path / 'nowhere'}: not a LeRobot dataset (no meta/info.json)\n"
+    assert missing.exit_code == 2 and missing.stderr == expected
 
     run_dir = tmp_path / "run"
     first = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--config", tmp_path / "gen.yaml",
