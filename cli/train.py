@@ -185,6 +185,31 @@ def intention(
         ),
     ] = None,
     angle_features: AnglesOpt = None,
+    action_stats: Annotated[
+        str | None,
+        typer.Option(
+            "--action-stats",
+            help="per_step: normalise the encoders' actions per step over every training row; per_dim: one mean and "
+            "std per action dimension, the expert dataset's.",
+        ),
+    ] = None,
+    read_items: Annotated[
+        bool | None,
+        typer.Option(
+            "--read-items/--flat-encoders",
+            help="Encoders of robots that perceive items also read which item a motion goes for (attention over "
+            "the state's item slots).",
+        ),
+    ] = None,
+    validity_weight: Annotated[
+        float | None,
+        typer.Option(
+            "--validity-weight",
+            min=0.0,
+            help="Weight of a loss term putting each row's cosine to 'unknown' on its label's side of the valid "
+            "threshold's (0: the contrastive loss alone, the paper's).",
+        ),
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -201,7 +226,8 @@ def intention(
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
-                     angle_features=angle_features)  # fmt: skip
+                     angle_features=angle_features, action_stats=action_stats, read_items=read_items,
+                     validity_weight=validity_weight)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
         outcome = run_intention_training(

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from iail_models.annotation_encoder import AnnotationEncoder
@@ -34,11 +35,13 @@ class IntentionModel(nn.Module):
         annotation: AnnotationEncoder,
         loss: PaperLoss | ImprovedLoss,
         vocabulary_embeddings: torch.Tensor | None = None,
+        validity: ValidityTerm | None = None,
     ):
         super().__init__()
         self.stack = StackedMotionEncoders(motion_encoders)
         self.annotation = annotation
         self.loss_fn = loss
+        self.validity = validity
         # Backbone embeddings of the whole vocabulary (V, 384): computed once when the backbone is frozen.
         self.register_buffer("vocabulary_embeddings", vocabulary_embeddings, persistent=False)
 
@@ -67,4 +70,37 @@ class IntentionModel(nn.Module):
         motion, text = gather_rows(dist, motion), gather_rows(dist, text)
         ids = gather_rows(dist, batch.text_ids, with_grad=False)
         sets = None if batch.row_labels is None else gather_rows(dist, batch.row_labels, with_grad=False)
-        return self.loss_fn(motion, text, ids, sets)
+        loss = self.loss_fn(motion, text, ids, sets)
+        if self.validity is not None:
+            loss = loss + self.validity.weight * self.validity(motion, self._unknown_embedding(batch), ids)
+        return loss
+
+    def _unknown_embedding(self, batch: IntentionBatch) -> torch.Tensor:
+        """(D,) the "unknown" text through the annotation encoder, with gradient (its place is learnt too)."""
+        i = self.validity.unknown_id
+        if batch.texts is not None:
+            return self.annotation([batch.texts[i]])[0]
+        return self.annotation.project(self.vocabulary_embeddings[i : i + 1])[0]
+
+
+@dataclass(frozen=True)
+class ValidityTerm:
+    """A second term of the loss on what Eq. 8's V_valid reads: each row's cosine to the "unknown" text, pushed
+    above the valid threshold's cosine for rows labelled "unknown" and below it for every other row (a logistic
+    loss on `sharpness` x (cos - cut)).
+
+    Why: the contrastive loss alone classifies each row among the batch's texts, and a generated motion that happens
+    to pick an item is a rare, hard row among many generated misses: it ends up as near "unknown" as the misses. In
+    the picking world the encoders then told an arm's grasping candidates from its misses at one start no better than
+    chance (within-run AUC 0.52), where a plain classifier on the same (s, a) reached 0.87. With this term, per-step
+    action stats and the item reading, the AUC rose to 0.76-0.93 (docs/lab-notebook.md, "Stop 41"). The cut is the
+    fixed threshold's own, so the term trains the decision Eq. 8 makes."""
+
+    unknown_id: int
+    weight: float = 1.0
+    cut: float = 0.5  # a cosine: the fixed epsilon_valid is -exp(0.5) (`iail_models.imitation.thresholds`)
+    sharpness: float = 10.0
+
+    def __call__(self, motion: torch.Tensor, unknown: torch.Tensor, text_ids: torch.Tensor) -> torch.Tensor:
+        logits = self.sharpness * (motion @ unknown - self.cut)
+        return F.binary_cross_entropy_with_logits(logits, (text_ids == self.unknown_id).float())

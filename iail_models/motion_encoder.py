@@ -13,9 +13,29 @@ from torch import nn
 from iail_data.trajectory import Normalizer
 from iail_models.angle_features import with_angle_features
 from iail_models.dynamics import DynamicsConfig, ForwardModel
+from iail_models.item_reading import READ_WIDTH, ItemReader
 from iail_models.model_files import ModelFileError
 from iail_models.nets import mlp
 from iail_models.tensors import as_tensor, like_input
+
+ACTION_STATS = ("per_dim", "per_step")
+# A step's std is kept at least this share of its dimension's std over all steps: a step where every training row
+# does nearly the same would otherwise scale a candidate's small deviation there into a huge input.
+STEP_STD_FLOOR = 0.1
+
+
+def per_step_action_stats(actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std (H, A) of actions (N, H, A) at each step, the std floored (STEP_STD_FLOOR, and 1e-6).
+
+    Why per step: what tells a generated motion that grasps from one that misses lies in small differences at a few
+    steps (where the jaws close), which one std per joint over the whole horizon flattens. On a UR5 of the picking
+    world, a classifier of grasp against miss on its executed "unknown" samples ranked the candidates of one start
+    with AUC 0.87 on per-step inputs against 0.73 on per-dimension ones (docs/lab-notebook.md, "Stop 41"). The stats
+    cover the samples too: the experts' alone are so narrow at some steps that the same classifier fell to 0.59."""
+    a = torch.as_tensor(actions, dtype=torch.float32)
+    per_dim = a.reshape(-1, a.shape[-1]).std(0)
+    std = torch.maximum(a.std(0), STEP_STD_FLOOR * per_dim).clamp_min(1e-6)
+    return a.mean(0), std
 
 
 @dataclass(frozen=True)
@@ -35,6 +55,13 @@ class MotionEncoderConfig:
     # State columns that are angles, read as sin and cos as well (`iail_models.angle_features`); a file without the
     # key was written before they were.
     angles: tuple[int, ...] = ()
+    # How the actions are normalised (ACTION_STATS): `per_dim`, one mean and std per action dimension (the expert
+    # dataset's; what a file without the key was made with), or `per_step`, one per step and dimension over the
+    # training rows, experts and "unknown" samples alike (`per_step_action_stats`).
+    action_stats: str = "per_dim"
+    # (first column, slots, slot width) of the state's item block when the encoder reads which item its motion goes
+    # for (`iail_models.item_reading`); (): a flat MLP over (s, a) alone.
+    item_slots: tuple[int, ...] = ()
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MotionEncoderConfig:
@@ -43,7 +70,24 @@ class MotionEncoderConfig:
         if isinstance(values.get("dynamics"), dict):
             values["dynamics"] = DynamicsConfig.from_dict(values["dynamics"])
         values["angles"] = tuple(values.get("angles", ()))
+        values["item_slots"] = tuple(values.get("item_slots", ()))
         return cls(**values)
+
+    def __post_init__(self) -> None:
+        if self.action_stats not in ACTION_STATS:
+            raise ModelFileError(
+                f"motion encoder {self.robot!r}: action_stats must be one of {', '.join(ACTION_STATS)}, "
+                f"got {self.action_stats!r}"
+            )
+
+    @property
+    def net_input_dim(self) -> int:
+        """What the MLP reads: the input, and the item reading beside it when there is one."""
+        return self.input_dim + (READ_WIDTH if self.item_slots else 0)
+
+    @property
+    def action_stats_shape(self) -> tuple[int, ...]:
+        return (self.horizon, self.action_dim) if self.action_stats == "per_step" else (self.action_dim,)
 
     @property
     def state_feature_dim(self) -> int:
@@ -78,6 +122,14 @@ def encoder_inputs(
     return torch.cat(parts, dim=1)
 
 
+def _action_stat(values, shape: tuple[int, ...]) -> torch.Tensor:
+    """Action stats as the config's shape: (A,) or (H, A); one per dimension is repeated over the steps."""
+    t = as_tensor(values)
+    if t.numel() == shape[-1]:
+        t = t.reshape(shape[-1])
+    return t.expand(shape).clone() if t.ndim < len(shape) else t.reshape(shape).clone()
+
+
 class MotionEncoder(nn.Module):
     """Normalised initial state and flattened normalised action sequence through an MLP, then L2-normalised.
 
@@ -89,17 +141,23 @@ class MotionEncoder(nn.Module):
         super().__init__()
         self.config = config
         s, a = config.state_dim, config.action_dim
-        self.net = mlp(config.input_dim, config.embed_dim, config.width, config.layers)
+        self.reader = ItemReader(config.input_dim, *config.item_slots) if config.item_slots else None
+        self.net = mlp(config.net_input_dim, config.embed_dim, config.width, config.layers)
         self.dynamics = ForwardModel(config.dynamics) if config.dynamics is not None else None
         norm = normalizer or Normalizer(np.zeros(s), np.ones(s), np.zeros(a), np.ones(a))
         self.register_buffer("state_mean", as_tensor(norm.state_mean).reshape(s))
         self.register_buffer("state_std", as_tensor(norm.state_std).reshape(s))
-        self.register_buffer("action_mean", as_tensor(norm.action_mean).reshape(a))
-        self.register_buffer("action_std", as_tensor(norm.action_std).reshape(a))
+        shape = config.action_stats_shape
+        self.register_buffer("action_mean", _action_stat(norm.action_mean, shape))
+        self.register_buffer("action_std", _action_stat(norm.action_std, shape))
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, S) and (N, H, A) in the dataset's units -> (N, D) unit vectors, differentiable."""
-        return F.normalize(self.net(self.inputs(states, actions)), dim=-1)
+        return F.normalize(self.net(self.with_reading(self.inputs(states, actions))), dim=-1)
+
+    def with_reading(self, x: torch.Tensor) -> torch.Tensor:
+        """The MLP's input (N, net_input_dim): the encoder input with the item reading beside it, if any."""
+        return x if self.reader is None else torch.cat([x, self.reader(x)], dim=1)
 
     def inputs(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The network's input (N, input_dim); see `encoder_inputs`."""

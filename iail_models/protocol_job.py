@@ -48,7 +48,13 @@ STAGE_INPUTS = {
     "annotate": ("seed",),
     "generators": ("generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl", "seed"),
     "unknown": ("unknown_per_robot", "seed"),
-    "intention": ("intention_steps", "seed"),
+    "intention": (
+        "intention_steps",
+        "intention_action_stats",
+        "intention_read_items",
+        "intention_validity_weight",
+        "seed",
+    ),
     "evaluate": ("seeds", "runs", "candidates", "baseline_steps", "seed"),
 }
 
@@ -64,6 +70,10 @@ class ProtocolSettings:
     generator_path_weight: float = 0.0
     generator_beta_kl: float = 1.0
     intention_steps: int = 2000
+    # The motion encoders' action normalisation, item reading and the loss's validity term (`IntentionTrainConfig`)
+    intention_action_stats: str = "per_dim"
+    intention_read_items: bool = False
+    intention_validity_weight: float = 0.0
     runs: int = 500  # per pair and seed, as the paper's
     candidates: int = 256
     baseline_steps: int | None = None  # the baselines' training steps inside the evaluation (None: its default)
@@ -81,9 +91,12 @@ class ProtocolSettings:
         6% of its samples) need many draws. 27 min for one seed on 2 cores.
 
         picking: 3,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
-        and 3,000 executed samples each: average differences 0.86 over density (paper 1.11) and 0.94 over
-        description (paper 0.63), P < 0.001 on every pair (docs/lab-notebook.md, "With ten times the unknown samples
-        too"). 11 min for one seed on 2 cores.
+        30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step
+        action stats and the loss's validity term, trained 8,000 steps (docs/lab-notebook.md, "Stop 41"). On the
+        same data and generators IAIL then imitates (its mean on an arm imitating itself rose from -0.07..0 to
+        +0.45..+0.53) and the average differences rose from 0.91 to 1.03 over density (paper 1.11) and from 0.99 to
+        1.11 over description (paper 0.63). The reading and the term need the 30,000 samples: at 3,000 they gave
+        0.47 over density.
 
         fast: every stage at smoke-test sizes, for tests (a minute)."""
         if world not in WORLDS:
@@ -95,10 +108,14 @@ class ProtocolSettings:
         else:
             preset = cls(
                 episodes_per_robot=3000,
-                unknown_per_robot=3000,
+                unknown_per_robot=30_000,
                 generator_select_items=True,
                 generator_path_weight=3.0,
                 generator_beta_kl=10.0,
+                intention_steps=8000,
+                intention_action_stats="per_step",
+                intention_read_items=True,
+                intention_validity_weight=1.0,
             )
         if size == "fast":
             preset = replace(
@@ -116,6 +133,22 @@ class ProtocolSettings:
         """The settings stage `stage` (without its seed tag) is made from: a stage is redone when they change, or
         when a stage before it was, and reused otherwise (more "unknown" samples keep the data and generators)."""
         return stage_inputs(self, STAGE_INPUTS[stage])
+
+
+# What an intention space recorded before these settings existed was trained with (stop 41 added them).
+OLDER_INTENTION_INPUTS = {
+    "intention_action_stats": "per_dim",
+    "intention_read_items": False,
+    "intention_validity_weight": 0.0,
+}
+
+
+def record_intention_inputs_of_older_runs(state: dict[str, Any]) -> None:
+    """Fill in the settings an older run's intention stages were made from, so that an upgrade redoes only what the
+    new preset changes (the monitoring world's intention space stays; the picking world's is retrained)."""
+    for name, record in state.items():
+        if name.split("@")[0] == "intention" and isinstance(record.get("inputs"), dict):
+            record["inputs"] = {**OLDER_INTENTION_INPUTS, **record["inputs"]}
 
 
 def default_out(world: str) -> Path:
@@ -153,6 +186,7 @@ def run_protocol_job(
         raise IailError(f"{out}: holds the {recorded} protocol, not {world_name}'s: give another --out, or --force")
     state = ledger.state
     state["world"] = {"name": world_name}
+    record_intention_inputs_of_older_runs(state)
 
     def have(name: str, after: bool, *paths: Path) -> bool:
         return ledger.reusable(name, settings.inputs(name.split("@")[0]), after, *paths)
@@ -221,7 +255,13 @@ def run_protocol_job(
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         if not (reused := have(f"intention{tag}", reused)):
-            config = IntentionTrainConfig(steps=settings.intention_steps, seed=seed)
+            config = IntentionTrainConfig(
+                steps=settings.intention_steps,
+                seed=seed,
+                action_stats=settings.intention_action_stats,
+                read_items=settings.intention_read_items,
+                validity_weight=settings.intention_validity_weight,
+            )
             job = (datasets, config, unknown_dirs, out / "runs" / f"intention{suffix}")
             with stage(f"train the intention space{tag}", 1) as bar:
                 (outcome,) = run_per_robot(train_intention_job, [job], 1, lambda _i, _r: bar.advance(1), pool)

@@ -22,7 +22,7 @@ class StackedMotionEncoders(nn.Module):
         self.robots = sorted(encoders)
         self.index = {r: i for i, r in enumerate(self.robots)}
         self.configs = {r: encoders[r].config for r in self.robots}
-        self.in_dims = [c.input_dim for c in self.configs.values()]
+        self.in_dims = [c.net_input_dim for c in self.configs.values()]
         self.in_max = max(self.in_dims)
         linears = {r: [m for m in encoders[r].net if isinstance(m, nn.Linear)] for r in self.robots}
         depth = {len(v) for v in linears.values()}
@@ -44,6 +44,9 @@ class StackedMotionEncoders(nn.Module):
                 self.register_buffer(f"{name}_{r}", getattr(encoders[r], name).clone())
         # The fixed dynamics models of encoders that read rollout features (not trained here).
         self.dynamics = nn.ModuleDict({r: encoders[r].dynamics for r in self.robots if encoders[r].dynamics})
+        # The item readings (`iail_models.item_reading`), trained with the stack: each fills its robot's columns
+        # after the input, where the MLP's first layer reads it.
+        self.readers = nn.ModuleDict({r: encoders[r].reader for r in self.robots if encoders[r].reader is not None})
 
     def normalized_inputs(self, robot: str, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, in_max): the robot's encoder input (`iail_models.motion_encoder.encoder_inputs`), zero-padded to the
@@ -56,6 +59,8 @@ class StackedMotionEncoders(nn.Module):
     def forward(self, inputs: torch.Tensor, robot_of: torch.Tensor) -> torch.Tensor:
         """Unit vectors for rows `inputs` (N, in_max) whose robots `robot_of` (N,) are non-decreasing."""
         present, counts = torch.unique_consecutive(robot_of, return_counts=True)
+        if len(self.readers):
+            inputs = self._with_readings(inputs, present, counts)
         n_max = int(counts.max())
         group = torch.repeat_interleave(torch.arange(len(present)), counts)
         starts = torch.repeat_interleave(counts.cumsum(0) - counts, counts)
@@ -71,6 +76,17 @@ class StackedMotionEncoders(nn.Module):
                 h = F.silu(h)
         return F.normalize(h.reshape(len(present) * n_max, -1)[slot], dim=-1)
 
+    def _with_readings(self, inputs: torch.Tensor, present: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+        """The rows of robots with an item reader get its reading in their columns after the input."""
+        chunks = list(torch.split(inputs, counts.tolist()))
+        for j, i in enumerate(present.tolist()):
+            robot = self.robots[i]
+            if robot in self.readers:
+                width = self.configs[robot].input_dim
+                reading = self.readers[robot](chunks[j][:, :width])
+                chunks[j] = chunks[j] + F.pad(reading, (width, self.in_max - width - reading.shape[1]))
+        return torch.cat(chunks)
+
     def encoder(self, robot: str) -> MotionEncoder:
         """An ordinary MotionEncoder with this robot's current weights (a copy)."""
         i = self.index[robot]
@@ -82,6 +98,8 @@ class StackedMotionEncoders(nn.Module):
         linears = [m for m in enc.net if isinstance(m, nn.Linear)]
         if enc.dynamics is not None:
             enc.dynamics.load_state_dict(self.dynamics[robot].state_dict())
+        if enc.reader is not None:
+            enc.reader.load_state_dict(self.readers[robot].state_dict())
         with torch.no_grad():
             for layer, lin in enumerate(linears):
                 lin.weight.copy_(self.weights[layer][i, : lin.in_features].T)

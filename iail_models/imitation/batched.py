@@ -83,6 +83,11 @@ class _StackedMLP:
         return x
 
 
+def _per_step(stat: torch.Tensor, horizon: int) -> torch.Tensor:
+    """(H * A,): action stats given per step (H, A) flattened, or per dimension (A,) repeated over the steps."""
+    return stat.reshape(-1) if stat.ndim == 2 else stat.repeat(horizon)
+
+
 def _padded(vectors: list[torch.Tensor], width: int, fill: float) -> torch.Tensor:
     """(R, 1, width): each robot's vector, padded with `fill`."""
     out = torch.full((len(vectors), 1, width), fill)
@@ -197,11 +202,15 @@ class BatchedGroup:
             for e, (s, h, a), r in zip(encoders, self.shapes, self.rollout_widths, strict=True)
         ]
         self.decoder = _StackedMLP.from_modules([g.decoder for g in generators], dec_cols, zw + zd, aw)
-        embed = _linears(encoders[0].net)[-1].weight.shape[0]
-        self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, fw + aw + rw, embed)
+        # Encoders that read which item a motion goes for (`iail_models.item_reading`) are not one MLP: each encodes
+        # its own robot's candidates (one batch per robot), and the stacked encoder is not built.
+        self.own_encoders = encoders if any(getattr(e, "reader", None) is not None for e in encoders) else None
+        if self.own_encoders is None:
+            embed = _linears(encoders[0].net)[-1].weight.shape[0]
+            self.encoder = _StackedMLP.from_modules([e.net for e in encoders], enc_cols, fw + aw + rw, embed)
 
-        def tiled(models, name: str) -> list[torch.Tensor]:  # per-step action stats repeated over the horizon
-            return [getattr(m, name).detach().repeat(h) for m, (_, h, _) in zip(models, self.shapes, strict=True)]
+        def tiled(models, name: str) -> list[torch.Tensor]:  # action stats per step, flat over the horizon
+            return [_per_step(getattr(m, name).detach(), h) for m, (_, h, _) in zip(models, self.shapes, strict=True)]
 
         def pair(models, mean: str, std: str, width: int, per_step: bool = False):
             means = tiled(models, mean) if per_step else [getattr(m, mean) for m in models]
@@ -223,7 +232,8 @@ class BatchedGroup:
         # first layer is computed once per robot rather than once per candidate: a step is then matmuls and SiLUs.
         _fold_output(self.decoder, *g_action)
         self.dec_state, self.dec_rest_input = _split_first_layer(self.decoder, fw, g_state)
-        self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, fw, e_state, e_action)
+        if self.own_encoders is None:
+            self.enc_state, self.enc_rest_input = _split_first_layer(self.encoder, fw, e_state, e_action)
         self.prior = _StackedPrior.from_generators(generators, sw)
 
     def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
@@ -263,11 +273,22 @@ class BatchedGroup:
     def encode(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """states (R, state_width), flat actions (R, K, action_width) -> (R, K, D) unit embeddings, each robot's by
         its own motion encoder (padded columns meet zero weights)."""
+        if self.own_encoders is not None:
+            return self._encode_one_by_one(states, actions)
         rest = actions
         if max(self.rollout_widths):
             rest = torch.cat([actions, self._rollout_features(states, actions)], dim=2)
         h = _first_layer(self.enc_state, self.enc_rest_input, _state_features(states), rest)
         return F.normalize(self.encoder.rest(h), dim=-1)
+
+    def _encode_one_by_one(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        k = actions.shape[1]
+        out = []
+        for i, encoder in enumerate(self.own_encoders):
+            s = states[i, : self.shapes[i][0]].expand(k, -1)
+            with torch.no_grad():
+                out.append(encoder(s, self.actions_of(i, actions)))
+        return torch.stack(out)
 
     def _rollout_features(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(R, K, widest rollout): each robot's predicted states for its candidates, zeros for encoders without a

@@ -10,14 +10,16 @@ from typing import Any
 import torch
 from torch.nn.parallel import DistributedDataParallel
 
+from iail_data.trajectory import Normalizer
 from iail_models.angle_features import state_angle_columns
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.data import IntentionCorpus, RobotTrajectories, TrainingDataError
 from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fit_forward_model
-from iail_models.intention_model import IntentionBatch, IntentionModel
+from iail_models.intention_model import IntentionBatch, IntentionModel, ValidityTerm
+from iail_models.item_selection import item_slot_columns
 from iail_models.latent_metrics import latent_metrics
 from iail_models.losses import LOSS_NAMES, make_loss
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncoderConfig, per_step_action_stats
 from iail_models.stacked_encoders import StackedMotionEncoders
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
@@ -52,10 +54,23 @@ class IntentionTrainConfig:
     # Give the encoders sin and cos of the state's angle columns (`iail_models.angle_features`); False: the paper's
     # raw state only.
     angle_features: bool = True
+    # How the motion encoders normalise actions (`iail_models.motion_encoder.ACTION_STATS`): per_step over the
+    # training rows, or per_dim from the expert dataset (before stop 41).
+    action_stats: str = "per_dim"
+    # Give the motion encoders of robots whose state has an item block the reading of which item a motion goes for
+    # (`iail_models.item_reading`); the others stay flat MLPs.
+    read_items: bool = False
+    # Weight of the loss's validity term (`iail_models.intention_model.ValidityTerm`): each row's cosine to "unknown"
+    # on its label's side of the valid threshold's; 0: the contrastive loss alone, the paper's.
+    validity_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
             raise ValueError(f"loss must be one of {', '.join(LOSS_NAMES)}, got {self.loss!r}")
+        if self.validity_weight < 0:
+            raise ValueError(f"validity_weight must be at least 0, got {self.validity_weight}")
+        if self.action_stats not in ACTION_STATS:
+            raise ValueError(f"action_stats must be one of {', '.join(ACTION_STATS)}, got {self.action_stats!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> IntentionTrainConfig:
@@ -125,11 +140,13 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
             width=config.width,
             layers=config.layers,
             angles=_angles(rows) if config.angle_features else (),
+            action_stats=config.action_stats,
+            item_slots=_item_slots(corpus, robot) if config.read_items else (),
         )
         dynamics = _fit_dynamics(rows, config) if config.rollout else None
         if dynamics is not None:
             mcfg = replace(mcfg, dynamics=dynamics.config)
-        encoders[robot] = MotionEncoder(mcfg, rows.normalizer)
+        encoders[robot] = MotionEncoder(mcfg, _encoder_normalizer(rows, config))
         if dynamics is not None:
             encoders[robot].dynamics.load_state_dict(dynamics.state_dict())
     acfg = AnnotationEncoderConfig(
@@ -141,7 +158,24 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
     annotation = AnnotationEncoder(acfg)
     annotation.cache_texts(corpus.vocabulary)  # once per vocabulary; also what the bundle ships
     vocab = None if config.finetune_backbone else annotation.cached_embeddings(corpus.vocabulary)
-    return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab)
+    validity = None
+    if config.validity_weight > 0:
+        validity = ValidityTerm(corpus.vocabulary.index(corpus.unknown_text), config.validity_weight)
+    return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab, validity)
+
+
+def _item_slots(corpus: IntentionCorpus, robot: str) -> tuple[int, ...]:
+    """(first, slots, width) of the robot's item block, from its expert dataset's state names; () if it has none."""
+    names = next(d.trajectories.state_names for d in corpus.datasets if d.robot == robot and not d.unknown)
+    return item_slot_columns(names) or ()
+
+
+def _encoder_normalizer(rows: RobotTrajectories, config: IntentionTrainConfig) -> Normalizer:
+    """The expert dataset's normalizer, with per-step action stats over every training row when asked for."""
+    if config.action_stats == "per_dim":
+        return rows.normalizer
+    mean, std = per_step_action_stats(rows.actions)
+    return replace(rows.normalizer, action_mean=mean.numpy(), action_std=std.numpy())
 
 
 def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
