@@ -74,6 +74,21 @@ def test_intention_with_rollout_features(tmp_path):
     plain = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--alias", "plain")
     assert plain.exit_code == 0, plain.stderr
     assert load_bundle("models:/iail-intention@plain").encoder("cuboat").dynamics is None
+    assert load_bundle("models:/iail-intention@plain").encoder("cuboat").config.action_stats == "per_dim"
+
+    # Stop 41's options (the picking preset's): per-step action stats and the validity term; the Cuboat perceives no
+    # items, so its encoder stays a flat MLP under --read-items.
+    picking_like = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8",
+                            "--action-stats", "per_step", "--read-items", "--validity-weight", "2",
+                            "--alias", "stepwise", "--json")  # fmt: skip
+    assert picking_like.exit_code == 0, picking_like.stderr
+    lineage = json.loads((Path(json.loads(picking_like.stdout)["model_dir"]) / "lineage.json").read_text())
+    assert lineage["config"]["validity_weight"] == 2.0 and lineage["config"]["read_items"]
+    encoder = load_bundle("models:/iail-intention@stepwise").encoder("cuboat")
+    assert encoder.config.action_stats == "per_step" and encoder.action_mean.shape == actions.shape[1:]
+    assert encoder.reader is None and encoder.config.item_slots == ()
+    bad = run_iail("train", "intention", "--data", boat, "--steps", "5", "--action-stats", "per_joint")
+    assert bad.exit_code == 2 and bad.stderr.count("\n") == 1 and "action_stats must be one of" in bad.stderr
 
 
 def test_intention_with_unknown_registers_a_bundle(tmp_path):
