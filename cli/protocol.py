@@ -21,8 +21,8 @@ def protocol(
         typer.Option(
             "--size",
             help="default (the measured settings: monitoring 300 episodes per robot and 30,000 executed 'unknown' "
-            "samples each, picking 3,000 episodes per arm with the item-selecting decoder; one seed took 27 and 11 "
-            "min on 2 cores) or fast (every stage at smoke-test sizes).",
+            "samples each; picking 10,000 episodes and 30,000 samples per arm, the item-selecting decoder and "
+            "encoders that read which item a motion goes for) or fast (every stage at smoke-test sizes).",
         ),
     ] = "default",
     seeds: Annotated[

@@ -90,13 +90,13 @@ class ProtocolSettings:
         teach each motion encoder which of its own motions watch which box, and the rare ones (the Drone's red box,
         6% of its samples) need many draws. 27 min for one seed on 2 cores.
 
-        picking: 3,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
+        picking: 10,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step
-        action stats and the loss's validity term, trained 8,000 steps (docs/lab-notebook.md, "Stop 41"). On the
-        same data and generators IAIL then imitates (its mean on an arm imitating itself rose from -0.07..0 to
-        +0.45..+0.53) and the average differences rose from 0.91 to 1.03 over density (paper 1.11) and from 0.99 to
-        1.11 over description (paper 0.63). The reading and the term need the 30,000 samples: at 3,000 they gave
-        0.47 over density.
+        action stats and the loss's validity term, trained 8,000 steps (docs/lab-notebook.md, "Stop 41"). IAIL then
+        imitates: on 3,000 episodes, the same data and generators, its mean on an arm imitating itself rose from
+        -0.07..0 to -0.07..+0.53 and the average differences from 0.91 to 1.03 over density (paper 1.11) and from
+        0.99 to 1.11 over description (paper 0.63); on 10,000 episodes 1.10 and 1.19. The reading and the term need
+        the 30,000 samples: at 3,000 they gave 0.47 over density.
 
         fast: every stage at smoke-test sizes, for tests (a minute)."""
         if world not in WORLDS:
@@ -107,7 +107,7 @@ class ProtocolSettings:
             preset = cls(episodes_per_robot=300, unknown_per_robot=30_000)
         else:
             preset = cls(
-                episodes_per_robot=3000,
+                episodes_per_robot=10_000,
                 unknown_per_robot=30_000,
                 generator_select_items=True,
                 generator_path_weight=3.0,

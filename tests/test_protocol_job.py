@@ -104,7 +104,7 @@ def test_the_presets_are_the_measured_settings():
     monitoring, picking = ProtocolSettings.for_world("monitoring"), ProtocolSettings.for_world("picking")
     assert (monitoring.episodes_per_robot, monitoring.unknown_per_robot, monitoring.runs) == (300, 30_000, 500)
     assert not monitoring.generator_select_items
-    assert (picking.episodes_per_robot, picking.unknown_per_robot) == (3000, 30_000)
+    assert (picking.episodes_per_robot, picking.unknown_per_robot) == (10_000, 30_000)
     assert picking.generator_select_items and (picking.generator_path_weight, picking.generator_beta_kl) == (3.0, 10.0)
     # The picking world's encoders read which item a motion goes for (docs/lab-notebook.md, "Stop 41").
     assert (picking.intention_steps, picking.intention_action_stats) == (8000, "per_step")
