@@ -88,7 +88,10 @@ class ProtocolSettings:
         generators (one seed, 500 runs per pair), 300 / 3,000 / 30,000 samples gave average differences over density
         0.88 / 1.00 / 1.14 (paper 1.40) and over description 0.85 / 0.84 / 0.94 (paper 0.94): the executed samples
         teach each motion encoder which of its own motions watch which box, and the rare ones (the Drone's red box,
-        6% of its samples) need many draws. 27 min for one seed on 2 cores.
+        6% of its samples) need many draws. The encoders normalise actions per step and train with the validity
+        term (as the picking world's; its robots perceive no items to read): on the same data, generators and
+        samples 1.141 over density and 0.936 over description, IAIL above the description baseline on 16 of the 16
+        pairs against 13 (docs/lab-notebook.md, "Stop 41"). 10 min for one seed on 2 cores.
 
         picking: 10,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step
@@ -104,7 +107,12 @@ class ProtocolSettings:
         if size not in SIZES:
             raise IailError(f"protocol size {size!r} is not one of {', '.join(SIZES)}")
         if world == "monitoring":
-            preset = cls(episodes_per_robot=300, unknown_per_robot=30_000)
+            preset = cls(
+                episodes_per_robot=300,
+                unknown_per_robot=30_000,
+                intention_action_stats="per_step",
+                intention_validity_weight=1.0,
+            )
         else:
             preset = cls(
                 episodes_per_robot=10_000,
@@ -145,7 +153,7 @@ OLDER_INTENTION_INPUTS = {
 
 def record_intention_inputs_of_older_runs(state: dict[str, Any]) -> None:
     """Fill in the settings an older run's intention stages were made from, so that an upgrade redoes only what the
-    new preset changes (the monitoring world's intention space stays; the picking world's is retrained)."""
+    new preset changes (the intention spaces and the evaluation; the data, generators and samples stay)."""
     for name, record in state.items():
         if name.split("@")[0] == "intention" and isinstance(record.get("inputs"), dict):
             record["inputs"] = {**OLDER_INTENTION_INPUTS, **record["inputs"]}

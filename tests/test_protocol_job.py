@@ -10,7 +10,7 @@ import json
 import pytest
 
 from iail_data.errors import IailError
-from iail_models.protocol_job import ProtocolSettings, record_intention_inputs_of_older_runs
+from iail_models.protocol_job import OLDER_INTENTION_INPUTS, ProtocolSettings, record_intention_inputs_of_older_runs
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
 from tests.cli_runner import run_iail
@@ -109,8 +109,8 @@ def test_the_presets_are_the_measured_settings():
     # The picking world's encoders read which item a motion goes for (docs/lab-notebook.md, "Stop 41").
     assert (picking.intention_steps, picking.intention_action_stats) == (8000, "per_step")
     assert picking.intention_read_items and picking.intention_validity_weight == 1.0
-    assert (monitoring.intention_action_stats, monitoring.intention_read_items) == ("per_dim", False)
-    assert monitoring.intention_validity_weight == 0.0
+    assert (monitoring.intention_action_stats, monitoring.intention_read_items) == ("per_step", False)
+    assert monitoring.intention_validity_weight == 1.0
     fast = ProtocolSettings.for_world("picking", "fast")
     assert fast.generator_select_items and fast.episodes_per_robot < picking.episodes_per_robot
     with pytest.raises(IailError, match="'team' is not one of monitoring, picking"):
@@ -134,8 +134,8 @@ def test_bad_world_or_size_is_one_line_and_writes_nothing(tmp_path, args, messag
 
 def test_an_older_runs_intention_space_keeps_what_it_was_trained_with():
     """A protocol.json written before the encoders' reading and validity term existed: its intention stages are
-    taken as made with the old settings, so the monitoring world's (whose preset kept them) is reused on upgrade
-    and the picking world's (whose preset changed) is redone."""
+    taken as made with the settings of then, so an upgrade redoes them (and the evaluation) because the presets
+    changed them, and keeps the data, generators and samples."""
     older = {"intention_steps": 2000, "seed": 0}
     state = {
         "world": {"name": "monitoring"},
@@ -144,7 +144,7 @@ def test_an_older_runs_intention_space_keeps_what_it_was_trained_with():
         "intention@seed1": {"inputs": {**older, "seed": 1}},
     }
     record_intention_inputs_of_older_runs(state)
-    assert state["intention"]["inputs"] == ProtocolSettings.for_world("monitoring").inputs("intention")
-    assert state["intention"]["inputs"] != ProtocolSettings.for_world("picking").inputs("intention")
+    assert state["intention"]["inputs"] == {**older, **OLDER_INTENTION_INPUTS}
+    assert state["intention"]["inputs"] == ProtocolSettings(300, 30_000).inputs("intention")  # the old preset
     assert state["intention@seed1"]["inputs"]["intention_read_items"] is False
     assert state["unknown"]["inputs"] == {"unknown_per_robot": 30_000, "seed": 0}
