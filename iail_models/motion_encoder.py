@@ -123,11 +123,9 @@ def encoder_inputs(
 
 
 def _action_stat(values, shape: tuple[int, ...]) -> torch.Tensor:
-    """Action stats as the config's shape: (A,) or (H, A); one per dimension is repeated over the steps."""
+    """Action stats in the config's shape, (A,) or (H, A); one value per dimension is repeated over the steps."""
     t = as_tensor(values)
-    if t.numel() == shape[-1]:
-        t = t.reshape(shape[-1])
-    return t.expand(shape).clone() if t.ndim < len(shape) else t.reshape(shape).clone()
+    return (t.reshape(shape[-1]).expand(shape) if t.numel() == shape[-1] else t.reshape(shape)).clone()
 
 
 class MotionEncoder(nn.Module):
