@@ -91,6 +91,18 @@ def stage_inputs(settings: Any, fields: tuple[str, ...]) -> dict[str, Any]:
     return json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k in fields}))
 
 
+def fill_inputs_added_since(state: dict[str, Any], reads: dict[str, tuple[str, ...]], made_with: dict[str, Any]):
+    """Give every recorded stage the settings it reads now but did not record (added since it ran) with the values
+    that run had, `made_with` (its settings' defaults): an upgrade then redoes a stage only where a preset changed
+    one of them. `reads`: stage -> the settings it is made from (a pipeline's STAGE_INPUTS)."""
+    for name, record in state.items():
+        fields = reads.get(name.split("@")[0])
+        if fields is None or not isinstance(record, dict) or not isinstance(record.get("inputs"), dict):
+            continue
+        missing = {k: made_with[k] for k in fields if k not in record["inputs"]}
+        record["inputs"] = {**json.loads(json.dumps(missing)), **record["inputs"]}
+
+
 # -- the per-robot jobs, module-level so that worker processes can import them ----------------------------------------
 def train_generator_job(robot: str, data: Path, config: GeneratorTrainConfig, run_dir: Path) -> TrainingOutcome:
     return run_generator_training(robot, data, config, run_dir=run_dir, register=False)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import MISSING, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,7 @@ from iail_models.pipeline_stages import (
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    fill_inputs_added_since,
     stage_inputs,
     train_generator_job,
     train_intention_job,
@@ -143,20 +144,12 @@ class ProtocolSettings:
         return stage_inputs(self, STAGE_INPUTS[stage])
 
 
-# What an intention space recorded before these settings existed was trained with (stop 41 added them).
-OLDER_INTENTION_INPUTS = {
-    "intention_action_stats": "per_dim",
-    "intention_read_items": False,
-    "intention_validity_weight": 0.0,
-}
-
-
-def record_intention_inputs_of_older_runs(state: dict[str, Any]) -> None:
-    """Fill in the settings an older run's intention stages were made from, so that an upgrade redoes only what the
-    new preset changes (the intention spaces and the evaluation; the data, generators and samples stay)."""
-    for name, record in state.items():
-        if name.split("@")[0] == "intention" and isinstance(record.get("inputs"), dict):
-            record["inputs"] = {**OLDER_INTENTION_INPUTS, **record["inputs"]}
+def record_inputs_of_older_runs(state: dict[str, Any]) -> None:
+    """A stage recorded before a setting it reads existed was made with that setting's default (the encoders'
+    options of stop 41: per-dimension stats, no reading, no validity term), so an upgrade redoes only the stages
+    whose preset changed it: the intention spaces and the evaluation, not the data, generators and samples."""
+    defaults = {f.name: f.default for f in fields(ProtocolSettings) if f.default is not MISSING}
+    fill_inputs_added_since(state, STAGE_INPUTS, defaults)
 
 
 def default_out(world: str) -> Path:
@@ -194,7 +187,7 @@ def run_protocol_job(
         raise IailError(f"{out}: holds the {recorded} protocol, not {world_name}'s: give another --out, or --force")
     state = ledger.state
     state["world"] = {"name": world_name}
-    record_intention_inputs_of_older_runs(state)
+    record_inputs_of_older_runs(state)
 
     def have(name: str, after: bool, *paths: Path) -> bool:
         return ledger.reusable(name, settings.inputs(name.split("@")[0]), after, *paths)

@@ -36,6 +36,7 @@ from iail_models.pipeline_stages import (
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    fill_inputs_added_since,
     stage_inputs,
     train_generator_job,
     train_intention_job,
@@ -53,6 +54,8 @@ RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation",
 # The settings each stage is made from (seed k's stages, `NAME@seedk`, are made from the same ones as seed 0's): a
 # stage is redone when one of them changed or a stage before it was redone. More seeds add stages and leave the others
 # standing; they change only what the evaluation pools.
+# The motion encoders' options of stop 41 (`IntentionTrainConfig`: action_stats, read_items, validity_weight).
+ENCODER_OPTIONS = ("intention_action_stats", "intention_read_items", "intention_validity_weight")
 STAGE_INPUTS = {
     "generate": ("episodes_per_robot", "heldout_per_robot", "seed"),
     "annotate": ("seed",),
@@ -61,8 +64,8 @@ STAGE_INPUTS = {
         "seed",
     ),
     "unknown": ("unknown_per_robot", "unknown_for", "seed"),
-    "intention": ("intention_steps", "rollout", "seed"),
-    "paper_loss": ("intention_steps", "rollout", "seed"),
+    "intention": ("intention_steps", "rollout", *ENCODER_OPTIONS, "seed"),
+    "paper_loss": ("intention_steps", "rollout", *ENCODER_OPTIONS, "seed"),
     "calibrate": ("seed",),
     "evaluate": ("seeds", "scenarios", "situation_runs", *RULES, "seed"),
     "rollout": ("scenarios", *RULES, "seed"),
@@ -93,6 +96,11 @@ class QuickstartSettings:
     exact_first: bool = False  # prefer candidates that pick the demonstrated item itself (`decide_exact_first`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
+    # Per-step action stats, the item reading and the loss's validity term (`IntentionTrainConfig`; the picking and
+    # monitoring protocols' presets use them, docs/lab-notebook.md, "Stop 41")
+    intention_action_stats: str = "per_dim"
+    intention_read_items: bool = False
+    intention_validity_weight: float = 0.0
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
     seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
 
@@ -211,6 +219,7 @@ def record_inputs_of_older_runs(state: dict[str, Any]) -> None:
     as then recorded (the evaluation's own, where it kept them), a field added since counting as its default, which
     is what that run did. So an upgrade neither starts a finished quickstart over nor misses a changed setting."""
     made_with = {**asdict(QuickstartSettings()), **state.get("settings", {}).get("value", {})}
+    fill_inputs_added_since(state, STAGE_INPUTS, made_with)  # stages that recorded inputs, before a setting was added
     for name, record in state.items():
         stage = name.split("@")[0]
         if stage not in STAGE_INPUTS or "inputs" in record:
@@ -343,7 +352,15 @@ def run_quickstart(
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
             steps, rollout = settings.intention_steps, settings.rollout
-            config = IntentionTrainConfig(steps=steps, seed=seed, loss=loss, rollout=rollout)
+            config = IntentionTrainConfig(
+                steps=steps,
+                seed=seed,
+                loss=loss,
+                rollout=rollout,
+                action_stats=settings.intention_action_stats,
+                read_items=settings.intention_read_items,
+                validity_weight=settings.intention_validity_weight,
+            )
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
         @functools.cache

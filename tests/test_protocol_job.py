@@ -10,7 +10,7 @@ import json
 import pytest
 
 from iail_data.errors import IailError
-from iail_models.protocol_job import OLDER_INTENTION_INPUTS, ProtocolSettings, record_intention_inputs_of_older_runs
+from iail_models.protocol_job import ProtocolSettings, record_inputs_of_older_runs
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
 from tests.cli_runner import run_iail
@@ -143,8 +143,8 @@ def test_an_older_runs_intention_space_keeps_what_it_was_trained_with():
         "intention": {"inputs": dict(older), "ref": "models:/iail-intention/1"},
         "intention@seed1": {"inputs": {**older, "seed": 1}},
     }
-    record_intention_inputs_of_older_runs(state)
-    assert state["intention"]["inputs"] == {**older, **OLDER_INTENTION_INPUTS}
+    record_inputs_of_older_runs(state)
     assert state["intention"]["inputs"] == ProtocolSettings(300, 30_000).inputs("intention")  # the old preset
+    assert state["intention"]["inputs"]["intention_action_stats"] == "per_dim"
     assert state["intention@seed1"]["inputs"]["intention_read_items"] is False
     assert state["unknown"]["inputs"] == {"unknown_per_robot": 30_000, "seed": 0}

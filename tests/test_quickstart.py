@@ -203,7 +203,9 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
         "unknown": {"datasets": []},
         "intention": {"ref": "models:/iail-intention/1"},
         "evaluate": {"settings": {"candidates": 1024}},  # the evaluation kept its own
-        "rollout": {"inputs": {"scenarios": 5}},  # recorded since: left as it is
+        "rollout": {"inputs": {"scenarios": 5}},  # recorded since: what it recorded is kept
+        # Recorded with its inputs before the encoders' options of stop 41 were settings: those are their defaults.
+        "intention@seed1": {"inputs": {"intention_steps": 12000, "rollout": True, "seed": 0}},
     }
     record_inputs_of_older_runs(state)
     assert state["generators@seed1"]["inputs"] == replace(
@@ -212,7 +214,9 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
     assert state["unknown"]["inputs"] == replace(large, unknown_for={}).inputs("unknown") != large.inputs("unknown")
     assert state["intention"]["inputs"] == replace(large, rollout=False).inputs("intention")
     assert state["evaluate"]["inputs"] == replace(large, candidates=1024).inputs("evaluate")
-    assert state["rollout"]["inputs"] == {"scenarios": 5}
+    assert state["rollout"]["inputs"] == {**large.inputs("rollout"), "scenarios": 5}
+    assert state["intention@seed1"]["inputs"] == replace(large, rollout=True).inputs("intention")
+    assert state["intention@seed1"]["inputs"]["intention_action_stats"] == "per_dim"
     # Nothing recorded at all (a first run): nothing to fill in.
     empty: dict = {}
     record_inputs_of_older_runs(empty)
