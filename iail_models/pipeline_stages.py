@@ -91,6 +91,19 @@ def stage_inputs(settings: Any, fields: tuple[str, ...]) -> dict[str, Any]:
     return json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k in fields}))
 
 
+# A pipeline setting for each of the motion encoders' options of stop 41 -> the `IntentionTrainConfig` field it sets.
+ENCODER_OPTIONS = {
+    "intention_action_stats": "action_stats",
+    "intention_read_items": "read_items",
+    "intention_validity_weight": "validity_weight",
+}
+
+
+def encoder_options(settings: Any) -> dict[str, Any]:
+    """The `IntentionTrainConfig` fields a pipeline's settings give its intention spaces (ENCODER_OPTIONS)."""
+    return {field: getattr(settings, name) for name, field in ENCODER_OPTIONS.items()}
+
+
 def fill_inputs_added_since(state: dict[str, Any], reads: dict[str, tuple[str, ...]], made_with: dict[str, Any]):
     """Give every recorded stage the settings it reads now but did not record (added since it ran) with the values
     that run had, `made_with` (its settings' defaults): an upgrade then redoes a stage only where a preset changed

@@ -27,9 +27,11 @@ from iail_models.evaluation.runner import EvalRequest, Stage, no_progress, run_e
 from iail_models.loading import model_folder
 from iail_models.parallel import default_workers, run_per_robot, worker_pool
 from iail_models.pipeline_stages import (
+    ENCODER_OPTIONS,
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    encoder_options,
     fill_inputs_added_since,
     stage_inputs,
     train_generator_job,
@@ -49,13 +51,7 @@ STAGE_INPUTS = {
     "annotate": ("seed",),
     "generators": ("generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl", "seed"),
     "unknown": ("unknown_per_robot", "seed"),
-    "intention": (
-        "intention_steps",
-        "intention_action_stats",
-        "intention_read_items",
-        "intention_validity_weight",
-        "seed",
-    ),
+    "intention": ("intention_steps", *ENCODER_OPTIONS, "seed"),
     "evaluate": ("seeds", "runs", "candidates", "baseline_steps", "seed"),
 }
 
@@ -256,13 +252,7 @@ def run_protocol_job(
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         if not (reused := have(f"intention{tag}", reused)):
-            config = IntentionTrainConfig(
-                steps=settings.intention_steps,
-                seed=seed,
-                action_stats=settings.intention_action_stats,
-                read_items=settings.intention_read_items,
-                validity_weight=settings.intention_validity_weight,
-            )
+            config = IntentionTrainConfig(steps=settings.intention_steps, seed=seed, **encoder_options(settings))
             job = (datasets, config, unknown_dirs, out / "runs" / f"intention{suffix}")
             with stage(f"train the intention space{tag}", 1) as bar:
                 (outcome,) = run_per_robot(train_intention_job, [job], 1, lambda _i, _r: bar.advance(1), pool)

@@ -33,9 +33,11 @@ from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import model_folder
 from iail_models.parallel import default_workers, run_per_robot, worker_pool
 from iail_models.pipeline_stages import (
+    ENCODER_OPTIONS,
     PipelineResult,
     StageLedger,
     draw_unknown_job,
+    encoder_options,
     fill_inputs_added_since,
     stage_inputs,
     train_generator_job,
@@ -54,8 +56,6 @@ RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation",
 # The settings each stage is made from (seed k's stages, `NAME@seedk`, are made from the same ones as seed 0's): a
 # stage is redone when one of them changed or a stage before it was redone. More seeds add stages and leave the others
 # standing; they change only what the evaluation pools.
-# The motion encoders' options of stop 41 (`IntentionTrainConfig`: action_stats, read_items, validity_weight).
-ENCODER_OPTIONS = ("intention_action_stats", "intention_read_items", "intention_validity_weight")
 STAGE_INPUTS = {
     "generate": ("episodes_per_robot", "heldout_per_robot", "seed"),
     "annotate": ("seed",),
@@ -353,13 +353,7 @@ def run_quickstart(
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
             steps, rollout = settings.intention_steps, settings.rollout
             config = IntentionTrainConfig(
-                steps=steps,
-                seed=seed,
-                loss=loss,
-                rollout=rollout,
-                action_stats=settings.intention_action_stats,
-                read_items=settings.intention_read_items,
-                validity_weight=settings.intention_validity_weight,
+                steps=steps, seed=seed, loss=loss, rollout=rollout, **encoder_options(settings)
             )
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 
