@@ -85,7 +85,15 @@ class StackedMotionEncoders(nn.Module):
                 width = self.configs[robot].input_dim
                 reading = self.readers[robot](chunks[j][:, :width])
                 chunks[j] = chunks[j] + F.pad(reading, (width, self.in_max - width - reading.shape[1]))
-        return torch.cat(chunks)
+        out = torch.cat(chunks)
+        if torch.is_grad_enabled():
+            # A batch (or one DDP rank's shard of it) may hold no row of a robot with a reader. DDP waits for a
+            # gradient of every parameter, so an absent robot's reader still runs, on no rows: its gradient is 0.
+            names = {self.robots[i] for i in present.tolist()}
+            for robot, reader in self.readers.items():
+                if robot not in names:
+                    out = out + reader(inputs.new_zeros(0, self.configs[robot].input_dim)).sum()
+        return out
 
     def encoder(self, robot: str) -> MotionEncoder:
         """An ordinary MotionEncoder with this robot's current weights (a copy)."""

@@ -146,3 +146,19 @@ def test_validity_term_is_the_logistic_loss_at_the_valid_cut():
     ValidityTerm(3)(motion, unknown, ids).backward()
     toward = -(motion.grad @ unknown)
     assert (toward[ids == 3] > 0).all() and (toward[ids != 3] < 0).all()
+
+
+def test_a_batch_without_an_arm_still_gives_its_reader_a_gradient(picking):
+    """DDP (find_unused_parameters off) needs every parameter's gradient on every rank, and a rank's shard can hold
+    no row of some arm: its reader must still take part, with a zero gradient."""
+    corpus, run = picking
+    stack = run.model.stack
+    arm, absent = ARMS
+    rows = corpus.train[arm]
+    inputs = stack.normalized_inputs(arm, rows.states[:8], rows.actions[:8])
+    stack.zero_grad(set_to_none=True)
+    stack(inputs, torch.full((8,), stack.index[arm])).sum().backward()
+    missing = [name for name, p in stack.named_parameters() if p.grad is None]
+    assert missing == []
+    assert all(float(p.grad.abs().sum()) == 0 for p in stack.readers[absent].parameters())
+    assert any(float(p.grad.abs().sum()) > 0 for p in stack.readers[arm].parameters())
