@@ -91,8 +91,11 @@ def stage_inputs(settings: Any, fields: tuple[str, ...]) -> dict[str, Any]:
     return json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k in fields}))
 
 
-# A pipeline setting for each of the motion encoders' options of stop 41 -> the `IntentionTrainConfig` field it sets.
+# A pipeline setting for each of the motion encoders' options -> the `IntentionTrainConfig` field it sets.
 ENCODER_OPTIONS = {
+    "rollout": "rollout",
+    "intention_dynamics_from_samples": "dynamics_from_samples",
+    "intention_dynamics_steps": "dynamics_steps",
     "intention_action_stats": "action_stats",
     "intention_read_items": "read_items",
     "intention_validity_weight": "validity_weight",

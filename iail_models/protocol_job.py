@@ -67,6 +67,11 @@ class ProtocolSettings:
     generator_path_weight: float = 0.0
     generator_beta_kl: float = 1.0
     intention_steps: int = 2000
+    # Motion encoders that also read the states their robot's learned dynamics predicts for the actions, fitted on the
+    # experts' episodes and (dynamics_from_samples) the executed samples' runs (`iail_models.dynamics`)
+    rollout: bool = False
+    intention_dynamics_from_samples: bool = False
+    intention_dynamics_steps: int = 3000
     # The motion encoders' action normalisation, item reading and the loss's validity term (`IntentionTrainConfig`)
     intention_action_stats: str = "per_dim"
     intention_read_items: bool = False
@@ -107,6 +112,8 @@ class ProtocolSettings:
             preset = cls(
                 episodes_per_robot=300,
                 unknown_per_robot=30_000,
+                rollout=True,
+                intention_dynamics_from_samples=True,
                 intention_action_stats="per_step",
                 intention_validity_weight=1.0,
             )
@@ -129,6 +136,7 @@ class ProtocolSettings:
                 unknown_per_robot=48,
                 generator_steps=60,
                 intention_steps=60,
+                intention_dynamics_steps=60,
                 runs=6,
                 baseline_steps=40,
             )

@@ -64,8 +64,8 @@ STAGE_INPUTS = {
         "seed",
     ),
     "unknown": ("unknown_per_robot", "unknown_for", "seed"),
-    "intention": ("intention_steps", "rollout", *ENCODER_OPTIONS, "seed"),
-    "paper_loss": ("intention_steps", "rollout", *ENCODER_OPTIONS, "seed"),
+    "intention": ("intention_steps", *ENCODER_OPTIONS, "seed"),
+    "paper_loss": ("intention_steps", *ENCODER_OPTIONS, "seed"),
     "calibrate": ("seed",),
     "evaluate": ("seeds", "scenarios", "situation_runs", *RULES, "seed"),
     "rollout": ("scenarios", *RULES, "seed"),
@@ -96,6 +96,8 @@ class QuickstartSettings:
     exact_first: bool = False  # prefer candidates that pick the demonstrated item itself (`decide_exact_first`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
+    intention_dynamics_from_samples: bool = False  # fit the rollout's dynamics on the executed samples' runs too
+    intention_dynamics_steps: int = 3000  # the rollout's dynamics fit
     # Per-step action stats, the item reading and the loss's validity term (`IntentionTrainConfig`; the picking and
     # monitoring protocols' presets use them, docs/lab-notebook.md, "Stop 41")
     intention_action_stats: str = "per_dim"
@@ -351,9 +353,8 @@ def run_quickstart(
             done(f"unknown{tag}", datasets=[str(d) for d in unknown_dirs])
 
         def intention_job(loss: str, run_name: str) -> tuple[Any, ...]:
-            steps, rollout = settings.intention_steps, settings.rollout
             config = IntentionTrainConfig(
-                steps=steps, seed=seed, loss=loss, rollout=rollout, **encoder_options(settings)
+                steps=settings.intention_steps, seed=seed, loss=loss, **encoder_options(settings)
             )
             return ([data_dir / r for r in robots], config, unknown_dirs, out / "runs" / f"{run_name}{suffix}")
 

@@ -10,6 +10,7 @@ import json
 import pytest
 
 from iail_data.errors import IailError
+from iail_models.loading import load_bundle
 from iail_models.protocol_job import ProtocolSettings, record_inputs_of_older_runs
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
@@ -58,6 +59,9 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
     registry = ModelRegistry(uri=uri)
     bundle = registry.version_info(f"models:/{INTENTION_MODEL}@monitoring")
     assert bundle.ref == stages["intention"]["ref"] and "production" not in bundle.aliases
+    # Its motion encoders read their robot's learned-dynamics rollout, fitted on the executed samples' runs too.
+    intention = load_bundle(bundle.ref, registry_uri=uri)
+    assert all(intention.encoder(robot).config.dynamics is not None for robot in MONITORS)
     pepper = registry.version_info("models:/iail-generator-monitor_pepper@monitoring")
     assert pepper.ref == stages["generators"]["refs"]["monitor_pepper"]
     assert results["models"]["seed 0 generator monitor_pepper"] == pepper.ref
@@ -111,6 +115,8 @@ def test_the_presets_are_the_measured_settings():
     assert picking.intention_read_items and picking.intention_validity_weight == 1.0
     assert (monitoring.intention_action_stats, monitoring.intention_read_items) == ("per_step", False)
     assert monitoring.intention_validity_weight == 1.0
+    assert monitoring.rollout and monitoring.intention_dynamics_from_samples and not picking.rollout
+    assert ProtocolSettings.for_world("monitoring", "fast").intention_dynamics_steps == 60
     fast = ProtocolSettings.for_world("picking", "fast")
     assert fast.generator_select_items and fast.episodes_per_robot < picking.episodes_per_robot
     with pytest.raises(IailError, match="'team' is not one of monitoring, picking"):
