@@ -2,7 +2,9 @@
 per method), every method in one batched pass, against the issue's goal of 2 minutes per method on this CPU.
 
 Models: each robot's generator trained here (the project's trainer, 300 steps on 200 expert runs); motion encoders at
-the reference size (3 x 128, 64-d); baselines trained here (300 steps). IAIL's thresholds are set so that every
+the reference size (3 x 128, 64-d) with what `iail protocol`'s presets give them: per-step action stats, a
+learned-dynamics rollout of the reference size (weights random: the timing does not depend on them) and, for the
+UR5 arms, the item reading; baselines trained here (300 steps). IAIL's thresholds are set so that every
 decision acts, the slowest case (every run executed). The three seeds reuse one trained set: the protocol's cost does
 not depend on the weights' values. Demonstrations are generated once per world and shared by all methods, as
 `iail eval` does; each method's time is that shared cost plus its own inference plus its share of the batched
@@ -11,12 +13,14 @@ executions.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from iail_data.robot_spec import get_robot_spec
 from iail_data.sim.describe import describe_intent
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import Normalizer, Trajectories
@@ -24,12 +28,14 @@ from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderC
 from iail_models.baselines.density import DensityConfig, train_density_baseline
 from iail_models.baselines.description import DescriptionBaseline, DescriptionConfig, train_language_policy
 from iail_models.bundle import IntentionBundle
+from iail_models.dynamics import DynamicsConfig
 from iail_models.evaluation import paper_numbers as pn
 from iail_models.evaluation.protocols import ProtocolConfig, SeedModels, demonstrations, run_world_protocol
 from iail_models.evaluation.scores import METHODS
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.thresholds import Thresholds
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from iail_models.item_selection import item_slot_columns
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig, per_step_action_stats
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
 
 RUNS, SEEDS, TRAIN_RUNS, TRAIN_STEPS, GOAL_S = 500, 3, 200, 300, 120.0
@@ -53,6 +59,25 @@ def _trajectories(robot: str, demos) -> Trajectories:
     )
 
 
+def _preset_encoder(robot: str, t: Trajectories) -> MotionEncoder:
+    """The robot's motion encoder as `ProtocolSettings.for_world` trains it (the weights aside)."""
+    spec = get_robot_spec(robot)
+    slots = item_slot_columns(list(spec.state.names) + spec.context_names)
+    config = MotionEncoderConfig(
+        robot=robot,
+        state_dim=t.state_dim,
+        horizon=t.horizon,
+        action_dim=t.action_dim,
+        action_stats="per_step",
+        item_slots=slots or (),
+        dynamics=DynamicsConfig(spec.state_dim, t.action_dim, ()),
+    )
+    mean, std = per_step_action_stats(torch.as_tensor(t.actions))
+    norm = dataclasses.replace(t.normalizer, action_mean=mean.numpy(), action_std=std.numpy())
+    torch.manual_seed(1)
+    return MotionEncoder(config, norm).eval()
+
+
 def _models(world, pairs) -> tuple[list[SeedModels], float]:
     start = time.perf_counter()
     train = {r: demonstrations(world, r, TRAIN_RUNS, seed=7) for r in world.robots}
@@ -66,13 +91,7 @@ def _models(world, pairs) -> tuple[list[SeedModels], float]:
     annotation.load_cache(
         texts + ["unknown"], torch.randn(len(texts) + 1, 384, generator=torch.Generator().manual_seed(0))
     )
-    encoders = {
-        r: MotionEncoder(
-            MotionEncoderConfig(robot=r, state_dim=t.state_dim, horizon=t.horizon, action_dim=t.action_dim),
-            t.normalizer,
-        ).eval()
-        for r, t in trajs.items()
-    }
+    encoders = {r: _preset_encoder(r, t) for r, t in trajs.items()}
     bundle = IntentionBundle(encoders, annotation.eval(), vocabulary=texts)
     imitator = Imitator(gens, encoders, bundle.encode_text, "unknown", Thresholds(valid=-10.0, aligned=0.0))
     density = {}

@@ -93,7 +93,10 @@ class ProtocolSettings:
         6% of its samples) need many draws. The encoders normalise actions per step and train with the validity
         term (as the picking world's; its robots perceive no items to read): on the same data, generators and
         samples 1.141 over density and 0.936 over description, IAIL above the description baseline on 16 of the 16
-        pairs against 13 (docs/lab-notebook.md, "Stop 41"). 10 min for one seed on 2 cores.
+        pairs against 13 (docs/lab-notebook.md, "Stop 41"). The encoders also read the states each robot's learned
+        dynamics predicts for the actions (`rollout`, fitted on the experts' episodes and the executed samples' runs):
+        on the same data, generators and samples 1.173 over density and 0.948 over description, IAIL's mean higher on
+        13 of the 16 pairs (docs/lab-notebook.md, "Stop 42"). 10 min for one seed on 2 cores.
 
         picking: 10,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step
@@ -101,7 +104,9 @@ class ProtocolSettings:
         imitates: on 3,000 episodes, the same data and generators, its mean on an arm imitating itself rose from
         -0.07..0 to -0.07..+0.53 and the average differences from 0.91 to 1.03 over density (paper 1.11) and from
         0.99 to 1.11 over description (paper 0.63); on 10,000 episodes 1.10 and 1.19. The reading and the term need
-        the 30,000 samples: at 3,000 they gave 0.47 over density.
+        the 30,000 samples: at 3,000 they gave 0.47 over density. With the rollout features too (as monitoring's),
+        on the same 10,000 episodes, generators and samples: 1.156 over density and 1.249 over description, IAIL's
+        mean higher on 8 of the 9 pairs (docs/lab-notebook.md, "Stop 42").
 
         fast: every stage at smoke-test sizes, for tests (a minute)."""
         if world not in WORLDS:
@@ -125,6 +130,8 @@ class ProtocolSettings:
                 generator_path_weight=3.0,
                 generator_beta_kl=10.0,
                 intention_steps=8000,
+                rollout=True,
+                intention_dynamics_from_samples=True,
                 intention_action_stats="per_step",
                 intention_read_items=True,
                 intention_validity_weight=1.0,

@@ -115,7 +115,8 @@ def test_the_presets_are_the_measured_settings():
     assert picking.intention_read_items and picking.intention_validity_weight == 1.0
     assert (monitoring.intention_action_stats, monitoring.intention_read_items) == ("per_step", False)
     assert monitoring.intention_validity_weight == 1.0
-    assert monitoring.rollout and monitoring.intention_dynamics_from_samples and not picking.rollout
+    for preset in (monitoring, picking):  # both read their robots' learned-dynamics rollouts (lab notebook, "Stop 42")
+        assert preset.rollout and preset.intention_dynamics_from_samples and preset.intention_dynamics_steps == 3000
     assert ProtocolSettings.for_world("monitoring", "fast").intention_dynamics_steps == 60
     fast = ProtocolSettings.for_world("picking", "fast")
     assert fast.generator_select_items and fast.episodes_per_robot < picking.episodes_per_robot
