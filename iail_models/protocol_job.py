@@ -49,11 +49,14 @@ SIZES = ("fast", "default")
 STAGE_INPUTS = {
     "generate": ("episodes_per_robot", "seed"),
     "annotate": ("seed",),
-    "generators": ("generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl", "seed"),
+    "generators": (
+        "generator_steps", "generator_select_items", "generator_path_weight", "generator_beta_kl",
+        "generator_neighbours", "seed",
+    ),
     "unknown": ("unknown_per_robot", "seed"),
     "intention": ("intention_steps", *ENCODER_OPTIONS, "seed"),
     "evaluate": ("seeds", "runs", "candidates", "baseline_steps", "seed"),
-}
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,7 @@ class ProtocolSettings:
     generator_select_items: bool = False  # the decoder that picks one perceived item (`iail_models.item_selection`)
     generator_path_weight: float = 0.0
     generator_beta_kl: float = 1.0
+    generator_neighbours: int = 4  # the exemplar prior's bandwidth, in nearest start states (`iail_models.generator`)
     intention_steps: int = 2000
     # Motion encoders that also read the states their robot's learned dynamics predicts for the actions, fitted on the
     # experts' episodes and (dynamics_from_samples) the executed samples' runs (`iail_models.dynamics`)
@@ -117,6 +121,8 @@ class ProtocolSettings:
             preset = cls(
                 episodes_per_robot=300,
                 unknown_per_robot=30_000,
+                generator_path_weight=3.0,
+                generator_neighbours=16,
                 rollout=True,
                 intention_dynamics_from_samples=True,
                 intention_action_stats="per_step",
@@ -243,6 +249,7 @@ def run_protocol_job(
                 select_items=settings.generator_select_items,
                 path_weight=settings.generator_path_weight,
                 beta_kl=settings.generator_beta_kl,
+                neighbours=settings.generator_neighbours,
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             refs: dict[str, str] = {}

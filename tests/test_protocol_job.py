@@ -10,7 +10,8 @@ import json
 import pytest
 
 from iail_data.errors import IailError
-from iail_models.loading import load_bundle
+from iail_models.generator import Generator
+from iail_models.loading import load_bundle, model_folder
 from iail_models.protocol_job import ProtocolSettings, record_inputs_of_older_runs
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
@@ -64,6 +65,9 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
     assert all(intention.encoder(robot).config.dynamics is not None for robot in MONITORS)
     pepper = registry.version_info("models:/iail-generator-monitor_pepper@monitoring")
     assert pepper.ref == stages["generators"]["refs"]["monitor_pepper"]
+    # The generators were trained with the preset's path term and sample from its wider exemplar prior.
+    trained = Generator.load(model_folder(pepper.ref, uri)[0]).config
+    assert (trained.path_weight, trained.neighbours, trained.prior) == (3.0, 16, "exemplar")
     assert results["models"]["seed 0 generator monitor_pepper"] == pepper.ref
 
     again = run_iail(*args)
@@ -108,6 +112,9 @@ def test_the_presets_are_the_measured_settings():
     monitoring, picking = ProtocolSettings.for_world("monitoring"), ProtocolSettings.for_world("picking")
     assert (monitoring.episodes_per_robot, monitoring.unknown_per_robot, monitoring.runs) == (300, 30_000, 500)
     assert not monitoring.generator_select_items
+    # The monitoring generators' path term and wider prior offer the rare boxes (bench_monitoring_generators.py).
+    assert (monitoring.generator_path_weight, monitoring.generator_neighbours) == (3.0, 16)
+    assert picking.generator_neighbours == 4
     assert (picking.episodes_per_robot, picking.unknown_per_robot) == (10_000, 30_000)
     assert picking.generator_select_items and (picking.generator_path_weight, picking.generator_beta_kl) == (3.0, 10.0)
     # The picking world's encoders read which item a motion goes for (docs/lab-notebook.md, "Stop 41").
@@ -146,6 +153,7 @@ def test_an_older_runs_intention_space_keeps_what_it_was_trained_with():
     older = {"intention_steps": 2000, "seed": 0}
     state = {
         "world": {"name": "monitoring"},
+        "generators": {"inputs": {"generator_steps": 3000, "generator_path_weight": 0.0, "seed": 0}},
         "unknown": {"inputs": {"unknown_per_robot": 30_000, "seed": 0}},
         "intention": {"inputs": dict(older), "ref": "models:/iail-intention/1"},
         "intention@seed1": {"inputs": {**older, "seed": 1}},
@@ -155,3 +163,6 @@ def test_an_older_runs_intention_space_keeps_what_it_was_trained_with():
     assert state["intention"]["inputs"]["intention_action_stats"] == "per_dim"
     assert state["intention@seed1"]["inputs"]["intention_read_items"] is False
     assert state["unknown"]["inputs"] == {"unknown_per_robot": 30_000, "seed": 0}
+    # Generators from before the prior's bandwidth was a setting sampled from 4 neighbours: the preset's 16 redoes them.
+    assert state["generators"]["inputs"]["generator_neighbours"] == 4
+    assert state["generators"]["inputs"] != ProtocolSettings.for_world("monitoring").inputs("generators")
