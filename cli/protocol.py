@@ -20,10 +20,11 @@ def protocol(
         str,
         typer.Option(
             "--size",
-            help="default (the measured settings: monitoring 300 episodes per robot and 30,000 executed 'unknown' "
-            "samples each; picking 10,000 episodes and 30,000 samples per arm, the item-selecting decoder and "
-            "encoders that read which item a motion goes for; in both, encoders that read each robot's "
-            "learned-dynamics rollout) or fast (every stage at smoke-test sizes).",
+            help="default (the measured settings: monitoring 300 episodes per robot, generators with the path term "
+            "and a 16-neighbour exemplar prior, and 30,000 executed 'unknown' samples each; picking 10,000 "
+            "episodes and 30,000 samples per arm, the item-selecting decoder and encoders that read which item a "
+            "motion goes for; in both, encoders that read each robot's learned-dynamics rollout) or fast (every "
+            "stage at smoke-test sizes).",
         ),
     ] = "default",
     seeds: Annotated[

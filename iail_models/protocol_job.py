@@ -100,7 +100,13 @@ class ProtocolSettings:
         pairs against 13 (docs/lab-notebook.md, "Stop 41"). The encoders also read the states each robot's learned
         dynamics predicts for the actions (`rollout`, fitted on the experts' episodes and the executed samples' runs):
         on the same data, generators and samples 1.173 over density and 0.948 over description, IAIL's mean higher on
-        13 of the 16 pairs (docs/lab-notebook.md, "Stop 42"). 10 min for one seed on 2 cores.
+        13 of the 16 pairs (docs/lab-notebook.md, "Stop 42"). The generators weigh the commands' running sums in
+        their reconstruction (path weight 3) and draw z from the posteriors of the 16 nearest training starts, not 4:
+        the rare boxes (the Drone's red, the Wheeled Biped's blue) were what the distribution-mismatch pairs lacked,
+        and at 38% of held-out starts none of the Drone's 256 candidates watched the red box; with both, 3%
+        (`bench/bench_monitoring_generators.py`). Over three seeds the average differences went 1.166 -> 1.302 over
+        density and 0.947 -> 0.944 over description, IAIL above both on every pair (docs/lab-notebook.md,
+        "Stop 43"). 10 min for one seed on 2 cores.
 
         picking: 10,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step

@@ -10,6 +10,7 @@ import json
 import pytest
 
 from iail_data.errors import IailError
+from iail_models.evaluation.report import highlighted_pairs
 from iail_models.generator import Generator
 from iail_models.loading import load_bundle, model_folder
 from iail_models.protocol_job import ProtocolSettings, record_inputs_of_older_runs
@@ -55,6 +56,15 @@ def test_fast_monitoring_protocol_end_to_end_then_reused(tmp_path):
         assert -1.0 <= a["chosen"] <= 1.0 and (a["chosen"] <= 0 or a["offered"] > 0)  # a right choice was offered
         assert 0 <= a["passing_right"] + a["passing_wrong"] <= 256
         assert all(v is None or 0.0 <= v <= 1.0 for v in (a["auc_aligned"], a["auc_valid"]))
+    # What a perfect ranking of those candidates would average over each baseline: the offered share as IAIL's score.
+    offered = {(a["demonstrator"], a["learner"]): a["offered"] for a in audit}
+    means = {(p["demonstrator"], p["learner"]): p for p in scores["pairs"]}
+    for baseline in ("density", "description"):
+        marked = [(p.demonstrator, p.learner) for p in highlighted_pairs("monitoring", baseline)]
+        expected = sum(offered[k] - means[k][baseline]["mean"] for k in marked) / len(marked)
+        assert scores["ranking_ceiling"][baseline] == pytest.approx(expected)
+        assert f"(a perfect ranking of the candidates: {expected:.2f})" in text
+        assert f"would average Δ {expected:.3f} over {baseline} on its highlighted pairs" in text
 
     # Seed 0's models carry the world's alias; the team world's `production` is left alone.
     registry = ModelRegistry(uri=uri)

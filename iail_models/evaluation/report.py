@@ -59,6 +59,18 @@ def highlighted_average(scores: WorldScores, baseline: str) -> AverageDifference
     return average_difference([rows[p] for p in highlighted_pairs(scores.world, baseline) if p in rows])
 
 
+def ranking_ceiling(scores: WorldScores, audits: list[CandidateAudit], baseline: str) -> float | None:
+    """The average Delta over `baseline`'s highlighted pairs that a perfect ranking of IAIL's candidates would reach:
+    each run right wherever some candidate is (the audit's `offered`, its score 1) and inactive elsewhere (0). With
+    the baseline as measured, a goal above it cannot be met by choosing better among these candidates, only by
+    better candidates (or a weaker baseline). None when the audit lacks a highlighted pair."""
+    offered = {Pair(a.demonstrator, a.learner): a.offered for a in audits}
+    marked = [p for p in highlighted_pairs(scores.world, baseline) if p in scores.pairs]
+    if not marked or any(p not in offered for p in marked):
+        return None
+    return float(np.mean([offered[p] - np.mean(scores.get(baseline, p).scores) for p in marked]))
+
+
 @dataclass
 class TsneMap:
     coords: np.ndarray
@@ -510,9 +522,13 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
                 )
             )
             ours, ref = highlighted_average(scores, baseline), paper.paper_average(scores.world, baseline)
+            audits = inputs.audits.get(scores.world)
+            ceiling = None if audits is None else ranking_ceiling(scores, audits, baseline)
+            within = "" if ceiling is None else f" (a perfect ranking of the candidates: {ceiling:.2f})"
             checks.append(
                 (
-                    f"{scores.world}: average Δ over {baseline} {ours.mean:.2f} reaches the paper's {ref.mean:.2f}",
+                    f"{scores.world}: average Δ over {baseline} {ours.mean:.2f} reaches the paper's {ref.mean:.2f}"
+                    + within,
                     ours.mean >= ref.mean,
                 )
             )
@@ -686,8 +702,10 @@ def _ablation_section(rows: list[AblationRow], results: dict) -> list[str]:
     return lines
 
 
-def _audit_section(world: str, audits: list[CandidateAudit], results: dict) -> list[str]:
-    """Every candidate executed, pair by pair (`iail_models.evaluation.candidate_audit`)."""
+def _audit_section(scores: WorldScores, audits: list[CandidateAudit], results: dict) -> list[str]:
+    """Every candidate executed, pair by pair (`iail_models.evaluation.candidate_audit`), and what a perfect ranking
+    of them would average over each baseline."""
+    world = scores.world
     first = audits[0]
     lines = [
         f"### Every candidate executed (where IAIL's score is lost; first seed, {first.runs} runs per pair, "
@@ -718,7 +736,22 @@ def _audit_section(world: str, audits: list[CandidateAudit], results: dict) -> l
     ]
     header = ["pair", "offered", "right", "passing right / wrong", "chosen", "AUC V_aligned", "AUC V_valid"]
     results.setdefault(world, {})["candidate_audit"] = [a.to_dict() for a in audits]
-    return lines + _table(header, rows)
+    lines += _table(header, rows)
+    ceilings = {}
+    for baseline in (b for b in BASELINES if b in scores.methods and "iail" in scores.methods):
+        ceiling = ranking_ceiling(scores, audits, baseline)
+        if ceiling is not None:
+            ceilings[baseline] = ceiling
+            ours, ref = highlighted_average(scores, baseline).mean, paper.paper_average(world, baseline).mean
+            lines.append(
+                f"- A perfect ranking of these candidates (a right one chosen in every run that offers one, inactive "
+                f"in the rest) would average Δ {ceiling:.3f} over {baseline} on its highlighted pairs: IAIL's is "
+                f"{ours:.3f}, the paper's {ref:.2f}."
+            )
+    if ceilings:
+        results[world]["ranking_ceiling"] = ceilings
+        lines.append("")
+    return lines
 
 
 def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, list[Path]]:
@@ -753,7 +786,7 @@ def render_report(inputs: ReportInputs, directory: Path) -> tuple[str, dict, lis
             lines += part
             files += drawn
             if scores.world in inputs.audits:
-                lines += _audit_section(scores.world, inputs.audits[scores.world], results)
+                lines += _audit_section(scores, inputs.audits[scores.world], results)
     if inputs.team is not None:
         lines += _team_section(inputs.team, results)
     if inputs.latent is not None:
