@@ -29,6 +29,19 @@ def _options(out: Path | None, dry_run: bool, strict: bool, append: bool, repo_i
     return IngestOptions(out=out, dry_run=dry_run, strict=strict, append=append, repo_id=repo_id)
 
 
+def _ingest(kind: str, contract: Path, source, total: int | None, options: IngestOptions, as_json: bool) -> None:
+    """Read the contract, run the `kind` pipeline over `source` (files, or a LeRobot dataset) with a progress bar of
+    `total` steps (None: the pipeline does not know ahead), and print its report."""
+    from iail_data.ingest import pipeline
+    from iail_data.ingest.contract import load_contract
+
+    run = {"mcap": pipeline.ingest_mcap, "table": pipeline.ingest_table, "lerobot": pipeline.ingest_lerobot}[kind]
+    ctr, spec = load_contract(contract)
+    with progress_bar(f"ingest {kind}", total=total, enabled=not as_json) as bar:
+        report = run(ctr, spec, source, options, lambda _: bar.advance())
+    _print_report(report, as_json)
+
+
 def _print_report(report: IngestReport, as_json: bool) -> None:
     for warning in report.warnings:
         err_console.print(f"warning: {warning}")
@@ -71,13 +84,7 @@ def mcap(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest MCAP files: `iail ingest mcap datasets/contracts/cub1.yaml flight.mcap --out cub1_ds`."""
-    from iail_data.ingest.contract import load_contract
-    from iail_data.ingest.pipeline import ingest_mcap
-
-    ctr, spec = load_contract(contract)
-    with progress_bar("ingest mcap", total=len(files), enabled=not as_json) as bar:
-        report = ingest_mcap(ctr, spec, files, _options(out, dry_run, strict, append, repo_id), lambda _: bar.advance())
-    _print_report(report, as_json)
+    _ingest("mcap", contract, files, len(files), _options(out, dry_run, strict, append, repo_id), as_json)
 
 
 @app.command()
@@ -92,15 +99,7 @@ def table(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest CSV / Parquet tables with a column mapping and an episode column."""
-    from iail_data.ingest.contract import load_contract
-    from iail_data.ingest.pipeline import ingest_table
-
-    ctr, spec = load_contract(contract)
-    with progress_bar("ingest table", total=len(files), enabled=not as_json) as bar:
-        report = ingest_table(
-            ctr, spec, files, _options(out, dry_run, strict, append, repo_id), lambda _: bar.advance()
-        )
-    _print_report(report, as_json)
+    _ingest("table", contract, files, len(files), _options(out, dry_run, strict, append, repo_id), as_json)
 
 
 @app.command()
@@ -115,12 +114,4 @@ def lerobot(
     as_json: JsonFlag = False,
 ) -> None:
     """Ingest an existing LeRobot v3 dataset with a feature mapping, keeping its task strings as labels."""
-    from iail_data.ingest.contract import load_contract
-    from iail_data.ingest.pipeline import ingest_lerobot
-
-    ctr, spec = load_contract(contract)
-    with progress_bar("ingest lerobot", total=None, enabled=not as_json) as bar:
-        report = ingest_lerobot(
-            ctr, spec, source, _options(out, dry_run, strict, append, repo_id), lambda _: bar.advance()
-        )
-    _print_report(report, as_json)
+    _ingest("lerobot", contract, source, None, _options(out, dry_run, strict, append, repo_id), as_json)
