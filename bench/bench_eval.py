@@ -13,7 +13,6 @@ executions.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from iail_models.evaluation.scores import METHODS
 from iail_models.imitation.imitator import Imitator
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.item_selection import item_slot_columns
-from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig, per_step_action_stats
+from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig, with_per_step_action_stats
 from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
 
 RUNS, SEEDS, TRAIN_RUNS, TRAIN_STEPS, GOAL_S = 500, 3, 200, 300, 120.0
@@ -72,10 +71,8 @@ def _preset_encoder(robot: str, t: Trajectories) -> MotionEncoder:
         item_slots=slots or (),
         dynamics=DynamicsConfig(spec.state_dim, t.action_dim, ()),
     )
-    mean, std = per_step_action_stats(torch.as_tensor(t.actions))
-    norm = dataclasses.replace(t.normalizer, action_mean=mean.numpy(), action_std=std.numpy())
     torch.manual_seed(1)
-    return MotionEncoder(config, norm).eval()
+    return MotionEncoder(config, with_per_step_action_stats(t.normalizer, t.actions)).eval()
 
 
 def _models(world, pairs) -> tuple[list[SeedModels], float]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,13 @@ def per_step_action_stats(actions: torch.Tensor) -> tuple[torch.Tensor, torch.Te
     per_dim = a.reshape(-1, a.shape[-1]).std(0)
     std = torch.maximum(a.std(0), STEP_STD_FLOOR * per_dim).clamp_min(1e-6)
     return a.mean(0), std
+
+
+def with_per_step_action_stats(normalizer: Normalizer, actions: torch.Tensor | np.ndarray) -> Normalizer:
+    """`normalizer` with its action mean and std replaced by `per_step_action_stats(actions)`, (H, A) each: what a
+    motion encoder with `action_stats="per_step"` is built with."""
+    mean, std = per_step_action_stats(torch.as_tensor(actions))
+    return replace(normalizer, action_mean=mean.numpy(), action_std=std.numpy())
 
 
 @dataclass(frozen=True)

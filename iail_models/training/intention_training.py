@@ -19,7 +19,7 @@ from iail_models.intention_model import IntentionBatch, IntentionModel, Validity
 from iail_models.item_selection import item_slot_columns
 from iail_models.latent_metrics import latent_metrics
 from iail_models.losses import LOSS_NAMES, make_loss
-from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncoderConfig, per_step_action_stats
+from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncoderConfig, with_per_step_action_stats
 from iail_models.stacked_encoders import StackedMotionEncoders
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
@@ -174,8 +174,7 @@ def _encoder_normalizer(rows: RobotTrajectories, config: IntentionTrainConfig) -
     """The expert dataset's normalizer, with per-step action stats over every training row when asked for."""
     if config.action_stats == "per_dim":
         return rows.normalizer
-    mean, std = per_step_action_stats(rows.actions)
-    return replace(rows.normalizer, action_mean=mean.numpy(), action_std=std.numpy())
+    return with_per_step_action_stats(rows.normalizer, rows.actions)
 
 
 def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
