@@ -29,7 +29,9 @@ def _options(out: Path | None, dry_run: bool, strict: bool, append: bool, repo_i
     return IngestOptions(out=out, dry_run=dry_run, strict=strict, append=append, repo_id=repo_id)
 
 
-def _ingest(kind: str, contract: Path, source, total: int | None, options: IngestOptions, as_json: bool) -> None:
+def _ingest(
+    kind: str, contract: Path, source: list[Path] | str, total: int | None, options: IngestOptions, as_json: bool
+) -> None:
     """Read the contract, run the `kind` pipeline over `source` (files, or a LeRobot dataset) with a progress bar of
     `total` steps (None: the pipeline does not know ahead), and print its report."""
     from iail_data.ingest import pipeline
