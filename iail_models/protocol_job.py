@@ -106,7 +106,7 @@ class ProtocolSettings:
         and at 38% of held-out starts none of the Drone's 256 candidates watched the red box; with both, 3%
         (`bench/bench_monitoring_generators.py`). Over three seeds the average differences went 1.166 -> 1.302 over
         density and 0.947 -> 0.944 over description, IAIL above both on every pair (docs/lab-notebook.md,
-        "Stop 43"). 10 min for one seed on 2 cores.
+        "Stop 43"). 5 min for one seed on 2 cores.
 
         picking: 10,000 episodes per arm, generators with the item-selecting decoder, path weight 3 and beta_KL 10,
         30,000 executed samples each, and motion encoders that read which item a motion goes for, with per-step
