@@ -61,7 +61,7 @@ STAGE_INPUTS = {
     "annotate": ("seed",),
     "generators": (
         "generator_steps", "generator_width", "generator_lr_schedule", "generator_path_weight", "generator_beta_kl",
-        "seed",
+        "generator_neighbours", "seed",
     ),
     "unknown": ("unknown_per_robot", "unknown_for", "seed"),
     "intention": ("intention_steps", *ENCODER_OPTIONS, "seed"),
@@ -83,6 +83,9 @@ class QuickstartSettings:
     generator_lr_schedule: str = "constant"
     generator_path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator`)
     generator_beta_kl: float = 1.0
+    # The exemplar prior's bandwidth. The monitoring protocol draws from 16 neighbours; here, at 9,600 episodes, 16
+    # instead of 4 hardly changed what Pepper's and Diablo's candidates offer (docs/lab-notebook.md, "Stop 43").
+    generator_neighbours: int = 4
     unknown_per_robot: int = 300
     # Robots that draw another count of "unknown" samples than `unknown_per_robot` (robot -> count).
     unknown_for: dict[str, int] = field(default_factory=dict)
@@ -320,6 +323,7 @@ def run_quickstart(
                 lr_schedule=settings.generator_lr_schedule,
                 path_weight=settings.generator_path_weight,
                 beta_kl=settings.generator_beta_kl,
+                neighbours=settings.generator_neighbours,
             )
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             aliases = ["production"] if k == 0 else [f"seed{k}"]

@@ -206,6 +206,10 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
         "rollout": {"inputs": {"scenarios": 5}},  # recorded since: what it recorded is kept
         # Recorded with its inputs before the encoders' options of stop 41 were settings: those are their defaults.
         "intention@seed1": {"inputs": {"intention_steps": 12000, "rollout": True, "seed": 0}},
+        # Recorded before the prior's bandwidth was a setting: those generators drew from 4 neighbours, the default.
+        "generators@seed2": {
+            "inputs": {k: v for k, v in large.inputs("generators").items() if k != "generator_neighbours"}
+        },
     }
     record_inputs_of_older_runs(state)
     assert state["generators@seed1"]["inputs"] == replace(
@@ -217,6 +221,8 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
     assert state["rollout"]["inputs"] == {**large.inputs("rollout"), "scenarios": 5}
     assert state["intention@seed1"]["inputs"] == replace(large, rollout=True).inputs("intention")
     assert state["intention@seed1"]["inputs"]["intention_action_stats"] == "per_dim"
+    assert state["generators@seed2"]["inputs"] == large.inputs("generators")  # not redone
+    assert large.inputs("generators")["generator_neighbours"] == 4
     # Nothing recorded at all (a first run): nothing to fill in.
     empty: dict = {}
     record_inputs_of_older_runs(empty)
