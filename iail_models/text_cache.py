@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import os
 import sqlite3
+import time
 from collections.abc import Sequence
 from contextlib import closing
 from pathlib import Path
@@ -32,6 +33,7 @@ log = logging.getLogger(__name__)
 
 OFF = "off"
 _BATCH = 500  # texts per query: under sqlite's limit on bound parameters
+_WAL_ATTEMPTS = 50  # tries to switch a new file to WAL mode (`_use_wal`), about 25 s in all
 
 
 def cache_path(backbone_sha256: str) -> Path | None:
@@ -47,9 +49,30 @@ def _connect(path: Path) -> sqlite3.Connection:
     # A connection per call, never kept: worker processes are forked, and a sqlite connection must not cross a fork.
     path.parent.mkdir(parents=True, exist_ok=True)
     conn = sqlite3.connect(path, timeout=60)
-    conn.execute("PRAGMA journal_mode=WAL")  # readers do not wait for a writer
-    conn.execute("CREATE TABLE IF NOT EXISTS embedding (text TEXT PRIMARY KEY, vector BLOB NOT NULL)")
+    try:
+        _use_wal(conn)
+        conn.execute("CREATE TABLE IF NOT EXISTS embedding (text TEXT PRIMARY KEY, vector BLOB NOT NULL)")
+    except sqlite3.Error:
+        conn.close()
+        raise
     return conn
+
+
+def _use_wal(conn: sqlite3.Connection) -> None:
+    """Put the file in WAL mode, so that readers do not wait for a writer; the mode stays with the file.
+
+    Why retried here: switching a new file's mode takes an exclusive lock, and sqlite answers another process that
+    connects at that moment "database is locked" at once, without waiting its busy timeout. With four worker
+    processes storing into one new cache, a worker's rows were lost that way in 4 of 10 tries (a scratch script of
+    stop 43); once one process has switched, the others find WAL already set."""
+    for attempt in range(_WAL_ATTEMPTS):
+        try:
+            conn.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError:
+            if attempt == _WAL_ATTEMPTS - 1:
+                raise
+            time.sleep(0.02 * (attempt + 1))
 
 
 def cached(path: Path, texts: Sequence[str], dim: int) -> dict[str, torch.Tensor]:
