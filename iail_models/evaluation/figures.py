@@ -63,8 +63,9 @@ def _legend(ax, n: int) -> None:
     ax.set_xlabel("demonstrator → learner", fontsize=8)
 
 
-def score_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()) -> Path:
-    """Mean score +- SD per demonstrator -> learner pair for every method (Fig. 4C / 5C)."""
+def _pair_bars(scores: WorldScores, highlighted: Sequence[Pair], value, error):
+    """A figure of grouped bars, one group per pair and one bar per method, of `value(summary)` +- `error(summary)`
+    (a `summarise_runs` summary each). Returns the figure, its axes and the first method's summaries."""
     methods = scores.methods
     summaries = {m: [summarise_runs(scores.get(m, p)) for p in scores.pairs] for m in methods}
     fig = Figure(figsize=(max(7.0, 0.75 * len(scores.pairs) + 2), 4.2), layout="constrained")
@@ -73,43 +74,37 @@ def score_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()
         ax,
         scores.pairs,
         methods,
-        {m: [s.mean for s in summaries[m]] for m in methods},
-        {m: [s.sd for s in summaries[m]] for m in methods},
+        {m: [value(s) for s in summaries[m]] for m in methods},
+        {m: [error(s) for s in summaries[m]] for m in methods},
         set(highlighted),
     )
+    _legend(ax, len(methods))
+    return fig, ax, summaries[methods[0]] if methods else []
+
+
+def score_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()) -> Path:
+    """Mean score +- SD per demonstrator -> learner pair for every method (Fig. 4C / 5C)."""
+    fig, ax, first = _pair_bars(scores, highlighted, lambda s: s.mean, lambda s: s.sd)
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.set_ylim(-1.6, 1.6)
     ax.set_ylabel("mean score (± SD)")
-    n = summaries[methods[0]][0].n if methods else 0
+    n = first[0].n if first else 0
     fig.suptitle(
         f"{scores.world}: average task score per demonstrator → learner pair (N = {n} runs each; "
         "bold: highlighted pairs)",
         fontsize=10,
     )
-    _legend(ax, len(methods))
     return _save(fig, path)
 
 
 def best_ratio_bars(scores: WorldScores, path: Path, highlighted: Sequence[Pair] = ()) -> Path:
     """Share of runs with the best achievable outcome per pair and method, +- SD over seeds (Fig. 4D / 5D)."""
-    methods = scores.methods
-    summaries = {m: [summarise_runs(scores.get(m, p)) for p in scores.pairs] for m in methods}
-    fig = Figure(figsize=(max(7.0, 0.75 * len(scores.pairs) + 2), 4.2), layout="constrained")
-    ax = fig.add_subplot()
-    _grouped_bars(
-        ax,
-        scores.pairs,
-        methods,
-        {m: [s.best_ratio for s in summaries[m]] for m in methods},
-        {m: [s.best_ratio_sd for s in summaries[m]] for m in methods},
-        set(highlighted),
-    )
+    fig, ax, _ = _pair_bars(scores, highlighted, lambda s: s.best_ratio, lambda s: s.best_ratio_sd)
     ax.set_ylim(0.0, 1.05)
     ax.set_ylabel("best-adaptation ratio (± SD over seeds)")
     fig.suptitle(
         f"{scores.world}: ratio of runs with the best achievable outcome per demonstrator → learner pair", fontsize=10
     )
-    _legend(ax, len(methods))
     return _save(fig, path)
 
 
