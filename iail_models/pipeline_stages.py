@@ -107,6 +107,16 @@ def encoder_options(settings: Any) -> dict[str, Any]:
     return {field: getattr(settings, name) for name, field in ENCODER_OPTIONS.items()}
 
 
+def generator_config(settings: Any, reads: tuple[str, ...], seed: int) -> GeneratorTrainConfig:
+    """The generators' training config from the settings their stage reads (`reads`, the pipeline's STAGE_INPUTS
+    entry): each `generator_X` setting is `GeneratorTrainConfig.X`. One list serves both, so the stage records every
+    setting it trains with, and a setting added to the entry reaches training. `seed`: the training seed's own."""
+    prefix = "generator_"
+    return GeneratorTrainConfig(
+        seed=seed, **{name.removeprefix(prefix): getattr(settings, name) for name in reads if name.startswith(prefix)}
+    )
+
+
 def fill_inputs_added_since(state: dict[str, Any], reads: dict[str, tuple[str, ...]], made_with: dict[str, Any]):
     """Give every recorded stage the settings it reads now but did not record (added since it ran) with the values
     that run had, `made_with` (its settings' defaults): an upgrade then redoes a stage only where a preset changed

@@ -33,11 +33,11 @@ from iail_models.pipeline_stages import (
     draw_unknown_job,
     encoder_options,
     fill_inputs_added_since,
+    generator_config,
     stage_inputs,
     train_generator_job,
     train_intention_job,
 )
-from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
 from iail_models.training.runs import register_trained
 
@@ -249,14 +249,7 @@ def run_protocol_job(
 
         reused = have(f"generators{tag}", data_reused)
         if not reused:
-            config = GeneratorTrainConfig(
-                steps=settings.generator_steps,
-                seed=seed,
-                select_items=settings.generator_select_items,
-                path_weight=settings.generator_path_weight,
-                beta_kl=settings.generator_beta_kl,
-                neighbours=settings.generator_neighbours,
-            )
+            config = generator_config(settings, STAGE_INPUTS["generators"], seed)
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             refs: dict[str, str] = {}
             with stage(f"train generators{tag} ({workers} at a time)", len(robots)) as bar:

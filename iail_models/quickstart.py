@@ -39,12 +39,12 @@ from iail_models.pipeline_stages import (
     draw_unknown_job,
     encoder_options,
     fill_inputs_added_since,
+    generator_config,
     stage_inputs,
     train_generator_job,
     train_intention_job,
 )
 from iail_models.registry.refs import INTENTION_MODEL
-from iail_models.training.generator_training import GeneratorTrainConfig
 from iail_models.training.intention_training import IntentionTrainConfig
 from iail_models.training.runs import TrainingOutcome, register_trained
 from iail_models.viz.rollout import save_rollout_view
@@ -316,15 +316,7 @@ def run_quickstart(
         early_unknown: dict[str, Future] = {}
         if not (reused := have(f"generators{tag}", data_reused)):
             refs = {}
-            config = GeneratorTrainConfig(
-                steps=settings.generator_steps,
-                seed=seed,
-                width=settings.generator_width,
-                lr_schedule=settings.generator_lr_schedule,
-                path_weight=settings.generator_path_weight,
-                beta_kl=settings.generator_beta_kl,
-                neighbours=settings.generator_neighbours,
-            )
+            config = generator_config(settings, STAGE_INPUTS["generators"], seed)
             jobs = [(r, data_dir / r, config, out / "runs" / f"generator-{r}{suffix}") for r in robots]
             aliases = ["production"] if k == 0 else [f"seed{k}"]
             draw_early = pool is not None  # new generators: new samples

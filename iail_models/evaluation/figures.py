@@ -6,10 +6,11 @@ so that drawing is safe inside a library call and leaves no open windows.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -63,7 +64,9 @@ def _legend(ax, n: int) -> None:
     ax.set_xlabel("demonstrator → learner", fontsize=8)
 
 
-def _pair_bars(scores: WorldScores, highlighted: Sequence[Pair], value, error):
+def _pair_bars(
+    scores: WorldScores, highlighted: Sequence[Pair], value: Callable, error: Callable
+) -> tuple[Figure, Axes, list]:
     """A figure of grouped bars, one group per pair and one bar per method, of `value(summary)` +- `error(summary)`
     (a `summarise_runs` summary each). Returns the figure, its axes and the first method's summaries."""
     methods = scores.methods
