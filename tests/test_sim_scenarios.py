@@ -104,6 +104,20 @@ def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, sc
             assert any(d.to_dict() == c.intent.to_dict() for d in done), (s.id, c.phase)
 
 
+@pytest.mark.parametrize("world_seed", [0, 1, 2])
+def test_every_feasible_scenario_has_a_chain_to_the_delivery(world, world_seed):
+    # Judged from the worlds the team's monitoring leaves, as the chain runs: at world seed 0, s021's item could be
+    # delivered from the start but not after Diablo has walked to the user's place, and it used to count as feasible
+    # with a chain of the monitoring alone, a scenario no imitator could win.
+    for s in sample_scenarios(world, 30, world_seed):
+        chain = learner_chain(world, s)
+        if s.category == INFEASIBLE:
+            assert chain == [], s.id
+        else:
+            assert chain and chain[-1].phase == "delivery" and chain[-1].intent.place == s.destination, s.id
+            assert chain[-1].intent.item.instance in s.deliverable, s.id
+
+
 def test_save_and_load_round_trip(tmp_path, scenarios):
     path = save_scenarios(scenarios, tmp_path / "s.json")
     assert load_scenarios(path) == scenarios

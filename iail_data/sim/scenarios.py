@@ -130,8 +130,16 @@ def categorise(world: World, scenario: Scenario) -> Scenario:
         and world.catalogue.get(it.instance).item_class == demo_class
         and world.item_areas[it.place].count is not None
     ]
+    # The task starts with the monitoring, so an item counts as deliverable only from a world the team's monitoring
+    # leaves (Diablo prepares a handover from the user's place, not from home): the same worlds `learner_chain` starts
+    # its deliveries from, so that every feasible scenario has a chain the learners' experts can run to the end.
+    after = [left for _, left in _monitorings(world, ws, scenario)]
     deliverable = sorted(
-        {it.instance for it in candidates if _deliverable(world, ws, it.uid, scenario.destination, scenario.seed)}
+        {
+            it.instance
+            for it in candidates
+            if any(_deliverable(world, w, it.uid, scenario.destination, scenario.seed) for w in after)
+        }
     )
     if scenario.demo_item in deliverable:
         category = SAME_ITEM
@@ -218,33 +226,32 @@ def learner_chain(world: World, scenario: Scenario) -> list[ChainStep]:
 
 def _learner_chain(world: TeamWorld, scenario: Scenario) -> list[ChainStep]:
     ws = learner_start(world, scenario)
-    watch = Intent(phase="monitoring", place=scenario.user_location)
     wanted = scenario.demo_item if scenario.demo_item in scenario.deliverable else scenario.deliverable[0]
     uids = [
         it.uid
         for it in ws.items
         if it.instance == wanted and it.status == PLACED and world.item_areas[it.place].count is not None
     ]
-    # The rest of the chain starts where the monitoring left the team (Diablo prepares a handover from the user's
-    # place, not from home); of the robots that can monitor, the first whose monitoring leaves a delivery possible.
-    first: list[ChainStep] = []
+    # The rest of the chain starts where the monitoring left the team; of the robots that can monitor, the first
+    # whose monitoring leaves a delivery possible (`categorise` judged the scenario from the same worlds).
+    for monitoring, after in _monitorings(world, ws, scenario):
+        for uid in uids:
+            chain = _delivery_chain(world, after, uid, scenario.destination, scenario.seed)
+            if chain:
+                return ([monitoring] if monitoring else []) + chain
+    return []
+
+
+def _monitorings(world: TeamWorld, ws: WorldState, scenario: Scenario) -> list[tuple[ChainStep | None, WorldState]]:
+    """Each way the learner team can begin the task: a robot that can watch the user's location, in team order, with
+    its monitoring step and the world that step leaves; when none can, no step and the scenario's start."""
+    watch = Intent(phase="monitoring", place=scenario.user_location)
+    out = []
     for robot in ws.robots:
         watched = _try(world, robot, ws, watch, scenario.seed)
-        if watched is None:
-            continue
-        steps = [ChainStep("monitoring", robot, watch, ws)]
-        first = first or steps
-        for uid in uids:
-            chain = _delivery_chain(world, watched.world_state, uid, scenario.destination, scenario.seed)
-            if chain:
-                return steps + chain
-    if first:
-        return first
-    for uid in uids:  # nobody can monitor: the delivery alone
-        chain = _delivery_chain(world, ws, uid, scenario.destination, scenario.seed)
-        if chain:
-            return chain
-    return []
+        if watched is not None:
+            out.append((ChainStep("monitoring", robot, watch, ws), watched.world_state))
+    return out or [(None, ws)]
 
 
 def demonstration(world: World, scenario: Scenario, rng: np.random.Generator) -> list[DemoStep]:
