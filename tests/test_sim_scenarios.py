@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from iail_data.sim import CATEGORIES, demonstration, load_scenarios, load_world, sample_scenarios, save_scenarios
-from iail_data.sim.scenarios import INFEASIBLE, SAME_CLASS, SAME_ITEM, ScenarioError, categorise, learner_chain
+from iail_data.sim.scenarios import (
+    CHAIN_TRIES,
+    INFEASIBLE,
+    SAME_CLASS,
+    SAME_ITEM,
+    ScenarioError,
+    categorise,
+    learner_chain,
+)
 from iail_data.sim.state import CARRIED, HELD, PLACED
 from tests.cli_runner import run_iail
 
@@ -96,19 +104,20 @@ def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, sc
         assert carried and carried[0].status in (HELD, CARRIED) and carried[0].holder.startswith(delivery.robot)
         for c in chain:
             assert c.robot in learners
-            # The step's expert achieves it from the world the chain hands it (within the categoriser's two tries).
+            # The step's expert achieves it from the world the chain hands it (within the categoriser's tries).
             done = [
                 quiet.expert_episode(c.robot, c.before, np.random.default_rng([s.seed, k]), c.intent)[1].intent
-                for k in range(2)
+                for k in range(CHAIN_TRIES)
             ]
             assert any(d.to_dict() == c.intent.to_dict() for d in done), (s.id, c.phase)
 
 
 @pytest.mark.parametrize("world_seed", [0, 1, 2])
 def test_every_feasible_scenario_has_a_chain_to_the_delivery(world, world_seed):
-    # Judged from the worlds the team's monitoring leaves, as the chain runs: at world seed 0, s021's item could be
-    # delivered from the start but not after Diablo has walked to the user's place, and it used to count as feasible
-    # with a chain of the monitoring alone, a scenario no imitator could win.
+    # Judged from the worlds the team's monitoring leaves, as the chain runs. Before, an item counted as deliverable
+    # from the start, and a feasible scenario could have a chain of the monitoring alone (world seed 0's s021, seed
+    # 1's s022 and s028, at the categoriser's 2 route draws then): no step past its monitoring was imitated on its own,
+    # and the expert-plan ceiling counted it as lost.
     for s in sample_scenarios(world, 30, world_seed):
         chain = learner_chain(world, s)
         if s.category == INFEASIBLE:

@@ -22,7 +22,11 @@ from iail_data.sim.world import Execution, SimError, World
 SAME_ITEM, SAME_CLASS, INFEASIBLE = "same_item", "same_class", "infeasible"
 CATEGORIES = (SAME_ITEM, SAME_CLASS, INFEASIBLE)
 SCENARIO_FORMAT = "iail-sim-scenarios/1"
-_CHAIN_TRIES = 2
+# Route draws per chain step before an expert counts as unable to do it. An expert draws its route at random, and
+# from some worlds (Diablo preparing a handover from the user's place) few routes work: at 2 draws world seed 0's
+# s021 had no chain past the monitoring, yet the trained imitators ran one there in 5 of 6 runs. At 16 the team
+# protocol's 30 scenarios keep their categories and s021 gets its chain.
+CHAIN_TRIES = 16
 
 
 class ScenarioError(IailError):
@@ -152,7 +156,7 @@ def categorise(world: World, scenario: Scenario) -> Scenario:
 
 def _try(world: TeamWorld, robot: str, ws: WorldState, intent: Intent, seed: int) -> Execution | None:
     """The expert's execution when one of a few tries achieves the intent; None when none does or it cannot try."""
-    for k in range(_CHAIN_TRIES):
+    for k in range(CHAIN_TRIES):
         try:
             _, execution = world.expert_episode(robot, ws, np.random.default_rng([seed, k]), intent)
         except SimError:

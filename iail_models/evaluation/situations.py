@@ -136,7 +136,7 @@ def run_situations(
 
 def _expert_plan_ceiling(world: TeamWorld, scenario: Scenario, runs: int) -> int | None:
     chain = learner_chain(world, scenario)
-    if not chain or chain[-1].phase != "delivery":
+    if not chain:  # infeasible: a feasible scenario's chain always reaches the delivery (`categorise`)
         return None
     return sum(
         chain_run(world, scenario, chain, np.random.default_rng(stable_seed("situation ceiling", scenario.id, r)),
