@@ -9,8 +9,8 @@ execution, not to the models. It is not a strict bound (imitation may choose ano
 to withstand the noise better), but above it lies only what the experts themselves do not reach. With the open-loop
 driver the team world lost mostly Pepper's picks (its hand must meet the item within the grasp radius after a drive
 whose heading noise grows with distance) and Diablo's handover preparations: 82% over world seeds 0-2; the tracking
-driver of the shipped world file reaches 98% (173 of 177 runs; 93% while three scenarios counted as feasible had no
-chain past the monitoring, see `categorise`). No models are involved: it costs a few seconds of simulation; Fig. 3D's
+driver of the shipped world file reaches 98% (182 of 186 runs; 93% while three feasible scenarios had no chain past
+the monitoring, see `categorise`). No models are involved: it costs a few seconds of simulation; Fig. 3D's
 situations use the same runs (`chain_run`)."""
 
 from __future__ import annotations
