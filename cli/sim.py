@@ -92,26 +92,48 @@ def scenarios(
     count: Annotated[int, typer.Option("--count", help="How many scenarios.")] = 30,
     seed: SeedOpt = 0,
     out: Annotated[Path, typer.Option("--out", help="Scenario JSON file to write.")] = Path("scenarios.json"),
+    chains: Annotated[
+        bool,
+        typer.Option(
+            "--chains",
+            help="Also show each scenario's learner chain: who does which step in the run of the learners' own "
+            "experts that makes a scenario feasible (what the expert-plan ceiling and 'each step on its own' use).",
+        ),
+    ] = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Sample team-world evaluation scenarios; each one's category is computed by executing the learners' experts."""
     from iail_data.sim import load_world, sample_scenarios, save_scenarios
+    from iail_data.sim.scenarios import learner_chain
 
     w = load_world(world)
     with progress_bar("categorising scenarios", None, enabled=not as_json):
         result = sample_scenarios(w, count, seed)
+        chain_of = {s.id: learner_chain(w, s) for s in result} if chains else {}
     path = save_scenarios(result, out, world=w.name)
     counts = Counter(s.category for s in result)
     if as_json:
-        print_json(
-            {
-                "path": str(path),
-                "count": len(result),
-                "categories": dict(counts),
-                "removed": sum(1 for s in result if s.removed),
+        doc = {
+            "path": str(path),
+            "count": len(result),
+            "categories": dict(counts),
+            "removed": sum(1 for s in result if s.removed),
+        }
+        if chains:
+            doc["chains"] = {
+                sid: [{"phase": c.phase, "robot": c.robot, "intent": c.intent.key()} for c in chain]
+                for sid, chain in chain_of.items()
             }
-        )
+        print_json(doc)
         return
+    if chains:
+        table = Table("scenario", "category", "removed", "user", "item to destination", "learner chain")
+        for s in result:
+            steps = " > ".join(f"{c.robot} {c.intent.key()}" for c in chain_of[s.id]) or "-"
+            table.add_row(
+                s.id, s.category, s.removed or "-", s.user_location, f"{s.demo_item} to {s.destination}", steps
+            )
+        console.print(table)
     console.print(f"{len(result)} scenarios -> {path}")
     console.print(
         ", ".join(f"{c} {n}" for c, n in sorted(counts.items()))

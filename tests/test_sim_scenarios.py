@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 
 import numpy as np
@@ -160,6 +161,19 @@ def test_cli_scenarios(tmp_path):
     result = run_iail("sim", "scenarios", "--world", "team", "--count", "6", "--seed", "2", "--out", str(out), "--json")
     assert result.exit_code == 0, result.stderr
     assert len(load_scenarios(out)) == 6
+    shown = run_iail("sim", "scenarios", "--count", "6", "--seed", "2", "--out", str(out), "--chains", "--json")
+    assert shown.exit_code == 0, shown.stderr
+    doc = json.loads(shown.stdout)
+    saved = load_scenarios(out)
+    assert sorted(doc["chains"]) == [s.id for s in saved]
+    for s in saved:
+        chain = doc["chains"][s.id]
+        if s.category == INFEASIBLE:
+            assert chain == []
+        else:
+            assert chain[-1]["phase"] == "delivery" and chain[-1]["intent"].endswith(f"@{s.destination}")
+    table = run_iail("sim", "scenarios", "--count", "6", "--seed", "2", "--out", str(out), "--chains")
+    assert table.exit_code == 0 and "learner chain" in table.stdout and saved[0].id in table.stdout
     bad = run_iail("sim", "scenarios", "--world", "monitoring", "--count", "3", "--out", str(tmp_path / "m.json"))
     assert bad.exit_code == 2 and "team world only" in bad.stderr
 
