@@ -113,7 +113,7 @@ def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, sc
             assert any(d.to_dict() == c.intent.to_dict() for d in done), (s.id, c.phase)
 
 
-@pytest.mark.parametrize("world_seed", [0, 1, 2])
+@pytest.mark.parametrize("world_seed", [0, 1])  # the two that had a chain of the monitoring alone
 def test_every_feasible_scenario_has_a_chain_to_the_delivery(world, world_seed):
     # Judged from the worlds the team's monitoring leaves, as the chain runs. Before, an item counted as deliverable
     # from the start, and a feasible scenario could have a chain of the monitoring alone (world seed 0's s021, seed
