@@ -106,10 +106,10 @@ def test_learner_chain_runs_each_step_from_the_world_the_last_one_left(world, sc
         for c in chain:
             assert c.robot in learners
             # The step's expert achieves it from the world the chain hands it (within the categoriser's tries).
-            done = [
+            done = (
                 quiet.expert_episode(c.robot, c.before, np.random.default_rng([s.seed, k]), c.intent)[1].intent
                 for k in range(CHAIN_TRIES)
-            ]
+            )  # lazily: the first draw that achieves it ends the search, as the categoriser's does
             assert any(d.to_dict() == c.intent.to_dict() for d in done), (s.id, c.phase)
 
 
