@@ -84,6 +84,8 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     situations = results["team"]["situations"]
     assert [s["id"] for s in situations] == ["same-item", "pepper-substitute", "no-item-of-class", "cuboat-removed"]
     assert all(s["runs"] == 2 and summary[f"team.situation.{s['id']}"] == s["rate"] for s in situations)
+    assert all(s["per_seed"] == [s["reproduced"]] for s in situations)  # one training seed
+    assert "| situation | the paper (Fig. 3D) | reproduced when | reproduced | per seed | task success |" in text
 
     registry = ModelRegistry(uri=uri)
     production = registry.version_info(f"models:/{INTENTION_MODEL}@production")
@@ -122,6 +124,7 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert pooled["models"]["seed 1 generator pepper"] == grown["generators@seed1"]["refs"]["pepper"]
     assert pooled["models"]["seed 1 intention bundle"] == grown["calibrate@seed1"]["ref"]
     assert all(s["runs"] == 4 for s in pooled["team"]["situations"])  # 2 runs x 2 seeds
+    assert all(len(s["per_seed"]) == 2 and sum(s["per_seed"]) == s["reproduced"] for s in pooled["team"]["situations"])
     assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
 
     # A run recorded before calibration stored the held-out intents (the intent check's), and before each stage kept

@@ -153,6 +153,17 @@ def test_situations_run_under_every_seed_and_are_seeded(world, shipped):
     assert [r.expert_plan_ceiling for r in quiet] == [4, 4, None, 4]
     again = run_situations(world, {0: imitator, 1: imitator}, scenarios, runs=2, candidates=4)
     assert again == results
+    assert all(len(r.per_seed) == 2 and sum(r.per_seed) == r.reproduced for r in results)
+
+
+def test_each_situations_runs_are_counted_under_the_training_that_ran_them(world, shipped):
+    # One imitator whose thresholds pass every candidate (it acts at every step), one whose pass none (it stays
+    # inactive): only the second reproduces the world without a cup, in each of its runs.
+    gens, encs, annotation = untrained_models(world)
+    acting = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-10.0, aligned=0.0))
+    idle = Imitator(gens, encs, annotation.encode, "unknown", Thresholds(valid=-10.0, aligned=100.0))
+    (result,) = run_situations(world, {3: acting, 7: idle}, [shipped["no-item-of-class"]], runs=2, candidates=4)
+    assert result.runs == 4 and result.reproduced == 2 and result.per_seed == (0, 2)
 
 
 def test_a_file_with_a_scenario_that_is_no_situation_is_refused(tmp_path, world, shipped):

@@ -382,10 +382,11 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "Each situation is one fixed world (`datasets/worlds/team-situations.json`; roll one out with `iail "
             "imitate --world team --scenario datasets/worlds/team-situations.json:N`), imitated afresh each run: "
             "new demonstration, sensing, candidates and execution noise. Reproduced: the team did what the figure "
-            "shows; task success: Table 1's verdict. Chain: the robots chosen step by step (- inactive), the most "
-            "common one and how often. Experts' plans: the task success of the learner team's experts' own motions, "
-            "planned without noise and executed under it, in as many runs (the expert-plan ceiling under Table 1; "
-            "- where their chain does not deliver).",
+            "shows; per seed: how often under each training (a fixed world's runs within one training are far from "
+            "independent, so a rate can be mostly one training's); task success: Table 1's verdict. Chain: the robots "
+            "chosen step by step (- inactive), the most common one and how often. Experts' plans: the task success of "
+            "the learner team's experts' own motions, planned without noise and executed under it, in as many runs "
+            "(the expert-plan ceiling under Table 1; - where their chain does not deliver).",
             "",
             *_table(
                 [
@@ -393,6 +394,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                     "the paper (Fig. 3D)",
                     "reproduced when",
                     "reproduced",
+                    "per seed",
                     "task success",
                     "experts' plans",
                     "chain",
@@ -403,6 +405,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                         r.paper,
                         r.criterion,
                         f"{r.reproduced}/{r.runs}",
+                        ", ".join(map(str, r.per_seed)),
                         f"{r.task_success}/{r.runs}",
                         "-" if r.expert_plan_ceiling is None else f"{r.expert_plan_ceiling}/{r.runs}",
                         f"{r.chain} ({r.chain_count}/{r.runs})",

@@ -79,6 +79,9 @@ class SituationResult:
     # Of as many runs, how many the learner team's experts deliver in with their own motions, planned without noise
     # and executed under it (`team_ceiling.chain_run`), the ceiling; None where their chain cannot deliver.
     expert_plan_ceiling: int | None = None
+    # Reproduced per training seed, in the imitators' order: a situation is one fixed world, so its runs within one
+    # training are far from independent, and this says whether a rate is every training's or mostly one's.
+    per_seed: tuple[int, ...] = ()
 
     @property
     def rate(self) -> float:
@@ -116,20 +119,34 @@ def run_situations(
 ) -> list[SituationResult]:
     """Each situation's `situation_rollouts`, judged by its criterion."""
     results = []
+    seeds = list(imitators)
     for scenario in scenarios:
         criterion, check = CRITERIA[scenario.id]
-        reproduced = success = 0
+        success = 0
+        by_seed: Counter[int] = Counter()
         chains: Counter[str] = Counter()
-        for rollout in situation_rollouts(world, imitators, scenario, runs, candidates):
-            reproduced += check(rollout)
+        for k, rollout in enumerate(situation_rollouts(world, imitators, scenario, runs, candidates)):
+            by_seed[seeds[k % len(seeds)]] += check(rollout)  # run-major: the seeds take turns
             success += rollout.outcome(world.catalogue)["success"]
             chains[_chain(rollout)] += 1
+        reproduced = sum(by_seed.values())
         chain, count = chains.most_common(1)[0]
         paper = situation(scenario.id).paper
         total = runs * len(imitators)
         ceiling = _expert_plan_ceiling(world, scenario, total)
         results.append(
-            SituationResult(scenario.id, paper, criterion, total, reproduced, success, chain, count, ceiling)
+            SituationResult(
+                scenario.id,
+                paper,
+                criterion,
+                total,
+                reproduced,
+                success,
+                chain,
+                count,
+                ceiling,
+                per_seed=tuple(by_seed[seed] for seed in seeds),
+            )
         )
     return results
 
