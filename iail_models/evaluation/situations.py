@@ -94,19 +94,23 @@ def _chain(rollout: TeamRollout) -> str:
 
 def situation_rollouts(
     world: TeamWorld, imitators: dict[int, Imitator], scenario: Scenario, runs: int = 10, candidates: int = 256
-) -> Iterator[TeamRollout]:
-    """The situation's `runs` rollouts under every training seed's imitator (run-major): fresh demonstrations,
-    sensing, candidates and execution noise each time, the same world (the scenario's start poses and items)."""
+) -> Iterator[tuple[int, TeamRollout]]:
+    """The situation's `runs` rollouts under every training seed's imitator (run-major), each with its seed: fresh
+    demonstrations, sensing, candidates and execution noise each time, the same world (the scenario's start poses
+    and items)."""
     for r in range(runs):
         demo = demonstration(world, scenario, np.random.default_rng(stable_seed("situation-demo", scenario.id, r)))
         for seed, imitator in imitators.items():
-            yield imitate_scenario(
-                world,
-                imitator,
-                scenario,
-                seed=stable_seed("situation", seed, scenario.id, r),
-                candidates=candidates,
-                demo_steps=demo,
+            yield (
+                seed,
+                imitate_scenario(
+                    world,
+                    imitator,
+                    scenario,
+                    seed=stable_seed("situation", seed, scenario.id, r),
+                    candidates=candidates,
+                    demo_steps=demo,
+                ),
             )
 
 
@@ -119,14 +123,13 @@ def run_situations(
 ) -> list[SituationResult]:
     """Each situation's `situation_rollouts`, judged by its criterion."""
     results = []
-    seeds = list(imitators)
     for scenario in scenarios:
         criterion, check = CRITERIA[scenario.id]
         success = 0
         by_seed: Counter[int] = Counter()
         chains: Counter[str] = Counter()
-        for k, rollout in enumerate(situation_rollouts(world, imitators, scenario, runs, candidates)):
-            by_seed[seeds[k % len(seeds)]] += check(rollout)  # run-major: the seeds take turns
+        for seed, rollout in situation_rollouts(world, imitators, scenario, runs, candidates):
+            by_seed[seed] += check(rollout)
             success += rollout.outcome(world.catalogue)["success"]
             chains[_chain(rollout)] += 1
         reproduced = sum(by_seed.values())
@@ -145,7 +148,7 @@ def run_situations(
                 chain,
                 count,
                 ceiling,
-                per_seed=tuple(by_seed[seed] for seed in seeds),
+                per_seed=tuple(by_seed[seed] for seed in imitators),
             )
         )
     return results
