@@ -221,6 +221,24 @@ def unknown(
             "what is not there).",
         ),
     ] = False,
+    rank_with: Annotated[
+        str | None,
+        typer.Option(
+            "--rank-with",
+            help="An intention bundle: at each state keep the best of --candidates by Eq. 10 against the episode's "
+            "own motion (hard negatives: what imitation would execute).",
+        ),
+    ] = None,
+    candidates: Annotated[
+        int, typer.Option("--candidates", help="With --rank-with: candidates drawn per state.", min=1)
+    ] = 1024,
+    phase: Annotated[
+        list[str] | None, typer.Option("--phase", help="Draw only at episodes of this phase (repeatable): picking.")
+    ] = None,
+    misses_only: Annotated[
+        bool,
+        typer.Option("--misses-only", help="executed: store only samples that do not achieve their episode's intent."),
+    ] = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Draw action sequences from the robot's generator (z from the prior) at dataset states; store them labelled."""
@@ -238,6 +256,8 @@ def unknown(
         raise IailError(f"{model}: cannot load the generator ({exc})") from None
     if sampler.robot != info.robot_type:
         raise IailError(f"{model}: is the generator of {sampler.robot!r}, the dataset holds {info.robot_type!r}")
+    if rank_with is not None:
+        sampler = _ranked(sampler, rank_with, candidates, path)
     executor = _executor(path, info.robot_type, world, mode)
     result = draw_unknown_samples(
         path,
@@ -250,6 +270,8 @@ def unknown(
         novelty_quantile=quantile,
         replace=replace,
         take_away=take_away,
+        phases=tuple(phase or ()),
+        misses_only=misses_only,
     )
     if as_json:
         print_json({**result.__dict__, "valid_rate": result.valid_rate})
@@ -264,8 +286,27 @@ def unknown(
             + (", ".join(f"{k} {n}" for k, n in result.achieved.items()) or "-")
             + "; each stored with the run it made"
         )
+    if result.missed is not None:
+        console.print(f"kept the {result.missed} of {result.drawn} samples that missed their episode's intent")
     if result.novelty_threshold is not None:
         console.print(f"novelty threshold {result.novelty_threshold:.3f} (quantile {quantile})")
+
+
+def _ranked(sampler, bundle_ref: str, candidates: int, path: Path):
+    """The generator's candidates ranked by the intention bundle `bundle_ref` (`iail_models.hard_negatives`),
+    checked against the dataset at `path`."""
+    from iail_data.errors import IailError
+    from iail_models.hard_negatives import RankedSampler
+    from iail_models.loading import load_bundle
+
+    try:
+        bundle = load_bundle(bundle_ref)
+    except Exception as exc:  # registry and file errors of every kind, as for the generator
+        raise IailError(f"{bundle_ref}: cannot load the intention bundle ({exc})") from None
+    bundle.check_dataset(path)
+    return RankedSampler(
+        sampler.generator, bundle, candidates, sampler.provenance(), bundle.extra.get("provenance", {})
+    )
 
 
 def _executor(path: Path, robot: str, world: str | None, mode: str | None):

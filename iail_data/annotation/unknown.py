@@ -10,7 +10,11 @@ Three labelling modes:
   labelled "unknown"); a sample is far when its distance to the nearest dataset trajectory exceeds the given quantile
   of the dataset's own nearest-neighbour distances.
 
-The data side never imports the model code: it takes any object with `sample()` and `provenance()`.
+Samples can also be hard negatives: drawn with a `RankingSampler`, each is the candidate of many that an intention
+space ranks highest against its episode's own motion (what imitation would execute to imitate that episode), and
+with `misses_only` only those that do not achieve their episode's intent are stored (`iail_models.hard_negatives`).
+
+The data side never imports the model code: it takes any object with `sample()` and `provenance()`, or `rank()`.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -42,6 +46,17 @@ class ActionSampler(Protocol):
 
     def sample(self, states: np.ndarray, n_per_state: int, seed: int) -> np.ndarray:
         """(N, S) states in dataset units -> (N, n_per_state, H, A) action sequences, z from the prior."""
+        ...
+
+    def provenance(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class RankingSampler(Protocol):
+    """A sampler that picks, at each state, one action sequence by how it compares with the episode's own."""
+
+    def rank(self, states: np.ndarray, demonstrations: np.ndarray, seed: int) -> np.ndarray:
+        """(N, S) states and the episodes' own (N, H, A) actions -> (N, H, A): one chosen action sequence each."""
         ...
 
     def provenance(self) -> dict[str, Any]: ...
@@ -84,6 +99,7 @@ class UnknownResult:
     provenance: dict[str, Any]
     achieved: dict[str, int] = field(default_factory=dict)  # intent key -> samples (executed mode)
     novelty_threshold: float | None = None
+    missed: int | None = None  # with misses_only: samples that did not achieve their episode's intent (all stored)
 
     @property
     def valid_rate(self) -> float:
@@ -162,7 +178,7 @@ def _taken_away_starts(
 
 def draw_unknown_samples(
     root: Path | str,
-    sampler: ActionSampler,
+    sampler: ActionSampler | RankingSampler,
     count: int,
     seed: int = 0,
     mode: str | None = None,
@@ -174,13 +190,19 @@ def draw_unknown_samples(
     replace: bool = False,
     created_at: str | None = None,
     take_away: bool = False,
+    phases: tuple[str, ...] = (),
+    misses_only: bool = False,
 ) -> UnknownResult:
     """Draw `count` samples at states picked (seeded) from the dataset and write the labelled companion dataset.
 
     `take_away` (executed mode): draw them instead where the episode's target item is gone, its whole class taken
     away: the generator, which has only seen worlds with the item, reaches for it anyway, and executed those motions
     achieve nothing (or pick something else). They teach the motion encoder that the same reach means "unknown"
-    when the context shows nothing of the class there (Fig. 3D's world with no cup)."""
+    when the context shows nothing of the class there (Fig. 3D's world with no cup).
+
+    `phases`: draw only at episodes whose intent is of one of these phases ("picking"). `misses_only` (executed
+    mode): store only the samples that did not achieve their own episode's intent; with a `RankingSampler` those are
+    the hard negatives, near misses the intention space ranked first."""
     root = Path(root)
     mode = mode or ("executed" if executor is not None else "paper")
     if mode not in MODES:
@@ -192,17 +214,25 @@ def draw_unknown_samples(
     out = Path(out) if out is not None else companion_root(root)
     if out.exists() and not replace:
         raise AnnotationError(f"{out}: already exists (pass replace to draw a new set)")
+    if misses_only and mode != "executed":
+        raise AnnotationError(f"{root}: keeping only the misses needs mode 'executed', not {mode!r}")
     traj = load_trajectories(root)
     spec = get_robot_spec(traj.robot)
     rng = np.random.default_rng(seed)
+    rows = _rows_of_phases(traj, phases)
     if take_away:
         if mode != "executed":
             raise AnnotationError(f"{root}: taking the target away needs mode 'executed', not {mode!r}")
+        if phases:
+            raise AnnotationError(f"{root}: taking the target away picks its own episodes; leave the phases out")
         picks, states = _taken_away_starts(traj, executor, count, rng, seed)
     else:
-        picks = np.sort(rng.choice(len(traj), size=count, replace=count > len(traj)))
+        picks = np.sort(rng.choice(rows, size=count, replace=count > len(rows)))
         states = traj.states[picks]
-    actions = np.asarray(sampler.sample(states, 1, seed))
+    if isinstance(sampler, RankingSampler):
+        actions = np.asarray(sampler.rank(states, traj.actions[picks], seed))[:, None]
+    else:
+        actions = np.asarray(sampler.sample(states, 1, seed))
     want = (count, 1, traj.horizon, traj.action_dim)
     if actions.shape != want:
         raise AnnotationError(f"sampler returned actions of shape {actions.shape}, the dataset needs {want}")
@@ -236,6 +266,13 @@ def draw_unknown_samples(
                 f"executor returned {len(intents)} outcomes and {len(executed.state_frames)} trajectories for "
                 f"{count} samples"
             )
+        if misses_only:
+            keep = np.array([_missed(i, traj.metadata[int(p)]) for i, p in zip(intents, picks, strict=True)])
+            if not keep.any():
+                raise AnnotationError(
+                    f"{root}: every one of the {count} samples achieved its episode's intent, so there is no miss to "
+                    "store; draw more"
+                )
 
     vocab = vocab or load_vocabulary()
     generator = LabelGenerator(vocab, variants=variants, seed=seed)
@@ -293,4 +330,23 @@ def draw_unknown_samples(
         provenance=provenance,
         achieved=dict(sorted(achieved.items())),
         novelty_threshold=threshold,
+        missed=int(keep.sum()) if misses_only else None,
     )
+
+
+def _missed(outcome: Intent | None, episode: dict[str, Any]) -> bool:
+    """The sample did not achieve what its source episode did."""
+    own = episode.get(INTENT_METADATA_KEY)
+    return outcome is None or own is None or outcome.key() != Intent.from_dict(own).key()
+
+
+def _rows_of_phases(traj: Trajectories, phases: tuple[str, ...]) -> np.ndarray:
+    """The dataset rows whose episode's intent is of one of `phases` (every row when none is named)."""
+    if not phases:
+        return np.arange(len(traj))
+    found = [(m.get(INTENT_METADATA_KEY) or {}).get("phase") for m in traj.metadata]
+    rows = np.flatnonzero([phase in phases for phase in found])
+    if not len(rows):
+        have = ", ".join(sorted({p for p in found if p})) or "none recorded"
+        raise AnnotationError(f"{traj.root}: no episode of phase {' or '.join(phases)} (its phases: {have})")
+    return rows
