@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     from iail_data.annotation.vocabulary import Vocabulary
 from rich.table import Table
 
-from cli.common import IailTyper, JsonFlag, console, print_json
+from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
 
 app = IailTyper(help="Language labels for trajectories: 3-5 levels, detailed -> concise; review; 'unknown' samples.")
 
@@ -256,23 +256,25 @@ def unknown(
         raise IailError(f"{model}: cannot load the generator ({exc})") from None
     if sampler.robot != info.robot_type:
         raise IailError(f"{model}: is the generator of {sampler.robot!r}, the dataset holds {info.robot_type!r}")
-    if rank_with is not None:
-        sampler = _ranked(sampler, rank_with, candidates, path)
     executor = _executor(path, info.robot_type, world, mode)
-    result = draw_unknown_samples(
-        path,
-        sampler,
-        count,
-        seed=seed,
-        mode=mode,
-        executor=executor,
-        out=out,
-        novelty_quantile=quantile,
-        replace=replace,
-        take_away=take_away,
-        phases=tuple(phase or ()),
-        misses_only=misses_only,
-    )
+    ranking = f"ranking {candidates} candidates at each start"
+    with progress_bar(ranking, count, enabled=rank_with is not None and not as_json) as bar:
+        if rank_with is not None:
+            sampler = _ranked(sampler, rank_with, candidates, path, bar.advance)
+        result = draw_unknown_samples(
+            path,
+            sampler,
+            count,
+            seed=seed,
+            mode=mode,
+            executor=executor,
+            out=out,
+            novelty_quantile=quantile,
+            replace=replace,
+            take_away=take_away,
+            phases=tuple(phase or ()),
+            misses_only=misses_only,
+        )
     if as_json:
         print_json({**result.__dict__, "valid_rate": result.valid_rate})
         return
@@ -292,7 +294,7 @@ def unknown(
         console.print(f"novelty threshold {result.novelty_threshold:.3f} (quantile {quantile})")
 
 
-def _ranked(sampler, bundle_ref: str, candidates: int, path: Path):
+def _ranked(sampler, bundle_ref: str, candidates: int, path: Path, progress):
     """The generator's candidates ranked by the intention bundle `bundle_ref` (`iail_models.hard_negatives`),
     checked against the dataset at `path`."""
     from iail_data.errors import IailError
@@ -305,7 +307,7 @@ def _ranked(sampler, bundle_ref: str, candidates: int, path: Path):
         raise IailError(f"{bundle_ref}: cannot load the intention bundle ({exc})") from None
     bundle.check_dataset(path)
     return RankedSampler(
-        sampler.generator, bundle, candidates, sampler.provenance(), bundle.extra.get("provenance", {})
+        sampler.generator, bundle, candidates, sampler.provenance(), bundle.extra.get("provenance", {}), progress
     )
 
 

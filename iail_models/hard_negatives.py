@@ -10,6 +10,7 @@ unknown --rank-with`), the ones that miss teach the next intention space what it
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ class RankedSampler:
         candidates: int = 1024,
         provenance: dict[str, Any] | None = None,
         bundle_provenance: dict[str, Any] | None = None,
+        progress: Callable[[int], None] = lambda _n: None,
     ):
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
@@ -40,6 +42,7 @@ class RankedSampler:
         self._provenance = dict(provenance or {})
         self._bundle_provenance = dict(bundle_provenance or {})
         self._last_seed: int | None = None
+        self.progress = progress  # called with 1 after each start: thousands of starts take minutes
 
     def rank(self, states: np.ndarray, demonstrations: np.ndarray, seed: int) -> np.ndarray:
         """(N, S) starts and their episodes' (N, H, A) actions -> (N, H, A): at each start the best of K candidates.
@@ -57,6 +60,7 @@ class RankedSampler:
                 )
                 score = overall(v_valid(embedded, unknown), v_aligned(embedded, demos[i]))
                 chosen[i] = drawn[int(torch.argmax(score))]
+                self.progress(1)
         return chosen
 
     def provenance(self) -> dict[str, Any]:
