@@ -14,6 +14,8 @@ from rich.table import Table
 
 from cli.common import IailTyper, JsonFlag, console, print_json, progress_bar
 
+RANKED_CANDIDATES = 1024  # --rank-with's default: Pepper's best of 1,024 misses 24-37% of its picks (lab notebook)
+
 app = IailTyper(help="Language labels for trajectories: 3-5 levels, detailed -> concise; review; 'unknown' samples.")
 
 DatasetPath = Annotated[Path, typer.Argument(help="A LeRobot v3 dataset directory (one robot).")]
@@ -230,8 +232,8 @@ def unknown(
         ),
     ] = None,
     candidates: Annotated[
-        int, typer.Option("--candidates", help="With --rank-with: candidates drawn per state.", min=1)
-    ] = 1024,
+        int | None, typer.Option("--candidates", help="With --rank-with: candidates drawn per state [1024].", min=1)
+    ] = None,
     phase: Annotated[
         list[str] | None, typer.Option("--phase", help="Draw only at episodes of this phase (repeatable): picking.")
     ] = None,
@@ -256,6 +258,9 @@ def unknown(
         raise IailError(f"{model}: cannot load the generator ({exc})") from None
     if sampler.robot != info.robot_type:
         raise IailError(f"{model}: is the generator of {sampler.robot!r}, the dataset holds {info.robot_type!r}")
+    if candidates is not None and rank_with is None:
+        raise IailError("--candidates: is the number of candidates --rank-with ranks; name a bundle with --rank-with")
+    candidates = candidates or RANKED_CANDIDATES
     executor = _executor(path, info.robot_type, world, mode)
     ranking = f"ranking {candidates} candidates at each start"
     with progress_bar(ranking, count, enabled=rank_with is not None and not as_json) as bar:

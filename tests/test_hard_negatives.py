@@ -103,6 +103,8 @@ def test_bad_ranking_requests_are_one_line_and_write_nothing(pepper, tmp_path):
     assert result.exit_code == 2 and "keeping only the misses needs mode 'executed', not 'paper'" in result.stderr
     result = run_iail(*args, "--rank-with", tmp_path / "no-bundle", "--out", out)
     assert result.exit_code == 2 and "cannot load the intention bundle" in result.stderr
+    result = run_iail(*args, "--candidates", "64", "--out", out)
+    assert result.exit_code == 2 and "name a bundle with --rank-with" in result.stderr
     result = run_iail(*args, "--take-away", "--phase", "picking", "--out", out)
     assert result.exit_code == 2 and "leave the phases out" in result.stderr
     assert not out.exists()
