@@ -88,6 +88,17 @@ def _report(outcome: TrainingOutcome, as_json: bool) -> None:
         console.print(f"saved {outcome.model_dir}")
 
 
+ThreadsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--threads",
+        min=1,
+        help="torch's intra-op threads for the training (default: torch's own). The weights come out bit for bit "
+        "only at the thread count a model's lineage records (torch_threads; the quickstart's workers train on 1).",
+    ),
+]
+
+
 @app.command()
 def generator(
     robot: Annotated[str, typer.Option("--robot", help="The robot whose dataset this is.")],
@@ -136,9 +147,11 @@ def generator(
     registry_uri: UriOpt = None,
     alias: AliasOpt = None,
     no_register: NoRegOpt = False,
+    threads: ThreadsOpt = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Train one robot's state-conditioned VAE generator p(a | s, z) and register it as iail-generator-ROBOT."""
+    from iail_models.threads import intra_op_threads
     from iail_models.training.config_file import load_train_config
     from iail_models.training.generator_training import GeneratorTrainConfig
     from iail_models.training.runs import run_generator_training
@@ -148,7 +161,8 @@ def generator(
                      prior=prior, neighbours=neighbours, angle_features=angle_features,
                      checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
-    with progress_bar(f"generator {robot}", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
+    bar_enabled = not as_json and _is_main_rank()
+    with intra_op_threads(threads), progress_bar(f"generator {robot}", cfg.steps, enabled=bar_enabled) as bar:
         outcome = run_generator_training(
             robot, data, cfg, registry_uri, run_dir, resume, not no_register, alias or [],
             on_step=lambda step, loss: bar.advance(1),
@@ -216,9 +230,11 @@ def intention(
     registry_uri: UriOpt = None,
     alias: AliasOpt = None,
     no_register: NoRegOpt = False,
+    threads: ThreadsOpt = None,
     as_json: JsonFlag = False,
 ) -> None:
     """Train all motion encoders with the annotation encoder and register the bundle as iail-intention."""
+    from iail_models.threads import intra_op_threads
     from iail_models.training.config_file import load_train_config
     from iail_models.training.intention_training import IntentionTrainConfig
     from iail_models.training.runs import run_intention_training
@@ -229,7 +245,8 @@ def intention(
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,
                      validity_weight=validity_weight)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
-    with progress_bar("intention space", cfg.steps, enabled=not as_json and _is_main_rank()) as bar:
+    bar_enabled = not as_json and _is_main_rank()
+    with intra_op_threads(threads), progress_bar("intention space", cfg.steps, enabled=bar_enabled) as bar:
         outcome = run_intention_training(
             data, cfg, unknown or [], registry_uri, run_dir, resume, not no_register, alias or [],
             on_step=lambda step, loss: bar.advance(1),

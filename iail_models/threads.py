@@ -15,11 +15,18 @@ import torch
 
 
 @contextmanager
-def single_thread() -> Iterator[None]:
-    """Run the block with torch's intra-op thread count at 1, restoring the caller's count afterwards."""
+def intra_op_threads(count: int | None) -> Iterator[None]:
+    """Run the block with torch's intra-op thread count at `count` (None: as it is), restoring the caller's count
+    afterwards. A training is bit-reproducible only at the thread count it ran with, which its lineage records."""
     before = torch.get_num_threads()
-    torch.set_num_threads(1)
+    if count is not None:
+        torch.set_num_threads(count)
     try:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+def single_thread():
+    """Run the block with torch's intra-op thread count at 1, restoring the caller's count afterwards."""
+    return intra_op_threads(1)

@@ -119,3 +119,29 @@ def test_intention_with_unknown_registers_a_bundle(tmp_path):
     pepper = write_goal_dataset(tmp_path / "pepper", "pepper", 1, seed=2)
     with pytest.raises(BundleMismatchError, match="robot 'pepper' is not in the bundle"):
         load_bundle("models:/iail-intention@candidate", datasets=[boat, pepper])
+
+
+def test_threads_are_recorded_and_a_training_repeats_bit_for_bit_at_the_same_count(tmp_path):
+    """The weights depend on torch's intra-op thread count, so the lineage records it, and `--threads` trains at a
+    given one (the quickstart's workers train on 1). The caller's count is restored afterwards."""
+    import torch
+
+    boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
+    before = torch.get_num_threads()
+    weights = []
+    for run in ("a", "b"):
+        result = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--threads", "1",
+                          "--run-dir", tmp_path / run, "--no-register", "--json")  # fmt: skip
+        assert result.exit_code == 0, result.stderr
+        model = Path(json.loads(result.stdout)["model_dir"])
+        assert json.loads((model / "lineage.json").read_text())["torch_threads"] == 1
+        weights.append((model / "model.safetensors").read_bytes())
+    assert weights[0] == weights[1]
+    assert torch.get_num_threads() == before
+    generator = run_iail("train", "generator", "--robot", "cuboat", "--data", boat, "--steps", "3", "--run-dir",
+                         tmp_path / "gen", "--no-register", "--json")  # fmt: skip
+    assert generator.exit_code == 0, generator.stderr
+    lineage = json.loads((Path(json.loads(generator.stdout)["model_dir"]) / "lineage.json").read_text())
+    assert lineage["torch_threads"] == before
+    bad = run_iail("train", "generator", "--robot", "cuboat", "--data", boat, "--threads", "0", "--no-register")
+    assert bad.exit_code == 2 and "--threads" in bad.stderr

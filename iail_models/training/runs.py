@@ -131,6 +131,7 @@ def run_generator_training(
         "datasets": [dataset_lineage(data, "expert")],
         "config": asdict(config),
         "seed": config.seed,
+        "torch_threads": torch.get_num_threads(),  # bit-identical weights need the same count (`--threads`)
         "code": code_version(),
     }
     outcome.model_dir = _save_model(run_dir, run.model.save, lineage)
@@ -232,6 +233,7 @@ def run_intention_training(
         ],
         "config": asdict(config),
         "seed": config.seed,
+        "torch_threads": torch.get_num_threads(),  # bit-identical weights need the same count (`--threads`)
         "code": code_version(),
     }
     outcome.model_dir = _save_model(run_dir, bundle.save, lineage)
