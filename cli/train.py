@@ -22,6 +22,9 @@ ConfigOpt = Annotated[Path | None, typer.Option("--config", help="YAML/JSON file
 StepsOpt = Annotated[int | None, typer.Option("--steps", help="Optimiser steps.")]
 BatchOpt = Annotated[int | None, typer.Option("--batch-size", help="Global batch size (split over DDP ranks).")]
 LrOpt = Annotated[float | None, typer.Option("--lr", help="Learning rate.")]
+LrScheduleOpt = Annotated[
+    str | None, typer.Option("--lr-schedule", help="constant (default) or cosine (annealed to 1% over the run).")
+]
 SeedOpt = Annotated[int | None, typer.Option("--seed", help="Seed of initial weights, data order and noise.")]
 CkptOpt = Annotated[int | None, typer.Option("--checkpoint-every", help="Write a checkpoint every N steps.")]
 RunDirOpt = Annotated[
@@ -126,9 +129,7 @@ def generator(
             help="A decoder that selects one perceived item (the state's items_* slots) by attention from z.",
         ),
     ] = None,
-    lr_schedule: Annotated[
-        str | None, typer.Option("--lr-schedule", help="constant (default) or cosine (annealed over the run).")
-    ] = None,
+    lr_schedule: LrScheduleOpt = None,
     prior: Annotated[
         str | None,
         typer.Option(
@@ -139,6 +140,14 @@ def generator(
     ] = None,
     neighbours: Annotated[
         int | None, typer.Option("--neighbours", help="The exemplar prior's bandwidth, in nearest start states.")
+    ] = None,
+    prior_kernel: Annotated[
+        str | None,
+        typer.Option(
+            "--prior-kernel",
+            help="What 'nearest start state' measures for the exemplar prior: state (every column; default) or body "
+            "(the robot's own observation.state, the perceived context left out).",
+        ),
     ] = None,
     angle_features: AnglesOpt = None,
     checkpoint_every: CkptOpt = None,
@@ -158,7 +167,7 @@ def generator(
 
     overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, beta_kl=beta_kl, latent_dim=latent_dim,
                      path_weight=path_weight, width=width, select_items=select_items, lr_schedule=lr_schedule,
-                     prior=prior, neighbours=neighbours, angle_features=angle_features,
+                     prior=prior, neighbours=neighbours, prior_kernel=prior_kernel, angle_features=angle_features,
                      checkpoint_every=checkpoint_every)  # fmt: skip
     cfg = load_train_config(GeneratorTrainConfig, config, overrides)
     bar_enabled = not as_json and _is_main_rank()
@@ -180,6 +189,7 @@ def intention(
     lr: LrOpt = None,
     seed: SeedOpt = None,
     loss: Annotated[str | None, typer.Option("--loss", help="paper (Eqs. 2-5) or improved.")] = None,
+    lr_schedule: LrScheduleOpt = None,
     embed_dim: Annotated[int | None, typer.Option("--embed-dim", help="Size of the intention space.")] = None,
     finetune_backbone: Annotated[
         bool | None, typer.Option("--finetune-backbone/--frozen-backbone", help="Train the text backbone too.")
@@ -239,7 +249,8 @@ def intention(
     from iail_models.training.intention_training import IntentionTrainConfig
     from iail_models.training.runs import run_intention_training
 
-    overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, embed_dim=embed_dim,
+    overrides = dict(steps=steps, batch_size=batch_size, lr=lr, seed=seed, loss=loss, lr_schedule=lr_schedule,
+                     embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,

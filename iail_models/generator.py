@@ -37,6 +37,13 @@ PRIORS = ("standard", "exemplar")
 # (sharpness 0.5) 0.41, 0.49; k = 4 with sharpness 2 0.51, 0.71; the hard 4 nearest 0.57, 0.76. The hard cut-off is a
 # little better but a kernel keeps rare modes when every start state is alike (the 90/10 test: then d ~ h for all).
 KERNEL_SHARPNESS = 2.0
+# Which state columns the exemplar kernel measures the distance over: `state`, all of them, or `body`, the robot's own
+# (observation.state; the perceived context, environment_state, left out). Why `body`: z is state-relative, so what
+# makes an episode's z decode well from here is that it started from the same pose; the context's many columns (the
+# carried item's looks, the partners' spots) otherwise pick the neighbours. Diablo, holding a spray can at the
+# I2 handover spot, drew only episodes that had delivered to D2 and never offered D1 (0 of 4,096 candidates); over
+# its own 5 columns it offered D1 in 4-10% (docs/lab-notebook.md, "Stop 46").
+PRIOR_KERNELS = ("state", "body")
 
 
 def check_prior(prior: str, where: str) -> None:
@@ -68,6 +75,9 @@ class GeneratorConfig:
     prior: str = "standard"  # a file without the key was written before the exemplar prior existed
     exemplars: int = 0  # training episodes stored for the exemplar prior
     neighbours: int = 4  # the exemplar prior's bandwidth: the distance to this many nearest start states
+    # The exemplar kernel's distance over the first this many state columns, the robot's own body (observation.state,
+    # which comes first in a state); 0: over every column, what a file without the key was made with. `PRIOR_KERNELS`.
+    kernel_columns: int = 0
     # State columns that are angles, read as sin and cos as well (`iail_models.angle_features`); a file without the
     # key was written before they were.
     angles: tuple[int, ...] = ()
@@ -87,6 +97,11 @@ class GeneratorConfig:
                 f"width) within its {self.state_dim} states"
             )
         check_path_weight(self.path_weight, f"generator for {self.robot!r}")
+        if not 0 <= self.kernel_columns <= self.state_dim:
+            raise ModelFileError(
+                f"generator for {self.robot!r}: kernel_columns must be 0 (every column) to {self.state_dim}, "
+                f"got {self.kernel_columns}"
+            )
         bad = [c for c in self.angles if not 0 <= c < self.state_dim]
         if bad:
             raise ModelFileError(
@@ -203,7 +218,8 @@ class Generator(nn.Module):
             return eps
         if self.config.exemplars == 0:
             raise ModelFileError(f"generator for {self.config.robot!r}: exemplar prior without exemplars")
-        d2 = torch.cdist(s_n, self.exemplar_states).square()  # (N, E)
+        c = self.config.kernel_columns or s_n.shape[1]
+        d2 = torch.cdist(s_n[:, :c], self.exemplar_states[:, :c]).square()  # (N, E)
         k = min(self.config.neighbours, d2.shape[1])
         # Adaptive bandwidth: a kernel as wide as the k-th nearest start state, so sparse regions of the state space
         # still draw from several episodes and dense ones stay local.

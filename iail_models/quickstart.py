@@ -61,7 +61,7 @@ STAGE_INPUTS = {
     "annotate": ("seed",),
     "generators": (
         "generator_steps", "generator_width", "generator_lr_schedule", "generator_path_weight", "generator_beta_kl",
-        "generator_neighbours", "seed",
+        "generator_neighbours", "generator_prior_kernel", "seed",
     ),
     "unknown": ("unknown_per_robot", "unknown_for", "seed"),
     "intention": ("intention_steps", *ENCODER_OPTIONS, "seed"),
@@ -86,6 +86,10 @@ class QuickstartSettings:
     # The exemplar prior's bandwidth. The monitoring protocol draws from 16 neighbours; here, at 9,600 episodes, 16
     # instead of 4 hardly changed what Pepper's and Diablo's candidates offer (docs/lab-notebook.md, "Stop 43").
     generator_neighbours: int = 4
+    # What the exemplar prior's "nearest start state" measures (`iail_models.generator.PRIOR_KERNELS`). The large
+    # preset's `body`: over three draws of the intention spaces, task success 71 / 65 / 79% against 73 / 58 / 59% with
+    # the same models sampled over every column (docs/lab-notebook.md, "Stop 46").
+    generator_prior_kernel: str = "state"
     unknown_per_robot: int = 300
     # Robots that draw another count of "unknown" samples than `unknown_per_robot` (robot -> count).
     unknown_for: dict[str, int] = field(default_factory=dict)
@@ -177,11 +181,16 @@ class QuickstartSettings:
         # runs instruction agreement over scenarios 77%, 72%, 73% -> 86%, 89%, 91% (of steps 92.3% -> 97.0% on
         # average), task success 59.1%, 50.0%, 72.7% -> 63.6%, 50.0%, 72.7%, best adaptation 56.7% -> 53.3% at world
         # seed 0 only.
+        # The exemplar prior's kernel over each robot's own body columns (`generator_prior_kernel`): with the same
+        # generators, intention spaces and calibration, over three draws of the intention training (world seed 0),
+        # task success 73% / 58% / 59% -> 71% / 65% / 79%, delivery on its own 88% -> 94% on the first; Pepper's
+        # substitute in Fig. 3D 15 / 18 / 26 -> 24 / 23 / 25 of 30 (docs/lab-notebook.md, "Stop 46").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
             generator_width=256,
             generator_lr_schedule="cosine",
+            generator_prior_kernel="body",
             unknown_per_robot=4000,
             unknown_for={"pepper": 16000},
             intention_steps=12000,

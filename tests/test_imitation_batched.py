@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +14,7 @@ from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.batched import build_groups
 from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.thresholds import Thresholds
+from iail_models.model_files import ModelFileError
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
 
 
@@ -153,6 +156,36 @@ def test_group_prior_draws_each_robot_from_its_own_prior():
             continue
         own = torch.cdist(z[i], gens[robot].exemplar_mu).min(1).values
         assert float(own.max()) < 1e-2, robot  # never a padded row, never another robot's exemplar
+
+
+def test_body_kernel_draws_from_the_episodes_that_started_from_the_same_pose():
+    """Pepper's exemplars: 20 that started from the query's own pose with another context (what it perceives), 20
+    from another pose with the query's context. Over every column the second kind is nearer; over the body's, the
+    first. Its group draws exactly what its own `latents` draws with either kernel."""
+    gen, enc, s = _robot("pepper", seed=7)
+    body = get_robot_spec("pepper").state_dim
+    _with_exemplars(gen, 40, seed=8)
+    rng = np.random.default_rng(9)
+    states = np.zeros((40, s), dtype=np.float32)
+    states[:20, body:] = 4.0 * rng.normal(size=(20, s - body))
+    states[20:, :body] = 3.0
+    states += 0.1 * rng.normal(size=states.shape).astype(np.float32)
+    gen.exemplar_states.copy_(torch.as_tensor(states))
+    gen.exemplar_mu.zero_()
+    gen.exemplar_mu[:20, 0], gen.exemplar_mu[20:, 0] = 1.0, -1.0  # z[0] says which kind was drawn
+    gen.exemplar_sd.fill_(1e-6)
+    query = gen.state_mean.clone()  # normalised, the origin: the first kind's pose, the second kind's context
+    drawn = {}
+    for kernel, columns in (("state", 0), ("body", body)):
+        gen.config = replace(gen.config, kernel_columns=columns)
+        z_own = gen.latents(gen.normalize(query[None]), 200, torch.Generator().manual_seed(1))
+        (group,) = build_groups({"pepper": gen}, {"pepper": enc})
+        z_group = group.latents(group.stack_states([query]), 200, torch.Generator().manual_seed(1))
+        torch.testing.assert_close(z_group, z_own, rtol=1e-5, atol=1e-5)
+        drawn[kernel] = float((z_own[0, :, 0] > 0).float().mean())
+    assert drawn == {"state": 0.0, "body": 1.0}
+    with pytest.raises(ModelFileError, match="kernel_columns must be 0 .every column. to 45, got 46"):
+        replace(gen.config, kernel_columns=46)
 
 
 def _with_dynamics(name: str, seed: int):

@@ -196,10 +196,11 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
 
 def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_from():
     default, large = QuickstartSettings(), QuickstartSettings.large()
-    # Recorded before `rollout`, the generators' width and schedule, and `unknown_for` were settings: that run used
-    # their defaults (no rollouts, 128 wide, constant, one count for every robot).
+    # Recorded before `rollout`, the generators' width, schedule and prior kernel, and `unknown_for` were settings:
+    # that run used their defaults (no rollouts, 128 wide, constant, every state column, one count for every robot).
     older = {k: v for k, v in asdict(large).items()
-             if k not in ("rollout", "generator_width", "generator_lr_schedule", "unknown_for")}  # fmt: skip
+             if k not in ("rollout", "generator_width", "generator_lr_schedule", "generator_prior_kernel",
+                          "unknown_for")}  # fmt: skip
     state = {
         "settings": {"value": older},
         "generators@seed1": {"refs": {}},
@@ -209,14 +210,19 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
         "rollout": {"inputs": {"scenarios": 5}},  # recorded since: what it recorded is kept
         # Recorded with its inputs before the encoders' options of stop 41 were settings: those are their defaults.
         "intention@seed1": {"inputs": {"intention_steps": 12000, "rollout": True, "seed": 0}},
-        # Recorded before the prior's bandwidth was a setting: those generators drew from 4 neighbours, the default.
+        # Recorded before the prior's bandwidth and kernel were settings: those generators drew from 4 neighbours
+        # over every state column, the defaults.
         "generators@seed2": {
-            "inputs": {k: v for k, v in large.inputs("generators").items() if k != "generator_neighbours"}
+            "inputs": {
+                k: v
+                for k, v in large.inputs("generators").items()
+                if k not in ("generator_neighbours", "generator_prior_kernel")
+            }
         },
     }
     record_inputs_of_older_runs(state)
     assert state["generators@seed1"]["inputs"] == replace(
-        large, generator_width=128, generator_lr_schedule="constant"
+        large, generator_width=128, generator_lr_schedule="constant", generator_prior_kernel="state"
     ).inputs("generators")
     assert state["unknown"]["inputs"] == replace(large, unknown_for={}).inputs("unknown") != large.inputs("unknown")
     assert state["intention"]["inputs"] == replace(large, rollout=False).inputs("intention")
@@ -224,8 +230,11 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
     assert state["rollout"]["inputs"] == {**large.inputs("rollout"), "scenarios": 5}
     assert state["intention@seed1"]["inputs"] == replace(large, rollout=True).inputs("intention")
     assert state["intention@seed1"]["inputs"]["intention_action_stats"] == "per_dim"
-    assert state["generators@seed2"]["inputs"] == large.inputs("generators")  # not redone
+    # Not redone for the bandwidth, but for the kernel: those generators measured nearness over every state column,
+    # and the large preset's is the body's (`generator_prior_kernel`).
+    assert state["generators@seed2"]["inputs"] == replace(large, generator_prior_kernel="state").inputs("generators")
     assert large.inputs("generators")["generator_neighbours"] == 4
+    assert large.inputs("generators")["generator_prior_kernel"] == "body"
     # Nothing recorded at all (a first run): nothing to fill in.
     empty: dict = {}
     record_inputs_of_older_runs(empty)

@@ -53,6 +53,18 @@ def test_generator_config_file_and_resume(tmp_path):
                             "--run-dir", tmp_path / "linear", "--no-register")  # fmt: skip
     assert bad_schedule.exit_code == 2 and "lr_schedule must be one of" in bad_schedule.stderr
     assert bad_schedule.stderr.count("\n") == 1 and not (tmp_path / "linear").exists()
+    diablo = write_goal_dataset(tmp_path / "diablo", "diablo", 5, seed=1)
+    body = run_iail("train", "generator", "--robot", "diablo", "--data", diablo, "--steps", "5", "--prior-kernel",
+                    "body", "--run-dir", tmp_path / "body", "--no-register", "--json")  # fmt: skip
+    assert body.exit_code == 0, body.stderr
+    # Diablo's own state is x, y, theta, height and its basket's load; its perceived context follows.
+    assert load_generator(tmp_path / "body" / "model").config.kernel_columns == 5
+    assert load_generator(tmp_path / "wide" / "model").config.kernel_columns == 0  # the default: every column
+    bad_kernel = run_iail("train", "generator", "--robot", "diablo", "--data", diablo, "--prior-kernel", "pose",
+                          "--run-dir", tmp_path / "pose", "--no-register")  # fmt: skip
+    assert bad_kernel.exit_code == 2 and bad_kernel.stderr.count("\n") == 1
+    assert "prior_kernel must be one of state, body, got 'pose'" in bad_kernel.stderr
+    assert not (tmp_path / "pose").exists()
     bad_prior = run_iail("train", "generator", "--robot", "cuboat", "--data", data, "--steps", "5", "--prior",
                          "flow", "--run-dir", tmp_path / "flow", "--no-register")  # fmt: skip
     assert bad_prior.exit_code == 2 and "prior must be one of" in bad_prior.stderr
@@ -80,15 +92,19 @@ def test_intention_with_rollout_features(tmp_path):
     # items, so its encoder stays a flat MLP under --read-items.
     picking_like = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8",
                             "--action-stats", "per_step", "--read-items", "--validity-weight", "2",
-                            "--alias", "stepwise", "--json")  # fmt: skip
+                            "--lr-schedule", "cosine", "--alias", "stepwise", "--json")  # fmt: skip
     assert picking_like.exit_code == 0, picking_like.stderr
     lineage = json.loads((Path(json.loads(picking_like.stdout)["model_dir"]) / "lineage.json").read_text())
     assert lineage["config"]["validity_weight"] == 2.0 and lineage["config"]["read_items"]
+    assert lineage["config"]["lr_schedule"] == "cosine"
     encoder = load_bundle("models:/iail-intention@stepwise").encoder("cuboat")
     assert encoder.config.action_stats == "per_step" and encoder.action_mean.shape == actions.shape[1:]
     assert encoder.reader is None and encoder.config.item_slots == ()
     bad = run_iail("train", "intention", "--data", boat, "--steps", "5", "--action-stats", "per_joint")
     assert bad.exit_code == 2 and bad.stderr.count("\n") == 1 and "action_stats must be one of" in bad.stderr
+    bad_schedule = run_iail("train", "intention", "--data", boat, "--steps", "5", "--lr-schedule", "step")
+    assert bad_schedule.exit_code == 2 and bad_schedule.stderr.count("\n") == 1
+    assert "intention training: lr_schedule must be one of constant, cosine, got 'step'" in bad_schedule.stderr
 
 
 def test_intention_with_unknown_registers_a_bundle(tmp_path):

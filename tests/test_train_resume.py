@@ -8,13 +8,9 @@ import torch
 from iail_data.trajectory import load_trajectories
 from iail_models.data import build_corpus, load_labelled_dataset
 from iail_models.training.checkpoint import CheckpointError
-from iail_models.training.generator_training import (
-    LR_FLOOR,
-    GeneratorTrainConfig,
-    learning_rate_schedule,
-    train_generator,
-)
+from iail_models.training.generator_training import GeneratorTrainConfig, train_generator
 from iail_models.training.intention_training import IntentionTrainConfig, train_intention
+from iail_models.training.schedule import LR_FLOOR, learning_rate_schedule
 from tests.goal_datasets import write_goal_dataset
 
 
@@ -54,7 +50,7 @@ def test_cosine_schedule_anneals_to_its_floor_and_bad_names_are_refused():
     net = torch.nn.Linear(2, 1)
     cfg = GeneratorTrainConfig(steps=10, lr=0.5, lr_schedule="cosine")
     optimizer = torch.optim.SGD(net.parameters(), lr=cfg.lr)
-    schedule = learning_rate_schedule(optimizer, cfg)
+    schedule = learning_rate_schedule(optimizer, cfg.lr_schedule, cfg.steps)
     rates = []
     for _ in range(cfg.steps):
         rates.append(optimizer.param_groups[0]["lr"])
@@ -66,9 +62,10 @@ def test_cosine_schedule_anneals_to_its_floor_and_bad_names_are_refused():
         GeneratorTrainConfig(lr_schedule="linear")
 
 
-def test_intention_resume_equals_uninterrupted(roots, tmp_path):
+@pytest.mark.parametrize("lr_schedule", ["constant", "cosine"])
+def test_intention_resume_equals_uninterrupted(roots, tmp_path, lr_schedule):
     corpus = build_corpus([load_labelled_dataset(r) for r in roots], holdout_fraction=0.25, seed=0)
-    cfg = IntentionTrainConfig(steps=40, batch_size=32, checkpoint_every=10, seed=5)
+    cfg = IntentionTrainConfig(steps=40, batch_size=32, checkpoint_every=10, seed=5, lr_schedule=lr_schedule)
     full = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "full")
     train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", stop_after=25)
     rest = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", resume=True)

@@ -108,6 +108,9 @@ class _StackedPrior:
     sq_norms: torch.Tensor  # (R, 1, E), +inf where robot r has fewer than E exemplars
     mu_sd: torch.Tensor  # (R * E, 2 Z): posterior means and standard deviations, flat for one index_select
     neighbours: torch.Tensor  # (R, 1): the bandwidth's k, at most the robot's exemplar count
+    # (R, 1, state_width): 1 on the columns robot r's kernel measures (`GeneratorConfig.kernel_columns`), else 0; the
+    # exemplar states are stored with the others zeroed, so the distance is over those columns alone.
+    kernel_mask: torch.Tensor
 
     @classmethod
     def from_generators(cls, generators: list[nn.Module], state_width: int) -> _StackedPrior:
@@ -116,12 +119,15 @@ class _StackedPrior:
         states, mu, sd = torch.zeros(r, e, state_width), torch.zeros(r, e, zd), torch.ones(r, e, zd)
         sq = torch.full((r, 1, e), float("inf"))
         exemplar, k = torch.zeros(r, dtype=torch.bool), torch.ones(r, 1, dtype=torch.long)
+        mask = torch.zeros(r, 1, state_width)
         for i, g in enumerate(generators):
             if g.config.prior != "exemplar":
                 continue
             n, s = g.exemplar_states.shape
-            states[i, :n, :s], mu[i, :n], sd[i, :n] = g.exemplar_states, g.exemplar_mu, g.exemplar_sd
-            sq[i, 0, :n] = g.exemplar_states.square().sum(1)
+            c = g.config.kernel_columns or s
+            mask[i, 0, :c] = 1.0
+            states[i, :n, :c], mu[i, :n], sd[i, :n] = g.exemplar_states[:, :c], g.exemplar_mu, g.exemplar_sd
+            sq[i, 0, :n] = g.exemplar_states[:, :c].square().sum(1)
             exemplar[i], k[i, 0] = True, min(g.config.neighbours, n)
         return cls(
             exemplar,
@@ -131,6 +137,7 @@ class _StackedPrior:
             sq,
             torch.cat([mu, sd], dim=2).reshape(r * e, 2 * zd),
             k,
+            mask,
         )
 
     def latents(self, states: torch.Tensor, k: int, rng: torch.Generator) -> torch.Tensor:
@@ -139,7 +146,7 @@ class _StackedPrior:
         eps = torch.randn(r, k, zd, generator=rng)
         if not bool(self.exemplar.any()):
             return eps
-        s_n = (states[:, None] - self.state_mean) / self.state_std  # (R, 1, S)
+        s_n = (states[:, None] - self.state_mean) / self.state_std * self.kernel_mask  # (R, 1, S)
         # |s - e|^2 = |e|^2 - 2 s.e + |s|^2 as one batched matmul (no (R, E, S) difference tensor for 1,000 robots).
         d2 = torch.baddbmm(self.sq_norms, s_n, self.states_t, alpha=-2)[:, 0] + s_n[:, 0].square().sum(1, True)
         d2 = d2.clamp_min_(0.0)  # (R, E); +inf on padding

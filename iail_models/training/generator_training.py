@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -13,16 +12,13 @@ from torch.nn.parallel import DistributedDataParallel
 
 from iail_data.trajectory import Trajectories
 from iail_models.angle_features import state_angle_columns
-from iail_models.generator import Generator, GeneratorConfig, check_path_weight, check_prior
+from iail_models.generator import PRIOR_KERNELS, Generator, GeneratorConfig, check_path_weight, check_prior
 from iail_models.item_selection import ITEM_SLOT_WIDTH, item_slot_columns
 from iail_models.model_files import ModelFileError
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
-from iail_models.training.schedule import batch_indices
+from iail_models.training.schedule import batch_indices, check_lr_schedule, learning_rate_schedule
 from iail_models.training.tracker import MemoryTracker, Tracker
-
-LR_SCHEDULES = ("constant", "cosine")
-LR_FLOOR = 0.01  # the cosine schedule's last learning rate, as a share of the first
 
 
 @dataclass
@@ -41,6 +37,9 @@ class GeneratorTrainConfig:
     path_weight: float = 0.0  # the reconstruction's path term (`iail_models.generator.Generator.elbo_terms`)
     prior: str = "exemplar"  # or "standard", the paper's N(0, I); see iail_models.generator
     neighbours: int = 4
+    # Which state columns the exemplar prior's kernel measures distance over (`iail_models.generator.PRIOR_KERNELS`):
+    # `state`, every column, or `body`, the robot's own observation.state.
+    prior_kernel: str = "state"
     # Give the networks sin and cos of the state's angle columns (`iail_models.angle_features`); False: the raw
     # state only, as in the paper.
     angle_features: bool = True
@@ -53,8 +52,11 @@ class GeneratorTrainConfig:
     def __post_init__(self) -> None:
         check_prior(self.prior, "generator training")
         check_path_weight(self.path_weight, "generator training")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"generator training: lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        check_lr_schedule(self.lr_schedule, "generator training")
+        if self.prior_kernel not in PRIOR_KERNELS:
+            raise ModelFileError(
+                f"generator training: prior_kernel must be one of {', '.join(PRIOR_KERNELS)}, got {self.prior_kernel!r}"
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GeneratorTrainConfig:
@@ -93,25 +95,20 @@ def build_generator(traj: Trajectories, config: GeneratorTrainConfig) -> Generat
         beta_kl=config.beta_kl,
         path_weight=config.path_weight,
         neighbours=config.neighbours,
+        kernel_columns=_kernel_columns(traj, config.prior_kernel),
         angles=state_angle_columns(traj.states, traj.state_frames) if config.angle_features else (),
         item_slots=item_slots,
     )
     return Generator(gcfg, traj.normalizer)
 
 
-def learning_rate_schedule(optimizer: torch.optim.Optimizer, config: GeneratorTrainConfig):
-    """A factor on the learning rate per step, as torch's LambdaLR. The cosine is written in closed form over
-    `config.steps` rather than as CosineAnnealingLR, whose restored period would stay the old run's when a resumed
-    run asks for more steps (and whose rate rises again past its period); `constant` is a factor of 1, so that every
-    run steps and checkpoints one schedule."""
-    if config.lr_schedule == "cosine":
-
-        def factor(step: int) -> float:
-            done = min(step, config.steps) / max(config.steps, 1)
-            return LR_FLOOR + (1.0 - LR_FLOOR) * 0.5 * (1.0 + math.cos(math.pi * done))
-
-        return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
-    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda _step: 1.0)
+def _kernel_columns(traj: Trajectories, prior_kernel: str) -> int:
+    """`GeneratorConfig.kernel_columns` for a kernel: 0 (every column) for `state`, the body's width for `body`."""
+    if prior_kernel == "state":
+        return 0
+    if traj.state_frames is None:
+        raise ModelFileError(f"{traj.root}: prior_kernel 'body' needs the dataset's per-frame observation.state")
+    return int(traj.state_frames.shape[2])
 
 
 def train_generator(
@@ -132,7 +129,7 @@ def train_generator(
     tracker = tracker or MemoryTracker()
     model = build_generator(traj, config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)
-    schedule = learning_rate_schedule(optimizer, config)
+    schedule = learning_rate_schedule(optimizer, config.lr_schedule, config.steps)
     noise_rng = torch.Generator().manual_seed(config.seed + 1)
     start = 0
     if resume and checkpoint_dir is not None:

@@ -23,7 +23,7 @@ from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncode
 from iail_models.stacked_encoders import StackedMotionEncoders
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
-from iail_models.training.schedule import batch_indices
+from iail_models.training.schedule import batch_indices, check_lr_schedule, learning_rate_schedule
 from iail_models.training.tracker import MemoryTracker, Tracker
 
 
@@ -32,6 +32,9 @@ class IntentionTrainConfig:
     steps: int = 2000
     batch_size: int = 256
     lr: float = 1e-3
+    # `constant` (what every run before stop 46 used), or `cosine`: annealed to LR_FLOOR x lr over the run
+    # (`iail_models.training.schedule`), so that the weights a run ends with are not one noisy step of a constant rate.
+    lr_schedule: str = "constant"
     seed: int = 0
     embed_dim: int = 64
     width: int = 128
@@ -71,6 +74,7 @@ class IntentionTrainConfig:
             raise ValueError(f"validity_weight must be at least 0, got {self.validity_weight}")
         if self.action_stats not in ACTION_STATS:
             raise ValueError(f"action_stats must be one of {', '.join(ACTION_STATS)}, got {self.action_stats!r}")
+        check_lr_schedule(self.lr_schedule, "intention training")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> IntentionTrainConfig:
@@ -227,12 +231,15 @@ def train_intention(
     tracker = tracker or MemoryTracker()
     model = build_intention_model(corpus, config)
     optimizer = _optimizer(model, config)
+    schedule = learning_rate_schedule(optimizer, config.lr_schedule, config.steps)
     label_rng = torch.Generator().manual_seed(config.seed + 2)
     start = 0
     if resume and checkpoint_dir is not None:
         state = load_checkpoint(checkpoint_dir, asdict(config))
         model.load_state_dict(state["model"], strict=False)
         optimizer.load_state_dict(state["optimizer"])
+        if "schedule" in state:
+            schedule.load_state_dict(state["schedule"])
         label_rng.set_state(state["label_rng"])
         start = int(state["step"])
     else:
@@ -255,6 +262,7 @@ def train_intention(
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        schedule.step()
         value = float(loss.detach())  # every rank computed the loss of the whole global batch
         losses.append(value)
         if dist.is_main and (step + 1) % config.log_every == 0:
@@ -268,6 +276,7 @@ def train_intention(
                 {
                     "model": model.state_dict(),
                     "optimizer": optimizer.state_dict(),
+                    "schedule": schedule.state_dict(),
                     "label_rng": label_rng.get_state(),
                     "config": asdict(config),
                     "run_id": tracker.run_id or "",
