@@ -209,6 +209,15 @@ class Generator(nn.Module):
         self.exemplar_states, self.exemplar_mu, self.exemplar_sd = s_n, mu, torch.exp(0.5 * logvar)
         self.config = replace(self.config, prior="exemplar", exemplars=int(s_n.shape[0]))
 
+    def prior_description(self) -> str:
+        """Where z is drawn from, in a few words, for reports: the paper's N(0, I), or the exemplar mixture with its
+        bandwidth, its episode count and the columns its kernel measures."""
+        c = self.config
+        if c.prior == "standard":
+            return "N(0, I)"
+        columns = f"its own {c.kernel_columns} columns" if c.kernel_columns else f"all {c.state_dim} columns"
+        return f"exemplar: {c.neighbours} nearest of {c.exemplars:,} starts, over {columns}"
+
     @torch.no_grad()
     def latents(self, s_n: torch.Tensor, n: int, gen: torch.Generator | None = None) -> torch.Tensor:
         """n draws of z from the prior at each normalised state: (N, S) -> (N, n, Z)."""

@@ -50,6 +50,7 @@ def test_expert_replay_reaches_the_ceiling_and_an_untrained_generator_does_not(t
     poor = generator_quality(untrained, root, world, samples_per_state=4, limit=6)
     assert poor.states == 6 and poor.expert_intent_rate < 0.5
     assert poor.posterior_rate is not None and poor.posterior_rate < 0.5
+    assert poor.prior == "N(0, I)" and ceiling.prior is None  # the replay has no prior to name
 
 
 def test_a_dataset_without_stored_intents_is_refused(tmp_path):

@@ -184,6 +184,7 @@ def test_body_kernel_draws_from_the_episodes_that_started_from_the_same_pose():
         torch.testing.assert_close(z_group, z_own, rtol=1e-5, atol=1e-5)
         drawn[kernel] = float((z_own[0, :, 0] > 0).float().mean())
     assert drawn == {"state": 0.0, "body": 1.0}
+    assert gen.prior_description() == "exemplar: 4 nearest of 40 starts, over its own 8 columns"
     with pytest.raises(ModelFileError, match="kernel_columns must be 0 .every column. to 45, got 46"):
         replace(gen.config, kernel_columns=46)
 

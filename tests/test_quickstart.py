@@ -59,6 +59,10 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     ]
     # The ablations and the generators' check ran in a worker process beside the protocols: their results came back.
     assert len(results["generators"]) == 7 and {g["robot"] for g in results["generators"]} >= {"pepper", "tello"}
+    # Each row says where its samples' z came from: the default preset's exemplar prior over every state column
+    # (Pepper's 8 own columns and 37 of context).
+    pepper = next(g for g in results["generators"] if g["robot"] == "pepper")
+    assert pepper["prior"] == "exemplar: 4 nearest of 60 starts, over all 45 columns" and pepper["prior"] in text
     names = [r["name"] for r in results["ablations"]][:6]
     # The bundle is calibrated, so it carries the intents to check by: the ablations try the intent check.
     assert names == [

@@ -53,6 +53,8 @@ class GeneratorQuality:
     # the decoder is once z is right. Far above `expert_intent_rate`, the prior's z is what loses the task
     # (`bench/bench_item_selecting_decoder.py`). None for a candidate source without an encoder, or a file before it.
     posterior_rate: float | None = None
+    # Where the samples' z came from (`Generator.prior_description`); None for a candidate source without a prior.
+    prior: str | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,6 +107,7 @@ def generator_quality(
         **selection,
         **_replay(executor, traj, idx, expert, seed),
         posterior_rate=_posterior_rate(generator, executor, traj, idx, expert),
+        prior=generator.prior_description() if hasattr(generator, "prior_description") else None,
     )
 
 

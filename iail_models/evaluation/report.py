@@ -620,6 +620,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
         [
             "robot",
             "states x samples",
+            "prior",
             "achieves a task",
             "the expert's phase",
             "the expert's exact intent",
@@ -633,6 +634,7 @@ def _generator_section(rows: list[GeneratorQuality], results: dict) -> list[str]
             [
                 paper.PAPER_NAMES.get(g.robot, g.robot),
                 f"{g.states} x {g.samples_per_state}",
+                g.prior or "-",
                 f"{g.task_rate:.0%}",
                 f"{g.expert_phase_rate:.0%}",
                 f"{g.expert_intent_rate:.0%}",
