@@ -184,7 +184,9 @@ class QuickstartSettings:
         # The exemplar prior's kernel over each robot's own body columns (`generator_prior_kernel`): with the same
         # generators, intention spaces and calibration, over three draws of the intention training (world seed 0),
         # task success 73% / 58% / 59% -> 71% / 65% / 79%, delivery on its own 88% -> 94% on the first; Pepper's
-        # substitute in Fig. 3D 15 / 18 / 26 -> 24 / 23 / 25 of 30 (docs/lab-notebook.md, "Stop 46").
+        # substitute in Fig. 3D 15 / 18 / 26 -> 24 / 23 / 25 of 30. Run from an empty home with it (its samples,
+        # intention spaces and calibration drawn anew): task success 67%, delivery 95%, Fig. 3D 30 / 26 / 30 / 30
+        # (docs/lab-notebook.md, "Stop 46").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
