@@ -29,6 +29,7 @@ from iail_models.imitation.imitator import Demonstration, Imitator
 from iail_models.imitation.intent_check import IntentCheck, known_intents
 from iail_models.imitation.thresholds import Thresholds
 from iail_models.motion_encoder import MotionEncoder, MotionEncoderConfig
+from iail_models.reach_geometry import reach_geometry_of
 
 TEAM = ["cuboat", "single_arm", "pepper", "diablo"]
 EMBED = 64
@@ -50,14 +51,16 @@ def _models(robot: str, spec_of: str | None = None):
     return gen, enc, s
 
 
-def _with_rollout(encoder: MotionEncoder) -> MotionEncoder:
+def _with_rollout(encoder: MotionEncoder, reach: bool = False) -> MotionEncoder:
     """The same robot's encoder reading rollout features of a dynamics model of the reference size (weights random:
-    the timing does not depend on them); the body is the spec's robot state, without the context."""
+    the timing does not depend on them); the body is the spec's robot state, without the context. With `reach`, the
+    robots with a hand and perceived items also read the hand-to-item distances (`iail_models.reach_geometry`)."""
     cfg = encoder.config
     spec = get_robot_spec(cfg.robot)
     dynamics = DynamicsConfig(spec.state_dim, cfg.action_dim, (min(2, spec.state_dim - 1),))
+    geometry = reach_geometry_of(list(spec.state.names) + spec.context_names, spec.state_dim) if reach else None
     torch.manual_seed(1)
-    return MotionEncoder(dataclasses.replace(cfg, dynamics=dynamics)).eval()
+    return MotionEncoder(dataclasses.replace(cfg, dynamics=dynamics, reach=geometry)).eval()
 
 
 def _text_encoder(texts):
@@ -145,6 +148,15 @@ def main() -> None:
     print(
         f"  the same step with rollout-feature encoders (`--rollout`, a dynamics model per robot): {rollout_ms:.2f} ms "
         f"({rollout_ms / med['total']:.2f}x the default)"
+    )
+    reaching = {r: _with_rollout(e, reach=True) for r, e in imitator.motion_encoders.items()}
+    with_reach = Imitator(imitator.generators, reaching, _text_encoder, "unknown", Thresholds())
+    reach_ms = statistics.median(
+        with_reach.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
+    )
+    print(
+        f"  and with reach features too (`--reach-features`: Single-Arm's and Pepper's hand-to-item distances): "
+        f"{reach_ms:.2f} ms ({reach_ms / rollout_ms:.2f}x the rollout step)"
     )
 
     # The intent check reads every candidate against the labels of the intents a calibrated bundle stores: those of

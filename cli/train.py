@@ -225,6 +225,15 @@ def intention(
             "the state's item slots).",
         ),
     ] = None,
+    reach_features: Annotated[
+        bool | None,
+        typer.Option(
+            "--reach-features/--no-reach-features",
+            help="Encoders of robots with a hand and perceived items also read each hand's distance to each item "
+            "after every action, where the rollout puts it (needs --rollout; the camera is fitted on the experts' "
+            "grasps).",
+        ),
+    ] = None,
     validity_weight: Annotated[
         float | None,
         typer.Option(
@@ -254,7 +263,7 @@ def intention(
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,
-                     validity_weight=validity_weight)  # fmt: skip
+                     reach_features=reach_features, validity_weight=validity_weight)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     bar_enabled = not as_json and _is_main_rank()
     with intra_op_threads(threads), progress_bar("intention space", cfg.steps, enabled=bar_enabled) as bar:

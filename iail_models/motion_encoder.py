@@ -16,6 +16,7 @@ from iail_models.dynamics import DynamicsConfig, ForwardModel
 from iail_models.item_reading import READ_WIDTH, ItemReader
 from iail_models.model_files import ModelFileError
 from iail_models.nets import mlp
+from iail_models.reach_geometry import ReachGeometry
 from iail_models.tensors import as_tensor, like_input
 
 ACTION_STATS = ("per_dim", "per_step")
@@ -69,6 +70,9 @@ class MotionEncoderConfig:
     # (first column, slots, slot width) of the state's item block when the encoder reads which item its motion goes
     # for (`iail_models.item_reading`); (): a flat MLP over (s, a) alone.
     item_slots: tuple[int, ...] = ()
+    # Where the rollout puts the effectors against the perceived items (`iail_models.reach_geometry`), read after
+    # the rollout features; needs `dynamics`. None: not read (what a file without the key was made with).
+    reach: ReachGeometry | None = None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MotionEncoderConfig:
@@ -78,6 +82,8 @@ class MotionEncoderConfig:
             values["dynamics"] = DynamicsConfig.from_dict(values["dynamics"])
         values["angles"] = tuple(values.get("angles", ()))
         values["item_slots"] = tuple(values.get("item_slots", ()))
+        if isinstance(values.get("reach"), dict):
+            values["reach"] = ReachGeometry.from_dict(values["reach"])
         return cls(**values)
 
     def __post_init__(self) -> None:
@@ -85,6 +91,11 @@ class MotionEncoderConfig:
             raise ModelFileError(
                 f"motion encoder {self.robot!r}: action_stats must be one of {', '.join(ACTION_STATS)}, "
                 f"got {self.action_stats!r}"
+            )
+        if self.reach is not None and (self.dynamics is None or self.dynamics.body_dim < self.reach.body_columns):
+            raise ModelFileError(
+                f"motion encoder {self.robot!r}: reach features need a dynamics rollout of the body's first "
+                f"{self.reach.body_columns} columns"
             )
 
     @property
@@ -102,8 +113,11 @@ class MotionEncoderConfig:
 
     @property
     def rollout_dim(self) -> int:
-        """Width of the rollout features: the predicted states' features after each of the horizon's actions."""
-        return 0 if self.dynamics is None else self.horizon * self.dynamics.feature_dim
+        """Width of the rollout features: the predicted states' features after each of the horizon's actions, and
+        the reach features after them when there are any."""
+        if self.dynamics is None:
+            return 0
+        return self.horizon * (self.dynamics.feature_dim + (self.reach.width if self.reach is not None else 0))
 
     @property
     def input_dim(self) -> int:
@@ -119,14 +133,30 @@ def encoder_inputs(
 ) -> torch.Tensor:
     """A motion encoder's input (N, input_dim) from states (N, S) and actions (N, H, A) in the dataset's units:
     normalised s, sin and cos of its angles, flat normalised a, and the dynamics model's predicted states (no
-    gradient: the model is fitted before the encoder and stays fixed). `stats`: state mean, std, action mean, std."""
+    gradient: the model is fitted before the encoder and stays fixed) with the reach features after them (`reach`).
+    `stats`: state mean, std, action mean, std."""
     state_mean, state_std, action_mean, action_std = stats
     s_n = with_angle_features((states - state_mean) / state_std, states[:, list(config.angles)])
     parts = [s_n, ((actions - action_mean) / action_std).flatten(1)]
     if dynamics is not None:
         with torch.no_grad():
-            parts.append(dynamics.rollout_features(states[:, : dynamics.config.body_dim], actions))
+            parts.append(rollout_inputs(config, dynamics, states, actions))
     return torch.cat(parts, dim=1)
+
+
+def rollout_inputs(config: MotionEncoderConfig, dynamics: ForwardModel, states, actions) -> torch.Tensor:
+    """(N, rollout_dim): the predicted states' normalised features, flat, then the reach features; from the full
+    start states (N, S) and actions (N, H, A)."""
+    future = dynamics.rollout(states[:, : dynamics.config.body_dim], actions)[:, 1:]
+    return rollout_block(config, dynamics, states, future)
+
+
+def rollout_block(config: MotionEncoderConfig, dynamics: ForwardModel, states, future) -> torch.Tensor:
+    """The same from a rollout already made: `future` (N, H, body) the predicted states after each action."""
+    flat = dynamics.normalized_features(future).flatten(1)
+    if config.reach is None:
+        return flat
+    return torch.cat([flat, config.reach.features(states, future)], dim=1)
 
 
 def _action_stat(values, shape: tuple[int, ...]) -> torch.Tensor:

@@ -98,6 +98,7 @@ ENCODER_OPTIONS = {
     "intention_dynamics_steps": "dynamics_steps",
     "intention_action_stats": "action_stats",
     "intention_read_items": "read_items",
+    "intention_reach_features": "reach_features",
     "intention_validity_weight": "validity_weight",
 }
 

@@ -79,6 +79,7 @@ class ProtocolSettings:
     # The motion encoders' action normalisation, item reading and the loss's validity term (`IntentionTrainConfig`)
     intention_action_stats: str = "per_dim"
     intention_read_items: bool = False
+    intention_reach_features: bool = False  # effector-to-item distances after each action (`reach_geometry`)
     intention_validity_weight: float = 0.0
     runs: int = 500  # per pair and seed, as the paper's
     candidates: int = 256

@@ -109,6 +109,7 @@ class QuickstartSettings:
     # monitoring protocols' presets use them, docs/lab-notebook.md, "Stop 41")
     intention_action_stats: str = "per_dim"
     intention_read_items: bool = False
+    intention_reach_features: bool = False  # effector-to-item distances after each action (`reach_geometry`)
     intention_validity_weight: float = 0.0
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
     seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
@@ -187,6 +188,12 @@ class QuickstartSettings:
         # substitute in Fig. 3D 15 / 18 / 26 -> 24 / 23 / 25 of 30. Run from an empty home with it (its samples,
         # intention spaces and calibration drawn anew): task success 67%, delivery 95%, Fig. 3D 30 / 26 / 30 / 30
         # (docs/lab-notebook.md, "Stop 46").
+        # The encoders of the robots with a hand read its distance to each perceived item after every action
+        # (`intention_reach_features`, `iail_models.reach_geometry`): Pepper's passing candidates at the picking
+        # steps grasp 60% of the time instead of 39%. With the same data, generators and samples, two draws of the
+        # intention training each way (world seed 0): task success 67% / 65% -> 79% / 71%, best adaptation 66% /
+        # 61% -> 71% / 67%, instruction agreement over scenarios 78.8% / 83.3% -> 93.9% / 86.4%, picking on its own
+        # 85% / 80% -> 88% / 88% (docs/lab-notebook.md, "Stop 47").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -197,6 +204,7 @@ class QuickstartSettings:
             unknown_for={"pepper": 16000},
             intention_steps=12000,
             rollout=True,
+            intention_reach_features=True,
             candidates=4096,
             consensus=16,
             intent_check=True,

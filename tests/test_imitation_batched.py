@@ -189,12 +189,18 @@ def test_body_kernel_draws_from_the_episodes_that_started_from_the_same_pose():
         replace(gen.config, kernel_columns=46)
 
 
-def _with_dynamics(name: str, seed: int):
-    """A robot whose encoder reads rollout features of a (randomly initialised) dynamics model."""
+def _with_dynamics(name: str, seed: int, reach: bool = False):
+    """A robot whose encoder reads rollout features of a (randomly initialised) dynamics model and, with `reach`,
+    the distances from its hand to the items (`iail_models.reach_geometry`, the camera turned and shifted)."""
     from iail_models.dynamics import DynamicsConfig, ForwardModel
+    from iail_models.reach_geometry import reach_geometry_of
 
     gen, enc, s = _robot(name, seed)
     spec = get_robot_spec(name)
+    geometry = None
+    if reach:
+        geometry = reach_geometry_of(list(spec.state.names) + spec.context_names, spec.state_dim)
+        geometry = replace(geometry, camera=(0.9, -0.3, 0.0, 0.3, 0.9, 0.0, 0.0, 0.0, 0.95, 0.1, -0.2, 1.2))
     cfg = MotionEncoderConfig(
         name,
         s,
@@ -202,6 +208,7 @@ def _with_dynamics(name: str, seed: int):
         spec.action_dim,
         embed_dim=32,
         dynamics=DynamicsConfig(spec.state_dim, spec.action_dim, (0,)),
+        reach=geometry,
     )
     torch.manual_seed(seed + 100)
     norm = Normalizer(enc.state_mean.numpy(), enc.state_std.numpy(), enc.action_mean.numpy(), enc.action_std.numpy())
@@ -213,9 +220,11 @@ def _with_dynamics(name: str, seed: int):
 @pytest.mark.parametrize("merge", [True, False], ids=["padded", "exact-shape"])
 def test_groups_with_rollout_encoders_match_each_models_own_forward(merge):
     gens, encs, dims = {}, {}, {}
-    # Pepper and Cuboat read rollouts, the dual arm does not: one padded group holds both kinds.
+    # Pepper and Cuboat read rollouts, the dual arm does not: one padded group holds both kinds. Pepper also reads
+    # the distances from its hand to the items.
     for i, (name, rollout) in enumerate([("pepper", True), ("cuboat", True), ("dual_arm", False)]):
-        gen, enc, s = (_with_dynamics if rollout else _robot)(name, seed=20 + i)
+        gen, enc, s = _with_dynamics(name, seed=20 + i, reach=name == "pepper") if rollout else _robot(name, 20 + i)
+        assert (enc.config.reach is not None) == (name == "pepper")
         gens[name], encs[name], dims[name] = gen, enc, s
     groups = build_groups(gens, encs, merge=merge)
     torch.manual_seed(6)

@@ -73,14 +73,21 @@ def test_generator_config_file_and_resume(tmp_path):
 
 def test_intention_with_rollout_features(tmp_path):
     boat = write_goal_dataset(tmp_path / "boat", "cuboat", 6, seed=0)
+    # --reach-features: the Cuboat has no hand, so its encoder reads the rollout alone (tests/test_reach_geometry.py
+    # has the robots that do).
     result = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--rollout",
-                      "--dynamics-from-samples", "--alias", "rollout", "--json")  # fmt: skip
+                      "--dynamics-from-samples", "--reach-features", "--alias", "rollout", "--json")  # fmt: skip
     assert result.exit_code == 0, result.stderr
     lineage = json.loads((Path(json.loads(result.stdout)["model_dir"]) / "lineage.json").read_text())
     assert lineage["config"]["rollout"] and lineage["config"]["dynamics_from_samples"]
+    assert lineage["config"]["reach_features"]
     bundle = load_bundle("models:/iail-intention@rollout")
     encoder = bundle.encoder("cuboat")
     assert encoder.dynamics is not None and encoder.config.dynamics.body_dim == 3  # x, y, heading
+    assert encoder.config.reach is None
+    no_rollout = run_iail("train", "intention", "--data", boat, "--steps", "5", "--reach-features")
+    assert no_rollout.exit_code == 2 and no_rollout.stderr.count("\n") == 1
+    assert "reach_features reads the dynamics rollout: turn rollout on too" in no_rollout.stderr
     starts, actions = load_trajectories(boat).states, load_trajectories(boat).actions
     assert bundle.encode_motion("cuboat", starts[:2], actions[:2]).shape == (2, 64)
     plain = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8", "--alias", "plain")

@@ -19,6 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_models.generator import KERNEL_SHARPNESS
+from iail_models.motion_encoder import rollout_block
 
 # Up to this many candidate rows per step (robots x K), bodies of different sizes share one padded group: measured
 # on the bench, 4 learners x 256 went 8.0 -> 6.0 ms padded, while 4 x 1,024 went 17 -> 23 ms (compute-bound).
@@ -201,6 +202,7 @@ class BatchedGroup:
         ]  # [state features | chosen slot | z]
         # [state features | flat actions | rollout features]: the last block only for encoders with a dynamics model.
         self.dynamics = [e.dynamics for e in encoders]
+        self.encoder_configs = [e.config for e in encoders]
         self.rollout_widths = [e.config.rollout_dim for e in encoders]
         self._stacked_dynamics: _StackedDynamics | None = None  # built on the first rollout
         rw = max(self.rollout_widths)
@@ -310,7 +312,8 @@ class BatchedGroup:
         for j, i in enumerate(with_model):
             model = self.dynamics[i]
             future = rollouts[j, :, : self.shapes[i][1], : model.config.body_dim]
-            out[i, :, : self.rollout_widths[i]] = model.normalized_features(future).flatten(1)
+            start = states[i, : self.shapes[i][0]].expand(k, -1)
+            out[i, :, : self.rollout_widths[i]] = rollout_block(self.encoder_configs[i], model, start, future)
         return out
 
 

@@ -20,11 +20,16 @@ from iail_models.item_selection import item_slot_columns
 from iail_models.latent_metrics import latent_metrics
 from iail_models.losses import LOSS_NAMES, make_loss
 from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncoderConfig, with_per_step_action_stats
+from iail_models.reach_geometry import ReachGeometry, holding_columns, reach_geometry_of
 from iail_models.stacked_encoders import StackedMotionEncoders
 from iail_models.training.checkpoint import clear_checkpoints, load_checkpoint, save_checkpoint
 from iail_models.training.distributed import DistContext
 from iail_models.training.schedule import batch_indices, check_lr_schedule, learning_rate_schedule
 from iail_models.training.tracker import MemoryTracker, Tracker
+
+# The most the reach geometry's camera fit may leave the experts' grasps from their items (median): a grasp closes
+# within centimetres, so more means the state's columns are not what their names say.
+MAX_CAMERA_RESIDUAL = 0.05
 
 
 @dataclass
@@ -63,6 +68,9 @@ class IntentionTrainConfig:
     # Give the motion encoders of robots whose state has an item block the reading of which item a motion goes for
     # (`iail_models.item_reading`); the others stay flat MLPs.
     read_items: bool = False
+    # Give the motion encoders of robots with an effector and an item block the distance from each effector to each
+    # item after every action, where the rollout puts it (`iail_models.reach_geometry`); needs `rollout`.
+    reach_features: bool = False
     # Weight of the loss's validity term (`iail_models.intention_model.ValidityTerm`): each row's cosine to "unknown"
     # on its label's side of the valid threshold's; 0: the contrastive loss alone, the paper's.
     validity_weight: float = 0.0
@@ -75,6 +83,8 @@ class IntentionTrainConfig:
         if self.action_stats not in ACTION_STATS:
             raise ValueError(f"action_stats must be one of {', '.join(ACTION_STATS)}, got {self.action_stats!r}")
         check_lr_schedule(self.lr_schedule, "intention training")
+        if self.reach_features and not self.rollout:
+            raise ValueError("reach_features reads the dynamics rollout: turn rollout on too")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> IntentionTrainConfig:
@@ -149,7 +159,8 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
         )
         dynamics = _fit_dynamics(rows, config) if config.rollout else None
         if dynamics is not None:
-            mcfg = replace(mcfg, dynamics=dynamics.config)
+            reach = _reach(corpus, rows, dynamics.config.body_dim) if config.reach_features else None
+            mcfg = replace(mcfg, dynamics=dynamics.config, reach=reach)
         encoders[robot] = MotionEncoder(mcfg, _encoder_normalizer(rows, config))
         if dynamics is not None:
             encoders[robot].dynamics.load_state_dict(dynamics.state_dict())
@@ -172,6 +183,28 @@ def _item_slots(corpus: IntentionCorpus, robot: str) -> tuple[int, ...]:
     """(first, slots, width) of the robot's item block, from its expert dataset's state names; () if it has none."""
     names = next(d.trajectories.state_names for d in corpus.datasets if d.robot == robot and not d.unknown)
     return item_slot_columns(names) or ()
+
+
+def _reach(corpus: IntentionCorpus, rows: RobotTrajectories, body_dim: int) -> ReachGeometry | None:
+    """The robot's reach geometry from its expert dataset's state names, its camera fitted on the experts' recorded
+    grasps; None where it has no effector or items. One line when the fit does not explain the grasps."""
+    names = list(next(d.trajectories.state_names for d in corpus.datasets if d.robot == rows.robot and not d.unknown))
+    geometry = reach_geometry_of(names, body_dim)
+    if geometry is None:
+        return None
+    experts = torch.as_tensor(~rows.unknown)
+    try:
+        fitted, residual = geometry.calibrated(
+            rows.states[experts], rows.state_frames[experts], holding_columns(names, body_dim)
+        )
+    except ValueError as err:
+        raise TrainingDataError(f"robot {rows.robot!r}: --reach-features: {err}") from err
+    if residual > MAX_CAMERA_RESIDUAL:
+        raise TrainingDataError(
+            f"robot {rows.robot!r}: --reach-features: the camera fit leaves the experts' grasps {residual:.3f} m "
+            f"from their items (median; at most {MAX_CAMERA_RESIDUAL} m expected)"
+        )
+    return fitted
 
 
 def _encoder_normalizer(rows: RobotTrajectories, config: IntentionTrainConfig) -> Normalizer:
