@@ -6,13 +6,10 @@ sensing, candidates and execution noise each run; the preset's 4,096 candidates 
 figure's outcome in at least 9 of 10 runs: issue 8's 90%. Rollouts are seeded, so a test either always passes on a
 machine or always fails there.
 
-Over 20 runs, with the team world's tracking driver and the preset's consensus of 16: the same item 18, Pepper's
-substitute 19 (15 with the open-loop driver and a consensus of 4: Pepper's grasp missed), no cup 16, Cuboat removed 20
-(docs/lab-notebook.md, "The robots' driver"). No cup is below issue 8's 90%: in the runs it loses, Pepper acts at the
-picking step (it picks the natural wood block, or misses), with at least the preset's minimum of 8 candidates read as a
-cup pick. Its test asserts the 8 of 10 these models do, so that a change that loses more of it fails (17 of 20 with the
-open-loop driver and a consensus of 4; 6 of 20 without the minimum of passing candidates: Diablo prepared a handover
-with nothing to hand over)."""
+Over 20 runs, with the team world's tracking driver and the preset's consensus of 16 (the models shipped at stop 47:
+the reach features and the exemplar kernel over the body): the same item 19, Pepper's substitute 17, no cup 19,
+Cuboat removed 20; in the 10 the tests run, 9, 9, 9 and 10 (tests/trained_models/README.md). The models shipped
+before did 18, 19, 16 and 20, and their no-cup test asserted 8 of 10."""
 
 from __future__ import annotations
 
@@ -24,7 +21,9 @@ import pytest
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import demonstration, learner_start
 from iail_data.sim.situations import load_situations
+from iail_models.evaluation.protocols import run_team_step_protocol
 from iail_models.evaluation.situations import run_situations
+from iail_models.evaluation.team_metrics import instruction_agreement_by_scenario
 from iail_models.imitation.from_registry import build_imitator
 from iail_models.imitation.team import demonstration_of, observe_learners
 from iail_models.quickstart import QuickstartSettings
@@ -73,9 +72,9 @@ def test_fig3d_with_no_cup_anywhere_the_team_stays_inactive(world, imitator, sit
     """No cup lies anywhere the learners reach: from the picking step on, no learner acts. The learners' best picks
     are of other classes (Pepper's of the white paint can, Single-Arm's of the silver duct tape) and read as what
     they pick (with the 0.15 margin picks had before, they passed in every run); Diablo's preparations of a handover
-    with nothing held pass in 1-3 of its 4,096 candidates, short of the preset's minimum of 8 (without it, the team
-    stayed inactive in 6 of 20 runs). 8 of 10, below issue 8's 9 (the module's docstring)."""
-    assert _reproduced(world, imitator, situations["no-item-of-class"]) >= 8
+    with nothing held pass in a few of its 4,096 candidates, short of the preset's minimum of 8 (without it, the team
+    stayed inactive in 6 of 20 runs with the models shipped before)."""
+    assert _reproduced(world, imitator, situations["no-item-of-class"]) >= 9
 
 
 def test_fig3d_with_cuboat_removed_another_robot_monitors_the_user(world, imitator, situations):
@@ -97,3 +96,13 @@ def test_a_demonstration_no_learner_can_realise_leaves_every_learner_inactive(wo
             states = observe_learners(world, start, learners, np.random.default_rng(100 + run))
             result = imitator.step(target, states, candidates=CANDIDATES, seed=run)
             assert result.decision.inactive, (run, demo[k].intent.key(), learners, result.decision.reason)
+
+
+def test_an_instruction_chooses_the_demonstrations_robot_and_outcome_in_90_percent_of_the_scenarios(world, imitator):
+    """Issue 8's instruction check, on the team protocol's scenarios (world seed 0): each step of every feasible
+    scenario imitated on its own from the demonstration, then from the equivalent instruction ("pick up a cup",
+    "deliver a cup to D2") with the same learner states and candidate draws. A scenario agrees when at every step the
+    instruction chose the demonstration's robot and achieved the same thing (or both stayed inactive)."""
+    steps = run_team_step_protocol(world, {0: imitator}, scenarios=30, world_seed=0, candidates=CANDIDATES)
+    assert len(steps) == 22  # the feasible scenarios
+    assert instruction_agreement_by_scenario(steps) >= 0.9
