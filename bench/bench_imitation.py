@@ -131,29 +131,26 @@ def main() -> None:
     paper_prior = {r: copy.deepcopy(g) for r, g in imitator.generators.items()}
     for g in paper_prior.values():
         g.config = dataclasses.replace(g.config, prior="standard")
-    paper = Imitator(paper_prior, imitator.motion_encoders, _text_encoder, "unknown", Thresholds())
-    paper_ms = statistics.median(
-        paper.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
-    )
+
+    def step_ms(generators, encoders) -> float:
+        """The median over 50 steps of an imitator with these networks, on the same demonstration and states."""
+        other = Imitator(generators, encoders, _text_encoder, "unknown", Thresholds())
+        return statistics.median(
+            other.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
+        )
+
+    paper_ms = step_ms(paper_prior, imitator.motion_encoders)
     print(
         f"  the same step with the paper's N(0, I) prior: {paper_ms:.2f} ms; the exemplar prior costs "
         f"{med['total'] - paper_ms:+.2f} ms ({med['total'] / paper_ms:.2f}x)"
     )
-
-    rolling = {r: _with_rollout(e) for r, e in imitator.motion_encoders.items()}
-    with_rollout = Imitator(imitator.generators, rolling, _text_encoder, "unknown", Thresholds())
-    rollout_ms = statistics.median(
-        with_rollout.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
-    )
+    rollout_ms = step_ms(imitator.generators, {r: _with_rollout(e) for r, e in imitator.motion_encoders.items()})
     print(
         f"  the same step with rollout-feature encoders (`--rollout`, a dynamics model per robot): {rollout_ms:.2f} ms "
         f"({rollout_ms / med['total']:.2f}x the default)"
     )
     reaching = {r: _with_rollout(e, reach=True) for r, e in imitator.motion_encoders.items()}
-    with_reach = Imitator(imitator.generators, reaching, _text_encoder, "unknown", Thresholds())
-    reach_ms = statistics.median(
-        with_reach.step(target, states, candidates=256, seed=i).timings_ms["total"] for i in range(50)
-    )
+    reach_ms = step_ms(imitator.generators, reaching)
     print(
         f"  and with reach features too (`--reach-features`: Single-Arm's and Pepper's hand-to-item distances): "
         f"{reach_ms:.2f} ms ({reach_ms / rollout_ms:.2f}x the rollout step)"

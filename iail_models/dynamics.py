@@ -167,10 +167,6 @@ class ForwardModel(nn.Module):
             states.append(x)
         return torch.stack(states, dim=1)
 
-    def rollout_features(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """The motion encoder's extra input: the predicted states after each action, normalised, flat: (N, H * F)."""
-        return self.normalized_features(self.rollout(start, actions)[:, 1:]).flatten(1)
-
 
 @dataclass
 class FoldedLayers:

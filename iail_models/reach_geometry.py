@@ -68,16 +68,9 @@ class ReachGeometry:
         """How many leading state columns the rollout must predict for these features."""
         return 1 + max([c for triple in self.effectors for c in triple] + list(self.pose))
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "effectors": [list(e) for e in self.effectors],
-            "items": list(self.items),
-            "pose": list(self.pose),
-            "camera": list(self.camera),
-        }
-
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReachGeometry:
+        """From the dict `dataclasses.asdict` gives (a bundle's stored encoder config)."""
         effectors = tuple(tuple(int(c) for c in e) for e in data["effectors"])
         camera = tuple(float(v) for v in data.get("camera", cls.__dataclass_fields__["camera"].default))
         return cls(effectors, tuple(data["items"]), tuple(data.get("pose", ())), camera)
