@@ -43,7 +43,7 @@ MIN_GRASPS = 8
 CONSENSUS_SAMPLE = 3000  # candidate offsets compared pairwise
 CONSENSUS_RADIUS = 0.03  # metres within which two grasps agree
 FIT_ROUNDS = 4
-INLIER_SHARE = 0.9  # the grasps nearest their item that each affine fit uses
+INLIER_SHARE = 0.9  # the share of grasps, those nearest their item, that each round of the fit uses
 
 
 @dataclass(frozen=True)
