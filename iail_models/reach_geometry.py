@@ -143,15 +143,19 @@ class ReachGeometry:
         offsets = (hand[:, None, :] - item)[mask]  # (C, 3)
         sample = offsets[torch.randperm(len(offsets), generator=torch.Generator().manual_seed(0))[:CONSENSUS_SAMPLE]]
         support = (torch.cdist(sample, sample) < CONSENSUS_RADIUS).sum(1)
+
+        def nearest(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            """Each grasp's distance to its nearest present item through x -> A x + b, and which item."""
+            d = torch.linalg.vector_norm(hand[:, None, :] - (item @ a.T + b), dim=-1)
+            return d.masked_fill(~mask, torch.inf).min(dim=1)
+
         a, b = torch.eye(3, dtype=hand.dtype), sample[int(support.argmax())]
         for _ in range(FIT_ROUNDS):
-            d = torch.linalg.vector_norm(hand[:, None, :] - (item @ a.T + b), dim=-1).masked_fill(~mask, torch.inf)
-            nearest, k = d.min(dim=1)
-            keep = nearest <= torch.quantile(nearest[torch.isfinite(nearest)], INLIER_SHARE)
+            nearest_d, k = nearest(a, b)
+            keep = nearest_d <= torch.quantile(nearest_d[torch.isfinite(nearest_d)], INLIER_SHARE)
             a, b = _similarity(item[torch.arange(len(item)), k][keep], hand[keep])
-        d = torch.linalg.vector_norm(hand[:, None, :] - (item @ a.T + b), dim=-1).masked_fill(~mask, torch.inf)
         camera = tuple(float(v) for v in torch.cat([a.reshape(-1), b]))
-        return replace(self, camera=camera), float(d.min(dim=1).values.median())
+        return replace(self, camera=camera), float(nearest(a, b)[0].median())
 
     def features(self, states: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
         """(N, H * width): the distances as the encoder reads them (see FLOOR), flat."""
