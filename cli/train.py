@@ -243,6 +243,15 @@ def intention(
             "threshold's (0: the contrastive loss alone, the paper's).",
         ),
     ] = None,
+    ema_decay: Annotated[
+        float | None,
+        typer.Option(
+            "--ema-decay",
+            min=0.0,
+            help="End on an exponential moving average of the weights at this decay per step, below 1 (0: the last "
+            "step's weights; the large quickstart's 0.999).",
+        ),
+    ] = None,
     checkpoint_every: CkptOpt = None,
     run_dir: RunDirOpt = None,
     resume: ResumeOpt = False,
@@ -263,7 +272,8 @@ def intention(
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,
-                     reach_features=reach_features, validity_weight=validity_weight)  # fmt: skip
+                     reach_features=reach_features, validity_weight=validity_weight,
+                     ema_decay=ema_decay)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     bar_enabled = not as_json and _is_main_rank()
     with intra_op_threads(threads), progress_bar("intention space", cfg.steps, enabled=bar_enabled) as bar:

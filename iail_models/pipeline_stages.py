@@ -100,6 +100,7 @@ ENCODER_OPTIONS = {
     "intention_read_items": "read_items",
     "intention_reach_features": "reach_features",
     "intention_validity_weight": "validity_weight",
+    "intention_ema_decay": "ema_decay",
 }
 
 

@@ -111,6 +111,7 @@ class QuickstartSettings:
     intention_read_items: bool = False
     intention_reach_features: bool = False  # effector-to-item distances after each action (`reach_geometry`)
     intention_validity_weight: float = 0.0
+    intention_ema_decay: float = 0.0  # end the intention training on a moving average of its weights
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
     seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
 
@@ -194,6 +195,11 @@ class QuickstartSettings:
         # intention training each way (world seed 0): task success 67% / 65% -> 79% / 71%, best adaptation 66% /
         # 61% -> 71% / 67%, instruction agreement over scenarios 78.8% / 83.3% -> 93.9% / 86.4%, picking on its own
         # 85% / 80% -> 88% / 88% (docs/lab-notebook.md, "Stop 47").
+        # The intention training ends on a moving average of its weights (`intention_ema_decay`, 0.999 per step)
+        # rather than on its last step's. Paired on the same two draws of the training (the same losses step by
+        # step, only the weights it ends on differ; world seed 0): task success 79% / 71% -> 82% / 76%, best
+        # adaptation 71% / 67% -> 72% / 71%, instruction agreement over scenarios 93.9% / 86.4% -> 95.5% / 93.9%
+        # (docs/lab-notebook.md, "Stop 48").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -205,6 +211,7 @@ class QuickstartSettings:
             intention_steps=12000,
             rollout=True,
             intention_reach_features=True,
+            intention_ema_decay=0.999,
             candidates=4096,
             consensus=16,
             intent_check=True,

@@ -62,13 +62,37 @@ def test_cosine_schedule_anneals_to_its_floor_and_bad_names_are_refused():
         GeneratorTrainConfig(lr_schedule="linear")
 
 
-@pytest.mark.parametrize("lr_schedule", ["constant", "cosine"])
-def test_intention_resume_equals_uninterrupted(roots, tmp_path, lr_schedule):
+@pytest.mark.parametrize(("lr_schedule", "ema_decay"), [("constant", 0.0), ("cosine", 0.0), ("constant", 0.9)])
+def test_intention_resume_equals_uninterrupted(roots, tmp_path, lr_schedule, ema_decay):
+    # With a moving average of the weights, the average itself must resume from the checkpoint, not restart.
     corpus = build_corpus([load_labelled_dataset(r) for r in roots], holdout_fraction=0.25, seed=0)
-    cfg = IntentionTrainConfig(steps=40, batch_size=32, checkpoint_every=10, seed=5, lr_schedule=lr_schedule)
+    cfg = IntentionTrainConfig(steps=40, batch_size=32, checkpoint_every=10, seed=5, lr_schedule=lr_schedule,
+                               ema_decay=ema_decay)  # fmt: skip
     full = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "full")
     train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", stop_after=25)
     rest = train_intention(corpus, cfg, checkpoint_dir=tmp_path / "cut", resume=True)
     assert _same_weights(full.model, rest.model)
     assert full.losses[20:] == rest.losses
     assert full.final_metrics == rest.final_metrics
+
+
+def test_intention_training_ends_on_the_moving_average_of_its_weights(roots):
+    """The average leaves the training itself alone (the same losses) and ends on e_t = d e_(t-1) + (1 - d) w_t over
+    each step's weights w_t, from the initial weights e_0 = w_0; the w_t here from plain runs stopped after t steps."""
+    corpus = build_corpus([load_labelled_dataset(r) for r in roots], holdout_fraction=0.25, seed=0)
+    decay, steps = 0.6, 5
+    averaged = train_intention(corpus, IntentionTrainConfig(steps=steps, batch_size=32, seed=5, ema_decay=decay))
+    plain_cfg = IntentionTrainConfig(steps=steps, batch_size=32, seed=5)
+    plain = train_intention(corpus, plain_cfg)
+    assert averaged.losses == plain.losses
+    weights = [train_intention(corpus, plain_cfg, stop_after=t).model for t in range(steps)] + [plain.model]
+    trained = [name for name, p in plain.model.named_parameters() if p.requires_grad]
+    expected = {name: weights[0].get_parameter(name).detach().clone() for name in trained}
+    for w in weights[1:]:
+        for name in trained:
+            expected[name] = decay * expected[name] + (1 - decay) * w.get_parameter(name).detach()
+    for name in trained:
+        torch.testing.assert_close(averaged.model.get_parameter(name).detach(), expected[name], rtol=1e-5, atol=1e-6)
+    assert not all(torch.equal(averaged.model.get_parameter(n), plain.model.get_parameter(n)) for n in trained)
+    with pytest.raises(ValueError, match=r"ema_decay must be in \[0, 1\), got 1.0"):
+        IntentionTrainConfig(ema_decay=1.0)

@@ -74,12 +74,18 @@ class IntentionTrainConfig:
     # Weight of the loss's validity term (`iail_models.intention_model.ValidityTerm`): each row's cosine to "unknown"
     # on its label's side of the valid threshold's; 0: the contrastive loss alone, the paper's.
     validity_weight: float = 0.0
+    # Keep an exponential moving average of the trained weights at this decay per step and end on it (0: the last
+    # step's weights). Why: at a constant rate the last step's weights are one draw from where SGD wanders, and one
+    # training's imitation numbers move by several points between draws (docs/lab-notebook.md, "Stop 45").
+    ema_decay: float = 0.0
 
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
             raise ValueError(f"loss must be one of {', '.join(LOSS_NAMES)}, got {self.loss!r}")
         if self.validity_weight < 0:
             raise ValueError(f"validity_weight must be at least 0, got {self.validity_weight}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if self.action_stats not in ACTION_STATS:
             raise ValueError(f"action_stats must be one of {', '.join(ACTION_STATS)}, got {self.action_stats!r}")
         check_lr_schedule(self.lr_schedule, "intention training")
@@ -266,10 +272,14 @@ def train_intention(
     optimizer = _optimizer(model, config)
     schedule = learning_rate_schedule(optimizer, config.lr_schedule, config.steps)
     label_rng = torch.Generator().manual_seed(config.seed + 2)
+    trained = [p for p in model.parameters() if p.requires_grad]
+    average = [p.detach().clone() for p in trained] if config.ema_decay > 0 else []
     start = 0
     if resume and checkpoint_dir is not None:
         state = load_checkpoint(checkpoint_dir, asdict(config))
         model.load_state_dict(state["model"], strict=False)
+        for kept, saved in zip(average, state.get("average", []), strict=False):
+            kept.copy_(saved)
         optimizer.load_state_dict(state["optimizer"])
         if "schedule" in state:
             schedule.load_state_dict(state["schedule"])
@@ -296,6 +306,10 @@ def train_intention(
         loss.backward()
         optimizer.step()
         schedule.step()
+        if average:
+            with torch.no_grad():
+                for kept, p in zip(average, trained, strict=True):
+                    kept.lerp_(p.detach(), 1.0 - config.ema_decay)
         value = float(loss.detach())  # every rank computed the loss of the whole global batch
         losses.append(value)
         if dist.is_main and (step + 1) % config.log_every == 0:
@@ -311,10 +325,15 @@ def train_intention(
                     "optimizer": optimizer.state_dict(),
                     "schedule": schedule.state_dict(),
                     "label_rng": label_rng.get_state(),
+                    "average": average,
                     "config": asdict(config),
                     "run_id": tracker.run_id or "",
                 },
             )
+    if average and end == config.steps:
+        with torch.no_grad():
+            for kept, p in zip(average, trained, strict=True):
+                p.copy_(kept)
     model.eval()
     final: dict[str, float] = {}
     if end == config.steps:
