@@ -76,7 +76,8 @@ class IntentionTrainConfig:
     validity_weight: float = 0.0
     # Keep an exponential moving average of the trained weights at this decay per step and end on it (0: the last
     # step's weights). Why: at a constant rate the last step's weights are one draw from where SGD wanders, and one
-    # training's imitation numbers move by several points between draws (docs/lab-notebook.md, "Stop 45").
+    # training's imitation numbers move by several points between draws (docs/lab-notebook.md, "Stop 45"); on the
+    # same trainings ending on the average, the team world's task success rose by 3-5 points ("Stop 48").
     ema_decay: float = 0.0
 
     def __post_init__(self) -> None:
@@ -278,7 +279,7 @@ def train_intention(
     if resume and checkpoint_dir is not None:
         state = load_checkpoint(checkpoint_dir, asdict(config))
         model.load_state_dict(state["model"], strict=False)
-        for kept, saved in zip(average, state.get("average", []), strict=False):
+        for kept, saved in zip(average, state["average"] if average else [], strict=True):
             kept.copy_(saved)
         optimizer.load_state_dict(state["optimizer"])
         if "schedule" in state:
