@@ -256,6 +256,36 @@ def _optimizer(model: IntentionModel, config: IntentionTrainConfig) -> torch.opt
     return torch.optim.Adam(groups, fused=True)
 
 
+class WeightAverage:
+    """An exponential moving average of a model's trained parameters, e_t = decay e_(t-1) + (1 - decay) w_t from
+    e_0 = the initial weights (`IntentionTrainConfig.ema_decay`). Not `torch.optim.swa_utils.AveragedModel`: that
+    deep-copies the whole model, frozen dynamics and cached text embeddings included, where only the trained
+    parameters move."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.decay = decay
+        self.trained = [p for p in model.parameters() if p.requires_grad]
+        self.kept = [p.detach().clone() for p in self.trained]
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """After an optimizer step."""
+        for kept, p in zip(self.kept, self.trained, strict=True):
+            kept.lerp_(p, 1.0 - self.decay)
+
+    @torch.no_grad()
+    def load(self, saved: list[torch.Tensor]) -> None:
+        """From a checkpoint's `kept`, so that a resumed run ends where an uninterrupted one does."""
+        for kept, value in zip(self.kept, saved, strict=True):
+            kept.copy_(value)
+
+    @torch.no_grad()
+    def apply(self) -> None:
+        """Put the average into the model, at the end of training."""
+        for kept, p in zip(self.kept, self.trained, strict=True):
+            p.copy_(kept)
+
+
 def train_intention(
     corpus: IntentionCorpus,
     config: IntentionTrainConfig,
@@ -273,14 +303,13 @@ def train_intention(
     optimizer = _optimizer(model, config)
     schedule = learning_rate_schedule(optimizer, config.lr_schedule, config.steps)
     label_rng = torch.Generator().manual_seed(config.seed + 2)
-    trained = [p for p in model.parameters() if p.requires_grad]
-    average = [p.detach().clone() for p in trained] if config.ema_decay > 0 else []
+    average = WeightAverage(model, config.ema_decay) if config.ema_decay > 0 else None
     start = 0
     if resume and checkpoint_dir is not None:
         state = load_checkpoint(checkpoint_dir, asdict(config))
         model.load_state_dict(state["model"], strict=False)
-        for kept, saved in zip(average, state["average"] if average else [], strict=True):
-            kept.copy_(saved)
+        if average is not None:
+            average.load(state["average"])
         optimizer.load_state_dict(state["optimizer"])
         if "schedule" in state:
             schedule.load_state_dict(state["schedule"])
@@ -307,10 +336,8 @@ def train_intention(
         loss.backward()
         optimizer.step()
         schedule.step()
-        if average:
-            with torch.no_grad():
-                for kept, p in zip(average, trained, strict=True):
-                    kept.lerp_(p.detach(), 1.0 - config.ema_decay)
+        if average is not None:
+            average.update()
         value = float(loss.detach())  # every rank computed the loss of the whole global batch
         losses.append(value)
         if dist.is_main and (step + 1) % config.log_every == 0:
@@ -326,15 +353,13 @@ def train_intention(
                     "optimizer": optimizer.state_dict(),
                     "schedule": schedule.state_dict(),
                     "label_rng": label_rng.get_state(),
-                    "average": average,
+                    "average": average.kept if average is not None else [],
                     "config": asdict(config),
                     "run_id": tracker.run_id or "",
                 },
             )
-    if average and end == config.steps:
-        with torch.no_grad():
-            for kept, p in zip(average, trained, strict=True):
-                p.copy_(kept)
+    if average is not None and end == config.steps:
+        average.apply()
     model.eval()
     final: dict[str, float] = {}
     if end == config.steps:
