@@ -243,6 +243,14 @@ def intention(
             "threshold's (0: the contrastive loss alone, the paper's).",
         ),
     ] = None,
+    label_positives: Annotated[
+        str | None,
+        typer.Option(
+            "--label-positives",
+            help="How the improved loss scores a trajectory against its labels: 'any' (the softmax mass on all of "
+            "them together) or 'each' (every label, the detailed ones too, against the negatives on its own).",
+        ),
+    ] = None,
     ema_decay: Annotated[
         float | None,
         typer.Option(
@@ -273,7 +281,7 @@ def intention(
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,
                      reach_features=reach_features, validity_weight=validity_weight,
-                     ema_decay=ema_decay)  # fmt: skip
+                     label_positives=label_positives, ema_decay=ema_decay)  # fmt: skip
     cfg = load_train_config(IntentionTrainConfig, config, overrides)
     bar_enabled = not as_json and _is_main_rank()
     with intra_op_threads(threads), progress_bar("intention space", cfg.steps, enabled=bar_enabled) as bar:

@@ -13,6 +13,10 @@ import torch.nn.functional as F
 from torch import nn
 
 LOSS_NAMES = ("paper", "improved")
+# How the improved loss scores a row against its labels (motion -> text): `any`, the softmax mass on the row's whole
+# positive set, so a row may sit next to its concise label alone; `each`, every one of its labels against the
+# negatives, so the detailed ones that tell an item from others of its class pull too (`_each_positive_nll`).
+LABEL_POSITIVES = ("any", "each")
 
 
 class PaperLoss(nn.Module):
@@ -53,8 +57,11 @@ class ImprovedLoss(nn.Module):
     fights itself and the detailed distinctions are lost.
     """
 
-    def __init__(self, init_temperature: float = 0.1, max_scale: float = 100.0):
+    def __init__(self, init_temperature: float = 0.1, max_scale: float = 100.0, label_positives: str = "any"):
         super().__init__()
+        if label_positives not in LABEL_POSITIVES:
+            raise ValueError(f"label_positives must be one of {', '.join(LABEL_POSITIVES)}, got {label_positives!r}")
+        self.row_nll = _each_positive_nll if label_positives == "each" else _positive_set_nll
         self.logit_scale = nn.Parameter(torch.tensor(math.log(1.0 / init_temperature)))
         self.max_log_scale = math.log(max_scale)
 
@@ -78,7 +85,7 @@ class ImprovedLoss(nn.Module):
         logits = scale * motion @ columns.T  # (N, U)
         drawn = F.one_hot(column, unique_ids.shape[0]).bool()  # (N, U)
         positives = drawn if row_labels is None else drawn | _label_columns(row_labels, unique_ids)
-        return _positive_set_nll(logits, positives) + _positive_set_nll(logits.T, positives.T)
+        return self.row_nll(logits, positives) + _positive_set_nll(logits.T, positives.T)
 
 
 def _label_columns(row_labels: torch.Tensor, unique_ids: torch.Tensor) -> torch.Tensor:
@@ -99,9 +106,18 @@ def _positive_set_nll(logits: torch.Tensor, positives: torch.Tensor) -> torch.Te
     return (torch.logsumexp(logits, dim=1) - torch.logsumexp(logits.masked_fill(~positives, -torch.inf), dim=1)).mean()
 
 
-def make_loss(name: str, init_temperature: float = 0.1) -> PaperLoss | ImprovedLoss:
+def _each_positive_nll(logits: torch.Tensor, positives: torch.Tensor) -> torch.Tensor:
+    """Mean over rows of the mean over the row's positives p of -log(e^l_p / (e^l_p + sum over its negatives n of
+    e^l_n)): each positive competes with the negatives only, never with the row's other positives (SupCon's
+    positives-outside-the-log form, Khosla et al. 2020, with the other positives left out of each denominator)."""
+    negatives = torch.logsumexp(logits.masked_fill(positives, -torch.inf), dim=1, keepdim=True)
+    per_positive = F.softplus(negatives - logits).masked_fill(~positives, 0.0)  # -log(sigmoid(l_p - lse(negatives)))
+    return (per_positive.sum(1) / positives.sum(1)).mean()
+
+
+def make_loss(name: str, init_temperature: float = 0.1, label_positives: str = "any") -> PaperLoss | ImprovedLoss:
     if name == "paper":
         return PaperLoss()
     if name == "improved":
-        return ImprovedLoss(init_temperature)
+        return ImprovedLoss(init_temperature, label_positives=label_positives)
     raise ValueError(f"unknown loss {name!r} (choose from {', '.join(LOSS_NAMES)})")

@@ -101,6 +101,7 @@ ENCODER_OPTIONS = {
     "intention_reach_features": "reach_features",
     "intention_validity_weight": "validity_weight",
     "intention_ema_decay": "ema_decay",
+    "intention_label_positives": "label_positives",
 }
 
 

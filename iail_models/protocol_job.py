@@ -82,6 +82,7 @@ class ProtocolSettings:
     intention_reach_features: bool = False  # effector-to-item distances after each action (`reach_geometry`)
     intention_validity_weight: float = 0.0
     intention_ema_decay: float = 0.0  # end the intention training on a moving average of its weights
+    intention_label_positives: str = "any"  # how the loss scores a row against its labels (`losses.LABEL_POSITIVES`)
     runs: int = 500  # per pair and seed, as the paper's
     candidates: int = 256
     baseline_steps: int | None = None  # the baselines' training steps inside the evaluation (None: its default)

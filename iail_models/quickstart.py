@@ -112,6 +112,7 @@ class QuickstartSettings:
     intention_reach_features: bool = False  # effector-to-item distances after each action (`reach_geometry`)
     intention_validity_weight: float = 0.0
     intention_ema_decay: float = 0.0  # end the intention training on a moving average of its weights
+    intention_label_positives: str = "any"  # how the loss scores a row against its labels (`losses.LABEL_POSITIVES`)
     situation_runs: int = 10  # rollouts of each of Fig. 3D's situations in the report
     seeds: int = 1  # training seeds: each trains its own generators and intention spaces; the report pools them
 

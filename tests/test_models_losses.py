@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 import torch.nn.functional as F
 
@@ -86,3 +87,43 @@ def test_label_columns_equal_a_rows_by_vocabulary_mask():
         mask[i, ids] = True
     unique_ids = torch.unique(torch.randint(0, vocabulary, (30,), generator=g))
     assert torch.equal(_label_columns(row_labels, unique_ids), mask[:, unique_ids])
+
+
+def test_each_label_positives_score_every_label_against_the_negatives_alone():
+    # One row labelled with texts 0 (detailed) and 1 (concise), text 2 a negative; logits written out by hand.
+    text = _unit(torch.eye(3))
+    ids = torch.tensor([0, 1, 2])
+    m = _unit(torch.tensor([[0.2, 1.0, 0.1], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+    sets = torch.tensor([[0, 1], [1, -1], [2, -1]])
+    each = ImprovedLoss(init_temperature=0.5, label_positives="each")
+    anyof = ImprovedLoss(init_temperature=0.5)
+    logits = 2.0 * m @ text.T
+    positives = torch.tensor([[True, True, False], [False, True, False], [False, False, True]])
+
+    def row_term(i: int) -> float:  # mean over the row's positives of -log(e^p / (e^p + sum of its negatives' e^n))
+        negatives = torch.logsumexp(logits[i][~positives[i]], 0)
+        return float(torch.stack([F.softplus(negatives - logits[i, p]) for p in positives[i].nonzero()]).mean())
+
+    def column_term(j: int) -> float:  # the text -> motion side is the positive set's mass in both
+        col = logits[:, j]
+        return float(torch.logsumexp(col, 0) - torch.logsumexp(col[positives[:, j]], 0))
+
+    want = sum(row_term(i) for i in range(3)) / 3 + sum(column_term(j) for j in range(3)) / 3
+    got = float(each(m, text[ids], ids, sets).detach())
+    assert math.isclose(got, want, rel_tol=1e-5)
+    # Row 0 sits near its concise label: `any` is content with that, `each` still charges the far detailed label.
+    assert got > float(anyof(m, text[ids], ids, sets).detach())
+
+
+def test_each_equals_any_where_every_row_has_one_positive():
+    g = torch.Generator().manual_seed(6)
+    m, t = _unit(torch.randn(6, 8, generator=g)), _unit(torch.randn(6, 8, generator=g))
+    ids = torch.arange(6)
+    each = make_loss("improved", 0.2, label_positives="each")(m, t, ids)
+    anyof = make_loss("improved", 0.2)(m, t, ids)
+    assert math.isclose(float(each.detach()), float(anyof.detach()), rel_tol=1e-5)
+
+
+def test_label_positives_names_the_bad_value():
+    with pytest.raises(ValueError, match="label_positives must be one of any, each, got 'all'"):
+        ImprovedLoss(label_positives="all")

@@ -99,11 +99,13 @@ def test_intention_with_rollout_features(tmp_path):
     # items, so its encoder stays a flat MLP under --read-items.
     picking_like = run_iail("train", "intention", "--data", boat, "--steps", "5", "--batch-size", "8",
                             "--action-stats", "per_step", "--read-items", "--validity-weight", "2", "--lr-schedule",
-                            "cosine", "--ema-decay", "0.9", "--alias", "stepwise", "--json")  # fmt: skip
+                            "cosine", "--ema-decay", "0.9", "--label-positives", "each", "--alias", "stepwise",
+                            "--json")  # fmt: skip
     assert picking_like.exit_code == 0, picking_like.stderr
     lineage = json.loads((Path(json.loads(picking_like.stdout)["model_dir"]) / "lineage.json").read_text())
     assert lineage["config"]["validity_weight"] == 2.0 and lineage["config"]["read_items"]
     assert lineage["config"]["lr_schedule"] == "cosine" and lineage["config"]["ema_decay"] == 0.9
+    assert lineage["config"]["label_positives"] == "each"
     encoder = load_bundle("models:/iail-intention@stepwise").encoder("cuboat")
     assert encoder.config.action_stats == "per_step" and encoder.action_mean.shape == actions.shape[1:]
     assert encoder.reader is None and encoder.config.item_slots == ()
@@ -115,6 +117,9 @@ def test_intention_with_rollout_features(tmp_path):
     bad_decay = run_iail("train", "intention", "--data", boat, "--steps", "5", "--ema-decay", "1")
     assert bad_decay.exit_code == 2 and bad_decay.stderr.count("\n") == 1
     assert "ema_decay must be in [0, 1), got 1.0" in bad_decay.stderr
+    bad_positives = run_iail("train", "intention", "--data", boat, "--steps", "5", "--label-positives", "all")
+    assert bad_positives.exit_code == 2 and bad_positives.stderr.count("\n") == 1
+    assert "label_positives must be one of any, each, got 'all'" in bad_positives.stderr
 
 
 def test_intention_with_unknown_registers_a_bundle(tmp_path):

@@ -18,7 +18,7 @@ from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fi
 from iail_models.intention_model import IntentionBatch, IntentionModel, ValidityTerm
 from iail_models.item_selection import item_slot_columns
 from iail_models.latent_metrics import latent_metrics
-from iail_models.losses import LOSS_NAMES, make_loss
+from iail_models.losses import LABEL_POSITIVES, LOSS_NAMES, make_loss
 from iail_models.motion_encoder import ACTION_STATS, MotionEncoder, MotionEncoderConfig, with_per_step_action_stats
 from iail_models.reach_geometry import ReachGeometry, holding_columns, reach_geometry_of
 from iail_models.stacked_encoders import StackedMotionEncoders
@@ -47,6 +47,9 @@ class IntentionTrainConfig:
     text_layers: int = 2
     loss: str = "improved"
     init_temperature: float = 0.1
+    # How the improved loss scores a row against its 3-5 labels (`iail_models.losses.LABEL_POSITIVES`): `any`, the
+    # softmax mass on all of them together; `each`, every label against the negatives on its own.
+    label_positives: str = "any"
     finetune_backbone: bool = False
     backbone_lr: float = 1e-5
     holdout_fraction: float = 0.1
@@ -83,6 +86,10 @@ class IntentionTrainConfig:
     def __post_init__(self) -> None:
         if self.loss not in LOSS_NAMES:
             raise ValueError(f"loss must be one of {', '.join(LOSS_NAMES)}, got {self.loss!r}")
+        if self.label_positives not in LABEL_POSITIVES:
+            raise ValueError(
+                f"label_positives must be one of {', '.join(LABEL_POSITIVES)}, got {self.label_positives!r}"
+            )
         if self.validity_weight < 0:
             raise ValueError(f"validity_weight must be at least 0, got {self.validity_weight}")
         if not 0.0 <= self.ema_decay < 1.0:
@@ -183,7 +190,8 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
     validity = None
     if config.validity_weight > 0:
         validity = ValidityTerm(corpus.vocabulary.index(corpus.unknown_text), config.validity_weight)
-    return IntentionModel(encoders, annotation, make_loss(config.loss, config.init_temperature), vocab, validity)
+    loss = make_loss(config.loss, config.init_temperature, config.label_positives)
+    return IntentionModel(encoders, annotation, loss, vocab, validity)
 
 
 def _item_slots(corpus: IntentionCorpus, robot: str) -> tuple[int, ...]:
