@@ -15,6 +15,7 @@ from iail_data.intent import Intent
 from iail_models.imitation.association import MOST_PASSING, associate_rows, decide, decide_exact_first
 from iail_models.imitation.calibration import acceptance_key, exact_key
 from iail_models.imitation.decision_rules import DecisionRules
+from iail_models.imitation.instructions import equivalent_instruction
 from iail_models.imitation.intent_check import IntentCheck
 from iail_models.imitation.thresholds import Thresholds
 from tests.test_imitation_intent_check import _team_intents
@@ -71,6 +72,11 @@ def test_the_labels_items_share_are_left_out_so_a_motion_reads_as_its_own_item()
     assert exact.item_reading(of_class, text=True) is None
     named = torch.nn.functional.normalize(own_b + 0.3 * of_class, dim=0)
     assert exact.item_reading(named, text=True) == exact.keys.index(exact_key(b))
+    # The equivalent instructions: the class's names no item, the one naming the item's looks (what the team
+    # protocol says where imitation prefers the item itself) names b.
+    said_class, said_item = (equivalent_instruction(LABELS, b, item_itself=i) for i in (False, True))
+    assert exact.item_reading(texts([said_class])[0], text=True) is None
+    assert exact.item_reading(texts([said_item])[0], text=True) == exact.keys.index(exact_key(b))
     # Row by row (demonstrations are motions): each row keeps only the candidates of the item it names.
     rows = exact.reads_as_item_rows(torch.stack([own_a, own_b])[None].expand(2, -1, -1), torch.stack([motion, own_a]))
     assert rows.tolist() == [[False, True], [True, False]]

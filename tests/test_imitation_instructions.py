@@ -30,6 +30,19 @@ def test_a_pick_is_asked_for_by_its_class_only(vocab, labels):
     assert equivalent_instruction(labels, Intent("picking", item=vocab.item_ref("red_plastic_cup"))) == "pick up a cup"
 
 
+def test_where_imitation_prefers_the_item_itself_a_pick_names_its_looks(vocab, labels):
+    pick = Intent("picking", place="I2", item=vocab.item_ref("natural_wood_block"))
+    # Colour and material tell the instance from the class's others; the place it was taken from is still left out.
+    assert equivalent_instruction(labels, pick, item_itself=True) == "pick up a natural wood block"
+    cup = vocab.item_ref("white_paper_cup")
+    assert equivalent_instruction(labels, Intent("picking", item=cup), item_itself=True) == "pick up a white paper cup"
+    # Only picks: a delivery or a handover still names the class, whatever was picked.
+    delivery = Intent("delivery", place="D2", item=cup)
+    assert equivalent_instruction(labels, delivery, item_itself=True) == "deliver a cup to D2"
+    handover = Intent("prepare_handover", item=cup)
+    assert equivalent_instruction(labels, handover, item_itself=True) == "prepare the handover of a cup"
+
+
 def test_deliveries_keep_the_place_and_monitoring_its_place(vocab, labels):
     cup = vocab.item_ref("white_paper_cup")
     assert equivalent_instruction(labels, Intent("delivery", place="D2", item=cup)) == "deliver a cup to D2"

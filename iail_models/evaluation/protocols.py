@@ -501,7 +501,8 @@ def run_team_step_protocol(
                     expert_plan=_expert_plan_imitates(world, planner, intact, shown.intent, args[-1]),
                 )
                 if instructions:
-                    instruction = Demonstration(instruction=equivalent_instruction(labels, shown.intent))
+                    said = equivalent_instruction(labels, shown.intent, item_itself=imitator.prefers_item_itself)
+                    instruction = Demonstration(instruction=said)
                     told_robot, told, _ = _imitate_once(instruction, *args)
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)

@@ -259,7 +259,8 @@ def _run_protocols(
         inputs.notes.append(
             "Where a demonstration picks an item, only candidates read as picking that item itself take part unless no "
             "learner has enough of them, then its class's (`--exact-first`, not the paper's); the ablations' row "
-            "without it passes the class's alike."
+            "without it passes the class's alike. So a pick's equivalent instruction names the item's colour and "
+            'material too ("pick up a white paper cup"), not only its class.'
         )
     settings = BaselineSettings()
     if request.baseline_steps is not None:

@@ -107,6 +107,11 @@ class Imitator:
         with torch.no_grad():
             self.unknown = encode_texts([unknown_text])[0].float()
 
+    @property
+    def prefers_item_itself(self) -> bool:
+        """Whether a pick's candidates that read as the demonstrated item itself go first (`--exact-first`)."""
+        return self.intent_check is not None and self.exact_check is not None
+
     def embed_demonstration(self, demo: Demonstration) -> torch.Tensor:
         """f_psi_j(tau_j) for a trajectory, f_xi(text) for an instruction: both land in the same space."""
         with torch.no_grad():
