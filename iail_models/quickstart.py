@@ -28,6 +28,7 @@ from iail_models.evaluation.runner import EvalRequest, Stage, no_progress, run_e
 from iail_models.generator import Generator
 from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
+from iail_models.imitation.decision_calibration import INSTRUCTION_LEVELS
 from iail_models.imitation.decision_rules import DecisionRules
 from iail_models.imitation.intent_check import KNOWN_INTENTS
 from iail_models.loading import model_folder
@@ -246,6 +247,16 @@ class QuickstartSettings:
 QuickstartResult = PipelineResult  # the name the quickstart's callers know
 
 
+# What a calibration record says of how it was made; one made before either is calibrated again on a re-run.
+CALIBRATION_MARKS = (KNOWN_INTENTS, INSTRUCTION_LEVELS)
+CALIBRATED_NOW = dict.fromkeys(CALIBRATION_MARKS, True)
+
+
+def calibrated_now(record: dict[str, Any]) -> bool:
+    """Whether a stage's record says its bundle was calibrated as this code calibrates (CALIBRATION_MARKS)."""
+    return all(record.get(mark) for mark in CALIBRATION_MARKS)
+
+
 def record_inputs_of_older_runs(state: dict[str, Any]) -> None:
     """Give each stage recorded before stages kept their own settings the ones it was made from: the run's settings
     as then recorded (the evaluation's own, where it kept them), a field added since counting as its default, which
@@ -417,8 +428,9 @@ def run_quickstart(
                 paper_ref = register_trained(outcomes["paper_loss"], registry_uri).model_ref
 
         # 6. per-robot thresholds calibrated on the held-out datasets; seed 0's version becomes `production`. A
-        # bundle calibrated before calibration stored the held-out intents (for the intent check) is calibrated again.
-        calibrated_reused = have(f"calibrate{tag}", intention_reused) and state[f"calibrate{tag}"].get(KNOWN_INTENTS)
+        # bundle calibrated before calibration stored the held-out intents (for the intent check), or before its
+        # instruction cuts were fitted on every label level, is calibrated again (CALIBRATION_MARKS).
+        calibrated_reused = have(f"calibrate{tag}", intention_reused) and calibrated_now(state[f"calibrate{tag}"])
         if not calibrated_reused:
             with stage(f"calibrate thresholds on held-out data and decisions{tag}", 1) as bar:
                 calibrated = calibrate(state[f"intention{tag}"]["ref"], ["production" if k == 0 else f"seed{k}"])
@@ -427,12 +439,12 @@ def run_quickstart(
                 f"calibrate{tag}",
                 ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
                 thresholds=calibrated.thresholds.to_dict(),
-                **{KNOWN_INTENTS: True},
+                **CALIBRATED_NOW,
             )
 
         # 6b. the ablation's intention space, calibrated the same way (again from its calibrated version, when that
-        # was calibrated before the held-out intents were stored)
-        paper_reused = paper_reused and state[f"paper_loss{tag}"].get(KNOWN_INTENTS)
+        # was calibrated by an older calibration)
+        paper_reused = paper_reused and calibrated_now(state[f"paper_loss{tag}"])
         if not paper_reused:
             with stage(f"calibrate the paper's-loss intention space{tag} (ablation)", 1) as bar:
                 calibrated = calibrate(paper_ref or state[f"paper_loss{tag}"]["ref"], [f"ablation-paper-loss{suffix}"])
@@ -440,7 +452,7 @@ def run_quickstart(
             done(
                 f"paper_loss{tag}",
                 ref=f"models:/{INTENTION_MODEL}/{calibrated.version.version}",
-                **{KNOWN_INTENTS: True},
+                **CALIBRATED_NOW,
             )
         refs = generator_refs, state[f"calibrate{tag}"]["ref"], state[f"paper_loss{tag}"]["ref"]
         return *refs, bool(calibrated_reused and paper_reused)

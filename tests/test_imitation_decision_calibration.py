@@ -98,8 +98,9 @@ class TextBundle(ActionBundle):
             motions = self.encode_motion(robot, torch.as_tensor(traj.states), torch.as_tensor(traj.actions))
         self.by_text: dict[str, list[int]] = {}
         for i, meta in enumerate(traj.metadata):
-            text = equivalent_instruction(labels, Intent.from_dict(meta[INTENT_METADATA_KEY]))
-            self.by_text.setdefault(text, []).append(i)
+            intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
+            for text in dict.fromkeys((equivalent_instruction(labels, intent), *labels.levels(intent))):
+                self.by_text.setdefault(text, []).append(i)
         self.texts = {
             t: torch.nn.functional.normalize(
                 torch.nn.functional.normalize(motions[rows].mean(0), dim=0) + self.unknown, dim=0
@@ -117,11 +118,18 @@ def test_instructions_get_their_own_cut_on_the_same_decisions(tmp_path):
     root = tmp_path / "single_arm"
     bundle = TextBundle("single_arm", root)
     instructions = embed_instructions(bundle, [root])
-    # One query per distinct instruction, keyed by what imitation accepts of its intent.
+    # One query per distinct text a user may write, every level from the detailed to the class's name, keyed by
+    # what imitation accepts of its intent.
     assert len(instructions.keys) == len(bundle.by_text) == instructions.embeddings.shape[0]
     traj = load_trajectories(root)
-    keys = [acceptance_key(Intent.from_dict(m[INTENT_METADATA_KEY])) for m in traj.metadata]
+    intents = [Intent.from_dict(m[INTENT_METADATA_KEY]) for m in traj.metadata]
+    keys = [acceptance_key(i) for i in intents]
     assert instructions.keys == [keys[rows[0]] for rows in bundle.by_text.values()]
+    labels = LabelGenerator(load_vocabulary(), variants=0)
+    pick = next(i for i in intents if i.phase == "picking")
+    assert {equivalent_instruction(labels, pick), *labels.levels(pick)} <= set(bundle.by_text)
+    assert len(labels.levels(pick)) > 1
+    assert len(bundle.by_text) > len({equivalent_instruction(labels, i) for i in intents})
 
     executed = execute_candidates(HalfIdle(root), root, world, candidates=4)
     with torch.no_grad():

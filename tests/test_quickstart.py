@@ -131,13 +131,15 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert all(len(s["per_seed"]) == 2 and sum(s["per_seed"]) == s["reproduced"] for s in pooled["team"]["situations"])
     assert registry.version_info(f"models:/{INTENTION_MODEL}@production").ref == production.ref  # still seed 0's
 
-    # A run recorded before calibration stored the held-out intents (the intent check's), and before each stage kept
-    # the settings it was made from: seed 0's two bundles are calibrated again and the report and the recording
-    # redone with them; nothing trained is, and nothing starts over.
+    # A run recorded before calibration stored the held-out intents (the intent check's), before seed 1's
+    # instruction cuts were fitted on every label level, and before each stage kept the settings it was made from:
+    # seed 0's two bundles and seed 1's are calibrated again and the report and the recording redone with them;
+    # nothing trained is, and nothing starts over.
     state_file = out / "quickstart.json"
     state = json.loads(state_file.read_text())
     for name in ("calibrate", "paper_loss"):
         del state[name]["known_intents"]
+    del state["calibrate@seed1"]["instruction_levels"]
     for record in state.values():
         record.pop("inputs", None)
     state_file.write_text(json.dumps(state))
@@ -145,8 +147,11 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     assert upgraded.exit_code == 0, upgraded.stderr
     now = json.loads(upgraded.stdout)["stages"]
     redone = {s for s in now if now[s]["finished"] != grown[s]["finished"]}
-    assert redone == {"calibrate", "paper_loss", "evaluate", "rollout"}  # the recording too: of the new bundle
+    # The recording too: of the new bundle.
+    assert redone == {"calibrate", "paper_loss", "calibrate@seed1", "evaluate", "rollout"}
     assert now["calibrate"]["known_intents"] and now["calibrate"]["ref"] != production.ref
+    assert now["calibrate@seed1"]["instruction_levels"]
+    assert now["calibrate@seed1"]["ref"] != grown["calibrate@seed1"]["ref"]
     assert (
         json.loads((out / "report" / "results.json").read_text())["models"]["seed 0 intention bundle"]
         == now["calibrate"]["ref"]

@@ -188,17 +188,32 @@ def _decision_cuts(
     return cuts
 
 
+# Said by a calibration record whose instruction cuts were fitted on every label level (`embed_instructions`, stop
+# 50): a pipeline calibrates a bundle again when its record does not say so.
+INSTRUCTION_LEVELS = "instruction_levels"
+
+
 def embed_instructions(bundle, expert: Sequence[Path | str | Trajectories]) -> EmbeddedSet:
-    """The equivalent instruction of every intent the held-out experts show, once per distinct text, embedded with
-    the annotation encoder and keyed like the demonstrations they stand for."""
+    """Every label level of every intent the held-out experts show, once per distinct text, embedded with the
+    annotation encoder and keyed like the demonstrations they stand for.
+
+    Every level, not only the equivalent instruction ("pick up a cup"): a user may write anything from "pick up the
+    white paper cup from the main table" to "pick up a cup", and a cut fitted on the concise texts alone turned the
+    detailed ones away. The large quickstart's seed 0, its arms' cuts fitted on the class's names at 1.88 and 1.97:
+    asked to "pick up a white paper cup" (`--exact-first`'s instruction), Single-Arm passed too few candidates and
+    Pepper picked another item, so the instruction imitated 55% of the picks; with the cut fitted on every level (1.45
+    and 1.52) 82%, and the class's names did as before (docs/lab-notebook.md, "Stop 50"). A text that is a level of
+    intents imitation tells apart says none of them, and is left out (none is in the team world's held-out sets)."""
     labels = LabelGenerator(load_vocabulary(), variants=0)
-    texts: dict[str, tuple] = {}
+    keys_of: dict[str, set[tuple]] = {}
     for root in expert:
         traj = root if isinstance(root, Trajectories) else load_trajectories(root)
         for meta in traj.metadata:
             intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
             if intent.is_task:
-                texts.setdefault(equivalent_instruction(labels, intent), acceptance_key(intent))
+                for text in (equivalent_instruction(labels, intent), *labels.levels(intent)):
+                    keys_of.setdefault(text, set()).add(acceptance_key(intent))
+    texts = {text: next(iter(keys)) for text, keys in keys_of.items() if len(keys) == 1}
     if not texts:
         raise ImitationError("no held-out expert trajectory has a task to phrase as an instruction")
     with torch.no_grad():
