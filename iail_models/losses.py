@@ -15,7 +15,9 @@ from torch import nn
 LOSS_NAMES = ("paper", "improved")
 # How the improved loss scores a row against its labels (motion -> text): `any`, the softmax mass on the row's whole
 # positive set, so a row may sit next to its concise label alone; `each`, every one of its labels against the
-# negatives, so the detailed ones that tell an item from others of its class pull too (`_each_positive_nll`).
+# negatives, so the detailed ones that tell an item from others of its class pull too (`_each_positive_nll`). On the
+# large quickstart's three trainings `each` imitated no better (task success 77% against 80%, the item-naming
+# instruction's picks 59% against 55% on seed 0; docs/lab-notebook.md, "Stop 50"), so `any` stays the default.
 LABEL_POSITIVES = ("any", "each")
 
 
