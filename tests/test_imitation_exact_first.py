@@ -163,3 +163,43 @@ def test_exact_first_refines_the_intent_check_and_says_so():
     assert rules.options()[-1] == "--exact-first"
     assert "the demonstrated item itself" in rules.describe()
     assert "--exact-first" not in DecisionRules(intent_check=True).options()
+
+
+def test_an_instruction_naming_the_item_falls_back_on_its_class_own_instruction():
+    intents = _team_intents()
+    a, b = _two_of_a_class(intents)
+    basis = torch.linalg.qr(torch.randn(64, 3, generator=torch.Generator().manual_seed(3)))[0].T
+    own_a, own_b, of_class = basis
+    shared = set(LABELS.levels(a)) & set(LABELS.levels(b))
+    directions = {t: own_a for t in LABELS.levels(a)} | {t: own_b for t in LABELS.levels(b)}
+    directions.update({t: of_class for t in shared})
+    by_class = IntentCheck([a, b], LabelTexts(directions), LABELS)
+    # The class's own instruction ("pick up a wood block") is the label the fallback is scored against.
+    said = equivalent_instruction(LABELS, a)
+    assert said == equivalent_instruction(LABELS, b) and said in shared
+    assert torch.equal(by_class.class_instruction(by_class.keys.index(acceptance_key(a))), of_class)
+    # On items, that label names neither: no instruction of an item's own.
+    exact = IntentCheck([a, b], LabelTexts(directions), LABELS, key=exact_key)
+    assert all(exact.class_instruction(k) is None for k in range(len(exact.keys)))
+
+    # Asked for b, which no learner can pick: Single-Arm's candidates pick a, far from b's own text but right for
+    # its class. Scored against the instruction alone none passes; against the class's instruction they take part.
+    robots, k = ["pepper", "single_arm"], 20
+    th = Thresholds(valid=-1.0, aligned=1.0)
+    reads_class = np.zeros(2 * k, bool)
+    reads_class[k : k + 10] = True
+    no_item = np.zeros(2 * k, bool)
+    said_b = _scored([0, 0], k)
+    class_scores = _scored([0, 10], k)
+    alone = decide_exact_first(robots, [k, k], said_b, th, 3, reads_class, no_item, 4, MOST_PASSING)
+    assert alone.inactive and not alone.class_fallback
+    fallback = decide_exact_first(robots, [k, k], said_b, th, 3, reads_class, no_item, 4, MOST_PASSING, class_scores)
+    assert (fallback.robot, fallback.candidate) == ("single_arm", 9) and fallback.class_fallback
+    assert "its class's took part" in fallback.reason
+    # Where the item's own candidates are enough, the class's scores play no part.
+    of_item = np.zeros(2 * k, bool)
+    of_item[:6] = True
+    item_scores = _scored([6, 0], k)
+    first = decide_exact_first(robots, [k, k], item_scores, th, 3, np.ones(2 * k, bool), of_item, 4, MOST_PASSING,
+                               class_scores)  # fmt: skip
+    assert first.robot == "pepper" and not first.class_fallback

@@ -58,6 +58,8 @@ class Decision:
     passing_mask: np.ndarray | None = field(default=None, repr=False)
     # Robots whose candidates passed but fewer than `min_passing` of them (`decide`), so they took no part.
     set_aside: dict[str, int] = field(default_factory=dict)
+    # Set by `decide_exact_first` where no learner had enough of the item's own candidates and its class's took part.
+    class_fallback: bool = False
 
     @property
     def inactive(self) -> bool:
@@ -193,10 +195,12 @@ def decide_exact_first(
     reads_as_item: np.ndarray,
     min_passing: int = 1,
     allocation: str = BEST_V,
+    class_exp_cos: np.ndarray | None = None,
 ) -> Decision:
     """`decide` among the candidates that also read as picking the demonstrated item itself (`reads_as_item`, an
     intent check on `exact_key`s), and only where no learner has `min_passing` of those, among every candidate of
-    its class (`reads_as_demo`).
+    its class (`reads_as_demo`), scored by `class_exp_cos` when given (an instruction naming the item: against the
+    class's own instruction, `IntentCheck.class_instruction`) and by `exp_cos` otherwise.
 
     Why: the class check passes a same-class substitute as readily as the item, and the allocation then goes by
     numbers (`MOST_PASSING`) or by V, which tell the two apart by chance. In the team protocol's same-item scenarios
@@ -206,8 +210,10 @@ def decide_exact_first(
     if not exact.inactive:
         exact.reason += "; exact first: only candidates read as picking the demonstrated item itself took part"
         return exact
-    decision = decide(robots, counts, exp_cos, thresholds, top_k, reads_as_demo, min_passing, allocation)
+    by_class = exp_cos if class_exp_cos is None else class_exp_cos
+    decision = decide(robots, counts, by_class, thresholds, top_k, reads_as_demo, min_passing, allocation)
     if not decision.inactive:
+        decision.class_fallback = True
         decision.reason += (
             "; exact first: no learner had enough candidates read as the demonstrated item itself, so its class's "
             "took part"

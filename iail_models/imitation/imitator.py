@@ -149,6 +149,9 @@ class Imitator:
         exact = self.exact_check if check is not None else None
         said = isinstance(demo, Demonstration) and demo.instruction is not None
         item_reading = None if exact is None else exact.item_reading(target, text=said)  # None: no item to prefer
+        # An instruction naming the item falls back to its class scored against the class's own instruction.
+        class_target = None if item_reading is None or not said else check.class_instruction(int(demo_reading))
+        class_scored: list[np.ndarray] = []
         reads: list[np.ndarray] = []
         reads_item: list[np.ndarray] = []
         t_sample = t_encode = t_score = 0.0
@@ -163,6 +166,8 @@ class Imitator:
             tc = time.perf_counter()
             # Scored per group (R, K, 2), so that a thousand robots' embeddings are never copied into one tensor.
             scored.append(exp_cosines(emb, target, self.unknown).reshape(-1, 2))
+            if class_target is not None:
+                class_scored.append(exp_cosines(emb, class_target, self.unknown).reshape(-1, 2))
             if check is not None:
                 reads.append(check.reads_as(emb, demo_reading).numpy())
             if item_reading is not None:
@@ -182,10 +187,13 @@ class Imitator:
                 robots, counts, exp_cos, thresholds, top_k, reads_as_demo, self.min_passing, self.allocation
             )
         else:
+            by_class = np.concatenate(class_scored) if class_scored else None
             decision = decide_exact_first(
                 robots, counts, exp_cos, thresholds, top_k, reads_as_demo, np.concatenate(reads_item),
-                self.min_passing, self.allocation,
+                self.min_passing, self.allocation, by_class,
             )  # fmt: skip
+            if decision.class_fallback and by_class is not None:
+                exp_cos = by_class  # what the consensus ranks the chosen robot's candidates by
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))

@@ -39,6 +39,7 @@ from iail_data.annotation.vocabulary import load_vocabulary
 from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_models.imitation.calibration import acceptance_key, exact_key
 from iail_models.imitation.imitator import ImitationError
+from iail_models.imitation.instructions import equivalent_instruction
 
 # How much nearer another key's label may be before a candidate counts as read as that other intent. Measured at the
 # team world's steps (large models, seed 0, 12 scenarios, the top 8 passing candidates per learner): candidates that
@@ -76,12 +77,19 @@ class IntentCheck:
         self.margin_by_phase = dict(MARGIN_BY_PHASE if margin_by_phase is None else margin_by_phase)
         labels = labels or LabelGenerator(load_vocabulary(), variants=0)
         owners: dict[str, set[tuple]] = {}
-        for intent in intents:
-            if intent.is_task:
-                for text in labels.levels(intent):
-                    owners.setdefault(text, set()).add(key(intent))
+        tasks = [i for i in intents if i.is_task]
+        for intent in tasks:
+            for text in labels.levels(intent):
+                owners.setdefault(text, set()).add(key(intent))
         texts = {text: next(iter(keys)) for text, keys in owners.items() if len(keys) == 1}
         shared = [text for text, keys in owners.items() if len(keys) > 1]
+        # Each key's own instruction, the label naming only what imitation accepts of it ("pick up a tape"), where
+        # it names that key alone: what `class_instruction` gives.
+        asked: dict[tuple, str] = {}
+        for intent in tasks:
+            said = equivalent_instruction(labels, intent)
+            if texts.get(said) == key(intent):
+                asked.setdefault(key(intent), said)
         if not texts:
             raise ValueError("an intent check needs at least one intent with a task")
         self.texts: list[str] = list(texts)  # the labels it reads by, each naming one key
@@ -90,6 +98,7 @@ class IntentCheck:
         self._owner = torch.tensor([index[k] for k in texts.values()])
         # A key's margin: the first element of a key is its phase.
         self._margins = torch.tensor([self.margin_by_phase.get(k[0], margin) for k in self.keys])
+        self._asked = {index[k]: self.texts.index(text) for k, text in asked.items()}
         with torch.no_grad():
             self._texts = encode_texts(self.texts).float()  # (T, D)
             # The shared labels still say when an instruction names no one item: "pick up a wood block" is nearest
@@ -123,6 +132,18 @@ class IntentCheck:
         near = self.nearest(embeddings).reshape(n, k, -1)
         margins = self._margins[wanted][:, None]  # (N, 1): each demonstration's key's
         return near.gather(2, wanted[:, None, None].expand(n, k, 1))[..., 0] >= near.max(dim=2).values - margins
+
+    def class_instruction(self, key: int) -> torch.Tensor | None:
+        """(D,) the embedding of `keys[key]`'s own instruction, the label naming only what imitation accepts of it
+        ("pick up a tape"), or None where the check has no such label of it alone.
+
+        Why: under `--exact-first` an instruction naming the item ("pick up a yellow plastic tape") falls back to
+        the item's class where no learner can pick the item itself, and a text that specific lies far from the
+        class's other items: scored against it, the only tape Single-Arm could pick passed none of its candidates
+        and the team stayed inactive (large quickstart, seed 0: 2 of the 22 instructed picks). The class's own
+        instruction asks for what the fallback accepts."""
+        row = self._asked.get(key)
+        return None if row is None else self._texts[row]
 
     def item_reading(self, embedding: torch.Tensor, text: bool = False) -> int | None:
         """(D,) -> on `exact_key`s, the index of the item pick it reads as (what `decide_exact_first` prefers), or
