@@ -202,6 +202,12 @@ class QuickstartSettings:
         # step, only the weights it ends on differ; world seed 0): task success 79% / 71% -> 82% / 76%, best
         # adaptation 71% / 67% -> 72% / 71%, instruction agreement over scenarios 93.9% / 86.4% -> 95.5% / 93.9%
         # (docs/lab-notebook.md, "Stop 48").
+        # Where a demonstration picks an item, the candidates that pick that item itself go first
+        # (`exact_first`); its equivalent instruction names the item, falls back to the class scored against the
+        # class's own instruction, and is judged by cuts fitted on every label level. On the quickstart's three
+        # trainings (world seed 0): best adaptation 71.1% -> 78.9% (the same item 3.33 -> 5.67 of 8), task success
+        # 80.3% -> 78.8% (one scenario of 66), instruction agreement over scenarios 93.9% either way (86.4% before
+        # the class fallback, 51.5% before the cuts) (docs/lab-notebook.md, "Stop 50").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -219,6 +225,7 @@ class QuickstartSettings:
             intent_check=True,
             min_passing=8,
             allocation=MOST_PASSING,
+            exact_first=True,
         )
 
     @classmethod

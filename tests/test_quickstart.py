@@ -184,6 +184,7 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     assert (large.intent_check, default.intent_check) == (True, False)
     assert (large.min_passing, default.min_passing) == (8, 1)
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
+    assert large.exact_first and not default.exact_first  # stop 50: the item itself first, at the large size
     # Pepper draws more "unknown" samples than the others at the large size.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300

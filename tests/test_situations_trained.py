@@ -100,8 +100,9 @@ def test_a_demonstration_no_learner_can_realise_leaves_every_learner_inactive(wo
 
 def test_an_instruction_chooses_the_demonstrations_robot_and_outcome_in_90_percent_of_the_scenarios(world, imitator):
     """Issue 8's instruction check, on the team protocol's scenarios (world seed 0): each step of every feasible
-    scenario imitated on its own from the demonstration, then from the equivalent instruction ("pick up a cup",
-    "deliver a cup to D2") with the same learner states and candidate draws. A scenario agrees when at every step the
+    scenario imitated on its own from the demonstration, then from the equivalent instruction with the same learner
+    states and candidate draws (the preset prefers the item itself, so a pick's names it: "pick up a white paper
+    cup"; "deliver a cup to D2"). A scenario agrees when at every step the
     instruction chose the demonstration's robot and achieved the same thing (or both stayed inactive)."""
     steps = run_team_step_protocol(world, {0: imitator}, scenarios=30, world_seed=0, candidates=CANDIDATES)
     assert len(steps) == 22  # the feasible scenarios
