@@ -99,7 +99,7 @@ class TextBundle(ActionBundle):
         self.by_text: dict[str, list[int]] = {}
         for i, meta in enumerate(traj.metadata):
             intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
-            for text in dict.fromkeys((equivalent_instruction(labels, intent), *labels.levels(intent))):
+            for text in labels.levels(intent):
                 self.by_text.setdefault(text, []).append(i)
         self.texts = {
             t: torch.nn.functional.normalize(

@@ -43,7 +43,6 @@ from iail_data.sim.world import World
 from iail_data.trajectory import Trajectories, load_trajectories
 from iail_models.imitation.calibration import EmbeddedSet, acceptance_key
 from iail_models.imitation.imitator import ImitationError
-from iail_models.imitation.instructions import equivalent_instruction
 from iail_models.imitation.thresholds import ALIGNED_ON_PAIRS, INSTRUCTION_ALIGNED, Thresholds, best_split
 
 DECISION_CANDIDATES = 256  # K per start state when none is given (see the module's note on K)
@@ -211,7 +210,7 @@ def embed_instructions(bundle, expert: Sequence[Path | str | Trajectories]) -> E
         for meta in traj.metadata:
             intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
             if intent.is_task:
-                for text in (equivalent_instruction(labels, intent), *labels.levels(intent)):
+                for text in labels.levels(intent):  # the equivalent instruction is one of them
                     keys_of.setdefault(text, set()).add(acceptance_key(intent))
     texts = {text: next(iter(keys)) for text, keys in keys_of.items() if len(keys) == 1}
     if not texts:
