@@ -69,6 +69,15 @@ ExactFirstOpt = Annotated[
     ),
 ]
 
+ChainCheckOpt = Annotated[
+    bool,
+    typer.Option(
+        "--chain-check/--no-chain-check",
+        help="With --intent-check, in a team world: give a demonstrated pick only to a learner that can carry it on "
+        "to the delivery the demonstration shows later (itself, or through a handover it shows).",
+    ),
+]
+
 # `iail imitate` and `iail viz rollout`: which generator each learner samples its candidates from
 GeneratorsOpt = Annotated[
     list[str] | None,

@@ -9,6 +9,7 @@ import typer
 
 from cli.common import (
     AllocationOpt,
+    ChainCheckOpt,
     ConsensusOpt,
     ExactFirstOpt,
     IailTyper,
@@ -112,7 +113,9 @@ def _run(what: str, options: dict) -> None:
         candidates=o["candidates"],
         world_seed=o["world_seed"],
         situation_runs=o["situation_runs"],
-        rules=DecisionRules(o["consensus"], o["intent_check"], o["min_passing"], o["allocation"], o["exact_first"]),
+        rules=DecisionRules(
+            o["consensus"], o["intent_check"], o["min_passing"], o["allocation"], o["exact_first"], o["chain_check"]
+        ),
         baseline_steps=o["baseline_steps"],
         registry_uri=o["registry_uri"],
         attach=o["attach"],
@@ -152,6 +155,7 @@ def _command(what: str, doc: str):
         consensus: ConsensusOpt = 1,
         intent_check: IntentCheckOpt = False,
         exact_first: ExactFirstOpt = False,
+        chain_check: ChainCheckOpt = False,
         min_passing: MinPassingOpt = 1,
         allocation: AllocationOpt = "best-v",
         baseline_steps: StepsOpt = None,

@@ -15,6 +15,7 @@ from rich.table import Table
 
 from cli.common import (
     AllocationOpt,
+    ChainCheckOpt,
     ConsensusOpt,
     ExactFirstOpt,
     GeneratorsOpt,
@@ -153,6 +154,7 @@ def imitate(
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
     exact_first: ExactFirstOpt = False,
+    chain_check: ChainCheckOpt = False,
     min_passing: MinPassingOpt = 1,
     allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -173,7 +175,7 @@ def imitate(
         scenario,
         candidates,
         thresholds,
-        DecisionRules(consensus, intent_check, min_passing, allocation, exact_first),
+        DecisionRules(consensus, intent_check, min_passing, allocation, exact_first, chain_check),
         seed,
         registry_uri,
         as_json,
@@ -279,7 +281,7 @@ def _run(
         if d.instruction is None:
             read_as = nearest_labels(imitator.embed_demonstration(d), vocabulary, imitator.encode_texts)
         states = observe_learners(sim, ws, team, rng)
-        step = imitator.step(d, states, candidates=candidates, seed=seed * 101 + k)
+        step = imitator.step_in_chain(d, demos[k + 1 :], states, candidates=candidates, seed=seed * 101 + k)
         achieved = None
         if not step.decision.inactive:
             execution = sim.execute(step.decision.robot, ws, step.actions, rng)

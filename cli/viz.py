@@ -10,6 +10,7 @@ import typer
 
 from cli.common import (
     AllocationOpt,
+    ChainCheckOpt,
     ConsensusOpt,
     ExactFirstOpt,
     GeneratorsOpt,
@@ -121,6 +122,7 @@ def rollout(
     consensus: ConsensusOpt = 1,
     intent_check: IntentCheckOpt = False,
     exact_first: ExactFirstOpt = False,
+    chain_check: ChainCheckOpt = False,
     min_passing: MinPassingOpt = 1,
     allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -138,7 +140,7 @@ def rollout(
     path, _, index = scenario.rpartition(":")
     if not path or not index.isdigit():
         raise IailError(f"--scenario {scenario!r}: expected FILE:N")
-    rules = DecisionRules(consensus, intent_check, min_passing, allocation, exact_first)
+    rules = DecisionRules(consensus, intent_check, min_passing, allocation, exact_first, chain_check)
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed, rules)

@@ -28,6 +28,7 @@ from iail_models.evaluation.runner import EvalRequest, Stage, no_progress, run_e
 from iail_models.generator import Generator
 from iail_models.imitation.association import BEST_V, MOST_PASSING
 from iail_models.imitation.calibrated_bundle import DecisionSettings, register_calibrated_bundle
+from iail_models.imitation.chain_check import ROBOT_PHASES
 from iail_models.imitation.decision_calibration import INSTRUCTION_LEVELS
 from iail_models.imitation.decision_rules import DecisionRules
 from iail_models.imitation.intent_check import KNOWN_INTENTS
@@ -53,7 +54,7 @@ from iail_models.viz.rollout import save_rollout_view
 STATE_FILE = "quickstart.json"
 WORLD = "team"
 # How the imitators decide (`QuickstartSettings.rules`): read by the evaluation and the recording, by no training.
-RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first")
+RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first", "chain_check")
 # The settings each stage is made from (seed k's stages, `NAME@seedk`, are made from the same ones as seed 0's): a
 # stage is redone when one of them changed or a stage before it was redone. More seeds add stages and leave the others
 # standing; they change only what the evaluation pools.
@@ -102,6 +103,7 @@ class QuickstartSettings:
     min_passing: int = 1  # a learner takes part only with this many passing candidates (`check_min_passing`)
     allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
     exact_first: bool = False  # prefer candidates that pick the demonstrated item itself (`decide_exact_first`)
+    chain_check: bool = False  # a pick only for a learner that can carry it on to the delivery (`chain_check`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     intention_dynamics_from_samples: bool = False  # fit the rollout's dynamics on the executed samples' runs too
@@ -226,6 +228,7 @@ class QuickstartSettings:
             min_passing=8,
             allocation=MOST_PASSING,
             exact_first=True,
+            chain_check=True,
         )
 
     @classmethod
@@ -248,14 +251,16 @@ class QuickstartSettings:
     def rules(self) -> DecisionRules:
         """How the evaluation's and the recording's imitators decide (kept as flat fields above, the way a preset
         states them and the quickstart's record stores them)."""
-        return DecisionRules(self.consensus, self.intent_check, self.min_passing, self.allocation, self.exact_first)
+        return DecisionRules(
+            self.consensus, self.intent_check, self.min_passing, self.allocation, self.exact_first, self.chain_check
+        )
 
 
 QuickstartResult = PipelineResult  # the name the quickstart's callers know
 
 
 # What a calibration record says of how it was made; one made before either is calibrated again on a re-run.
-CALIBRATION_MARKS = (KNOWN_INTENTS, INSTRUCTION_LEVELS)
+CALIBRATION_MARKS = (KNOWN_INTENTS, INSTRUCTION_LEVELS, ROBOT_PHASES)
 CALIBRATED_NOW = dict.fromkeys(CALIBRATION_MARKS, True)
 
 

@@ -13,6 +13,7 @@ before did 18, 19, 16 and 20, and their no-cup test asserted 8 of 10."""
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -21,11 +22,11 @@ import pytest
 from iail_data.sim.loader import load_world
 from iail_data.sim.scenarios import demonstration, learner_start
 from iail_data.sim.situations import load_situations
-from iail_models.evaluation.protocols import run_team_step_protocol
+from iail_models.evaluation.protocols import run_team_step_protocol, team_cases
 from iail_models.evaluation.situations import run_situations
 from iail_models.evaluation.team_metrics import instruction_agreement_by_scenario
 from iail_models.imitation.from_registry import build_imitator
-from iail_models.imitation.team import demonstration_of, observe_learners
+from iail_models.imitation.team import demonstration_of, imitate_scenario, observe_learners
 from iail_models.quickstart import QuickstartSettings
 
 MODELS = Path(__file__).parent / "trained_models" / "team-large-seed0"
@@ -50,6 +51,12 @@ def imitator():
 @pytest.fixture(scope="module")
 def situations():
     return {s.id: s for s in load_situations()}
+
+
+@pytest.fixture(scope="module")
+def team_protocol_cases(world):
+    """The team protocol's 30 scenarios at world seed 0 with their demonstrations, as the report draws them."""
+    return team_cases(world, 30, 0)
 
 
 def _reproduced(world, imitator, scenario) -> int:
@@ -107,3 +114,43 @@ def test_an_instruction_chooses_the_demonstrations_robot_and_outcome_in_90_perce
     steps = run_team_step_protocol(world, {0: imitator}, scenarios=30, world_seed=0, candidates=CANDIDATES)
     assert len(steps) == 22  # the feasible scenarios
     assert instruction_agreement_by_scenario(steps) >= 0.9
+
+
+def test_without_a_robot_to_take_the_item_from_an_arm_the_pick_goes_to_one_that_delivers_itself(
+    world, imitator, team_protocol_cases
+):
+    """The team protocol's s001 (world seed 0): Diablo, the only learner that takes an item from an arm, is out of
+    the team, and only a glue gun of another colour is in reach. Single-Arm has the most passing candidates for the
+    pick; the chain check gives it to Pepper, which delivers its own pick. Without the check Single-Arm picks, and
+    nobody can carry the item on (under each of the large quickstart's three trainings)."""
+    case = team_protocol_cases[1]
+    assert case.scenario.removed == "diablo" and case.scenario.category == "same_class"
+    checked = imitate_scenario(world, imitator, case.scenario, seed=0, candidates=CANDIDATES, demo_steps=case.demo)
+    picks = [s for s in checked.steps if s.demo_intent.phase == "picking"]
+    assert [s.decision.robot for s in picks] == ["pepper"], picks[0].decision.reason
+    unchecked = copy.copy(imitator)
+    unchecked.chain_check = None
+    free = imitate_scenario(world, unchecked, case.scenario, seed=0, candidates=CANDIDATES, demo_steps=case.demo)
+    assert [s.decision.robot for s in free.steps if s.demo_intent.phase == "picking"] == ["single_arm"]
+    assert not free.outcome(world.catalogue)["success"]
+
+
+def test_where_no_learner_can_carry_a_pick_on_the_team_stays_inactive_at_the_pick(world, imitator, team_protocol_cases):
+    """The team protocol's s017 (world seed 0): completion is infeasible (Diablo is out, no cup lies where Pepper
+    reaches), so the best adaptation is to do nothing. Single-Arm could pick the cup; the chain check holds it back,
+    and Pepper finds no cup. With Single-Arm and Cuboat alone nobody may take the pick, and the decision says why."""
+    case = team_protocol_cases[17]
+    assert case.scenario.removed == "diablo" and case.scenario.category == "infeasible"
+    rollout = imitate_scenario(world, imitator, case.scenario, seed=0, candidates=CANDIDATES, demo_steps=case.demo)
+    (pick,) = [s for s in rollout.steps if s.demo_intent.phase == "picking"]
+    assert pick.decision.inactive and "single_arm" not in pick.decision.passing, pick.decision.reason
+    assert rollout.outcome(world.catalogue)["best_adaptation"]
+
+    k = next(i for i, d in enumerate(case.demo) if d.intent.phase == "picking")
+    targets = [demonstration_of(d, world.spec(d.robot).horizon) for d in case.demo]
+    states = observe_learners(
+        world, learner_start(world, case.scenario), ["cuboat", "single_arm"], np.random.default_rng(0)
+    )
+    alone = imitator.step_in_chain(targets[k], targets[k + 1 :], states, candidates=256, seed=0)
+    assert alone.decision.inactive and "chain check" in alone.decision.reason
+    assert imitator.step_in_chain(targets[k], [], states, candidates=256, seed=0).decision.robot == "single_arm"

@@ -112,13 +112,16 @@ def team_ablation_variants(
         variants.append(ruled("argmax", changes, consensus=PAPER))
     if rules.intent_check:
         changes = "every valid and aligned candidate passes, whatever it reads as (the paper's Eq. 8)"
-        variants.append(ruled("no intent check", changes, intent_check=False, exact_first=False))
+        variants.append(ruled("no intent check", changes, intent_check=False, exact_first=False, chain_check=False))
     elif intent_checkable:
         changes = "only candidates that read as the demonstration's intent pass (`intent_check`)"
         variants.append(ruled("intent check", changes, intent_check=True))
     if rules.exact_first:
         changes = "a pick's candidates of the demonstrated item's class pass alike, the item itself not preferred"
         variants.append(ruled("no exact first", changes, exact_first=False))
+    if rules.chain_check:
+        changes = "a pick may go to a robot from which nobody can carry the item on to the delivery"
+        variants.append(ruled("no chain check", changes, chain_check=False))
     if rules.min_passing > 1:
         changes = "a robot takes part with any number of passing candidates, one will do (the paper's rule)"
         variants.append(ruled("no minimum of passing candidates", changes, min_passing=1))

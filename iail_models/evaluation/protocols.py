@@ -477,6 +477,10 @@ def run_team_step_protocol(
         for seed, imitator in imitators.items():
             rng = np.random.default_rng(stable_seed("team-step", seed, scenario.id))
             steps = []
+            targets = [demonstration_of(d, world.spec(d.robot).horizon) for d in demo]
+            # The equivalent instructions of every step: the whole task said in words, as the chain check reads it.
+            said = [equivalent_instruction(labels, d.intent, item_itself=imitator.prefers_item_itself) for d in demo]
+            told_steps = [Demonstration(instruction=text) for text in said]
             for k, shown in enumerate(demo):
                 intact = chain.get(shown.intent.phase)
                 if intact is None:
@@ -490,8 +494,10 @@ def run_team_step_protocol(
                     candidates,
                     stable_seed("team-step", seed, scenario.id, k),
                 )
-                target = demonstration_of(shown, world.spec(shown.robot).horizon)
-                robot, achieved, ranked = _imitate_once(target, *args, demonstrated=shown.intent)
+                target = targets[k]
+                robot, achieved, ranked = _imitate_once(
+                    target, *args, demonstrated=shown.intent, later=targets[k + 1 :]
+                )
                 reading = read_demo_step(imitator, world, shown, target, labels)
                 outcome = StepOutcome(
                     shown.intent.phase,
@@ -501,9 +507,7 @@ def run_team_step_protocol(
                     expert_plan=_expert_plan_imitates(world, planner, intact, shown.intent, args[-1]),
                 )
                 if instructions:
-                    said = equivalent_instruction(labels, shown.intent, item_itself=imitator.prefers_item_itself)
-                    instruction = Demonstration(instruction=said)
-                    told_robot, told, _ = _imitate_once(instruction, *args)
+                    told_robot, told, _ = _imitate_once(told_steps[k], *args, later=told_steps[k + 1 :])
                     same = told_robot == robot and _same_intent(told, achieved)
                     outcome = replace(outcome, instruction=step_result(shown.intent, told), agrees=same)
                 steps.append(outcome)
@@ -520,14 +524,16 @@ def _imitate_once(
     candidates: int,
     seed: int,
     demonstrated: Intent | None = None,
+    later: Sequence[Demonstration] = (),
 ) -> tuple[str | None, Intent | None, bool | None]:
     """One team step from `before`: the chosen robot and what executing its motion achieved (None, None when the team
-    stays inactive). The execution's noise comes from `seed`, so two demonstrations are executed alike.
+    stays inactive). The execution's noise comes from `seed`, so two demonstrations are executed alike. `later`: the
+    demonstration's steps after this one, for a chain check (`Imitator.step_in_chain`).
 
     With `demonstrated`, also whether some candidate among each learner's RANKED_CANDIDATES best (passing first, then
     by V: `Decision.top`) imitates it, each executed with the same noise (else None)."""
     ranked = RANKED_CANDIDATES if demonstrated is not None else 3
-    result = imitator.step(target, states, candidates=candidates, seed=seed, top_k=ranked)
+    result = imitator.step_in_chain(target, later, states, candidates=candidates, seed=seed, top_k=ranked)
     held = None
     if demonstrated is not None:
         # The chosen robot's first: its best are the likeliest to imitate, and `any` stops at the first robot that has

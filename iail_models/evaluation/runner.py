@@ -262,6 +262,12 @@ def _run_protocols(
             "without it passes the class's alike. So a pick's equivalent instruction names the item's colour and "
             'material too ("pick up a white paper cup"), not only its class.'
         )
+    if rules.chain_check:
+        inputs.notes.append(
+            "A demonstrated pick goes only to a learner that can carry it on to the delivery the demonstration shows "
+            "later, by what each learner's calibration data shows it doing (`--chain-check`, not the paper's); the "
+            "ablations' row without it lets any learner pick."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(

@@ -14,6 +14,7 @@ from iail_data.paths import home_subdir
 from iail_data.trajectory import load_trajectories
 from iail_models.bundle import IntentionBundle
 from iail_models.imitation.calibration import calibrate_bundle, embed_experts
+from iail_models.imitation.chain_check import ROBOT_PHASES, robot_phases
 from iail_models.imitation.decision_calibration import (
     DECISION_CANDIDATES,
     DECISION_STATES,
@@ -94,7 +95,10 @@ def register_calibrated_bundle(
         thresholds = calibrate_instructions_on_decisions(bundle, thresholds, executed, instructions)
     bundle.thresholds = thresholds
     # What the intent check reads candidates against (`intent_check`): every intent the held-out experts show.
-    bundle.extra[KNOWN_INTENTS] = known_intents(m for root in expert for m in load_trajectories(root).metadata)
+    held_out = [load_trajectories(root) for root in expert]
+    bundle.extra[KNOWN_INTENTS] = known_intents(m for traj in held_out for m in traj.metadata)
+    # What the chain check reads each robot as able to do (`chain_check`): the phases its held-out episodes show.
+    bundle.extra[ROBOT_PHASES] = robot_phases((traj.robot, traj.metadata) for traj in held_out)
     bundle.extra.pop("provenance", None)
 
     registry = ModelRegistry(uri=registry_uri)

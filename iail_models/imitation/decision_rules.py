@@ -1,5 +1,5 @@
 """The rules by which the imitator turns one step's scored candidates into a decision, beyond the paper's Eqs. 8-11:
-five options, each the paper's by default. They travel together, as one value, from the commands and the
+six options, each the paper's by default. They travel together, as one value, from the commands and the
 quickstart's presets through the evaluation and the ablations down to `build_imitator`, so that a new rule is added
 in one place and every caller carries it."""
 
@@ -23,6 +23,9 @@ class DecisionRules:
     # Prefer the passing candidates read as picking the demonstrated item itself over those of its class
     # (`association.decide_exact_first`); refines the intent check, so it needs one.
     exact_first: bool = False
+    # In team-to-team imitation, give a demonstrated pick only to a learner that can carry it on to the delivery the
+    # demonstration shows later (`chain_check`); it reads the later steps through the intent check, so it needs one.
+    chain_check: bool = False
 
     def __post_init__(self) -> None:
         check_consensus(self.consensus, "--consensus")
@@ -30,6 +33,8 @@ class DecisionRules:
         check_allocation(self.allocation, "--allocation")
         if self.exact_first and not self.intent_check:
             raise IailError("--exact-first refines the intent check: add --intent-check")
+        if self.chain_check and not self.intent_check:
+            raise IailError("--chain-check reads the demonstration through the intent check: add --intent-check")
 
     def options(self) -> list[str]:
         """The command-line options that ask for these rules, for a reproduce command: the consensus always (it says
@@ -38,7 +43,8 @@ class DecisionRules:
         args += ["--intent-check"] if self.intent_check else []
         args += ["--min-passing", str(self.min_passing)] if self.min_passing > 1 else []
         args += ["--allocation", self.allocation] if self.allocation != BEST_V else []
-        return args + (["--exact-first"] if self.exact_first else [])
+        args += ["--exact-first"] if self.exact_first else []
+        return args + (["--chain-check"] if self.chain_check else [])
 
     def describe(self) -> str:
         """In words, as the ablations' reference row names its setting: what the chosen robot executes, then each
@@ -54,6 +60,8 @@ class DecisionRules:
             words += ", each step going to the robot with the most passing candidates"
         if self.exact_first:
             words += ", preferring candidates that pick the demonstrated item itself"
+        if self.chain_check:
+            words += ", a pick only for a robot that can carry it on to the delivery"
         return words
 
 

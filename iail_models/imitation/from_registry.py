@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from iail_models.bundle import IntentionBundle
+from iail_models.imitation.chain_check import ChainCheck
 from iail_models.imitation.decision_rules import PAPERS, DecisionRules
 from iail_models.imitation.imitator import ImitationError, Imitator
 from iail_models.imitation.intent_check import IntentCheck
@@ -91,4 +92,6 @@ def build_imitator(
         imitator.intent_check = IntentCheck.from_bundle(bundle)
     if rules.exact_first:
         imitator.exact_check = IntentCheck.from_bundle(bundle, exact=True)
+    if rules.chain_check:
+        imitator.chain_check = ChainCheck.from_bundle(bundle)
     return imitator, bundle

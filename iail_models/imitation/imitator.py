@@ -29,6 +29,7 @@ from iail_models.imitation.consensus import PAPER, POOL_FACTOR, check_consensus,
 from iail_models.imitation.thresholds import Thresholds
 
 if TYPE_CHECKING:
+    from iail_models.imitation.chain_check import ChainCheck
     from iail_models.imitation.intent_check import IntentCheck
 
 
@@ -96,6 +97,9 @@ class Imitator:
         # With an intent check, one on `exact_key`s prefers the candidates that pick the demonstrated item itself
         # (`decide_exact_first`).
         self.exact_check: IntentCheck | None = None
+        # With an intent check, a demonstrated pick goes only to a learner that can carry it on to the delivery the
+        # demonstration shows later (`chain_check`; `pick_team`).
+        self.chain_check: ChainCheck | None = None
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
         self.min_passing = min_passing  # a robot with fewer passing candidates takes no part (`check_min_passing`)
         self.allocation = allocation  # how Eq. 11 gives a step to one robot (`association.ALLOCATIONS`)
@@ -111,6 +115,38 @@ class Imitator:
     def prefers_item_itself(self) -> bool:
         """Whether a pick's candidates that read as the demonstrated item itself go first (`--exact-first`)."""
         return self.intent_check is not None and self.exact_check is not None
+
+    def pick_team(self, demo: Demonstration, later: Sequence[Demonstration], team: Sequence[str]) -> list[str]:
+        """The learners of `team` that take part in imitating `demo`, a step of a longer demonstration whose steps
+        after it are `later`: all of them, unless a chain check holds back, at a pick, those that could not carry
+        it on to the delivery `later` shows (`chain_check`). Every step is read by the intent check."""
+        if self.chain_check is None or self.intent_check is None:
+            return list(team)
+        with torch.no_grad():
+            embedded = torch.stack([self.embed_demonstration(d) for d in [demo, *later]])
+        phases = [self.intent_check.keys[int(k)][0] for k in self.intent_check.read(embedded)]
+        if phases[0] != "picking":
+            return list(team)
+        return self.chain_check.pickers(team, phases[1:])
+
+    def step_in_chain(
+        self,
+        demo: Demonstration,
+        later: Sequence[Demonstration],
+        learner_states: dict[str, np.ndarray],
+        **step_options,
+    ) -> StepResult:
+        """`step` among the learners `pick_team` lets take part in `demo`, one step of a longer demonstration whose
+        later steps are `later`; inactive, saying why, where it lets none."""
+        team = self.pick_team(demo, later, list(learner_states))
+        if not team:
+            held = ", ".join(learner_states)
+            reason = (
+                "inactive: no learner could carry the pick on to the delivery the demonstration shows "
+                f"(chain check; held back: {held})"
+            )
+            return StepResult(Decision(None, None, None, reason=reason), None)
+        return self.step(demo, {r: learner_states[r] for r in team}, **step_options)
 
     def embed_demonstration(self, demo: Demonstration) -> torch.Tensor:
         """f_psi_j(tau_j) for a trajectory, f_xi(text) for an instruction: both land in the same space."""

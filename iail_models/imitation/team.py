@@ -138,11 +138,14 @@ def imitate_scenario(
     learners = [r for r in world.file.teams["learner"] if r != scenario.removed]
     labels = LabelGenerator(load_vocabulary(), variants=0)
     steps: list[TeamStep] = []
-    for k, demo_step in enumerate(demo):
-        target = demonstration_of(demo_step, world.spec(demo_step.robot).horizon)
+    # The whole demonstration is known before the first step: a chain check reads what it asks for after a pick.
+    targets = [demonstration_of(d, world.spec(d.robot).horizon) for d in demo]
+    for k, (demo_step, target) in enumerate(zip(demo, targets, strict=True)):
         reading = read_demo_step(imitator, world, demo_step, target, labels)
         states = observe_learners(world, ws, learners, rng)
-        result = imitator.step(target, states, candidates=candidates, seed=seed * 101 + k, thresholds=thresholds)
+        result = imitator.step_in_chain(
+            target, targets[k + 1 :], states, candidates=candidates, seed=seed * 101 + k, thresholds=thresholds
+        )
         execution = None
         if not result.decision.inactive:
             execution = world.execute(result.decision.robot, ws, result.actions, rng)
