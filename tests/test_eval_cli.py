@@ -59,6 +59,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
         (["--min-passing", "0"], "--min-passing: min passing must be a whole number >= 1"),
         (["--allocation", "nearest"], "--allocation: allocation 'nearest' is not one of best-v, most-passing"),
         (["--exact-first"], "--exact-first refines the intent check: add --intent-check"),
+        (["--chain-check"], "--chain-check reads the demonstration through the intent check: add --intent-check"),
         (["--generator", "x:monitor_drone=g"], "SEED:ROBOT=REF for one seed"),
         (["--generator", "3:monitor_drone=g"], "seed 3 is not the seed of any --model"),
         (["--paper-loss-model", "a", "--paper-loss-model", "b"], "2 --paper-loss-model references for 1"),

@@ -331,3 +331,13 @@ def test_a_reference_preferring_the_item_itself_gets_a_row_without_it():
     # Without the intent check there is nothing to refine: that row drops both.
     assert variants["no intent check"].rules == replace(rules, intent_check=False, exact_first=False)
     assert all(v.rules.exact_first for name, v in variants.items() if name not in ("no exact first", "no intent check"))
+
+
+def test_a_reference_with_the_chain_check_gets_a_row_without_it():
+    rules = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True)
+    variants = {v.name: v for v in team_ablation_variants(load_world("team"), ["ours"], rules, True, (), ())}
+    assert "carry it on to the delivery" in variants["reference"].changes
+    assert variants["no chain check"].rules == replace(rules, chain_check=False)
+    # It reads the demonstration through the intent check: the row without that drops it too.
+    assert not variants["no intent check"].rules.chain_check
+    assert all(v.rules.chain_check for name, v in variants.items() if name not in ("no chain check", "no intent check"))

@@ -155,6 +155,7 @@ def test_bad_input_is_one_line_and_exit_2(team_models):
         (["--world", "team", "--instruction", "x", "--min-passing", "0"], "min passing must be a whole number >= 1"),
         (["--world", "team", "--instruction", "x", "--allocation", "nearest"], "'nearest' is not one of best-v"),
         (["--world", "team", "--instruction", "x", "--exact-first"], "--exact-first refines the intent check"),
+        (["--world", "team", "--instruction", "x", "--chain-check"], "--chain-check reads the demonstration through"),
         (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cuboat"], "ROBOT=REF"),
         (["--world", "team", "--learners", "cuboat", "--instruction", "x", "--generator", "cubot=g"], "'cubot' is not"),
     ):

@@ -9,6 +9,8 @@ from dataclasses import asdict, fields, replace
 import pytest
 
 from iail_data.errors import IailError
+from iail_models.imitation.chain_check import ROBOT_PHASES
+from iail_models.loading import load_bundle
 from iail_models.quickstart import STAGE_INPUTS, QuickstartSettings, record_inputs_of_older_runs, run_quickstart
 from iail_models.registry.models import ModelRegistry
 from iail_models.registry.refs import INTENTION_MODEL
@@ -98,6 +100,9 @@ def test_fast_quickstart_end_to_end_then_reused(tmp_path):
     calibrated = stages["calibrate"]["thresholds"]
     assert calibrated["source"] == "calibrated on decisions"
     assert any("aligned_pairs" in entry for entry in calibrated["per_robot"].values())
+    # It carries what each robot's held-out episodes show it doing, which the chain check reads.
+    phases = load_bundle(production.ref, registry_uri=uri).extra[ROBOT_PHASES]
+    assert len(phases) == 7 and "picking" in phases["single_arm"] and "delivery" not in phases["single_arm"]
     assert registry.version_info(stages["paper_loss"]["ref"]).version != production.version
     # Trained in worker processes, registered here: each run carries what a live run logs.
     intention = registry.version_info(stages["intention"]["ref"])
@@ -185,6 +190,7 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     assert (large.min_passing, default.min_passing) == (8, 1)
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
     assert large.exact_first and not default.exact_first  # stop 50: the item itself first, at the large size
+    assert large.chain_check and not default.chain_check  # stop 51: a pick only where it can reach the delivery
     # Pepper draws more "unknown" samples than the others at the large size.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300
@@ -194,6 +200,7 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     # What only the evaluation reads (seeds to pool, scenarios, candidates, the decision rules) redoes no training.
     evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
                        "min_passing": 8, "allocation": "most-passing", "exact_first": True,
+                       "chain_check": True,
                        "scenarios": 12}  # fmt: skip
     changed = replace(default, **evaluation_only)
     trained = ("generate", "annotate", "generators", "unknown", "intention", "paper_loss", "calibrate")

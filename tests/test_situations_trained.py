@@ -143,7 +143,8 @@ def test_where_no_learner_can_carry_a_pick_on_the_team_stays_inactive_at_the_pic
     assert case.scenario.removed == "diablo" and case.scenario.category == "infeasible"
     rollout = imitate_scenario(world, imitator, case.scenario, seed=0, candidates=CANDIDATES, demo_steps=case.demo)
     (pick,) = [s for s in rollout.steps if s.demo_intent.phase == "picking"]
-    assert pick.decision.inactive and "single_arm" not in pick.decision.passing, pick.decision.reason
+    assert pick.decision.inactive and pick.decision.passing["single_arm"] == 0, pick.decision.reason
+    assert "held back by the chain check (could not carry the pick on): cuboat, single_arm" in pick.decision.reason
     assert rollout.outcome(world.catalogue)["best_adaptation"]
 
     k = next(i for i, d in enumerate(case.demo) if d.intent.phase == "picking")
@@ -152,5 +153,5 @@ def test_where_no_learner_can_carry_a_pick_on_the_team_stays_inactive_at_the_pic
         world, learner_start(world, case.scenario), ["cuboat", "single_arm"], np.random.default_rng(0)
     )
     alone = imitator.step_in_chain(targets[k], targets[k + 1 :], states, candidates=256, seed=0)
-    assert alone.decision.inactive and "chain check" in alone.decision.reason
+    assert alone.decision.inactive and "no learner could carry the pick on" in alone.decision.reason
     assert imitator.step_in_chain(targets[k], [], states, candidates=256, seed=0).decision.robot == "single_arm"

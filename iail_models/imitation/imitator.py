@@ -136,17 +136,10 @@ class Imitator:
         learner_states: dict[str, np.ndarray],
         **step_options,
     ) -> StepResult:
-        """`step` among the learners `pick_team` lets take part in `demo`, one step of a longer demonstration whose
-        later steps are `later`; inactive, saying why, where it lets none."""
-        team = self.pick_team(demo, later, list(learner_states))
-        if not team:
-            held = ", ".join(learner_states)
-            reason = (
-                "inactive: no learner could carry the pick on to the delivery the demonstration shows "
-                f"(chain check; held back: {held})"
-            )
-            return StepResult(Decision(None, None, None, reason=reason), None)
-        return self.step(demo, {r: learner_states[r] for r in team}, **step_options)
+        """`step` with the learners `pick_team` does not let take part in `demo` held back; `demo` is one step of a
+        longer demonstration whose later steps are `later`."""
+        team = set(self.pick_team(demo, later, list(learner_states)))
+        return self.step(demo, learner_states, held_back=[r for r in learner_states if r not in team], **step_options)
 
     def embed_demonstration(self, demo: Demonstration) -> torch.Tensor:
         """f_psi_j(tau_j) for a trajectory, f_xi(text) for an instruction: both land in the same space."""
@@ -166,9 +159,12 @@ class Imitator:
         seed: int = 0,
         top_k: int = 3,
         thresholds: Thresholds | None = None,
+        held_back: Sequence[str] = (),
     ) -> StepResult:
         """Sample, embed, associate for every learner at once; `demo` may be pre-embedded (D,). An instruction is
-        judged by the instruction cuts (`Thresholds.for_instructions`) unless `thresholds` is given."""
+        judged by the instruction cuts (`Thresholds.for_instructions`) unless `thresholds` is given. The learners
+        `held_back` (a chain check's, `step_in_chain`) draw their candidates as the others do, so that everyone's
+        draws are the same with or without them, and none of theirs passes."""
         if thresholds is None:
             instructed = isinstance(demo, Demonstration) and demo.instruction is not None
             thresholds = self.thresholds.for_instructions() if instructed else self.thresholds
@@ -218,6 +214,10 @@ class Imitator:
         exp_cos = np.concatenate(scored) if len(scored) > 1 else scored[0]
         reads_as_demo = None if check is None else np.concatenate(reads)
         counts = [candidates] * len(robots)
+        if held_back:
+            if reads_as_demo is None:
+                raise ImitationError("holding learners back (the chain check) needs the intent check")
+            reads_as_demo = reads_as_demo & np.repeat([r not in held_back for r in robots], counts)
         if item_reading is None:
             decision = decide(
                 robots, counts, exp_cos, thresholds, top_k, reads_as_demo, self.min_passing, self.allocation
@@ -230,6 +230,8 @@ class Imitator:
             )  # fmt: skip
             if decision.class_fallback and by_class is not None:
                 exp_cos = by_class  # what the consensus ranks the chosen robot's candidates by
+        if held_back:
+            decision.reason = _held_back_reason(decision, robots, held_back)
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
@@ -331,3 +333,13 @@ class Imitator:
             have = ", ".join(sorted(self.motion_encoders))
             raise ImitationError(f"the intention bundle has no motion encoder for {robot!r} (have: {have})")
         return self.motion_encoders[robot]
+
+
+def _held_back_reason(decision: Decision, robots: Sequence[str], held_back: Sequence[str]) -> str:
+    """The decision's reason, saying which learners the chain check held back (and that it left no one, if so)."""
+    names = ", ".join(held_back)
+    if decision.inactive and set(robots) <= set(held_back):
+        return (
+            f"inactive: no learner could carry the pick on to the delivery the demonstration shows (held back: {names})"
+        )
+    return decision.reason + f"; held back by the chain check (could not carry the pick on): {names}"
