@@ -210,6 +210,10 @@ class QuickstartSettings:
         # trainings (world seed 0): best adaptation 71.1% -> 78.9% (the same item 3.33 -> 5.67 of 8), task success
         # 80.3% -> 78.8% (one scenario of 66), instruction agreement over scenarios 93.9% either way (86.4% before
         # the class fallback, 51.5% before the cuts) (docs/lab-notebook.md, "Stop 50").
+        # A demonstrated pick goes only to a learner that can carry it on to the delivery (`chain_check`): where
+        # Diablo is out of the team, Single-Arm no longer picks what nobody can take from it. The same trainings,
+        # with the same candidate draws: task success 78.8% -> 83.3%, best adaptation 78.9% -> 85.6% (infeasible
+        # 7 -> 8 of 8), feasible assignments 93.6% -> 96% (docs/lab-notebook.md, "Stop 51").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
