@@ -120,14 +120,17 @@ class Imitator:
         """The learners of `team` that take part in imitating `demo`, a step of a longer demonstration whose steps
         after it are `later`: all of them, unless a chain check holds back, at a pick, those that could not carry
         it on to the delivery `later` shows (`chain_check`). Every step is read by the intent check."""
-        if self.chain_check is None or self.intent_check is None:
+        if self.chain_check is None or self.intent_check is None or self._phase_of([demo])[0] != "picking":
             return list(team)
+        return self.chain_check.pickers(team, self._phase_of(later))
+
+    def _phase_of(self, demos: Sequence[Demonstration]) -> list[str]:
+        """The phase each demonstration (or instruction) reads as through the intent check."""
+        if not demos:
+            return []
         with torch.no_grad():
-            embedded = torch.stack([self.embed_demonstration(d) for d in [demo, *later]])
-        phases = [self.intent_check.keys[int(k)][0] for k in self.intent_check.read(embedded)]
-        if phases[0] != "picking":
-            return list(team)
-        return self.chain_check.pickers(team, phases[1:])
+            embedded = torch.stack([self.embed_demonstration(d) for d in demos])
+        return [self.intent_check.keys[int(k)][0] for k in self.intent_check.read(embedded)]
 
     def step_in_chain(
         self,
