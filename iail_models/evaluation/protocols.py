@@ -479,8 +479,11 @@ def run_team_step_protocol(
             steps = []
             targets = [demonstration_of(d, world.spec(d.robot).horizon) for d in demo]
             # The equivalent instructions of every step: the whole task said in words, as the chain check reads it.
-            said = [equivalent_instruction(labels, d.intent, item_itself=imitator.prefers_item_itself) for d in demo]
-            told_steps = [Demonstration(instruction=text) for text in said]
+            item_itself = imitator.prefers_item_itself
+            told_steps = [
+                Demonstration(instruction=equivalent_instruction(labels, d.intent, item_itself=item_itself))
+                for d in (demo if instructions else ())
+            ]
             for k, shown in enumerate(demo):
                 intact = chain.get(shown.intent.phase)
                 if intact is None:

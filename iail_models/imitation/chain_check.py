@@ -24,8 +24,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from iail_data.intent import INTENT_METADATA_KEY, Intent
 from iail_models.imitation.imitator import ImitationError
+from iail_models.imitation.intent_check import known_intents
 
 ROBOT_PHASES = "robot_phases"  # the bundle's extra field: {robot: the task phases of its calibration episodes}
 PICKING, DELIVERY = "picking", "delivery"
@@ -36,12 +36,7 @@ def robot_phases(datasets: Iterable[tuple[str, Iterable[dict]]]) -> dict[str, li
     """{robot: its sorted task phases} from (robot, episodes' metadata) pairs: what `ChainCheck` reads."""
     out: dict[str, set[str]] = {}
     for robot, metadata in datasets:
-        phases = out.setdefault(robot, set())
-        for meta in metadata:
-            if INTENT_METADATA_KEY in meta:
-                intent = Intent.from_dict(meta[INTENT_METADATA_KEY])
-                if intent.is_task:
-                    phases.add(intent.phase)
+        out.setdefault(robot, set()).update(intent["phase"] for intent in known_intents(metadata))
     return {robot: sorted(phases) for robot, phases in sorted(out.items())}
 
 
