@@ -28,7 +28,7 @@ from iail_models.imitation.imitator import ImitationError
 from iail_models.imitation.intent_check import known_intents
 
 ROBOT_PHASES = "robot_phases"  # the bundle's extra field: {robot: the task phases of its calibration episodes}
-PICKING, DELIVERY = "picking", "delivery"
+DELIVERY = "delivery"
 TAKES, GIVES = "prepare_handover", "complete_handover"  # the receiver moves to take it; the giver puts it over
 
 
