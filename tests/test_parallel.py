@@ -92,7 +92,11 @@ def test_a_script_without_a_main_guard_runs_with_forked_workers_and_spawned_ones
         timeout=300,
     )  # fmt: skip
     assert spawned.returncode != 0
-    assert 'if __name__ == "__main__":' in spawned.stderr.strip().splitlines()[-1]
+    # The broken children leave semaphores behind, and multiprocessing's resource tracker may warn about them after
+    # the traceback (its own process, racing this one's exit): the error is the traceback's last line.
+    ours = [line for line in spawned.stderr.strip().splitlines() if "resource_tracker" not in line]
+    assert ours[-1].startswith("iail_data.errors.IailError: worker processes died"), spawned.stderr
+    assert 'if __name__ == "__main__":' in ours[-1]
 
 
 def test_the_start_method_is_fork_on_linux_unless_asked_and_a_bad_request_is_one_line(monkeypatch):
