@@ -22,7 +22,7 @@ from iail_data.robot_spec import get_robot_spec
 from iail_data.sim.generate import generate_datasets
 from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
-from iail_models.dynamics import DynamicsConfig
+from iail_models.dynamics import DynamicsConfig, pose_columns
 from iail_models.generator import Generator, GeneratorConfig
 from iail_models.imitation.association import MOST_PASSING
 from iail_models.imitation.imitator import Demonstration, Imitator
@@ -51,13 +51,17 @@ def _models(robot: str, spec_of: str | None = None):
     return gen, enc, s
 
 
-def _with_rollout(encoder: MotionEncoder, reach: bool = False) -> MotionEncoder:
+def _with_rollout(encoder: MotionEncoder, reach: bool = False, body_frame: bool = False) -> MotionEncoder:
     """The same robot's encoder reading rollout features of a dynamics model of the reference size (weights random:
     the timing does not depend on them); the body is the spec's robot state, without the context. With `reach`, the
-    robots with a hand and perceived items also read the hand-to-item distances (`iail_models.reach_geometry`)."""
+    robots with a hand and perceived items also read the hand-to-item distances (`iail_models.reach_geometry`); with
+    `body_frame` the mobile bases' models learn their increments in the body frame (`DynamicsConfig.pose`)."""
     cfg = encoder.config
     spec = get_robot_spec(cfg.robot)
-    dynamics = DynamicsConfig(spec.state_dim, cfg.action_dim, (min(2, spec.state_dim - 1),))
+    names = list(spec.state.names)
+    angles = (min(2, spec.state_dim - 1),)
+    pose = pose_columns(names, angles) if body_frame else ()
+    dynamics = DynamicsConfig(spec.state_dim, cfg.action_dim, angles, pose=pose)
     geometry = reach_geometry_of(list(spec.state.names) + spec.context_names, spec.state_dim) if reach else None
     torch.manual_seed(1)
     return MotionEncoder(dataclasses.replace(cfg, dynamics=dynamics, reach=geometry)).eval()
@@ -154,6 +158,13 @@ def main() -> None:
     print(
         f"  and with reach features too (`--reach-features`: Single-Arm's and Pepper's hand-to-item distances): "
         f"{reach_ms:.2f} ms ({reach_ms / rollout_ms:.2f}x the rollout step)"
+    )
+    turning = {r: _with_rollout(e, reach=True, body_frame=True) for r, e in imitator.motion_encoders.items()}
+    reach_again_ms = step_ms(imitator.generators, reaching)  # measured again beside it: the machine drifts
+    body_ms = step_ms(imitator.generators, turning)
+    print(
+        f"  and with the mobile bases' dynamics in their own frame (`--dynamics-body-frame`): {body_ms:.2f} ms "
+        f"({body_ms / reach_again_ms:.2f}x the reach step, {reach_again_ms:.2f} ms in the same run)"
     )
 
     # The intent check reads every candidate against the labels of the intents a calibrated bundle stores: those of

@@ -208,6 +208,20 @@ def intention(
             help="With --rollout: fit the dynamics on the executed 'unknown' samples' runs too, not only the experts'.",
         ),
     ] = None,
+    dynamics_body_frame: Annotated[
+        bool | None,
+        typer.Option(
+            "--dynamics-body-frame/--dynamics-world-frame",
+            help="With --rollout: learn a mobile base's position increments in its own frame (x, y and a heading "
+            "named theta or heading).",
+        ),
+    ] = None,
+    dynamics_lr_schedule: Annotated[
+        str | None,
+        typer.Option(
+            "--dynamics-lr-schedule", help="With --rollout: the dynamics fit's learning rate, constant or cosine."
+        ),
+    ] = None,
     angle_features: AnglesOpt = None,
     action_stats: Annotated[
         str | None,
@@ -279,6 +293,7 @@ def intention(
                      embed_dim=embed_dim,
                      finetune_backbone=finetune_backbone, checkpoint_every=checkpoint_every,
                      rollout=rollout, dynamics_from_samples=dynamics_from_samples,
+                     dynamics_body_frame=dynamics_body_frame, dynamics_lr_schedule=dynamics_lr_schedule,
                      angle_features=angle_features, action_stats=action_stats, read_items=read_items,
                      reach_features=reach_features, validity_weight=validity_weight,
                      label_positives=label_positives, ema_decay=ema_decay)  # fmt: skip

@@ -9,6 +9,12 @@ executed "unknown" samples' runs: `IntentionTrainConfig.dynamics_from_samples`),
 
 Angles (state columns that wrap at +-pi) enter as sin/cos and their increments are wrapped; a rollout is clamped to
 the range of states seen in training widened by 10%, so that a long sequence of unusual commands cannot run away.
+
+A mobile base's position increments can be learned in its own frame (`DynamicsConfig.pose`): a unicycle's step is
+(v dt, 0) turned by its heading, and in the body frame it no longer depends on the heading at all. Learned in the
+world frame, the net must multiply the speed by the heading's sine and cosine, which a small MLP does only roughly:
+Pepper's rollout put the base 4-5 cm and 1-3 degrees off after a drive to a table, and with its arm's half metre the
+hand 7-8 cm off where it closes, against a grasp radius of 6 cm (docs/lab-notebook.md, "Stop 52").
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_models.nets import mlp
+from iail_models.training.schedule import LR_SCHEDULES, learning_rate_schedule
 
 
 @dataclass(frozen=True)
@@ -30,12 +37,19 @@ class DynamicsConfig:
     body_dim: int  # the robot's own state (observation.state), without the perceived context
     action_dim: int
     angles: tuple[int, ...] = ()  # body columns that are angles wrapped to [-pi, pi]
+    # A mobile base's (x, y, theta) columns, whose (x, y) increments are learned in the body frame at theta (see the
+    # module's docstring); () for a fixed base, or for a model that learns them in the world frame (before stop 52).
+    pose: tuple[int, ...] = ()
     # Narrower than the encoders: a rollout runs the model once per action for every candidate of every imitation
     # step (bench_imitation, learners one at a time: 69 ms per 4 x 256 step at width 128, 45 ms at 48, against 4.4 ms
     # without rollouts; stacked, as batched imitation now runs them, 20 ms at 48).
     width: int = 48
     layers: int = 3
     steps: int = 3000  # training steps (batch 512) when fitted
+    # The fit's learning rate (`iail_models.training.schedule`): `constant`, or `cosine`, annealed over the steps so
+    # that the model does not end on one noisy step of Adam (a heading rate off by a tenth of a degree per step is
+    # degrees after a drive).
+    lr_schedule: str = "constant"
 
     @property
     def feature_dim(self) -> int:
@@ -46,10 +60,19 @@ class DynamicsConfig:
         known = set(cls.__dataclass_fields__)
         values = {k: v for k, v in data.items() if k in known}
         values["angles"] = tuple(values.get("angles", ()))
+        values["pose"] = tuple(values.get("pose", ()))
         return cls(**values)
 
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"dynamics: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}"
+            )
+        if self.pose and (len(self.pose) != 3 or self.pose[2] not in self.angles):
+            raise ValueError(f"dynamics: pose must be (x, y, theta) columns with theta an angle, got {self.pose}")
+
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "angles": list(self.angles)}
+        return {**asdict(self), "angles": list(self.angles), "pose": list(self.pose)}
 
 
 # How far past +-pi a recorded angle may lie: sensor noise is added after the recorder wraps (3.1445 was seen).
@@ -79,8 +102,35 @@ def angle_columns(states: np.ndarray) -> tuple[int, ...]:
     return tuple(int(i) for i in np.flatnonzero(wraps))
 
 
+# The names a mobile base's heading goes by in a state (the team world's bases "theta", its boat "heading"). A drone's
+# "yaw" is left out on purpose: its velocity commands are in the world frame, where a body frame would hide them.
+HEADINGS = ("theta", "heading")
+
+
+def pose_columns(state_names: list[str], angles: tuple[int, ...]) -> tuple[int, ...]:
+    """(x, y, heading) column indices when the state has them and the heading is an angle column, else ()."""
+    names = list(state_names)
+    heading = next((names.index(h) for h in HEADINGS if h in names), None)
+    if heading is None or heading not in angles or "x" not in names or "y" not in names:
+        return ()
+    return (names.index("x"), names.index("y"), heading)
+
+
 def _wrap(x: torch.Tensor) -> torch.Tensor:
     return torch.remainder(x + math.pi, 2 * math.pi) - math.pi
+
+
+def turned(increment: torch.Tensor, pose: tuple[int, ...], theta: torch.Tensor, sign: float = 1.0) -> torch.Tensor:
+    """`increment` (..., B) with its (x, y) columns (`pose`'s first two) turned by `sign` * theta (...,): from the body
+    frame into the world's (sign 1) or back (-1). Unchanged without a pose."""
+    if not pose:
+        return increment
+    ix, iy = pose[0], pose[1]
+    c, s = torch.cos(theta), sign * torch.sin(theta)
+    dx, dy = increment[..., ix], increment[..., iy]
+    out = increment.clone()
+    out[..., ix], out[..., iy] = c * dx - s * dy, s * dx + c * dy
+    return out
 
 
 class ForwardModel(nn.Module):
@@ -108,7 +158,12 @@ class ForwardModel(nn.Module):
         x = torch.cat(
             [(self.features(s) - self.feature_mean) / self.feature_std, (a - self.action_mean) / self.action_std], -1
         )
-        return self._settle(s + self.net(x) * self.delta_std + self.delta_mean)
+        increment = self.net(x) * self.delta_std + self.delta_mean
+        return self._settle(s + self._into_world(s, increment))
+
+    def _into_world(self, s: torch.Tensor, increment: torch.Tensor) -> torch.Tensor:
+        """The net's increment from state s, in the state's own (world) frame."""
+        return turned(increment, self.config.pose, s[..., self.config.pose[2]]) if self.config.pose else increment
 
     def _settle(self, s: torch.Tensor) -> torch.Tensor:
         """A freshly predicted state (changed in place) made valid: its angles wrapped, everything clamped."""
@@ -163,7 +218,7 @@ class ForwardModel(nn.Module):
             h = torch.addmm(per_action[:, t], self.features(x), layers.features.T)
             for w, b in layers.middle:
                 h = F.linear(F.silu(h), w, b)
-            x = self._settle(torch.addmm(x + layers.out_bias, F.silu(h), layers.out.T))
+            x = self._settle(x + self._into_world(x, torch.addmm(layers.out_bias, F.silu(h), layers.out.T)))
             states.append(x)
         return torch.stack(states, dim=1)
 
@@ -207,6 +262,8 @@ def fit_forward_model(
     delta = torch.as_tensor(states[:, 1:].reshape(-1, b)) - s0
     angles = list(config.angles)
     delta[:, angles] = _wrap(delta[:, angles])
+    if config.pose:  # into the body frame at the step's start (`DynamicsConfig.pose`)
+        delta = turned(delta, config.pose, s0[:, config.pose[2]], sign=-1.0)
     u = torch.as_tensor(actions[:, :-1].reshape(-1, config.action_dim))
     f = model.features(s0)
     every = torch.as_tensor(states.reshape(-1, b))
@@ -226,12 +283,14 @@ def fit_forward_model(
         model.net.requires_grad_(True)
         model.net.apply(lambda m: m.reset_parameters() if isinstance(m, nn.Linear) else None)
         opt = torch.optim.Adam(model.net.parameters(), 1e-3)
+        schedule = learning_rate_schedule(opt, config.lr_schedule, config.steps)
         for _ in range(config.steps):
             j = torch.randint(0, x.shape[0], (min(512, x.shape[0]),), generator=gen)
             loss = ((model.net(x[j]) - y[j]) ** 2).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            schedule.step()
             recent = (recent + [float(loss.detach())])[-100:]
     model.requires_grad_(False)
     model.eval()

@@ -96,6 +96,8 @@ ENCODER_OPTIONS = {
     "rollout": "rollout",
     "intention_dynamics_from_samples": "dynamics_from_samples",
     "intention_dynamics_steps": "dynamics_steps",
+    "intention_dynamics_body_frame": "dynamics_body_frame",
+    "intention_dynamics_lr_schedule": "dynamics_lr_schedule",
     "intention_action_stats": "action_stats",
     "intention_read_items": "read_items",
     "intention_reach_features": "reach_features",

@@ -76,6 +76,8 @@ class ProtocolSettings:
     rollout: bool = False
     intention_dynamics_from_samples: bool = False
     intention_dynamics_steps: int = 3000
+    intention_dynamics_body_frame: bool = False  # a mobile base's increments learned in its own frame
+    intention_dynamics_lr_schedule: str = "constant"
     # The motion encoders' action normalisation, item reading and the loss's validity term (`IntentionTrainConfig`)
     intention_action_stats: str = "per_dim"
     intention_read_items: bool = False

@@ -108,6 +108,8 @@ class QuickstartSettings:
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     intention_dynamics_from_samples: bool = False  # fit the rollout's dynamics on the executed samples' runs too
     intention_dynamics_steps: int = 3000  # the rollout's dynamics fit
+    intention_dynamics_body_frame: bool = False  # a mobile base's increments learned in its own frame
+    intention_dynamics_lr_schedule: str = "constant"  # the dynamics fit's learning rate: constant or cosine
     # Per-step action stats, the item reading and the loss's validity term (`IntentionTrainConfig`; the picking and
     # monitoring protocols' presets use them, docs/lab-notebook.md, "Stop 41")
     intention_action_stats: str = "per_dim"
@@ -224,6 +226,9 @@ class QuickstartSettings:
             unknown_for={"pepper": 16000},
             intention_steps=12000,
             rollout=True,
+            intention_dynamics_steps=12000,
+            intention_dynamics_body_frame=True,
+            intention_dynamics_lr_schedule="cosine",
             intention_reach_features=True,
             intention_ema_decay=0.999,
             candidates=4096,

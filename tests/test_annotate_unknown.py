@@ -187,7 +187,7 @@ def test_executed_samples_record_the_trajectory_they_ran(drone, tmp_path):
         data = [load_labelled_dataset(drone), *(load_labelled_dataset(tmp_path / n, unknown=True) for n in companions)]
         rows = build_corpus(data, holdout_fraction=0.0).train["monitor_drone"]
         config = IntentionTrainConfig(rollout=True, dynamics_steps=50, dynamics_from_samples=from_samples)
-        return _fit_dynamics(rows, config).state_dict()
+        return _fit_dynamics(rows, list(source.state_names), config).state_dict()
 
     def same(a, b) -> bool:
         return all(torch.equal(a[k], b[k]) for k in a)

@@ -13,7 +13,7 @@ from iail_data.sim.loader import load_world
 from iail_data.trajectory import load_trajectories
 from iail_models.angle_features import state_angle_columns
 from iail_models.data import build_corpus, load_labelled_dataset
-from iail_models.dynamics import DynamicsConfig, angle_columns, fit_forward_model
+from iail_models.dynamics import DynamicsConfig, angle_columns, fit_forward_model, pose_columns, turned
 from iail_models.motion_encoder import MotionEncoderConfig
 from iail_models.training.intention_training import IntentionTrainConfig, train_intention
 
@@ -121,22 +121,64 @@ def test_a_bundle_with_rollout_encoders_saves_and_loads(diablo, tmp_path):
 
     train, _ = diablo
     corpus = build_corpus([load_labelled_dataset(train.root)], holdout_fraction=0.1, seed=0)
-    config = IntentionTrainConfig(steps=5, batch_size=32, rollout=True, dynamics_steps=50)
+    config = IntentionTrainConfig(
+        steps=5, batch_size=32, rollout=True, dynamics_steps=50, dynamics_body_frame=True, dynamics_lr_schedule="cosine"
+    )
     run = train_intention(corpus, config)
     bundle = bundle_from_run(run.model, corpus.vocabulary, config)
     loaded = IntentionBundle.load(bundle.save(tmp_path / "bundle"))
     states, actions = torch.as_tensor(train.states[:4]), torch.as_tensor(train.actions[:4])
     assert loaded.encoder("diablo").dynamics is not None
+    # Diablo's x, y and theta: its base's increments were learned in its own frame, and the file says so.
+    assert loaded.encoder("diablo").config.dynamics.pose == (0, 1, 2)
+    assert loaded.encoder("diablo").config.dynamics.lr_schedule == "cosine"
     torch.testing.assert_close(
         loaded.encode_motion("diablo", states, actions), bundle.encode_motion("diablo", states, actions)
     )
 
 
-def test_the_folded_rollout_is_the_step_by_step_one(diablo):
+@pytest.mark.parametrize("pose", [(), (0, 1, 2)], ids=["world-frame", "body-frame"])
+def test_the_folded_rollout_is_the_step_by_step_one(diablo, pose):
     train, _ = diablo
-    model, _ = fit_forward_model(train.state_frames[:40], train.actions[:40], DynamicsConfig(5, 3, (2,), steps=100))
+    config = DynamicsConfig(5, 3, (2,), pose=pose, steps=100)
+    model, _ = fit_forward_model(train.state_frames[:40], train.actions[:40], config)
     start, actions = torch.as_tensor(train.states[:6, :5]), torch.as_tensor(train.actions[:6])
     states = [start]
     for t in range(actions.shape[1]):
         states.append(model.step(states[-1], actions[:, t]))
     torch.testing.assert_close(model.rollout(start, actions), torch.stack(states, 1), rtol=1e-4, atol=1e-4)
+
+
+def test_a_mobile_base_learns_its_increments_in_its_own_frame(diablo):
+    """With `pose` the (x, y) increments are learned in the body frame at the step's heading and turned back into the
+    world's; a unicycle's step then no longer depends on where it heads."""
+    train, held = diablo
+    names = list(train.state_names)[:5]
+    assert names[:3] == ["x", "y", "theta"] and pose_columns(names, (2,)) == (0, 1, 2)
+    assert pose_columns(names, ()) == ()  # a heading that is not an angle column is no heading
+    assert pose_columns(["x", "y", "z", "yaw"], (3,)) == ()  # a drone's commands are in the world frame
+    assert pose_columns(["x", "y", "heading"], (2,)) == (0, 1, 2)  # the boat's
+    # Into the body frame and back is the identity; the other columns are left alone.
+    increment, theta = torch.randn(7, 5), torch.rand(7) * 6 - 3
+    body = turned(increment, (0, 1, 2), theta, sign=-1.0)
+    torch.testing.assert_close(turned(body, (0, 1, 2), theta), increment)
+    torch.testing.assert_close(body[:, 2:], increment[:, 2:])
+    # Heading straight along +y, a step of +y in the world is a step forward (+x) in the body frame.
+    step = turned(torch.tensor([[0.0, 0.1, 0.0]]), (0, 1, 2), torch.tensor([np.pi / 2]), sign=-1.0)
+    torch.testing.assert_close(step, torch.tensor([[0.1, 0.0, 0.0]]), atol=1e-6, rtol=0)
+
+    config = DynamicsConfig(5, 3, (2,), pose=(0, 1, 2), steps=1500, lr_schedule="cosine")
+    model, _ = fit_forward_model(train.state_frames, train.actions, config)
+    with torch.no_grad():
+        predicted = model.rollout(torch.as_tensor(held.state_frames[:, 0]), torch.as_tensor(held.actions))
+    error = np.abs(predicted[:, held.horizon - 1].numpy() - held.state_frames[:, -1])
+    spread = held.state_frames[:, 1:].reshape(-1, 5).std(0)
+    assert error[:, 0].mean() < 0.2 * spread[0] and error[:, 1].mean() < 0.2 * spread[1], (error.mean(0), spread)
+    # The config travels with a bundle; one stored before the body frame existed loads as the world frame.
+    assert DynamicsConfig.from_dict(config.to_dict()) == config
+    old = {k: v for k, v in config.to_dict().items() if k not in ("pose", "lr_schedule")}
+    assert DynamicsConfig.from_dict(old) == DynamicsConfig(5, 3, (2,), steps=1500)
+    with pytest.raises(ValueError, match="pose must be .x, y, theta. columns with theta an angle"):
+        DynamicsConfig(5, 3, (), pose=(0, 1, 2))
+    with pytest.raises(ValueError, match="lr_schedule must be one of constant, cosine, got 'linear'"):
+        DynamicsConfig(5, 3, (2,), lr_schedule="linear")

@@ -189,9 +189,10 @@ def test_body_kernel_draws_from_the_episodes_that_started_from_the_same_pose():
         replace(gen.config, kernel_columns=46)
 
 
-def _with_dynamics(name: str, seed: int, reach: bool = False):
+def _with_dynamics(name: str, seed: int, reach: bool = False, body_frame: bool = False):
     """A robot whose encoder reads rollout features of a (randomly initialised) dynamics model and, with `reach`,
-    the distances from its hand to the items (`iail_models.reach_geometry`, the camera turned and shifted)."""
+    the distances from its hand to the items (`iail_models.reach_geometry`, the camera turned and shifted); with
+    `body_frame` the model's (x, y, theta) increments are the body frame's (`DynamicsConfig.pose`)."""
     from iail_models.dynamics import DynamicsConfig, ForwardModel
     from iail_models.reach_geometry import reach_geometry_of
 
@@ -207,7 +208,11 @@ def _with_dynamics(name: str, seed: int, reach: bool = False):
         spec.horizon,
         spec.action_dim,
         embed_dim=32,
-        dynamics=DynamicsConfig(spec.state_dim, spec.action_dim, (0,)),
+        dynamics=(
+            DynamicsConfig(spec.state_dim, spec.action_dim, (2,), pose=(0, 1, 2))
+            if body_frame
+            else DynamicsConfig(spec.state_dim, spec.action_dim, (0,))
+        ),
         reach=geometry,
     )
     torch.manual_seed(seed + 100)
@@ -221,10 +226,15 @@ def _with_dynamics(name: str, seed: int, reach: bool = False):
 def test_groups_with_rollout_encoders_match_each_models_own_forward(merge):
     gens, encs, dims = {}, {}, {}
     # Pepper and Cuboat read rollouts, the dual arm does not: one padded group holds both kinds. Pepper also reads
-    # the distances from its hand to the items.
+    # the distances from its hand to the items, and its model learns the base's increments in the body frame.
     for i, (name, rollout) in enumerate([("pepper", True), ("cuboat", True), ("dual_arm", False)]):
-        gen, enc, s = _with_dynamics(name, seed=20 + i, reach=name == "pepper") if rollout else _robot(name, 20 + i)
-        assert (enc.config.reach is not None) == (name == "pepper")
+        pepper = name == "pepper"
+        if rollout:
+            gen, enc, s = _with_dynamics(name, seed=20 + i, reach=pepper, body_frame=pepper)
+        else:
+            gen, enc, s = _robot(name, 20 + i)
+        assert (enc.config.reach is not None) == pepper
+        assert bool(enc.config.dynamics and enc.config.dynamics.pose) == pepper
         gens[name], encs[name], dims[name] = gen, enc, s
     groups = build_groups(gens, encs, merge=merge)
     torch.manual_seed(6)

@@ -213,12 +213,14 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
 
 def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_from():
     default, large = QuickstartSettings(), QuickstartSettings.large()
-    # Recorded before `rollout`, the generators' width, schedule and prior kernel, `unknown_for`, the reach features
-    # and the weights' average were settings: that run used their defaults (no rollouts, 128 wide, constant, every
-    # state column, one count for every robot, no reach, the last step's weights).
+    # Recorded before `rollout`, the generators' width, schedule and prior kernel, `unknown_for`, the reach features,
+    # the weights' average and the dynamics' frame and schedule were settings: that run used their defaults (no
+    # rollouts, 128 wide, constant, every state column, one count for every robot, no reach, the last step's weights,
+    # the world frame at a constant rate).
     older = {k: v for k, v in asdict(large).items()
              if k not in ("rollout", "generator_width", "generator_lr_schedule", "generator_prior_kernel",
-                          "unknown_for", "intention_reach_features", "intention_ema_decay")}  # fmt: skip
+                          "unknown_for", "intention_reach_features", "intention_ema_decay",
+                          "intention_dynamics_body_frame", "intention_dynamics_lr_schedule")}  # fmt: skip
     state = {
         "settings": {"value": older},
         "generators@seed1": {"refs": {}},
@@ -243,18 +245,23 @@ def test_stages_recorded_by_an_older_quickstart_get_the_settings_they_were_made_
         large, generator_width=128, generator_lr_schedule="constant", generator_prior_kernel="state"
     ).inputs("generators")
     assert state["unknown"]["inputs"] == replace(large, unknown_for={}).inputs("unknown") != large.inputs("unknown")
-    made_then = replace(large, rollout=False, intention_reach_features=False, intention_ema_decay=0.0)
+    world_frame = dict(intention_dynamics_body_frame=False, intention_dynamics_lr_schedule="constant")
+    made_then = replace(large, rollout=False, intention_reach_features=False, intention_ema_decay=0.0, **world_frame)
     assert state["intention"]["inputs"] == made_then.inputs("intention")
     assert state["evaluate"]["inputs"] == replace(large, candidates=1024).inputs("evaluate")
     assert state["rollout"]["inputs"] == {**large.inputs("rollout"), "scenarios": 5}
     assert state["intention@seed1"]["inputs"] == replace(
-        large, intention_reach_features=False, intention_ema_decay=0.0
+        large, intention_reach_features=False, intention_ema_decay=0.0, **world_frame
     ).inputs("intention")
     assert state["intention@seed1"]["inputs"]["intention_action_stats"] == "per_dim"
     # The large preset reads the reach (stop 47) and ends on the weights' average (stop 48) now, so such a home
     # redoes its intention spaces.
     assert large.inputs("intention")["intention_reach_features"] is True
     assert large.inputs("intention")["intention_ema_decay"] == 0.999
+    # ... and fits the mobile bases' dynamics in their own frame, annealed, four times as long (stop 52).
+    assert {
+        k: large.inputs("intention")[f"intention_dynamics_{k}"] for k in ("body_frame", "lr_schedule", "steps")
+    } == {"body_frame": True, "lr_schedule": "cosine", "steps": 12000}
     # Not redone for the bandwidth, but for the kernel: those generators measured nearness over every state column,
     # and the large preset's is the body's (`generator_prior_kernel`).
     assert state["generators@seed2"]["inputs"] == replace(large, generator_prior_kernel="state").inputs("generators")

@@ -333,6 +333,10 @@ class _StackedDynamics:
     out_weight: torch.Tensor  # (M, B, hidden)
     out_bias: torch.Tensor  # (M, 1, B)
     angle: torch.Tensor  # (M, 1, B) bool
+    # Each model's (x, y, theta) columns (`DynamicsConfig.pose`), (M, 1, 3) long, and whether it has them (M, 1, 1):
+    # those models' (x, y) increments come in the body frame and are turned into the world's.
+    pose: torch.Tensor
+    has_pose: torch.Tensor
     low: torch.Tensor  # (M, 1, B)
     high: torch.Tensor
     action_shapes: list[tuple[int, int]]  # each model's (H, A) inside the group's flat actions
@@ -356,6 +360,8 @@ class _StackedDynamics:
         out_weight = torch.zeros(n, b, hidden)
         out_bias = torch.zeros(n, 1, b)
         angle = torch.zeros(n, 1, b, dtype=torch.bool)
+        pose = torch.zeros(n, 1, 3, dtype=torch.long)
+        has_pose = torch.zeros(n, 1, 1, dtype=torch.bool)
         low, high = torch.full((n, 1, b), -torch.inf), torch.full((n, 1, b), torch.inf)
         middle = [(torch.zeros(n, hidden, hidden), torch.zeros(n, 1, hidden)) for _ in linears[0][1:-1]]
         for i, (m, _) in enumerate(used):
@@ -374,9 +380,13 @@ class _StackedDynamics:
             out_weight[i, : cfg.body_dim] = layers.out
             out_bias[i, 0, : cfg.body_dim] = layers.out_bias
             angle[i, 0, angles] = True
+            if cfg.pose:
+                pose[i, 0], has_pose[i] = torch.tensor(cfg.pose), True
             low[i, 0, : cfg.body_dim], high[i, 0, : cfg.body_dim] = m.bounds()
         shapes_used = [(h, a_) for _, (_, h, a_) in used]
-        return cls(first, action_weight, bias, middle, out_weight, out_bias, angle, low, high, shapes_used)
+        return cls(
+            first, action_weight, bias, middle, out_weight, out_bias, angle, pose, has_pose, low, high, shapes_used
+        )
 
     def rollout(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """states (M, state_width) and flat actions (M, K, action_width) of the robots with a model -> the predicted
@@ -397,11 +407,24 @@ class _StackedDynamics:
             h = torch.baddbmm(pre[:, :, t], torch.cat([x, torch.sin(x), torch.cos(x)], dim=2), first)
             for w, bias in self.middle:
                 h = torch.baddbmm(bias, F.silu(h), w.transpose(1, 2))
-            x = torch.baddbmm(x + self.out_bias, F.silu(h), out_weight)
+            x = x + self._into_world(x, torch.baddbmm(self.out_bias, F.silu(h), out_weight))
             x = torch.where(self.angle, torch.remainder(x + torch.pi, 2 * torch.pi) - torch.pi, x)
             x = torch.clamp(x, self.low, self.high)
             out.append(x)
         return torch.stack(out, dim=2)
+
+    def _into_world(self, x: torch.Tensor, increment: torch.Tensor) -> torch.Tensor:
+        """(M, K, B) increments from states x, with the body-frame (x, y) ones turned by the heading (as
+        `ForwardModel._into_world`)."""
+        if not bool(self.has_pose.any()):
+            return increment
+        k = x.shape[1]
+        ix, iy, it = (self.pose[:, :, j : j + 1].expand(-1, k, 1) for j in range(3))
+        theta = x.gather(2, it)
+        c, s = torch.cos(theta), torch.sin(theta)
+        dx, dy = increment.gather(2, ix), increment.gather(2, iy)
+        turned = increment.scatter(2, ix, c * dx - s * dy).scatter(2, iy, s * dx + c * dy)
+        return torch.where(self.has_pose, turned, increment)
 
 
 def _fold_output(mlp: _StackedMLP, mean: torch.Tensor, std: torch.Tensor) -> None:

@@ -14,7 +14,7 @@ from iail_data.trajectory import Normalizer
 from iail_models.angle_features import state_angle_columns
 from iail_models.annotation_encoder import AnnotationEncoder, AnnotationEncoderConfig
 from iail_models.data import IntentionCorpus, RobotTrajectories, TrainingDataError
-from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fit_forward_model
+from iail_models.dynamics import DynamicsConfig, ForwardModel, angle_columns, fit_forward_model, pose_columns
 from iail_models.intention_model import IntentionBatch, IntentionModel, ValidityTerm
 from iail_models.item_selection import item_slot_columns
 from iail_models.latent_metrics import latent_metrics
@@ -62,6 +62,9 @@ class IntentionTrainConfig:
     dynamics_steps: int = 3000
     # Fit the dynamics on the executed "unknown" samples' recorded runs too, not only the experts' (`_fit_dynamics`).
     dynamics_from_samples: bool = False
+    # Learn a mobile base's position increments in its own frame (`iail_models.dynamics.DynamicsConfig.pose`).
+    dynamics_body_frame: bool = False
+    dynamics_lr_schedule: str = "constant"  # the dynamics fit's learning rate (`DynamicsConfig.lr_schedule`)
     # Give the encoders sin and cos of the state's angle columns (`iail_models.angle_features`); False: the paper's
     # raw state only.
     angle_features: bool = True
@@ -97,6 +100,7 @@ class IntentionTrainConfig:
         if self.action_stats not in ACTION_STATS:
             raise ValueError(f"action_stats must be one of {', '.join(ACTION_STATS)}, got {self.action_stats!r}")
         check_lr_schedule(self.lr_schedule, "intention training")
+        check_lr_schedule(self.dynamics_lr_schedule, "the rollout's dynamics fit")
         if self.reach_features and not self.rollout:
             raise ValueError("reach_features reads the dynamics rollout: turn rollout on too")
 
@@ -171,7 +175,7 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
             action_stats=config.action_stats,
             item_slots=_item_slots(corpus, robot) if config.read_items else (),
         )
-        dynamics = _fit_dynamics(rows, config) if config.rollout else None
+        dynamics = _fit_dynamics(rows, _state_names(corpus, robot), config) if config.rollout else None
         if dynamics is not None:
             reach = _reach(corpus, rows, dynamics.config.body_dim) if config.reach_features else None
             mcfg = replace(mcfg, dynamics=dynamics.config, reach=reach)
@@ -194,16 +198,20 @@ def build_intention_model(corpus: IntentionCorpus, config: IntentionTrainConfig)
     return IntentionModel(encoders, annotation, loss, vocab, validity)
 
 
+def _state_names(corpus: IntentionCorpus, robot: str) -> list[str]:
+    """The robot's state column names, from its expert dataset."""
+    return list(next(d.trajectories.state_names for d in corpus.datasets if d.robot == robot and not d.unknown))
+
+
 def _item_slots(corpus: IntentionCorpus, robot: str) -> tuple[int, ...]:
     """(first, slots, width) of the robot's item block, from its expert dataset's state names; () if it has none."""
-    names = next(d.trajectories.state_names for d in corpus.datasets if d.robot == robot and not d.unknown)
-    return item_slot_columns(names) or ()
+    return item_slot_columns(_state_names(corpus, robot)) or ()
 
 
 def _reach(corpus: IntentionCorpus, rows: RobotTrajectories, body_dim: int) -> ReachGeometry | None:
     """The robot's reach geometry from its expert dataset's state names, its camera fitted on the experts' recorded
     grasps; None where it has no effector or items. One line when the fit does not explain the grasps."""
-    names = list(next(d.trajectories.state_names for d in corpus.datasets if d.robot == rows.robot and not d.unknown))
+    names = _state_names(corpus, rows.robot)
     geometry = reach_geometry_of(names, body_dim)
     if geometry is None:
         return None
@@ -234,7 +242,7 @@ def _angles(rows: RobotTrajectories) -> tuple[int, ...]:
     return state_angle_columns(rows.states.numpy(), frames)
 
 
-def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:
+def _fit_dynamics(rows, names: list[str], config: IntentionTrainConfig) -> ForwardModel:
     """The robot's dynamics from its expert episodes' recorded frames and, with `dynamics_from_samples`, from the
     executed "unknown" samples' too (a sample drawn without running has none).
 
@@ -248,7 +256,12 @@ def _fit_dynamics(rows, config: IntentionTrainConfig) -> ForwardModel:
         raise TrainingDataError(f"robot {rows.robot!r}: --rollout needs the datasets' per-frame states")
     recorded = torch.as_tensor(rows.recorded_rows() if config.dynamics_from_samples else ~rows.unknown)
     frames, actions = rows.state_frames[recorded].numpy(), rows.actions[recorded].numpy()
-    dcfg = DynamicsConfig(frames.shape[2], actions.shape[2], angle_columns(frames), steps=config.dynamics_steps)
+    angles = angle_columns(frames)
+    pose = pose_columns(names[: frames.shape[2]], angles) if config.dynamics_body_frame else ()
+    dcfg = DynamicsConfig(
+        frames.shape[2], actions.shape[2], angles, pose=pose, steps=config.dynamics_steps,
+        lr_schedule=config.dynamics_lr_schedule,
+    )  # fmt: skip
     model, _ = fit_forward_model(frames, actions, dcfg, seed=config.seed)
     return model
 
