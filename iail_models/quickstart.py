@@ -216,6 +216,12 @@ class QuickstartSettings:
         # Diablo is out of the team, Single-Arm no longer picks what nobody can take from it. The same trainings,
         # with the same candidate draws: task success 78.8% -> 83.3%, best adaptation 78.9% -> 85.6% (infeasible
         # 7 -> 8 of 8), feasible assignments 93.6% -> 96% (docs/lab-notebook.md, "Stop 51").
+        # The mobile bases' dynamics learn their increments in their own frame, on an annealed rate, 12,000 steps
+        # (`intention_dynamics_body_frame`, `iail_models.dynamics`): Pepper's rollout puts the closing hand 1-3 cm off
+        # where it was up to 8, so the reach features tell a grasp from a near miss. Over three draws of the
+        # intention training each way: picking on its own 92.0% -> 93.7% and the separation ratio 3.725 -> 3.759
+        # (up in every draw), task success 86.9% -> 88.9% (+10.6, -1.5, -3.0 points: the draw decides more),
+        # instruction agreement over scenarios 93.9% -> 95.0% (docs/lab-notebook.md, "Stop 52").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
