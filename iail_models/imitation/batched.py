@@ -402,24 +402,31 @@ class _StackedDynamics:
         pre = pre.reshape(m, k, steps, -1)
         x = states[:, None, :b].expand(m, k, b).contiguous()
         first, out_weight = self.first.transpose(1, 2), self.out_weight.transpose(1, 2)
+        turn = self._pose_index(k)
         out = []
         for t in range(steps):
             h = torch.baddbmm(pre[:, :, t], torch.cat([x, torch.sin(x), torch.cos(x)], dim=2), first)
             for w, bias in self.middle:
                 h = torch.baddbmm(bias, F.silu(h), w.transpose(1, 2))
-            x = x + self._into_world(x, torch.baddbmm(self.out_bias, F.silu(h), out_weight))
+            x = x + self._into_world(x, torch.baddbmm(self.out_bias, F.silu(h), out_weight), turn)
             x = torch.where(self.angle, torch.remainder(x + torch.pi, 2 * torch.pi) - torch.pi, x)
             x = torch.clamp(x, self.low, self.high)
             out.append(x)
         return torch.stack(out, dim=2)
 
-    def _into_world(self, x: torch.Tensor, increment: torch.Tensor) -> torch.Tensor:
-        """(M, K, B) increments from states x, with the body-frame (x, y) ones turned by the heading (as
-        `ForwardModel._into_world`)."""
+    def _pose_index(self, k: int) -> tuple[torch.Tensor, ...] | None:
+        """The (x, y, theta) columns as gather indices over K candidates (each (M, K, 1)), once per rollout; None
+        when no model of the group learns in the body frame."""
         if not bool(self.has_pose.any()):
+            return None
+        return tuple(self.pose[:, :, j : j + 1].expand(-1, k, 1) for j in range(3))
+
+    def _into_world(self, x: torch.Tensor, increment: torch.Tensor, turn: tuple[torch.Tensor, ...] | None):
+        """(M, K, B) increments from states x, with the body-frame (x, y) ones turned by the heading (as
+        `ForwardModel._into_world`); `turn`: `_pose_index`'s."""
+        if turn is None:
             return increment
-        k = x.shape[1]
-        ix, iy, it = (self.pose[:, :, j : j + 1].expand(-1, k, 1) for j in range(3))
+        ix, iy, it = turn
         theta = x.gather(2, it)
         c, s = torch.cos(theta), torch.sin(theta)
         dx, dy = increment.gather(2, ix), increment.gather(2, iy)
