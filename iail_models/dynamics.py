@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from iail_models.nets import mlp
-from iail_models.training.schedule import LR_SCHEDULES, learning_rate_schedule
+from iail_models.training.schedule import check_lr_schedule, learning_rate_schedule
 
 
 @dataclass(frozen=True)
@@ -64,10 +64,7 @@ class DynamicsConfig:
         return cls(**values)
 
     def __post_init__(self) -> None:
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(
-                f"dynamics: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}"
-            )
+        check_lr_schedule(self.lr_schedule, "dynamics")
         if self.pose and (len(self.pose) != 3 or self.pose[2] not in self.angles):
             raise ValueError(f"dynamics: pose must be (x, y, theta) columns with theta an angle, got {self.pose}")
 
