@@ -18,6 +18,7 @@ from iail_models.evaluation.protocols import (
     run_team_protocol,
     run_team_step_protocol,
     step_result,
+    within_capabilities,
 )
 from iail_models.evaluation.team_metrics import (
     STEP_RESULTS,
@@ -50,7 +51,7 @@ def _handover(seed, k, situation, success, best, deliverer="diablo"):
         Assignment("picking", "single_arm"),
         Assignment("prepare_handover", deliverer),
         Assignment("complete_handover", "single_arm"),
-        Assignment("delivery", deliverer, feasible=deliverer != "cuboat"),
+        Assignment("delivery", deliverer, feasible=deliverer != "cuboat", executed=success),
     )
     return ScenarioOutcome(k, seed, situation, success, best, steps)
 
@@ -93,6 +94,10 @@ def test_table2_by_hand():
     assert t2["diablo"]["delivery_handover"] == pytest.approx(1 / successful) and t2["diablo"]["delivery"] is None
     assert t2["cuboat"]["picking"] is None and t2["pepper"]["feasible"] == 1.0
     assert tables.every_learner_used and tables.feasible_assignment_rate == 1.0
+    # Of the 26 assignments (Diablo's 8), one delivery (seed 1's scenario 2) lay within Diablo's capabilities and its
+    # motion missed.
+    assert t2["diablo"]["executed"] == pytest.approx(7 / 8)
+    assert tables.executed_assignment_rate == pytest.approx(25 / 26)
 
 
 def test_steps_by_phase_by_hand():
@@ -133,6 +138,32 @@ def test_infeasible_assignments_are_counted():
     tables = team_tables(outs, LEARNERS)
     assert tables.table2["cuboat"]["feasible"] == pytest.approx(0.5)  # its handover step was fine, delivery not
     assert tables.feasible_assignment_rate == pytest.approx(4 / 5)
+    assert tables.executed_assignment_rate == pytest.approx(4 / 5)
+
+
+def test_an_assignment_is_feasible_when_the_robot_could_do_the_step_where_it_stood():
+    """The paper's feasible assignment: the demonstrated step within the chosen robot's repertoire in the world it
+    was imitated from, at imitation's level (the place; the item's class)."""
+    world = load_world("team")
+    scenario = next(s for s in sample_scenarios(world, 30, 0) if s.category == "same_item")
+    chain = learner_chain(world, scenario)
+    pick = next(step for step in chain if step.phase == "picking")
+    ws, picker = pick.before, pick.robot
+    assert within_capabilities(world, picker, ws, pick.intent)
+    # The same class anywhere it can reach is what imitation accepts; a class it cannot reach there is not.
+    places = {p for task in world.entry(picker).tasks if task.phase == "picking" for p in task.places}
+    reachable = {world.catalogue.get(it.instance).item_class for p in places for it in ws.items_at(p)}
+    other = next(c for c in sorted(world.catalogue.classes) if c not in reachable)
+    elsewhere = Intent.from_dict({**pick.intent.to_dict(), "item": {"instance": f"some_{other}", "class": other}})
+    assert not within_capabilities(world, picker, ws, elsewhere)
+    # A boat cannot pick; a delivery asks for something carried.
+    assert not within_capabilities(world, "cuboat", ws, pick.intent)
+    delivery = next(step for step in chain if step.phase == "delivery")
+    assert within_capabilities(world, delivery.robot, delivery.before, delivery.intent)
+    assert not within_capabilities(world, delivery.robot, ws, delivery.intent)  # before the pick: empty-handed
+    monitoring = Intent(phase="monitoring", place=scenario.user_location)
+    assert within_capabilities(world, chain[0].robot, learner_start(world, scenario), monitoring)
+    assert not within_capabilities(world, "single_arm", learner_start(world, scenario), monitoring)
     with pytest.raises(IailError, match="situation"):
         ScenarioOutcome(0, 0, "maybe", True, True)
 
@@ -272,7 +303,7 @@ def test_ablations_change_one_thing_each_against_the_reference():
         variants = team_ablation_variants(world, ["ours"], rules, checkable, paper_loss, noise)
         return run_team_ablations(world, build, variants, [0], scenarios=scenarios, candidates=8)
 
-    rows = ablations(paper_loss=["paper"], noise=(0.0,), scenarios=2)
+    rows = first = ablations(paper_loss=["paper"], noise=(0.0,), scenarios=2)
     names = [r.name for r in rows]
     assert names == [
         "reference",
@@ -313,13 +344,13 @@ def test_ablations_change_one_thing_each_against_the_reference():
     assert [r.name for r in rows] == [
         "reference", "fixed thresholds", "pair-calibrated thresholds", "consensus of 4", "open-loop driver"
     ]  # fmt: skip
-    # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios.
+    # The reference row is exactly the team protocol's Tables 1-2 for the same scenarios (the first run's two).
     ours = {0: build(0, "ours", "stored", PAPERS)}
     reference = team_tables(run_team_protocol(world, ours, scenarios=2, candidates=8), LEARNERS)
     table1 = {r.name: r for r in reference.table1}
-    assert rows[0].task_success == table1["Task success"].rate
-    assert rows[0].best_adaptation == table1["Best adaptation"].rate
-    assert rows[0].feasible_assignments == reference.feasible_assignment_rate
+    assert first[0].task_success == table1["Task success"].rate
+    assert first[0].best_adaptation == table1["Best adaptation"].rate
+    assert first[0].feasible_assignments == reference.feasible_assignment_rate
     assert all(0.0 <= r.task_success <= 1.0 and 0.0 <= r.best_adaptation <= 1.0 for r in rows)
 
 

@@ -340,21 +340,39 @@ def run_world_protocol(
 
 
 # -- the team world (Tables 1 and 2) ------------------------------------------------------------------------------
-def team_outcome(rollout, catalogue, seed: int) -> ScenarioOutcome:
+def within_capabilities(world: World, robot: str, before: WorldState, demonstrated: Intent) -> bool:
+    """Did the demonstrated step lie within the robot's physical and functional capabilities where it stood (the
+    paper's feasible assignment, Table 2: "only mobile robots were tasked with navigation and delivery")? True when
+    its repertoire in `before` (`World.intents_in`) holds an intent imitation would accept for it: the place for a
+    monitoring or a delivery (carrying something to deliver), an item of the class within its reach for a pick."""
+    wanted = acceptance_key(demonstrated)
+    for option, _share in world.intents_in(robot, before):
+        if acceptance_key(option) != wanted:
+            continue
+        if option.phase == "delivery" and option.item is None:
+            continue  # a delivery with empty hands and basket carries nothing to the place
+        return True
+    return False
+
+
+def team_outcome(rollout, world: World, seed: int) -> ScenarioOutcome:
     """Table 1's verdicts, Table 2's assignments and what became of each demonstrated step of one team rollout.
 
-    An assignment is the step's learner and the phase it achieved (the demonstrated phase when it achieved none);
-    it counts as within the learner's capabilities when its execution achieved a task (not none, not invalid).
+    An assignment is the step's learner and the phase it achieved (the demonstrated phase when it achieved none). It
+    is feasible when the demonstrated step lay within the learner's capabilities where it stood
+    (`within_capabilities`; a step imitated from an unknown world counts as feasible), and executed when its
+    execution achieved a task (not none, not invalid): a capable robot's motion can still miss under the noise.
     """
-    verdict = rollout.outcome(catalogue)
+    verdict = rollout.outcome(world.catalogue)
     assignments = []
     for step in rollout.steps:
         if step.decision.robot is None:
             continue
         achieved = step.achieved
-        feasible = achieved is not None and achieved.is_task
+        executed = achieved is not None and achieved.is_task
+        capable = step.before is None or within_capabilities(world, step.decision.robot, step.before, step.demo_intent)
         assignments.append(
-            Assignment(achieved.phase if feasible else step.demo_intent.phase, step.decision.robot, feasible)
+            Assignment(achieved.phase if executed else step.demo_intent.phase, step.decision.robot, capable, executed)
         )
     return ScenarioOutcome(
         scenario=int(str(verdict["scenario"]).lstrip("s") or 0),
@@ -429,7 +447,7 @@ def run_team_protocol(
                 candidates=candidates,
                 demo_steps=demo,
             )
-            outcomes.append(team_outcome(rollout, world.catalogue, seed))
+            outcomes.append(team_outcome(rollout, world, seed))
         if on_scenario is not None:
             on_scenario(k)
     return outcomes

@@ -257,7 +257,9 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "## Team world (Tables 1 and 2)",
         "",
         f"Seeds {team.seeds}. Every learner used in some scenario: {'yes' if team.every_learner_used else 'no'}; "
-        f"feasible assignments: {team.feasible_assignment_rate:.0%} (paper 100%).{_driver_sentence(team)}",
+        f"feasible assignments (the demonstrated step within the chosen learner's capabilities where it stood): "
+        f"{team.feasible_assignment_rate:.0%} (paper 100%); executed (its motion achieved a task under the noise): "
+        f"{team.executed_assignment_rate:.0%}.{_driver_sentence(team)}",
         "",
     ]
     by_name = {r.name: r for r in paper.TABLE1}
@@ -309,6 +311,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
                 share(ours.get("picking")),
                 deliver(ours.get("delivery"), ours.get("delivery_handover")),
                 share(ours.get("feasible")),
+                share(ours.get("executed")),
                 share(ref.get("monitoring")),
                 share(ref.get("picking")),
                 deliver(ref.get("delivery"), ref.get("delivery_handover")) if ref else "-",
@@ -322,6 +325,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
             "pick",
             "deliver (own pick + handed over)",
             "feasible",
+            "executed",
             "paper monitor",
             "paper pick",
             "paper deliver",
@@ -334,6 +338,7 @@ def _team_section(team: TeamTables, results: dict) -> list[str]:
         "table2": team.table2,
         "every_learner_used": team.every_learner_used,
         "feasible_assignment_rate": team.feasible_assignment_rate,
+        "executed_assignment_rate": team.executed_assignment_rate,
         "instruction_agreement": team.instruction_agreement,
         "instruction_agreement_imitated": team.instruction_agreement_imitated,
         "instruction_agreement_scenarios": team.instruction_agreement_scenarios,
@@ -553,7 +558,9 @@ def goal_checks(inputs: ReportInputs) -> list[tuple[str, bool]]:
         )
         checks.append(
             (
-                f"team: feasible assignments {inputs.team.feasible_assignment_rate:.0%} = 100%",
+                f"team: feasible assignments (within the learner's capabilities) "
+                f"{inputs.team.feasible_assignment_rate:.0%} = 100% "
+                f"(executed {inputs.team.executed_assignment_rate:.0%})",
                 inputs.team.feasible_assignment_rate >= 1.0,
             )
         )

@@ -450,6 +450,7 @@ def summarise(inputs: ReportInputs, files: ReportFiles) -> dict[str, Any]:
         out["team.task_success"] = round(rows["Task success"].rate, 4)
         out["team.best_adaptation"] = round(rows["Best adaptation"].rate, 4)
         out["team.feasible_assignments"] = round(inputs.team.feasible_assignment_rate, 4)
+        out["team.executed_assignments"] = round(inputs.team.executed_assignment_rate, 4)
         if inputs.team.expert_plan_ceiling is not None and inputs.team.expert_plan_ceiling.rate is not None:
             out["team.expert_plan_ceiling"] = round(inputs.team.expert_plan_ceiling.rate, 4)
         if inputs.team.instruction_agreement is not None:

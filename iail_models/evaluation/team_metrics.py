@@ -12,7 +12,8 @@ Definitions (Results, "Task success rate", "Adaptation accuracy", "Flexibility i
 - Table 1's "mean achieved trials +- SD" is over seeds (SD ddof=1); the rate is the mean over the applicable count.
 - Table 2: among successful scenarios, the share in which each learner was assigned monitoring, picking, delivery of
   an item it picked itself, and delivery of an item handed over by another robot; and, over every assignment a learner
-  received in any scenario, the share within its capabilities.
+  received in any scenario, the share within its capabilities (its repertoire where it stood held the demonstrated
+  task: the paper's feasible assignments) and the share whose execution achieved a task.
 """
 
 from __future__ import annotations
@@ -41,11 +42,13 @@ RANKED_CANDIDATES = 32
 
 @dataclass(frozen=True)
 class Assignment:
-    """One imitated step given to one learner, and whether it lay within that learner's capabilities."""
+    """One imitated step given to one learner: whether it lay within that learner's capabilities where it stood (the
+    paper's feasible assignment), and whether its execution achieved a task (a capable robot can still miss)."""
 
     phase: str
     robot: str
     feasible: bool = True
+    executed: bool = True
 
 
 @dataclass(frozen=True)
@@ -112,6 +115,8 @@ class TeamTables:
     seeds: list[int] = field(default_factory=list)
     every_learner_used: bool = False
     feasible_assignment_rate: float = 1.0
+    # The share of assignments whose execution achieved a task: stricter, since noise can spoil a capable robot's step.
+    executed_assignment_rate: float = 1.0
     # Over the feasible scenarios: per demonstrated phase (in the order first demonstrated), the number of steps and
     # the share of each STEP_RESULTS. Where the team's chain breaks; a step after a failed one may have no right answer.
     steps: dict[str, dict[str, float]] = field(default_factory=dict)
@@ -174,6 +179,7 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
             shares[column] = count / len(successful) if successful and count else None
         mine = [a for o in outcomes for a in o.assignments if a.robot == robot]
         shares["feasible"] = sum(a.feasible for a in mine) / len(mine) if mine else None
+        shares["executed"] = sum(a.executed for a in mine) / len(mine) if mine else None
         table2[robot] = shares
     used = {a.robot for o in outcomes for a in o.assignments}
     every = [a for o in outcomes for a in o.assignments]
@@ -183,6 +189,7 @@ def team_tables(outcomes: Sequence[ScenarioOutcome], learners: Sequence[str]) ->
         seeds=seeds,
         every_learner_used=set(learners) <= used,
         feasible_assignment_rate=sum(a.feasible for a in every) / len(every) if every else 1.0,
+        executed_assignment_rate=sum(a.executed for a in every) / len(every) if every else 1.0,
         steps=step_table([o.steps for o in outcomes if feasible(o)]),
     )
 

@@ -32,6 +32,9 @@ class TeamStep:
     execution: Execution | None  # None when the team stayed inactive
     learner_states: dict[str, np.ndarray] = field(default_factory=dict)
     reading: Reading | None = None  # what the demonstration was read as (None: an instruction, or not read)
+    # The world the step was imitated from (before its execution): what the chosen learner could do there decides
+    # whether the step lay within its capabilities (Table 2). None: not kept.
+    before: WorldState | None = None
 
     @property
     def achieved(self) -> Intent | None:
@@ -146,9 +149,9 @@ def imitate_scenario(
         result = imitator.step_in_chain(
             target, targets[k + 1 :], states, candidates=candidates, seed=seed * 101 + k, thresholds=thresholds
         )
-        execution = None
+        execution, before = None, ws
         if not result.decision.inactive:
             execution = world.execute(result.decision.robot, ws, result.actions, rng)
             ws = execution.world_state
-        steps.append(TeamStep(demo_step.robot, demo_step.intent, result.decision, execution, states, reading))
+        steps.append(TeamStep(demo_step.robot, demo_step.intent, result.decision, execution, states, reading, before))
     return TeamRollout(scenario, learners, demo, steps, ws)
