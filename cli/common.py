@@ -78,6 +78,16 @@ ChainCheckOpt = Annotated[
     ),
 ]
 
+# `iail imitate`, `iail eval` and `iail viz rollout`: what the chosen robot executes at a pick
+PickConsensusOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--pick-consensus",
+        help="With --intent-check: where the demonstration reads as a pick, execute the mean of M of the chosen "
+        "robot's best passing candidates instead of --consensus (a mean of many blurs where the hand closes).",
+    ),
+]
+
 # `iail imitate` and `iail viz rollout`: which generator each learner samples its candidates from
 GeneratorsOpt = Annotated[
     list[str] | None,

@@ -18,6 +18,7 @@ from cli.common import (
     IntentCheckOpt,
     JsonFlag,
     MinPassingOpt,
+    PickConsensusOpt,
     console,
     generator_refs,
     print_json,
@@ -123,6 +124,7 @@ def rollout(
     intent_check: IntentCheckOpt = False,
     exact_first: ExactFirstOpt = False,
     chain_check: ChainCheckOpt = False,
+    pick_consensus: PickConsensusOpt = None,
     min_passing: MinPassingOpt = 1,
     allocation: AllocationOpt = "best-v",
     seed: Annotated[int, typer.Option("--seed")] = 0,
@@ -140,7 +142,7 @@ def rollout(
     path, _, index = scenario.rpartition(":")
     if not path or not index.isdigit():
         raise IailError(f"--scenario {scenario!r}: expected FILE:N")
-    rules = DecisionRules(consensus, intent_check, min_passing, allocation, exact_first, chain_check)
+    rules = DecisionRules(consensus, intent_check, min_passing, allocation, exact_first, chain_check, pick_consensus)
     generators = generator_refs(generator)
     out = save or home_subdir("recordings") / f"rollout-{Path(path).stem}-{index}.rrd"
     summary = save_rollout_view(model, path, int(index), out, generators or None, registry_uri, candidates, seed, rules)

@@ -54,7 +54,10 @@ from iail_models.viz.rollout import save_rollout_view
 STATE_FILE = "quickstart.json"
 WORLD = "team"
 # How the imitators decide (`QuickstartSettings.rules`): read by the evaluation and the recording, by no training.
-RULES = ("candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first", "chain_check")
+RULES = (
+    "candidates", "consensus", "intent_check", "min_passing", "allocation", "exact_first", "chain_check",
+    "pick_consensus",
+)  # fmt: skip
 # The settings each stage is made from (seed k's stages, `NAME@seedk`, are made from the same ones as seed 0's): a
 # stage is redone when one of them changed or a stage before it was redone. More seeds add stages and leave the others
 # standing; they change only what the evaluation pools.
@@ -104,6 +107,7 @@ class QuickstartSettings:
     allocation: str = BEST_V  # how Eq. 11 gives a step to one learner (`association.ALLOCATIONS`)
     exact_first: bool = False  # prefer candidates that pick the demonstrated item itself (`decide_exact_first`)
     chain_check: bool = False  # a pick only for a learner that can carry it on to the delivery (`chain_check`)
+    pick_consensus: int | None = None  # the consensus where the demonstration reads as a pick (None: `consensus`)
     seed: int = 0
     rollout: bool = False  # motion encoders that also read each robot's learned-dynamics rollout (`--rollout`)
     intention_dynamics_from_samples: bool = False  # fit the rollout's dynamics on the executed samples' runs too
@@ -267,7 +271,13 @@ class QuickstartSettings:
         """How the evaluation's and the recording's imitators decide (kept as flat fields above, the way a preset
         states them and the quickstart's record stores them)."""
         return DecisionRules(
-            self.consensus, self.intent_check, self.min_passing, self.allocation, self.exact_first, self.chain_check
+            self.consensus,
+            self.intent_check,
+            self.min_passing,
+            self.allocation,
+            self.exact_first,
+            self.chain_check,
+            self.pick_consensus,
         )
 
 

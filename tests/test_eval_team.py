@@ -372,3 +372,15 @@ def test_a_reference_with_the_chain_check_gets_a_row_without_it():
     # It reads the demonstration through the intent check: the row without that drops it too.
     assert not variants["no intent check"].rules.chain_check
     assert all(v.rules.chain_check for name, v in variants.items() if name not in ("no chain check", "no intent check"))
+
+
+def test_a_reference_with_a_pick_consensus_gets_a_row_with_one_consensus_everywhere():
+    rules = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True, pick_consensus=4)
+    variants = {v.name: v for v in team_ablation_variants(load_world("team"), ["ours"], rules, True, (), ())}
+    assert variants["reference"].changes.endswith("at a pick the mean of 4")
+    assert variants["one consensus at every step"].rules == replace(rules, pick_consensus=None)
+    assert "the same consensus of 16 at a pick" in variants["one consensus at every step"].changes
+    # The paper's argmax and Eq. 8 rows are the paper's at picks too.
+    assert variants["argmax"].rules.pick_consensus is None and variants["no intent check"].rules.pick_consensus is None
+    others = ("one consensus at every step", "argmax", "no intent check")
+    assert all(v.rules.pick_consensus == 4 for name, v in variants.items() if name not in others)

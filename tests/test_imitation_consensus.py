@@ -148,3 +148,65 @@ def test_a_single_passing_candidate_is_executed_as_it_is():
     assert step.decision.passing == {"cuboat": 1}
     np.testing.assert_array_equal(step.actions, step.candidates["cuboat"][step.decision.candidate])
     assert "its only passing candidate (a consensus of 4 had no others)" in step.decision.reason
+
+
+def _checked(imitator, intent):
+    """The imitator with an intent check that knows `intent` alone: every demonstration reads as it."""
+    from iail_models.imitation.intent_check import IntentCheck
+
+    imitator.intent_check = IntentCheck([intent], _texts, margin=0.0)
+    return imitator
+
+
+def test_a_pick_executes_the_pick_consensus_and_any_other_step_the_consensus():
+    from iail_data.intent import Intent
+
+    pick = Intent.from_dict({"phase": "picking", "place": "I1", "item": {"instance": "red_cup", "class": "cup"}})
+    watch = Intent(phase="monitoring", place="M1")
+    gens, encs, states = {}, {}, {}
+    for i, name in enumerate(["cuboat", "diablo"]):
+        gen, enc, s = _robot(name, seed=30 + i)
+        gens[name], encs[name], states[name] = gen, enc, np.zeros(s, np.float32)
+    spec = get_robot_spec("cuboat")
+    demo = Demonstration(
+        "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
+    )
+    th = Thresholds(valid=-10.0, aligned=0.0)
+
+    def run(intent, **kw):
+        return _checked(Imitator(gens, encs, _texts, "unknown", th, **kw), intent).step(demo, states, 64, seed=3)
+
+    at_pick = run(pick, consensus=6, pick_consensus=2)
+    assert at_pick.decision.passing and not at_pick.decision.inactive
+    np.testing.assert_array_equal(at_pick.actions, run(pick, consensus=2).actions)
+    assert not np.allclose(at_pick.actions, run(pick, consensus=6).actions)
+    assert "the mean of the 2 of its 4 best passing candidates" in at_pick.decision.reason
+    # A demonstration read as a monitoring executes the consensus, whatever the pick consensus.
+    np.testing.assert_array_equal(run(watch, consensus=6, pick_consensus=2).actions, run(watch, consensus=6).actions)
+    # ...and the pick consensus may be the paper's argmax.
+    np.testing.assert_array_equal(run(pick, consensus=6, pick_consensus=1).actions, run(pick).actions)
+
+
+def test_step_many_executes_the_pick_consensus_in_the_rows_read_as_picks():
+    gen, enc, s = _robot("monitor_drone", seed=4)
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(6, s)).astype(np.float32)
+    demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)
+    th = Thresholds(valid=-2.4, aligned=1.2)
+    both = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th, consensus=3)
+    both.pick_consensus = 1
+    decided = both.step_many("monitor_drone", states, demos, candidates=32, seed=2)
+    with torch.no_grad():
+        actions = gen.sample(torch.as_tensor(states), 32, seed=2).numpy()
+    # Without an intent check nothing reads as a pick: every row executes the consensus.
+    assert both.reads_as_pick(demos) is None
+    picks = np.array([True, False, True, False, True, False])
+    rows = both.executed_rows(actions, decided.decisions, picks)
+    total = decided.decisions.v_valid + decided.decisions.v_aligned
+    for i in range(6):
+        m = 1 if picks[i] else 3
+        expected = _reference(actions[i], total[i], decided.decisions.passing[i], m)
+        if m == 1 and decided.decisions.chosen[i] >= 0:
+            expected = actions[i, decided.decisions.chosen[i]]  # the argmax is the decision's own choice
+        np.testing.assert_allclose(rows[i], expected, rtol=1e-5, atol=1e-6, equal_nan=True)
+    np.testing.assert_array_equal(rows[~picks], decided.actions[~picks])

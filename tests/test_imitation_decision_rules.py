@@ -53,3 +53,14 @@ def test_the_quickstart_presets_carry_their_rules_as_one_value():
     assert QuickstartSettings().rules == PAPERS
     large = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True)
     assert QuickstartSettings.large().rules == large
+
+
+def test_a_pick_consensus_is_stated_as_its_option_and_checked():
+    rules = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True, pick_consensus=4)
+    assert rules.options()[-2:] == ["--pick-consensus", "4"]
+    assert rules.describe().endswith(", at a pick the mean of 4")
+    assert replace(rules, pick_consensus=1).describe().endswith(", at a pick its best candidate")
+    with pytest.raises(IailError, match="--pick-consensus tells a pick by the intent check's reading: add --intent"):
+        DecisionRules(consensus=4, pick_consensus=2)
+    with pytest.raises(IailError, match="--pick-consensus: consensus must be a whole number >= 1"):
+        DecisionRules(consensus=4, intent_check=True, pick_consensus=0)

@@ -109,10 +109,19 @@ def team_ablation_variants(
         variants.append(ruled(f"consensus of {CONSENSUS_ABLATION}", changes, consensus=CONSENSUS_ABLATION))
     else:
         changes = "the chosen robot executes its best candidate alone (the paper's Eq. 10)"
-        variants.append(ruled("argmax", changes, consensus=PAPER))
+        variants.append(ruled("argmax", changes, consensus=PAPER, pick_consensus=None))
     if rules.intent_check:
         changes = "every valid and aligned candidate passes, whatever it reads as (the paper's Eq. 8)"
-        variants.append(ruled("no intent check", changes, intent_check=False, exact_first=False, chain_check=False))
+        variants.append(
+            ruled(
+                "no intent check",
+                changes,
+                intent_check=False,
+                exact_first=False,
+                chain_check=False,
+                pick_consensus=None,
+            )
+        )
     elif intent_checkable:
         changes = "only candidates that read as the demonstration's intent pass (`intent_check`)"
         variants.append(ruled("intent check", changes, intent_check=True))
@@ -122,6 +131,9 @@ def team_ablation_variants(
     if rules.chain_check:
         changes = "a pick may go to a robot from which nobody can carry the item on to the delivery"
         variants.append(ruled("no chain check", changes, chain_check=False))
+    if rules.pick_consensus is not None:
+        changes = f"the same consensus of {rules.consensus} at a pick as at every other step"
+        variants.append(ruled("one consensus at every step", changes, pick_consensus=None))
     if rules.min_passing > 1:
         changes = "a robot takes part with any number of passing candidates, one will do (the paper's rule)"
         variants.append(ruled("no minimum of passing candidates", changes, min_passing=1))

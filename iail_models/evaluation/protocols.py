@@ -180,8 +180,9 @@ def _iail_actions(
         config.candidates,
         stable_seed("iail", pair.learner, models.seed, config.world_seed),
     )
-    decisions = imitator.associate_many(pair.learner, cands.embeddings, demo_embeddings(imitator, demos))
-    return imitator.executed_rows(cands.actions, decisions)
+    embedded = demo_embeddings(imitator, demos)
+    decisions = imitator.associate_many(pair.learner, cands.embeddings, embedded)
+    return imitator.executed_rows(cands.actions, decisions, imitator.reads_as_pick(embedded))
 
 
 def method_actions(

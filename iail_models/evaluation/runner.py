@@ -268,6 +268,13 @@ def _run_protocols(
             "later, by what each learner's calibration data shows it doing (`--chain-check`, not the paper's); the "
             "ablations' row without it lets any learner pick."
         )
+    if rules.pick_consensus is not None:
+        at_picks = "its best candidate" if rules.pick_consensus == 1 else f"the mean of {rules.pick_consensus}"
+        inputs.notes.append(
+            f"Where the demonstration reads as a pick, the chosen robot executes {at_picks} instead "
+            f"(`--pick-consensus {rules.pick_consensus}`, not the paper's); the ablations' row with one consensus at "
+            "every step is without it."
+        )
     settings = BaselineSettings()
     if request.baseline_steps is not None:
         settings = BaselineSettings(

@@ -1,5 +1,5 @@
 """The rules by which the imitator turns one step's scored candidates into a decision, beyond the paper's Eqs. 8-11:
-six options, each the paper's by default. They travel together, as one value, from the commands and the
+seven options, each the paper's by default. They travel together, as one value, from the commands and the
 quickstart's presets through the evaluation and the ablations down to `build_imitator`, so that a new rule is added
 in one place and every caller carries it."""
 
@@ -26,9 +26,17 @@ class DecisionRules:
     # In team-to-team imitation, give a demonstrated pick only to a learner that can carry it on to the delivery the
     # demonstration shows later (`chain_check`); it reads the later steps through the intent check, so it needs one.
     chain_check: bool = False
+    # At a step whose demonstration the intent check reads as a pick, the chosen robot executes the mean of this many
+    # of its best passing candidates instead of `consensus` (`consensus`: a mean of many blurs where a hand closes);
+    # None: the same consensus at every step.
+    pick_consensus: int | None = None
 
     def __post_init__(self) -> None:
         check_consensus(self.consensus, "--consensus")
+        if self.pick_consensus is not None:
+            check_consensus(self.pick_consensus, "--pick-consensus")
+            if not self.intent_check:
+                raise IailError("--pick-consensus tells a pick by the intent check's reading: add --intent-check")
         check_min_passing(self.min_passing, "--min-passing")
         check_allocation(self.allocation, "--allocation")
         if self.exact_first and not self.intent_check:
@@ -44,7 +52,8 @@ class DecisionRules:
         args += ["--min-passing", str(self.min_passing)] if self.min_passing > 1 else []
         args += ["--allocation", self.allocation] if self.allocation != BEST_V else []
         args += ["--exact-first"] if self.exact_first else []
-        return args + (["--chain-check"] if self.chain_check else [])
+        args += ["--chain-check"] if self.chain_check else []
+        return args + ([] if self.pick_consensus is None else ["--pick-consensus", str(self.pick_consensus)])
 
     def describe(self) -> str:
         """In words, as the ablations' reference row names its setting: what the chosen robot executes, then each
@@ -62,6 +71,9 @@ class DecisionRules:
             words += ", preferring candidates that pick the demonstrated item itself"
         if self.chain_check:
             words += ", a pick only for a robot that can carry it on to the delivery"
+        if self.pick_consensus is not None:
+            at_picks = "its best candidate" if self.pick_consensus == PAPER else f"the mean of {self.pick_consensus}"
+            words += f", at a pick {at_picks}"
         return words
 
 

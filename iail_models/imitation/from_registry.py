@@ -87,6 +87,7 @@ def build_imitator(
     imitator = Imitator(
         gens, dict(bundle.motion_encoders), bundle.encode_text, bundle.unknown_text, thresholds,
         consensus=rules.consensus, min_passing=rules.min_passing, allocation=rules.allocation,
+        pick_consensus=rules.pick_consensus,
     )  # fmt: skip
     if rules.intent_check:
         imitator.intent_check = IntentCheck.from_bundle(bundle)

@@ -89,8 +89,11 @@ class Imitator:
         consensus: int = PAPER,
         min_passing: int = 1,
         allocation: str = BEST_V,
+        pick_consensus: int | None = None,
     ):
         check_consensus(consensus, "imitation")
+        if pick_consensus is not None:
+            check_consensus(pick_consensus, "imitation's pick consensus")
         check_min_passing(min_passing, "imitation")
         check_allocation(allocation, "imitation")
         self.intent_check: IntentCheck | None = None  # set one to pass only candidates read as the demonstration
@@ -101,6 +104,9 @@ class Imitator:
         # demonstration shows later (`chain_check`; `pick_team`).
         self.chain_check: ChainCheck | None = None
         self.consensus = consensus  # execute the mean of the chosen robot's best passing candidates (`consensus`)
+        # ...and of this many where the intent check reads the demonstration as a pick (None: `consensus` there too;
+        # `DecisionRules.pick_consensus`).
+        self.pick_consensus = pick_consensus
         self.min_passing = min_passing  # a robot with fewer passing candidates takes no part (`check_min_passing`)
         self.allocation = allocation  # how Eq. 11 gives a step to one robot (`association.ALLOCATIONS`)
         self.generators = generators
@@ -238,16 +244,33 @@ class Imitator:
         t2 = time.perf_counter()
         scoring = t_score + t2 - t1
         timings.update(sampling=1e3 * t_sample, encoding=1e3 * t_encode, scoring=1e3 * scoring, total=1e3 * (t2 - t0))
+        m = self._consensus_for(demo_reading)
         if decision.inactive:
             chosen = None
-        elif self.consensus == PAPER:
+        elif m == PAPER:
             chosen = samples[decision.robot][decision.candidate].numpy()
         else:
             actions = samples[decision.robot].numpy()
-            chosen = self._consensus(decision, robots, candidates, exp_cos, actions)
+            chosen = self._consensus(decision, robots, candidates, exp_cos, actions, m)
         return StepResult(decision, chosen, {r: a.numpy() for r, a in samples.items()}, timings)
 
-    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions) -> np.ndarray:
+    def _consensus_for(self, reading) -> int:
+        """The consensus at a step whose demonstration the intent check read as `reading` (a key index; None: not
+        read): `pick_consensus` at a pick where one is set, else `consensus`."""
+        if self.pick_consensus is None or reading is None or self.intent_check is None:
+            return self.consensus
+        return self.pick_consensus if self.intent_check.keys[int(reading)][0] == "picking" else self.consensus
+
+    def reads_as_pick(self, demonstrations: torch.Tensor) -> np.ndarray | None:
+        """(N, D) demonstration embeddings -> (N,) whether the intent check reads each as a pick; None where no pick
+        consensus is set (every row executes `consensus`)."""
+        check = self.intent_check
+        if self.pick_consensus is None or check is None:
+            return None
+        reading = check.read(demonstrations).numpy()
+        return np.array([check.keys[int(k)][0] == "picking" for k in reading], dtype=bool)
+
+    def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, m: int) -> np.ndarray:
         """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates nearest their
         medoid (`consensus_rows`; which pass is what `decide` found)."""
         i = robots.index(decision.robot)
@@ -255,14 +278,14 @@ class Imitator:
         valid, aligned = -exp_cos[rows, 0], exp_cos[rows, 1]
         passing = decision.passing_mask[rows]
         passing_count = int(passing.sum())
-        used = min(self.consensus, passing_count)
-        pool = min(POOL_FACTOR * self.consensus, passing_count)
+        used = min(m, passing_count)
+        pool = min(POOL_FACTOR * m, passing_count)
         decision.reason += (
             f"; executed: the mean of the {used} of its {pool} best passing candidates nearest their medoid (consensus)"
             if used > 1
-            else f"; executed: its only passing candidate (a consensus of {self.consensus} had no others)"
+            else f"; executed: its only passing candidate (a consensus of {m} had no others)"
         )
-        return consensus_rows(actions[None], (valid + aligned)[None], passing[None], self.consensus)[0]
+        return consensus_rows(actions[None], (valid + aligned)[None], passing[None], m)[0]
 
     def step_many(
         self,
@@ -288,7 +311,8 @@ class Imitator:
             emb = encoder.encode(s.repeat_interleave(candidates, dim=0), actions.flatten(0, 1))
             emb = emb.reshape(n, candidates, -1).float()
         decisions = self.associate_many(learner, emb, demonstrations.float(), thresholds)
-        return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions))
+        picks = self.reads_as_pick(demonstrations.float())
+        return BatchResult(decisions, self.executed_rows(actions.numpy(), decisions, picks))
 
     def associate_many(
         self, learner: str, embeddings: torch.Tensor, demonstrations: torch.Tensor, thresholds: Thresholds | None = None
@@ -306,15 +330,25 @@ class Imitator:
             self.min_passing, reads_item,
         )  # fmt: skip
 
-    def executed_rows(self, actions: np.ndarray, decisions: BatchDecisions) -> np.ndarray:
+    def executed_rows(
+        self, actions: np.ndarray, decisions: BatchDecisions, picks: np.ndarray | None = None
+    ) -> np.ndarray:
         """What each run executes, (N, K, H, A) candidates -> (N, H, A): the chosen candidate (or, with
-        `consensus`, the mean of the run's best passing ones); rows of inactive runs are NaN."""
-        if self.consensus != PAPER:
-            total = decisions.v_valid + decisions.v_aligned
-            return consensus_rows(actions, total, decisions.passing, self.consensus).astype(np.float32)
+        `consensus`, the mean of the run's best passing ones); rows of inactive runs are NaN. `picks`
+        (`reads_as_pick`): the rows whose demonstration reads as a pick, which execute `pick_consensus`."""
         chosen = np.full((actions.shape[0], *actions.shape[2:]), np.nan, dtype=np.float32)
-        active = np.flatnonzero(decisions.chosen >= 0)
-        chosen[active] = actions[active, decisions.chosen[active]]
+        m_of = np.full(actions.shape[0], self.consensus)
+        if picks is not None and self.pick_consensus is not None:
+            m_of[np.asarray(picks, dtype=bool)] = self.pick_consensus
+        total = decisions.v_valid + decisions.v_aligned
+        for m in np.unique(m_of):
+            rows = np.flatnonzero(m_of == m)
+            if m == PAPER:
+                active = rows[decisions.chosen[rows] >= 0]
+                chosen[active] = actions[active, decisions.chosen[active]]
+            else:
+                mean = consensus_rows(actions[rows], total[rows], decisions.passing[rows], int(m))
+                chosen[rows] = mean.astype(np.float32)
         return chosen
 
     def _groups_for(self, learners: tuple[str, ...], candidates: int) -> list[BatchedGroup]:
