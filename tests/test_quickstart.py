@@ -191,6 +191,7 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
     assert large.exact_first and not default.exact_first  # stop 50: the item itself first, at the large size
     assert large.chain_check and not default.chain_check  # stop 51: a pick only where it can reach the delivery
+    assert (large.pick_consensus, default.pick_consensus) == (4, None)  # stop 53: the mean of 4 at a pick
     # Pepper draws more "unknown" samples than the others at the large size.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300
@@ -200,7 +201,7 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     # What only the evaluation reads (seeds to pool, scenarios, candidates, the decision rules) redoes no training.
     evaluation_only = {"candidates": 4096, "seeds": 3, "situation_runs": 1, "consensus": 4, "intent_check": True,
                        "min_passing": 8, "allocation": "most-passing", "exact_first": True,
-                       "chain_check": True,
+                       "chain_check": True, "pick_consensus": 2,
                        "scenarios": 12}  # fmt: skip
     changed = replace(default, **evaluation_only)
     trained = ("generate", "annotate", "generators", "unknown", "intention", "paper_loss", "calibrate")
