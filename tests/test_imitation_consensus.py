@@ -76,7 +76,8 @@ def _texts(batch):
     return v / v.norm(dim=1, keepdim=True)
 
 
-def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
+def _two_learners_and_a_demo():
+    """Cuboat and Diablo, untrained and seeded, at rest, and a demonstration by Cuboat."""
     gens, encs, states = {}, {}, {}
     for i, name in enumerate(["cuboat", "diablo"]):
         gen, enc, s = _robot(name, seed=30 + i)
@@ -85,6 +86,11 @@ def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
     demo = Demonstration(
         "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
     )
+    return gens, encs, states, demo
+
+
+def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
+    gens, encs, states, demo = _two_learners_and_a_demo()
     thresholds = Thresholds(valid=-10.0, aligned=0.0)
     argmax = Imitator(gens, encs, _texts, "unknown", thresholds).step(demo, states, candidates=64, seed=3, top_k=6)
     mean6 = Imitator(gens, encs, _texts, "unknown", thresholds, consensus=6).step(demo, states, candidates=64, seed=3)
@@ -163,14 +169,7 @@ def test_a_pick_executes_the_pick_consensus_and_any_other_step_the_consensus():
 
     pick = Intent.from_dict({"phase": "picking", "place": "I1", "item": {"instance": "red_cup", "class": "cup"}})
     watch = Intent(phase="monitoring", place="M1")
-    gens, encs, states = {}, {}, {}
-    for i, name in enumerate(["cuboat", "diablo"]):
-        gen, enc, s = _robot(name, seed=30 + i)
-        gens[name], encs[name], states[name] = gen, enc, np.zeros(s, np.float32)
-    spec = get_robot_spec("cuboat")
-    demo = Demonstration(
-        "cuboat", np.zeros(spec.state_dim, np.float32), np.ones((spec.horizon, spec.action_dim), np.float32)
-    )
+    gens, encs, states, demo = _two_learners_and_a_demo()
     th = Thresholds(valid=-10.0, aligned=0.0)
 
     def run(intent, **kw):
