@@ -226,10 +226,10 @@ class QuickstartSettings:
         # intention training each way: picking on its own 92.0% -> 93.7% and the separation ratio 3.725 -> 3.759
         # (up in every draw), task success 86.9% -> 88.9% (+10.6, -1.5, -3.0 points: the draw decides more),
         # instruction agreement over scenarios 93.9% -> 95.0% (docs/lab-notebook.md, "Stop 52").
-        # Where the demonstration reads as a pick, the chosen robot executes the mean of 4, not 16 (`pick_consensus`):
-        # a mean of many blurs where Pepper's hand closes. On the three draws of stop 52's trainings, with the same
-        # candidate draws: task success 95.5% / 86.4% / 86.4% -> 97.0% / 87.9% / 86.4%, best adaptation 93.3% /
-        # 86.7% / 86.7% -> 94.4% / 87.8% / 86.7% (docs/lab-notebook.md, "Stop 53").
+        # A smaller mean where the demonstration reads as a pick (`pick_consensus` 4) won task success on stop 52's
+        # three draws of the trainings (95.5% / 86.4% / 86.4% -> 97.0% / 87.9% / 86.4%) but cost the shipped trained
+        # models' instruction agreement over scenarios (at least 90% -> 86.4%): the preset keeps one consensus
+        # (docs/lab-notebook.md, "Stop 53").
         return cls(
             episodes_per_robot=9600,
             generator_steps=12000,
@@ -252,7 +252,6 @@ class QuickstartSettings:
             allocation=MOST_PASSING,
             exact_first=True,
             chain_check=True,
-            pick_consensus=4,
         )
 
     @classmethod

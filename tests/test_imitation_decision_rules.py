@@ -51,7 +51,7 @@ def test_a_bad_rule_is_refused_where_it_is_made_naming_its_option(change, line):
 
 def test_the_quickstart_presets_carry_their_rules_as_one_value():
     assert QuickstartSettings().rules == PAPERS
-    large = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True, pick_consensus=4)
+    large = DecisionRules(16, True, 8, MOST_PASSING, exact_first=True, chain_check=True)
     assert QuickstartSettings.large().rules == large
 
 

@@ -191,7 +191,6 @@ def test_size_presets_and_the_settings_each_stage_is_made_from():
     assert (large.allocation, default.allocation) == ("most-passing", "best-v")
     assert large.exact_first and not default.exact_first  # stop 50: the item itself first, at the large size
     assert large.chain_check and not default.chain_check  # stop 51: a pick only where it can reach the delivery
-    assert (large.pick_consensus, default.pick_consensus) == (4, None)  # stop 53: the mean of 4 at a pick
     # Pepper draws more "unknown" samples than the others at the large size.
     assert (large.unknown_count("pepper"), large.unknown_count("diablo")) == (16000, 4000)
     assert default.unknown_count("pepper") == default.unknown_per_robot == 300
