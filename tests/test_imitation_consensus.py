@@ -109,12 +109,17 @@ def test_step_keeps_the_decision_and_executes_the_mean_of_its_robots_best():
     assert "the mean of the 6 of its 12 best passing candidates nearest their medoid" in mean6.decision.reason
 
 
-def test_step_many_executes_each_rows_consensus():
+def _six_drone_runs():
+    """An untrained, seeded drone; six random start states and demonstration embeddings; thresholds some pass."""
     gen, enc, s = _robot("monitor_drone", seed=4)
     rng = np.random.default_rng(0)
     states = rng.normal(size=(6, s)).astype(np.float32)
     demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)
-    th = Thresholds(valid=-2.4, aligned=1.2)
+    return gen, enc, states, demos, Thresholds(valid=-2.4, aligned=1.2)
+
+
+def test_step_many_executes_each_rows_consensus():
+    gen, enc, states, demos, th = _six_drone_runs()
     plain = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th)
     mean3 = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th, consensus=3)
     a = plain.step_many("monitor_drone", states, demos, candidates=32, seed=2)
@@ -187,11 +192,7 @@ def test_a_pick_executes_the_pick_consensus_and_any_other_step_the_consensus():
 
 
 def test_step_many_executes_the_pick_consensus_in_the_rows_read_as_picks():
-    gen, enc, s = _robot("monitor_drone", seed=4)
-    rng = np.random.default_rng(0)
-    states = rng.normal(size=(6, s)).astype(np.float32)
-    demos = torch.nn.functional.normalize(torch.as_tensor(rng.normal(size=(6, 32)), dtype=torch.float32), dim=1)
-    th = Thresholds(valid=-2.4, aligned=1.2)
+    gen, enc, states, demos, th = _six_drone_runs()
     both = Imitator({"monitor_drone": gen}, {"monitor_drone": enc}, _texts, "unknown", th, consensus=3)
     both.pick_consensus = 1
     decided = both.step_many("monitor_drone", states, demos, candidates=32, seed=2)

@@ -259,16 +259,18 @@ class Imitator:
         read): `pick_consensus` at a pick where one is set, else `consensus`."""
         if self.pick_consensus is None or reading is None or self.intent_check is None:
             return self.consensus
-        return self.pick_consensus if self.intent_check.keys[int(reading)][0] == "picking" else self.consensus
+        return self.pick_consensus if self._picks([reading])[0] else self.consensus
 
     def reads_as_pick(self, demonstrations: torch.Tensor) -> np.ndarray | None:
         """(N, D) demonstration embeddings -> (N,) whether the intent check reads each as a pick; None where no pick
         consensus is set (every row executes `consensus`)."""
-        check = self.intent_check
-        if self.pick_consensus is None or check is None:
+        if self.pick_consensus is None or self.intent_check is None:
             return None
-        reading = check.read(demonstrations).numpy()
-        return np.array([check.keys[int(k)][0] == "picking" for k in reading], dtype=bool)
+        return self._picks(self.intent_check.read(demonstrations).numpy())
+
+    def _picks(self, readings) -> np.ndarray:
+        """Which of the intent check's readings (key indices) are picks: a key's first element is its phase."""
+        return np.array([self.intent_check.keys[int(k)][0] == "picking" for k in readings], dtype=bool)
 
     def _consensus(self, decision: Decision, robots, candidates: int, exp_cos, actions, m: int) -> np.ndarray:
         """The chosen robot's executed motion under `consensus`: the mean of its best passing candidates nearest their
